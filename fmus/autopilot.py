@@ -14,7 +14,7 @@ not the defaults. All parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models import autopilot as ap
 
 _AXES = {"x": "x position", "y": "y position", "z": "altitude", "phi": "roll",
@@ -77,7 +77,7 @@ _OUTPUTS = (
 _GAIN_NAMES = tuple(f"{k}_{axis}" for axis in _AXES for k in ("kp", "ki", "kd"))
 
 
-class CamAutopilot(CamSlave):
+class CamAutopilot(CamFmu):
     """Cascaded PID position/attitude autopilot producing rotor speed commands."""
 
     description = "Cascaded PID quadrotor autopilot (position outer, attitude inner)"

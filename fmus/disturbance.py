@@ -13,11 +13,11 @@ import math
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models.disturbance import disturbance_torque
 
 
-class CamDisturbance(CamSlave):
+class CamDisturbance(CamFmu):
     """Disturbance torque: mode 0 zero, 1 A cos(omega t + phase) + offset, 2 Gaussian."""
 
     description = ("Joint disturbance torque held over each communication step: zero (mode 0),"

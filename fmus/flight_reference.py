@@ -8,7 +8,7 @@ start time. All parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models import flight_reference as fr
 
 # name, unit, description, min, max
@@ -31,7 +31,7 @@ _OUTPUTS = (
 )
 
 
-class CamFlightReference(CamSlave):
+class CamFlightReference(CamFmu):
     """Take-off-to-hover reference: smooth climb, then hold."""
 
     description = "Quadrotor take-off to hover reference (quintic climb, then hold)"

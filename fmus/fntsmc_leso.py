@@ -14,11 +14,11 @@ joint-side inertia of joint 1 of the project's arm; ``tau_max`` its motor limit.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import JointControllerSlave
+from cam_cosim.fmu_base import JointControllerFmu
 from cam_cosim.models.fntsmc import fntsmc_coefficients, fntsmc_step
 
 
-class CamFntsmcLeso(JointControllerSlave):
+class CamFntsmcLeso(JointControllerFmu):
     """FNTSMC-LESO: tau = Mbar(ddq_ref - z3 + sig(de)^(2-g)/(beta g)) + k1 s + k2 sig(s)^p."""
 
     description = ("Joint fast nonsingular terminal sliding-mode control with a zero-order-"

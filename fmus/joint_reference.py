@@ -9,11 +9,11 @@ holds them over ``[t_k, t_k + h)``. So ``do_step(t, h)`` sets the outputs to the
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models.joint_reference import joint_reference
 
 
-class CamJointReference(CamSlave):
+class CamJointReference(CamFmu):
     """Joint reference: mode 0 step q0 -> qf at t_step, mode 1 cycloid q0 -> qf over duration."""
 
     description = ("Joint reference angle, rate and acceleration: step (mode 0) or "

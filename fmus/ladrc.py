@@ -9,11 +9,11 @@ the observer discretisation. Diagnostic outputs give the LESO estimate used for 
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import JointControllerSlave
+from cam_cosim.fmu_base import JointControllerFmu
 from cam_cosim.models.ladrc import ladrc_coefficients, ladrc_step
 
 
-class CamLadrc(JointControllerSlave):
+class CamLadrc(JointControllerFmu):
     """LADRC: tau = (wc^2 (q_ref - z1) + 2 wc (dq_ref - z2) + ddq_ref - z3)/b0, saturated."""
 
     description = ("Joint LADRC (Gao's bandwidth parameterisation) with a zero-order-hold "

@@ -13,7 +13,7 @@ of initialization.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models import cable_manipulator as arm
 
 # name, unit, description, min, max
@@ -59,7 +59,7 @@ _OUTPUTS = (
 )
 
 
-class CamManipulator(CamSlave):
+class CamManipulator(CamFmu):
     """Cable-driven two-link arm (Spong flexible-joint model) integrated with RK4."""
 
     description = "Cable-driven 2-link arm, flexible joints, paper eq. (11)-(12)"

@@ -9,11 +9,11 @@ sample time; coefficients are recomputed only when ``h`` or a parameter changes.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import JointControllerSlave
+from cam_cosim.fmu_base import JointControllerFmu
 from cam_cosim.models.pid import pid_coefficients, pid_step
 
 
-class CamPid(JointControllerSlave):
+class CamPid(JointControllerFmu):
     """Joint PID: tau = kp*e + I + kd*(dq_ref - rate) + kff*ddq_ref, saturated at tau_max."""
 
     description = ("Joint PID, e = q_ref - q: filtered derivative (backward Euler) on the rate "

@@ -13,7 +13,7 @@ parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 from cam_cosim.models import quadrotor as quad
 
 # name, unit, description, min, max
@@ -54,7 +54,7 @@ _ROTORS = ("rear left, counter-clockwise", "rear right, clockwise",
            "front right, counter-clockwise", "front left, clockwise")
 
 
-class CamQuadrotor(CamSlave):
+class CamQuadrotor(CamFmu):
     """6-DOF quadrotor with rotor mixer, rotor lag and ground contact, integrated with RK4."""
 
     description = "Quadrotor 6-DOF plant with X mixer, paper eq. (1)-(10)"

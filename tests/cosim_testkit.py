@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cam_cosim.errors import FmuCallError
-from cam_cosim.system import Variable
+from cam_cosim.variables import Variable
 
 __all__ = ["MockVar", "MockSlave", "Integrator", "Constant", "Gain", "NullSlave",
            "mock_factory", "build_test_fmus", "TEST_FMU_SCRIPTS"]

@@ -11,7 +11,7 @@ from cam_cosim.algorithm import (GaussSeidelAlgorithm, JacobiAlgorithm, Link,
                                  gauss_seidel_order, make_algorithm)
 from cam_cosim.errors import InitializationError, NonFiniteOutputError
 from cam_cosim.observer import Recorder
-from cam_cosim.system import SystemIndex
+from cam_cosim.variables import VariableIndex
 
 from cosim_testkit import Constant, Gain, Integrator, MockVar
 
@@ -146,14 +146,6 @@ def test_make_algorithm_names():
         make_algorithm("newton", slaves, links)
 
 
-def test_an_input_driven_twice_is_refused():
-    a, b, c = Integrator("a"), Integrator("b"), Integrator("c")
-    slaves = [a, b, c]
-    with pytest.raises(ValueError, match="two links"):
-        JacobiAlgorithm(slaves, [link(slaves, "a", "y", "c", "u"),
-                                 link(slaves, "b", "y", "c", "u")])
-
-
 # --- multi-rate ---------------------------------------------------------------------------
 
 
@@ -185,7 +177,7 @@ def test_multirate_fast_instance_sees_the_slow_output_held_between_its_steps():
     slaves = [src, slow, fast]
     links = [link(slaves, "src", "y", "slow", "u"), link(slaves, "slow", "y", "fast", "u")]
     h, n = 0.1, 9
-    index = SystemIndex({s.name: s.variables for s in slaves})
+    index = VariableIndex({s.name: s.variables for s in slaves})
     rec = Recorder([index.variable("slow.y"), index.variable("fast.u")],
                    [s.name for s in slaves], slaves, n, 1, rates=[1, 3, 1])
     run(JacobiAlgorithm(slaves, links, rates=[1, 3, 1]), slaves, 0.0, h, n, rec)
@@ -319,7 +311,7 @@ def start_and_read(algo, slaves, start, stop):
 
 
 def recorded(slaves, *names):
-    index = SystemIndex({s.name: s.variables for s in slaves})
+    index = VariableIndex({s.name: s.variables for s in slaves})
     variables = [index.variable(nm) for nm in names]
     position = {s.name: i for i, s in enumerate(slaves)}
     observed = [(position[v.instance], v.value_reference, v.name) for v in variables

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cam_cosim.cli import main
-from cam_cosim.observer import read_csv
+from cam_cosim.results import read_csv
 
 pytestmark = pytest.mark.integration
 
@@ -120,10 +120,10 @@ def test_out_of_range_parameter_is_bad_input(tmp_path, cli_cache, capsys):
 
 FAILING_CONTROLLER = '''
 from pythonfmu import DefaultExperiment
-from cam_cosim.fmi_slave import CamSlave
+from cam_cosim.fmu_base import CamFmu
 
 
-class CliTestFailingController(CamSlave):
+class CliTestFailingController(CamFmu):
     """A controller that raises inside do_step once t reaches t_fail."""
 
     description = "test controller that fails at t_fail"

@@ -10,7 +10,7 @@ import pytest
 from cam_cosim.errors import (FmuCallError, InitializationError, NonFiniteOutputError,
                               ScenarioError, SimulationError)
 from cam_cosim.execution import Execution, RunResult
-from cam_cosim.scenario_model import (Connection, Event, Instance, Record, Simulation, System)
+from cam_cosim.system import (Connection, Event, Instance, Record, Simulation, System)
 
 from cosim_testkit import Constant, Gain, Integrator, build_test_fmus, mock_factory
 
@@ -334,15 +334,15 @@ def test_fmus_are_read_once_per_point_and_recorded_outputs_are_the_values_return
                 assert recorded == returned, (v.qualified, t)
 
 
-# --- CamSlave's Real access (runs inside every built-in FMU) ---------------------------------
+# --- CamFmu's Real access (runs inside every built-in FMU) ---------------------------------
 
 
 def make_probe():
     from pythonfmu import Fmi2Causality, Real
 
-    from cam_cosim.fmi_slave import CamSlave
+    from cam_cosim.fmu_base import CamFmu
 
-    class Probe(CamSlave):
+    class Probe(CamFmu):
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
             self.add_parameter("k", 2.0, "1", "a gain")
@@ -403,9 +403,9 @@ def test_fmu_log_goes_to_the_instance_that_logged(cli_cache):
     from cam_cosim.scenario import load_scenario
 
     root = Path(__file__).resolve().parents[1]
-    system = load_scenario(root / "scenarios" / "case_b.toml", stop=1.5)
-    system = system.with_variant(system.variants["fntsmc_leso"])
-    with Execution(system) as ex:
+    scenario = load_scenario(root / "scenarios" / "case_b.toml", stop=1.5,
+                             variants=["fntsmc_leso"])
+    with Execution(scenario.variant("fntsmc_leso")) as ex:
         for bad, good in (("ctrl1", "ctrl2"), ("ctrl2", "ctrl1")):
             result = ex.run(parameters={f"{bad}.beta": 0.0})
             assert not result.complete

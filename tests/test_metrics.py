@@ -9,7 +9,7 @@ import pytest
 
 from cam_cosim import metrics as mt
 from cam_cosim.errors import ScenarioError
-from cam_cosim.scenario_model import ErrorSignal, Metrics
+from cam_cosim.system import ErrorSignal, Metrics
 
 
 def grid(t0: float, t1: float, n: int) -> np.ndarray:

@@ -9,15 +9,15 @@ import pytest
 
 from cam_cosim.algorithm import GaussSeidelAlgorithm, JacobiAlgorithm, Link
 from cam_cosim.errors import FmuCallError, NonFiniteOutputError
-from cam_cosim.observer import (INCOMPLETE_PREFIX, Recorder, read_csv, select_variables,
-                                write_csv)
-from cam_cosim.system import SystemIndex
+from cam_cosim.observer import Recorder, select_variables
+from cam_cosim.results import INCOMPLETE_PREFIX, read_csv, write_csv
+from cam_cosim.variables import VariableIndex
 
 from cosim_testkit import Constant, Integrator
 
 
 def system_of(*slaves):
-    index = SystemIndex({s.name: s.variables for s in slaves})
+    index = VariableIndex({s.name: s.variables for s in slaves})
     return index, [s.name for s in slaves], list(slaves)
 
 
@@ -121,19 +121,19 @@ def test_recorded_outputs_need_the_algorithm_buffer():
     assert rec.needs_sample == (True,)  # a.u is read by the recorder itself
     start_all(slaves)
     rec.sample(0, 0.0)
-    with pytest.raises(RuntimeError, match="bind_outputs"):
+    with pytest.raises(RuntimeError, match="bind"):
         rec.commit(0.0)
     with pytest.raises(ValueError, match="positions"):
-        rec.bind_outputs(np.zeros(2), [0, 1])
+        rec.bind(np.zeros(2), [0, 1])
     with pytest.raises(ValueError, match="outside"):
-        rec.bind_outputs(np.zeros(2), [2])
+        rec.bind(np.zeros(2), [2])
     values = np.array([0.0, 7.5])
-    rec.bind_outputs(values, [1])
+    rec.bind(values, [1])
     rec.sample(0, 0.0)
     rec.commit(0.0)
     values[1] = 8.5  # copied when sampled, not when committed
     rec.commit(0.1)
-    rec.bind_outputs(values, [1], at_commit=True)
+    rec.bind(values, [1], at_commit=True)
     values[1] = 9.5
     rec.sample(0, 0.2)
     values[1] = 10.5  # copied when committed

@@ -1,4 +1,4 @@
-"""Tests of cam_cosim.optimize (SSA, ISSA, ABC) on the functions of cam_cosim.test_functions."""
+"""Tests of cam_cosim.optimize (SSA, ISSA, ABC) on the functions of cam_cosim.benchmark_functions."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from cam_cosim.optimize import (
     ALGORITHMS, OptimizerError, adaptive_weight, cloud_entropy, minimize, normal_cloud,
     serial_evaluator, ssa_c1,
 )
-from cam_cosim.test_functions import BENCHMARKS, ackley, rosenbrock, shifted, sphere
+from cam_cosim.benchmark_functions import BENCHMARKS, ackley, rosenbrock, shifted, sphere
 
 # Every variant the public API can select, for tests that must hold for all of them.
 VARIANTS = {
@@ -304,7 +304,8 @@ def test_resume_from_initial_population_and_final_state():
     full = minimize(sphere, BOX8, iterations=5, seed=1, algorithm="abc", callback=states.append)
     assert [s["iteration"] for s in states] == list(range(6))
     assert states[-1]["history"][-1] == {"iteration": 5, "n_evaluations": full.n_evaluations,
-                                         "best": full.fun, "mean": full.history[-1].mean}
+                                         "best": full.fun, "mean": full.history[-1].mean,
+                                         "n_stopped": 0}
     again = minimize(sphere, BOX8, iterations=5, algorithm="abc", state=states[0])
     assert same_result(full, again)
     done = minimize(sphere, BOX8, iterations=5, algorithm="abc", state=states[-1])
@@ -515,7 +516,7 @@ def test_result_is_frozen_and_complete():
 # --------------------------------------------------------------------------- test functions
 
 def test_benchmark_functions_minimum_and_known_values():
-    from cam_cosim.test_functions import rastrigin, random_rotation, rotated
+    from cam_cosim.benchmark_functions import rastrigin, random_rotation, rotated
 
     for fn in BENCHMARKS.values():
         assert fn.function(fn.minimizer(8)) == 0.0

@@ -1,44 +1,70 @@
-"""Tests of the TOML scenario parser: every kind of bad input, variants, overrides,
-parameter files, FMU resolution, check_scenario merging and the dump/load round trip.
+"""Reading TOML scenarios: schema, every problem at once with its file and key, variants,
+overrides, parameters files, and the resolved-scenario dump.
 
-The FMU build module and the system validator are replaced by stand-ins, so these tests
-never build or open an FMU.
+The FMUs are stood in for by model descriptions written here (``MOCK_FMUS``, keyed by the
+built-in name an instance names), so that every problem -- of the file and of resolving it
+against the FMUs -- is collected in one pass without building anything.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import textwrap
-import types
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from cam_cosim import scenario as sc
-from cam_cosim.errors import Problem, ScenarioError
-from cam_cosim.scenario import check_scenario, dump_scenario, load_scenario
+from cam_cosim.errors import Problem, ScenarioError, UsageError
+from cam_cosim.resolve import resolve_scenario
+from cam_cosim.scenario import load_scenario, parse_scenario, read_scenario
+from cam_cosim.system import TuneSpec, whole_steps
+from cam_cosim.toml_writer import dump_scenario
 
-BUILTINS = ("manipulator", "quadrotor", "autopilot", "pid", "ladrc", "fntsmc_leso",
-            "joint_reference", "flight_reference", "disturbance")
+from cosim_testkit import MockSlave, MockVar
+
 REPO = Path(__file__).resolve().parents[1]
+
+# The stand-in FMUs: enough variables for the scenarios below, of the right causality.
+MOCK_FMUS = {
+    "manipulator": (MockVar("q1", "output"), MockVar("q2", "output"),
+                    MockVar("tau1", "input"), MockVar("tau_d1", "input"),
+                    MockVar("m1", "parameter", "fixed", 1.0, min=0.0)),
+    "pid": (MockVar("q_ref", "input"), MockVar("q", "input"), MockVar("tau", "output"),
+            MockVar("kp", "parameter", "tunable", 1.0, min=0.0),
+            MockVar("ki", "parameter", "tunable", 0.0, min=0.0),
+            MockVar("kd", "parameter", "tunable", 0.0, min=0.0)),
+    "ladrc": (MockVar("q_ref", "input"), MockVar("tau", "output"),
+              MockVar("b0", "parameter", "tunable", 1.0)),
+    "joint_reference": (MockVar("q1_ref", "output"), MockVar("q2_ref", "output")),
+}
+
+
+def mock_variables(instance):
+    """The stand-in FMU's variables for an instance (by the built-in name it uses)."""
+    spec = MOCK_FMUS.get(instance.fmu)
+    if spec is None:
+        return None
+    model = type(f"Mock_{instance.fmu}", (MockSlave,), {"SPEC": spec})
+    return model(instance.name).variables
+
+
+def no_build(name):
+    raise AssertionError(f"nothing may be built here, asked for {name!r}")
 
 
 @pytest.fixture
-def built(monkeypatch, tmp_path):
-    """Stand-in for cam_cosim.fmu_build; returns the list of names ensure_built was given."""
+def built(tmp_path):
+    """A stand-in builder: records the names it is asked for, returns a cache path."""
     calls: list[str] = []
-    fake = types.ModuleType("cam_cosim.fmu_build")
-    fake.BUILTIN_FMUS = {name: object() for name in BUILTINS}
 
-    def ensure_built(name):
+    def build(name):
         calls.append(name)
         return tmp_path / "cache" / f"{name}.fmu"
 
-    fake.ensure_built = ensure_built
-    monkeypatch.setitem(sys.modules, "cam_cosim.fmu_build", fake)
-    return calls
+    build.calls = calls
+    return build
 
 
 BASE = """
@@ -78,9 +104,18 @@ def write(tmp_path: Path, text: str, name: str = "scn.toml") -> Path:
     return path
 
 
+def resolve_mocked(path, strict=False, **kw):
+    """Parse and resolve against the stand-in FMUs, as ``cam-cosim check`` does."""
+    parsed = parse_scenario(path, **kw)
+    return resolve_scenario(parsed.system, problems=parsed.problems,
+                            incomplete=parsed.incomplete, failed=parsed.failed, strict=strict,
+                            tuning=None, build=no_build, variables=mock_variables)
+
+
 def problems_of(path, **kw) -> list[Problem]:
+    """Every problem of the file and of resolving it (the stand-in FMUs)."""
     with pytest.raises(ScenarioError) as info:
-        load_scenario(path, resolve_fmus=False, **kw)
+        resolve_mocked(path, **kw)
     return info.value.problems
 
 
@@ -98,7 +133,7 @@ def find(problems: list[Problem], key: str, *fragments: str) -> Problem:
 
 def test_minimal_scenario_defaults(built, tmp_path):
     path = write(tmp_path, BASE)
-    system = load_scenario(path, resolve_fmus=False)
+    system = read_scenario(path)
     assert system.name == "scn"
     assert system.source == path.resolve()
     assert system.simulation.algorithm == "jacobi"
@@ -111,7 +146,7 @@ def test_minimal_scenario_defaults(built, tmp_path):
     assert [c.target for c in system.connections] == ["ctrl1.q_ref", "ctrl1.q", "arm.tau1"]
     assert system.connections[0].gain == 1.0 and system.connections[0].offset == 0.0
     assert system.variants == {} and system.tune is None
-    assert built == []
+    assert built.calls == []
 
 
 def test_builtins_resolved_once_each(built, tmp_path):
@@ -120,8 +155,8 @@ def test_builtins_resolved_once_each(built, tmp_path):
 instances.ctrl1 = { fmu = "ladrc" }
 instances.arm = { parameters = { m1 = 2.0 } }
 """
-    system = load_scenario(write(tmp_path, text))
-    assert sorted(built) == ["joint_reference", "ladrc", "manipulator", "pid"]
+    system = read_scenario(write(tmp_path, text), build=built)
+    assert sorted(built.calls) == ["joint_reference", "ladrc", "manipulator", "pid"]
     assert system.instances["arm"].fmu_path == tmp_path / "cache" / "manipulator.fmu"
     variant = system.variants["other"]
     assert variant.instances["ctrl1"].fmu_path == tmp_path / "cache" / "ladrc.fmu"
@@ -131,8 +166,9 @@ instances.arm = { parameters = { m1 = 2.0 } }
 def test_step_division_tolerates_decimal_rounding(built, tmp_path):
     # 0.3 / 0.1 = 2.9999999999999996 in binary floating point: still 3 steps.
     text = BASE.replace("stop = 2.0", "stop = 0.3").replace("step = 0.01", "step = 0.1")
-    system = load_scenario(write(tmp_path, text), resolve_fmus=False)
-    assert system.simulation.n_steps == 3
+    system = read_scenario(write(tmp_path, text))
+    assert system.simulation.n_steps == 3 and whole_steps(0.3, 0.1) == 3
+    resolve_mocked(tmp_path / "scn.toml")   # no problem
 
 
 def test_fmu_file_relative_to_scenario(built, tmp_path, monkeypatch):
@@ -142,23 +178,23 @@ def test_fmu_file_relative_to_scenario(built, tmp_path, monkeypatch):
     write(tmp_path, BASE.replace('fmu = "manipulator"', 'fmu = "fmus/my_arm.fmu"'),
           "scen/a.toml")
     monkeypatch.chdir(tmp_path)  # not the scenario's folder
-    system = load_scenario("scen/a.toml")
+    system = read_scenario("scen/a.toml", build=built)
     arm = system.instances["arm"]
     assert arm.fmu_path == fmu.resolve()
     assert arm.fmu == str(fmu.resolve())
-    assert "manipulator" not in built
+    assert "manipulator" not in built.calls
 
 
 def test_builtin_name_wins_over_file_of_same_name(built, tmp_path):
     (tmp_path / "pid").write_bytes(b"not an fmu")
-    system = load_scenario(write(tmp_path, BASE), resolve_fmus=False)
+    system = read_scenario(write(tmp_path, BASE))
     assert system.instances["ctrl1"].fmu == "pid"
     assert system.instances["ctrl1"].fmu_path is None
 
 
 def test_example_scenario_loads_and_documents_every_key(built):
     path = REPO / "scenarios" / "example_commented.toml"
-    system = load_scenario(path, resolve_fmus=False)
+    system = read_scenario(path)
     assert system.metrics.unit_label == "deg"
     assert math.isclose(system.metrics.unit_scale, 180 / math.pi)
     assert set(system.variants) == {"fntsmc_leso", "ladrc", "pid", "fntsmc_fast_observer"}
@@ -229,7 +265,7 @@ windows = [0.0, 1.0]
 
 [compare.v]
 lable = "x"
-instances.ctrl1 = { fmu = "ladrc", gains = 1 }
+instances.ctrl1 = { fmu = "pid", gains = 1 }
 
 [tune]
 objectve = "itae"
@@ -335,7 +371,7 @@ def test_unknown_algorithm(built, tmp_path):
 def test_record_interval_multiple_of_step(built, tmp_path, interval, ok):
     path = write(tmp_path, BASE + f"\n[record]\ninterval = {interval}\n")
     if ok:
-        assert load_scenario(path, resolve_fmus=False).record.interval == float(interval)
+        assert read_scenario(path).record.interval == float(interval)
     else:
         (p,) = problems_of(path)
         assert p.key == "record.interval" and "whole multiple of the step" in p.message
@@ -367,7 +403,8 @@ to = "ctrl1. x"
     problems = problems_of(write(tmp_path, text))
     find(problems, "connections[3].from", "output 'instance.variable'", "'arm_q1'")
     find(problems, "connections[3].to", "unknown instance 'nosuch'", "arm, ctrl1, ref")
-    find(problems, "connections[4].to", "already driven by connections[1]")
+    find(problems, "connections[4].to", "already connected by connections[1]",
+         "one connection")
     find(problems, "connections[5].from", "integer 1")
     find(problems, "connections[5].to", "'ctrl1. x'")
     assert len(problems) == 5
@@ -409,13 +446,13 @@ value = "high"
 """
     problems = problems_of(write(tmp_path, text))
     find(problems, "events[1].time", "outside the simulation [0.0, 2.0]")
-    find(problems, "events[2].time", "outside the simulation")
     find(problems, "events[2].set", "unknown instance 'nosuch'")
     find(problems, "events[2].value", "number or boolean", "string 'high'")
-    assert len(problems) == 4
+    # The time of an event whose target is unreadable is not checked: it is dropped.
+    assert len(problems) == 3
     ok = write(tmp_path, BASE + '\n[[events]]\ntime = 2.0\nset = "arm.tau_d1"\nvalue = true\n',
                "ok.toml")
-    (event,) = load_scenario(ok, resolve_fmus=False).events
+    (event,) = read_scenario(ok).events
     assert event.time == 2.0 and event.target == "arm.tau_d1" and event.value is True
 
 
@@ -439,13 +476,12 @@ unit = "grad"
     find(problems, "metrics.errors[1].name", "duplicate error name 'q1'")
     find(problems, "metrics.errors[2].name", "letters, digits, underscore")
     find(problems, "metrics.errors[2].reference", "'instance.variable'", "'ref'")
-    find(problems, "metrics.errors[2].measured", "not recorded")
     find(problems, "metrics.torques[0]", "not recorded")
     find(problems, "metrics.torques[1]", "'instance.variable'", "'tau2'")
     find(problems, "metrics.window", "outside the simulation")
     find(problems, "metrics.settling_band", "(0, 1)")
     find(problems, "metrics.unit", "'rad' or 'deg'", "'grad'")
-    assert len(problems) == 9
+    assert len(problems) == 8
 
 
 def test_metrics_valid(built, tmp_path):
@@ -456,7 +492,7 @@ window = [1, 2]
 torques = ["arm.tau1"]
 unit = "deg"
 """
-    m = load_scenario(write(tmp_path, text), resolve_fmus=False).metrics
+    m = read_scenario(write(tmp_path, text)).metrics
     assert m.errors[0].name == "q1" and m.errors[0].measured == "arm.q1"
     assert m.window == (1.0, 2.0) and m.torques == ("arm.tau1",)
     assert m.unit_label == "deg" and math.isclose(m.unit_scale, 57.29577951308232)
@@ -517,10 +553,11 @@ seed = 7
 penalty = 1e6
 variant = "fast"
 """
-    tune = load_scenario(write(tmp_path, text), resolve_fmus=False).tune
-    assert tune == {"parameters": {"ctrl1.kp": (1.0, 50.0), "ctrl1.ki": (0.0, 5.0)},
-                    "objective": "itse", "window": (0.0, 1.5), "seed": 7,
-                    "penalty": 1e6, "variant": "fast"}
+    tune = read_scenario(write(tmp_path, text)).tune
+    assert tune == TuneSpec(names=("ctrl1.kp", "ctrl1.ki"), bounds=((1.0, 50.0), (0.0, 5.0)),
+                            scales=("linear", "linear"), objective="itse", window=(0.0, 1.5),
+                            seed=7, penalty=1e6, variant="fast")
+    resolve_mocked(tmp_path / "scn.toml")   # the tuned names exist in the variant's FMU
 
 
 def test_many_problems_reported_at_once(built, tmp_path):
@@ -539,7 +576,7 @@ value = 1
 instances.ctrl9 = { fmu = "ladrc" }
 """
     with pytest.raises(ScenarioError) as info:
-        load_scenario(write(tmp_path, text), resolve_fmus=False)
+        resolve_mocked(write(tmp_path, text))
     keys = {p.key for p in info.value.problems}
     assert keys == {"simulation.step", "instances.ctrl1.fmu", "connections[3].to",
                     "events[0].set", "compare.x.instances.ctrl9"}
@@ -549,11 +586,20 @@ instances.ctrl9 = { fmu = "ladrc" }
     assert isinstance(info.value, ValueError)
 
 
-def test_nothing_is_built_when_the_file_is_invalid(built, tmp_path):
-    problems_of(write(tmp_path, BASE.replace("step = 0.01", "step = 0.3")))
+def test_a_file_problem_does_not_hide_the_fmu_problems(built, tmp_path):
+    # A bad step (the file) and an unknown parameter (the FMU): both reported, at once.
+    text = BASE.replace("step = 0.01", "step = 0.3").replace("kp = 10.0", "kq = 10.0")
+    problems = problems_of(write(tmp_path, text))
+    find(problems, "simulation.step", "whole number of steps")
+    find(problems, "instances.ctrl1.parameters.kq", "no variable 'kq'")
+    assert len(problems) == 2
+
+
+def test_reading_builds_nothing_when_the_file_is_invalid(built, tmp_path):
+    path = write(tmp_path, BASE.replace('fmu = "pid"', 'fmu = 3'))
     with pytest.raises(ScenarioError):
-        load_scenario(tmp_path / "scn.toml", resolve_fmus=True)
-    assert built == []
+        read_scenario(path, build=built)
+    assert built.calls == []
 
 
 # --------------------------------------------------------------------------- variants
@@ -580,7 +626,7 @@ instances.ctrl1 = { fmu = "pid", parameters = { kd = 0.5 } }
 
 
 def test_variants(built, tmp_path):
-    system = load_scenario(write(tmp_path, variants_text()), resolve_fmus=False)
+    system = read_scenario(write(tmp_path, variants_text()))
     v = system.variants
     assert list(v) == ["pid_fast", "ladrc", "ladrc_1khz", "same_fmu", "base"]
     # Parameters only: FMU and base parameters kept, variant values on top.
@@ -619,7 +665,7 @@ instances.ctrl1 = { rate = 0 }
     find(problems, "compare.a.instances.arm.fmu", "missing FMU")
     find(problems, "compare.b.label", "a string")
     find(problems, "compare.b.instances", "SLOT = {")
-    find(problems, "compare.c.instances.ctrl1.rate", "positive integer")
+    find(problems, "compare.c.instances.ctrl1.rate", "integer >= 1", "got 0")
     assert len(problems) == 5
 
 
@@ -630,7 +676,7 @@ def test_overrides_parse_values_safely(built, tmp_path):
     sets = ["ctrl1.kp=25", "ctrl1.ki = 2.5e-1", "ctrl1.on=true", "ctrl1.mode=step",
             "ctrl1.name='a b'", "ctrl1.expr=__import__('os').system('false')",
             "ctrl1.x[1]=-3", "arm.m.1=.5"]
-    system = load_scenario(write(tmp_path, BASE), overrides=sets, resolve_fmus=False)
+    system = read_scenario(write(tmp_path, BASE), overrides=sets)
     params = system.instances["ctrl1"].parameters
     assert params["kp"] == 25 and isinstance(params["kp"], int)
     assert params["ki"] == 0.25
@@ -642,15 +688,15 @@ def test_overrides_parse_values_safely(built, tmp_path):
 
 
 def test_overrides_apply_to_the_slot_in_every_variant(built, tmp_path):
-    system = load_scenario(write(tmp_path, variants_text()),
-                           overrides=["ctrl1.kp=99", "arm.m1=3.0"], resolve_fmus=False)
+    system = read_scenario(write(tmp_path, variants_text()),
+                           overrides=["ctrl1.kp=99", "arm.m1=3.0"])
     assert system.instances["ctrl1"].parameters["kp"] == 99
     v = system.variants
     # The command line wins over the variant's own value...
     assert v["pid_fast"].instances["ctrl1"].parameters["kp"] == 99
     assert v["same_fmu"].instances["ctrl1"].parameters["kp"] == 99
     # ...and it addresses the slot whatever FMU a variant puts there (whether that FMU has
-    # such a parameter is check_scenario's business).
+    # such a parameter is the resolver's business).
     assert v["ladrc"].instances["ctrl1"].parameters["kp"] == 99
     assert "arm" not in v["ladrc"].instances
     assert system.with_variant(v["ladrc"]).instances["arm"].parameters == {"m1": 3.0}
@@ -660,6 +706,7 @@ def test_override_problems(built, tmp_path):
     problems = problems_of(write(tmp_path, BASE),
                            overrides=["ghost.kp=1", "ctrl1.kp", "kp=1", "ctrl1.kp="])
     assert [p.key for p in problems] == ["--set"] * 4
+    assert all(p.file == "command line" for p in problems)
     assert "unknown instance 'ghost'" in problems[0].message
     assert "'instance.parameter=value'" in problems[1].message
     assert "'instance.parameter=value'" in problems[2].message
@@ -685,13 +732,13 @@ window = [1.0, 8.0]
 window = [0.0, 9.0]
 """
     path = write(tmp_path, text)
-    system = load_scenario(path, stop=5.0, resolve_fmus=False)
+    system = read_scenario(path, stop=5.0)
     assert system.simulation.stop == 5.0 and system.simulation.n_steps == 500
     assert [e.time for e in system.events] == [1.0]
     assert system.metrics.window == (1.0, 5.0)
-    assert system.tune["window"] == (0.0, 5.0)
+    assert system.tune.window == (0.0, 5.0)
     # Longer than the file: nothing to trim.
-    assert load_scenario(path, stop=20.0, resolve_fmus=False).events[1].time == 8.0
+    assert read_scenario(path, stop=20.0).events[1].time == 8.0
     (p,) = problems_of(path, stop=0.5)
     assert p.key == "--stop" and "metrics.window" in p.message
     (p,) = problems_of(path, stop=5.005)
@@ -720,7 +767,7 @@ def test_parameters_file_merging(built, tmp_path):
 [compare.retuned]
 instances.ctrl1 = { parameters_file = "gains/tuned.toml", parameters = { kd = 0.1 } }
 """
-    system = load_scenario(write(tmp_path, text, "s/../scn.toml"), resolve_fmus=False)
+    system = read_scenario(write(tmp_path, text, "s/../scn.toml"))
     # File first, inline values override it.
     assert system.instances["ctrl1"].parameters == {"kp": 12.5, "kd": 0.5, "ki": 1.0}
     assert system.variants["retuned"].instances["ctrl1"].parameters == {
@@ -746,66 +793,75 @@ def test_parameters_file_problems(built, tmp_path):
     assert len(problems) == 5
 
 
-# --------------------------------------------------------------------------- check_scenario
+# --------------------------------------------------------------------------- resolving
 
 
-def test_check_scenario_merges_base_and_variant_problems(built, tmp_path, monkeypatch):
-    seen = []
+def test_problems_of_variants_are_merged_and_name_the_variants(built, tmp_path):
+    # One problem every variant has (arm.nope), one only the LADRC variants have (their FMU
+    # has no input 'q'), one a variant's own parameter (at the variant's key).
+    text = variants_text().replace('[compare.pid_fast]', """
+[[connections]]
+from = "arm.q2"
+to = "arm.nope"
 
-    def validate_system(system, strict):
-        seen.append((system.instances["ctrl1"].fmu, strict))
-        errors = [Problem(str(system.source), "connections[1].to", "'ctrl1.q' is not an input")]
-        warnings = ["arm.tau1 unit N.m vs ctrl1.tau unit N*m"]
-        if system.instances["ctrl1"].fmu == "ladrc":
-            errors.append("ladrc has no variable 'q_ref'")
-        return errors, warnings
+[compare.pid_fast]""").replace("parameters = { kp = 30.0 }", "parameters = { kp = -1.0 }")
+    path = write(tmp_path, text)
+    problems = problems_of(path)
+    shared = find(problems, "connections[3].to", "no variable 'nope'")
+    assert "variant" not in shared.message
+    own = find(problems, "connections[1].to", "(variants 'ladrc', 'ladrc_1khz')",
+               "no variable 'q'")
+    assert own.file == str(path)
+    find(problems, "compare.pid_fast.instances.ctrl1.parameters.kp", "below the minimum 0")
+    assert len(problems) == 3
 
-    fake = types.ModuleType("cam_cosim.system")
-    fake.validate_system = validate_system
-    monkeypatch.setitem(sys.modules, "cam_cosim.system", fake)
+
+def test_a_bad_override_is_reported_at_set_in_the_variants_it_reaches(built, tmp_path):
     path = write(tmp_path, variants_text())
-    with pytest.raises(ScenarioError) as info:
-        check_scenario(path, strict=True)
-    problems = info.value.problems
-    # A scenario with variants runs only its variants, so only they are checked.
-    assert len(seen) == 5 and all(strict for _, strict in seen)
-    # The problem shared by every variant is reported once; each variant's own too.
-    assert [p.key for p in problems] == ["connections[1].to", "<model>"]
-    assert problems[0].message == "'ctrl1.q' is not an input"
-    assert problems[1].message == ("(variants 'ladrc', 'ladrc_1khz') "
-                                   "ladrc has no variable 'q_ref'")
-    assert problems[1].file == str(path)
+    problems = problems_of(path, overrides=["ctrl1.kp=-2"])
+    p = find(problems, "--set ctrl1.kp", "(variants 'pid_fast', 'same_fmu', 'base')",
+             "below the minimum")
+    assert p.file == "command line"
+    # LADRC has no kp: the override reaches its slot too, and says so there.
+    find(problems, "--set ctrl1.kp", "(variants 'ladrc', 'ladrc_1khz')", "no variable 'kp'")
+    find(problems, "connections[1].to", "(variants 'ladrc', 'ladrc_1khz')", "no variable 'q'")
+    assert len(problems) == 3
 
-    def clean(system, strict):
-        return [], ["a warning"]
 
-    fake.validate_system = clean
-    system, warnings = check_scenario(path, overrides=["ctrl1.kp=1"])
-    assert system.instances["ctrl1"].parameters["kp"] == 1
-    assert [w.message for w in warnings] == ["a warning"]
-    assert warnings[0].file == str(path)
+def test_load_scenario_selects_variants_and_refuses_unknown_ones(built, tmp_path):
+    path = write(tmp_path, variants_text())
+    with pytest.raises(UsageError, match="unknown variant 'nope'"):
+        load_scenario(path, variants=["nope"], build=no_build)
+    parsed = parse_scenario(path)
+    scenario = resolve_scenario(parsed.system, select=["pid_fast", "base"], build=no_build,
+                                variables=mock_variables)
+    assert list(scenario.variants) == ["pid_fast", "base"]
+    assert scenario.variant("pid_fast").system.instances["ctrl1"].parameters["kp"] == 30.0
+    assert scenario.labels == {"pid_fast": "PID, faster", "base": "base"}
+    with pytest.raises(UsageError, match="unknown variant 'ladrc'"):
+        scenario.variant("ladrc")
 
 
 # --------------------------------------------------------------------------- dump/load
 
 
-def round_trip(system, tmp_path, resolve_fmus=True, name="dumped.toml"):
-    """Dump to another folder, load back, and compare (``source`` is the new file)."""
+def round_trip(system, tmp_path, build=None, name="dumped.toml"):
+    """Dump to another folder, read back, and compare (``source`` is the new file)."""
     out = tmp_path / "elsewhere" / name
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(dump_scenario(system))
-    again = load_scenario(out, resolve_fmus=resolve_fmus)
+    again = read_scenario(out, build=build)
     assert again == replace(system, source=out.resolve())
     return again
 
 
 def test_round_trip_example(built, tmp_path):
     example = REPO / "scenarios" / "example_commented.toml"
-    system = load_scenario(example, overrides=["ctrl1.k1=3", 'arm.label=a"b\\c'], stop=4.0)
+    system = read_scenario(example, overrides=["ctrl1.k1=3", 'arm.label=a"b\\c'], stop=4.0,
+                           build=built)
     assert system.instances["arm"].parameters["label"] == 'a"b\\c'
-    round_trip(system, tmp_path)
-    round_trip(load_scenario(example, resolve_fmus=False), tmp_path, resolve_fmus=False,
-               name="unresolved.toml")
+    round_trip(system, tmp_path, build=built)
+    round_trip(read_scenario(example), tmp_path, name="unresolved.toml")
 
 
 def test_round_trip_with_file_fmu_odd_names_and_defaults(built, tmp_path):
@@ -824,16 +880,16 @@ instances.arm = { fmu = "manipulator", rate = 3 }
 
 [tune]
 """
-    system = load_scenario(write(tmp_path, text, "src/scn.toml"))
+    system = read_scenario(write(tmp_path, text, "src/scn.toml"), build=built)
     assert system.instances["arm"].parameters["tab\tand \"quote\""] == "é\x01"
-    again = round_trip(system, tmp_path)
+    again = round_trip(system, tmp_path, build=built)
     assert again.instances["arm"].fmu_path == fmu.resolve()
-    assert again.tune == {}
+    assert again.tune == TuneSpec(scales=())
     assert isinstance(again.instances["arm"].parameters["n"], int)
 
 
 def test_dump_refuses_what_the_format_cannot_hold(built, tmp_path):
-    system = load_scenario(write(tmp_path, BASE), resolve_fmus=False)
+    system = read_scenario(write(tmp_path, BASE))
     bad = replace(system, instances={**system.instances,
                                      "arm": replace(system.instances["arm"],
                                                     parameters={"m": math.inf})})

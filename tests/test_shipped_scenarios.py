@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from cam_cosim.scenario import check_scenario
+from cam_cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -16,7 +16,7 @@ SCENARIOS = [p for p in SCENARIOS if p.name != "example_gains.toml"]
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_shipped_scenario_checks_clean(path, cli_cache):
-    system, warnings = check_scenario(path, strict=path.stem.startswith("case_"))
-    assert system.instances
+    scenario = load_scenario(path, strict=path.stem.startswith("case_"), tuning=None)
+    assert scenario.system.instances and scenario.variants
     if path.stem.startswith("case_"):
-        assert warnings == []   # the paper's cases leave no input unconnected
+        assert scenario.warnings == ()   # the paper's cases leave no input unconnected

@@ -1,74 +1,16 @@
-"""FmuSlave: safe extraction, the FMI chokepoint, batched values, reset and state."""
+"""FmuSlave: the FMI chokepoint, batched values, reset and state."""
 
 from __future__ import annotations
 
 import math
-import stat
-import zipfile
 
 import numpy as np
 import pytest
 
-from cam_cosim.errors import FmuCallError, ScenarioError, SimulationError
-from cam_cosim.slave import FmuSlave, RealBuffer, extract_fmu, fmu_digest
+from cam_cosim.errors import FmuCallError, SimulationError
+from cam_cosim.slave import FmuSlave, RealBuffer
 
 from cosim_testkit import build_test_fmus
-
-
-# --- extraction (no FMU needed) -----------------------------------------------------------
-
-
-def make_zip(path, members, symlink=None):
-    with zipfile.ZipFile(path, "w") as zf:
-        for name, data in members.items():
-            zf.writestr(name, data)
-        if symlink is not None:
-            info = zipfile.ZipInfo(symlink)
-            info.external_attr = (stat.S_IFLNK | 0o777) << 16
-            zf.writestr(info, "/etc/passwd")
-    return path
-
-
-@pytest.mark.parametrize("member, reason", [
-    ("../evil.txt", "escapes"),
-    ("resources/../../evil.txt", "escapes"),
-    ("/etc/evil.txt", "absolute"),
-    ("C:/evil.txt", "absolute"),
-    ("resources\\evil.txt", "backslash"),
-])
-def test_unsafe_member_names_are_refused(tmp_path, member, reason):
-    fmu = make_zip(tmp_path / "bad.fmu", {"modelDescription.xml": "<x/>", member: "x"})
-    with pytest.raises(ScenarioError, match=reason) as info:
-        extract_fmu(fmu)
-    assert info.value.problems[0].file == str(fmu)
-    assert not (tmp_path / "evil.txt").exists()
-
-
-def test_symlink_member_is_refused(tmp_path):
-    fmu = make_zip(tmp_path / "link.fmu", {"modelDescription.xml": "<x/>"},
-                   symlink="resources/link")
-    with pytest.raises(ScenarioError, match="symbolic link"):
-        extract_fmu(fmu)
-
-
-def test_not_a_zip_is_refused(tmp_path):
-    fmu = tmp_path / "plain.fmu"
-    fmu.write_text("hello")
-    with pytest.raises(ScenarioError, match="not a ZIP"):
-        extract_fmu(fmu)
-
-
-def test_extracted_once_per_content(tmp_path):
-    first = make_zip(tmp_path / "one.fmu", {"modelDescription.xml": "<a/>", "resources/r": "1"})
-    same = tmp_path / "copy.fmu"
-    same.write_bytes(first.read_bytes())
-    other = make_zip(tmp_path / "two.fmu", {"modelDescription.xml": "<b/>"})
-    d1 = extract_fmu(first)
-    assert (d1 / "resources" / "r").read_text() == "1"
-    assert extract_fmu(same) == d1 == extract_fmu(first)
-    assert fmu_digest(same) == fmu_digest(first) != fmu_digest(other)
-    assert extract_fmu(other) != d1
-    assert extract_fmu(first, copy=1) not in (d1, extract_fmu(other))
 
 
 # --- real FMUs ----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cam_cosim.execution import Execution
-from cam_cosim.scenario import check_scenario
+from cam_cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -73,8 +73,8 @@ label = "third-party PD"
 instances.ctrl1 = { fmu = "third_party/pd.fmu", parameters = { kp = 60.0, kd = 0.8 } }
 instances.ctrl2 = { fmu = "third_party/pd.fmu", parameters = { kp = 40.0, kd = 0.5 } }
 ''')
-    system, _ = check_scenario(scenario, variants=["foreign_pd"])
-    with Execution(system.with_variant(system.variants["foreign_pd"])) as ex:
+    loaded = load_scenario(scenario, variants=["foreign_pd"])
+    with Execution(loaded.variant("foreign_pd")) as ex:
         result = ex.run(stop=1.0)
     assert result.complete, result.error
     d = result.data

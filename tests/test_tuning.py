@@ -13,15 +13,22 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from dataclasses import replace
+
 from cam_cosim.cli import main
-from cam_cosim.errors import ScenarioError
-from cam_cosim.tuning import (Evaluation, EvaluationLog, TuneSpec,
-                              TuningObjective, objective_value, tune, write_parameter_file)
+from cam_cosim.errors import ScenarioError, UsageError
+from cam_cosim.objective import Evaluation, TuningObjective, objective_value
+from cam_cosim.scenario import load_scenario, read_scenario
+from cam_cosim.system import TuneSpec
+from cam_cosim.toml_writer import write_parameter_file
+from cam_cosim.tuning import tune
+from cam_cosim.tuning_store import EvaluationLog
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -115,31 +122,36 @@ def quiet(*_args):
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory, fmu_cache):
-    """``(scenario path, System, TuneSpec)`` of the short Case A, FMUs from the session cache."""
-    from cam_cosim.scenario import load_scenario
-
+    """``(scenario path, Scenario, TuneSpec)`` of the short Case A, loaded for tuning, FMUs
+    from the session cache."""
     path = tmp_path_factory.mktemp("scenario") / "case_a_short.toml"
     path.write_text(scenario_text())
+    return path, load_for_tuning(path, fmu_cache), None
+
+
+def load_for_tuning(path, fmu_cache):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CAM_COSIM_CACHE", str(fmu_cache))
-        system = load_scenario(path)
-    return path, system, TuneSpec.from_system(system)
+        return load_scenario(path, run=False, tuning=True)
+
+
+def spec_of(case):
+    return case[1].tuning.system.tune
 
 
 @pytest.fixture(scope="module")
 def reference(case, tmp_path_factory):
     """An uninterrupted ISSA + ABC tuning on 1 worker: ``(TuneReport, out_dir, echoed)``."""
-    _, system, spec = case
     out = tmp_path_factory.mktemp("reference")
     echoed = []
-    report = tune(system, spec, out, ["issa", "abc"], workers=1, progress=False,
+    report = tune(case[1], out, ["issa", "abc"], workers=1, progress=False,
                   echo=echoed.append)
     return report, out, echoed
 
 
 def outcome_key(report, algorithm="issa"):
     """Everything a run's result is made of, except wall times."""
-    return [(r.seed, r.x, r.fun, r.history, r.n_evaluations, r.n_penalised)
+    return [(r.seed, r.x, r.fun, r.history, r.n_evaluations, r.n_penalised, r.n_stopped)
             for r in report.runs[algorithm]]
 
 
@@ -147,7 +159,7 @@ def log_rows(out_dir: Path):
     """Rows of ``evaluations.csv`` without the wall-time column."""
     with (out_dir / "evaluations.csv").open(newline="") as fh:
         rows = list(csv.reader(fh))
-    return [row[:-1] for row in rows]
+    return [row[:-2] + row[-1:] for row in rows]
 
 
 # --------------------------------------------------------------------------- pure parts
@@ -173,8 +185,8 @@ def test_evaluation_log_round_trips_bit_identically_and_drops_a_cut_last_line(tm
     again.close()
     rows = list(csv.reader((tmp_path / "e.csv").open(newline="")))
     assert rows[0] == ["algorithm", "run", "iteration", "a.x", "b.y", "objective", "status",
-                       "wall_time_s"]
-    assert len(rows) == 1 + 6 and all(len(r) == 8 for r in rows)
+                       "wall_time_s", "simulated_s"]
+    assert len(rows) == 1 + 6 and all(len(r) == 9 for r in rows)
 
 
 def test_evaluation_log_refuses_another_tunings_columns(tmp_path):
@@ -205,10 +217,10 @@ def test_parameter_file_keeps_the_untuned_parameters_of_the_tuned_instances(tmp_
 # --------------------------------------------------------------------------- determinism
 @pytest.mark.integration
 def test_same_seed_same_result_on_one_and_two_workers(case, reference, tmp_path):
-    _, system, spec = case
+    scenario, spec = case[1], spec_of(case)
     ref, ref_dir, _ = reference
-    one = tune(system, spec, tmp_path / "w1", ["issa"], workers=1, progress=False, echo=quiet)
-    two = tune(system, spec, tmp_path / "w2", ["issa"], workers=2, progress=False, echo=quiet)
+    one = tune(scenario, tmp_path / "w1", ["issa"], workers=1, progress=False, echo=quiet)
+    two = tune(scenario, tmp_path / "w2", ["issa"], workers=2, progress=False, echo=quiet)
     assert outcome_key(one) == outcome_key(ref)
     assert outcome_key(two) == outcome_key(ref)
     # The same evaluations, logged in the same order.
@@ -216,8 +228,8 @@ def test_same_seed_same_result_on_one_and_two_workers(case, reference, tmp_path)
     assert log_rows(tmp_path / "w2") == ref_issa
     assert len(ref_issa) > 1 + spec.population
     # ... and the seed matters.
-    other = tune(system, TuneSpec(**{**spec.__dict__, "seed": spec.seed + 1}),
-                 tmp_path / "seed", ["issa"], workers=1, progress=False, echo=quiet)
+    other = tune(scenario, tmp_path / "seed", ["issa"], seed=spec.seed + 1, workers=1,
+                 progress=False, echo=quiet)
     assert other.runs["issa"][0].x != ref.runs["issa"][0].x
 
 
@@ -225,7 +237,6 @@ def test_same_seed_same_result_on_one_and_two_workers(case, reference, tmp_path)
 @pytest.mark.parametrize("processes", [True, False], ids=["2-processes", "1-process-2-threads"])
 def test_dask_local_cluster_gives_the_local_result(case, reference, tmp_path, processes):
     distributed = pytest.importorskip("distributed")
-    _, system, spec = case
     ref, _, _ = reference
     # Two threads in one process exercise the one-objective-per-thread rule: sharing one
     # set of FMU instances between concurrent tasks would corrupt the runs.
@@ -233,13 +244,13 @@ def test_dask_local_cluster_gives_the_local_result(case, reference, tmp_path, pr
               else {"n_workers": 1, "threads_per_worker": 2})
 
     def alive():  # nested, so that Dask ships it by value to the workers
-        from cam_cosim import tuning
+        from cam_cosim import evaluators
 
-        return len(tuning._DASK_OBJECTIVES)
+        return len(evaluators._DASK_OBJECTIVES)
 
     with distributed.LocalCluster(processes=processes, dashboard_address=None,
                                   **kwargs) as cluster, distributed.Client(cluster) as client:
-        report = tune(system, spec, tmp_path / "dask", ["issa"], scheduler=client,
+        report = tune(case[1], tmp_path / "dask", ["issa"], scheduler=client,
                       progress=False, echo=quiet)
         assert sum(client.run(alive).values()) == 0  # close() freed the workers' FMUs
     assert outcome_key(report) == outcome_key(ref)
@@ -253,11 +264,11 @@ def _interrupt_after(monkeypatch, n_calls: int):
     calls = []
     state = {"armed": True}
 
-    def evaluate(self, x):
+    def evaluate(self, x, cutoff=math.inf):
         if state["armed"] and len(calls) + 1 == n_calls:
             raise KeyboardInterrupt
         calls.append(tuple(float(v) for v in x))
-        return real(self, x)
+        return real(self, x, cutoff)
 
     monkeypatch.setattr(TuningObjective, "evaluate", evaluate)
     return calls, state
@@ -266,13 +277,13 @@ def _interrupt_after(monkeypatch, n_calls: int):
 @pytest.mark.integration
 def test_resume_after_interrupt_equals_uninterrupted_run_without_recomputing(
         case, reference, tmp_path, monkeypatch):
-    _, system, spec = case
+    scenario, spec = case[1], spec_of(case)
     ref, ref_dir, _ = reference
     out = tmp_path / "cut"
     # ISSA costs 4 + 3 * 4 = 16 evaluations; stop in the middle of ABC's second batch.
     calls, state = _interrupt_after(monkeypatch, 16 + 4 + 3)
     with pytest.raises(KeyboardInterrupt):
-        tune(system, spec, out, ["issa", "abc"], workers=1, progress=False, echo=quiet)
+        tune(scenario, out, ["issa", "abc"], workers=1, progress=False, echo=quiet)
     logged = {tuple(map(float, r[3:3 + len(spec.names)])) for r in log_rows(out)[1:]
               if r[0] == "abc"}
     assert len(logged) == 4 + 2  # ABC's initial population and 2 of its first batch
@@ -283,7 +294,7 @@ def test_resume_after_interrupt_equals_uninterrupted_run_without_recomputing(
 
     calls.clear()
     state["armed"] = False
-    resumed = tune(system, spec, out, ["issa", "abc"], workers=1, progress=False, echo=quiet)
+    resumed = tune(scenario, out, ["issa", "abc"], workers=1, progress=False, echo=quiet)
     for alg in ("issa", "abc"):
         assert outcome_key(resumed, alg) == outcome_key(ref, alg)
     assert not logged & set(calls), "an evaluation logged before the interruption was redone"
@@ -294,17 +305,16 @@ def test_resume_after_interrupt_equals_uninterrupted_run_without_recomputing(
 
 @pytest.mark.integration
 def test_out_dir_of_another_tuning_is_refused(case, reference, tmp_path):
-    _, system, spec = case
     _, ref_dir, _ = reference
-    with pytest.raises(ScenarioError, match="population"):
-        tune(system, TuneSpec(**{**spec.__dict__, "population": 5}), ref_dir,
-             ["issa"], workers=1, progress=False, echo=quiet)
+    with pytest.raises(UsageError, match="--population.*population = 4, not 5"):
+        tune(case[1], ref_dir, ["issa"], population=5, workers=1, progress=False,
+             echo=quiet)
 
 
 # --------------------------------------------------------------------------- penalties
 @pytest.mark.integration
 def test_failing_candidates_are_penalised_and_the_instance_recovers(case):
-    _, system, _ = case
+    system = case[1].tuning
     spec = TuneSpec(names=("ctrl1.beta", "ctrl1.k1"), bounds=((0.0, 0.5), (0.1, 100.0)),
                     penalty=123.0)
     objective = TuningObjective(system, spec)
@@ -326,10 +336,10 @@ def test_failing_candidates_are_penalised_and_the_instance_recovers(case):
     objective.close()
     fresh.close()
 
-    slow = TuningObjective(system, TuneSpec(**{**spec.__dict__, "time_limit": 1e-9}))
+    slow = TuningObjective(system, replace(spec, time_limit=1e-9))
     late = slow.evaluate([0.02, 30.0])
     assert late.value == spec.penalty and "wall-time limit" in late.status
-    capped = TuningObjective(system, TuneSpec(**{**spec.__dict__, "penalty": 1e-9}))
+    capped = TuningObjective(system, replace(spec, penalty=1e-9))
     diverged = capped.evaluate([0.02, 30.0])
     assert diverged.value == 1e-9 and diverged.status.startswith("diverged:")
     slow.close()
@@ -345,9 +355,13 @@ def test_tuning_goes_on_past_penalised_candidates(reference):
     for alg in ("issa", "abc"):
         run = report.runs[alg][0]
         mine = [r for r in rows if r["algorithm"] == alg]
-        bad = [r for r in mine if r["status"] != "ok"]
+        bad = [r for r in mine if r["status"] not in ("ok",)
+               and not r["status"].startswith("stopped")]
         ok = [r for r in mine if r["status"] == "ok"]
+        stopped = [r for r in mine if r["status"].startswith("stopped")]
         assert bad and ok, "the seed should give both kinds of candidates"
+        assert run.n_stopped == len(stopped)
+        assert all(float(r["objective"]) > run.fun for r in stopped)
         # below beta's declared minimum: refused, penalised, logged with why
         assert all(float(r["ctrl1.beta"]) < 0.0 and float(r["objective"]) == spec.penalty
                    and r["status"].startswith("error:") and "minimum" in r["status"]
@@ -361,15 +375,16 @@ def test_tuning_goes_on_past_penalised_candidates(reference):
 
 
 @pytest.mark.integration
-def test_a_tuning_where_every_run_times_out_finishes_and_says_so(case, tmp_path):
-    _, system, spec = case
+def test_a_tuning_where_every_run_times_out_finishes_and_says_so(tmp_path, fmu_cache):
     # 1e-9 s: every run is stopped by the watchdog at its first check (step 256 of 300)
-    spec = TuneSpec(**{**spec.__dict__, "time_limit": 1e-9, "population": 2,
-                       "iterations": 1, "bounds": tuple((max(lo, 0.001), hi)
-                                                        for lo, hi in spec.bounds)})
-    report = tune(system, spec, tmp_path, ["issa"], workers=1, progress=False, echo=quiet)
+    tuned = {k: [max(lo, 0.001), hi] for k, (lo, hi) in TUNED.items()}
+    path = tmp_path / "slow.toml"
+    path.write_text(scenario_text(tuned, tune_extra="time_limit = 1e-9"))
+    report = tune(load_for_tuning(path, fmu_cache), tmp_path / "out", ["issa"], population=2,
+                  iterations=1, workers=1, progress=False, echo=quiet)
+    tmp_path = tmp_path / "out"
     run = report.runs["issa"][0]
-    assert run.fun == spec.penalty and run.n_penalised == run.n_evaluations == 4
+    assert run.fun == report.spec.penalty and run.n_penalised == run.n_evaluations == 4
     rows = list(csv.DictReader((tmp_path / "evaluations.csv").open(newline="")))
     assert len(rows) == 4
     assert all(r["status"].startswith("failed:") and "wall-time limit" in r["status"]
@@ -378,20 +393,23 @@ def test_a_tuning_where_every_run_times_out_finishes_and_says_so(case, tmp_path)
 
 
 @pytest.mark.integration
-def test_a_name_that_cannot_be_tuned_stops_before_any_evaluation(case, tmp_path):
-    _, system, spec = case
+def test_a_name_that_cannot_be_tuned_stops_before_anything_is_written(tmp_path, cli_cache,
+                                                                      capsys):
     for name, why in (("ctrl1.kk1", "no variable 'kk1'"), ("ctrl1.use_dq", "Integer")):
-        bad = TuneSpec(**{**spec.__dict__, "names": spec.names[:-1] + (name,)})
+        path = tmp_path / f"{name}.toml"
+        path.write_text(scenario_text({**TUNED, name: [0.0, 1.0]}))
         with pytest.raises(ScenarioError, match=why):
-            tune(system, bad, tmp_path / name, ["issa"], workers=1, progress=False,
-                 echo=quiet)
-        assert not (tmp_path / name / "evaluations.csv").exists()
+            load_scenario(path, run=False, tuning=True)
+        out = tmp_path / f"out_{name}"
+        assert main(_cli_args(path, out)) == 2
+        assert why in capsys.readouterr().err
+        assert not out.exists()
 
 
 # --------------------------------------------------------------------------- log, outputs
 @pytest.mark.integration
 def test_log_has_one_row_per_distinct_evaluation_and_reproduces(case, reference):
-    _, system, _ = case
+    system = case[1].tuning
     report, out, _ = reference
     spec = report.spec
     rows = list(csv.DictReader((out / "evaluations.csv").open(newline="")))
@@ -401,18 +419,29 @@ def test_log_has_one_row_per_distinct_evaluation_and_reproduces(case, reference)
         run = report.runs[alg][0]
         mine = [r for r in rows if r["algorithm"] == alg]
         assert len(mine) <= run.n_evaluations
-        assert {r["status"] for r in mine} <= {"ok"} | {r["status"] for r in mine
-                                                        if r["status"].startswith("error:")}
+        assert {r["status"] for r in mine} <= {"ok"} | {
+            r["status"] for r in mine if r["status"].startswith(("error:", "stopped at t="))}
         # the best row holds the run's result exactly
         best = min(mine, key=lambda r: float(r["objective"]))
         assert [float(best[n]) for n in spec.names] == run.x
         assert float(best["objective"]) == run.fun
         assert int(best["iteration"]) <= spec.iterations
-    # logged evaluations, recomputed, give the logged values bit for bit
+    # logged evaluations, recomputed, give the logged values bit for bit; a stopped one,
+    # run to the end, ends above its logged lower bound and above its cutoff
     objective = TuningObjective(system, spec)
-    for row in rows[::7]:
-        got = objective.evaluate([float(row[n]) for n in spec.names])
-        assert (got.value, got.status) == (float(row["objective"]), row["status"])
+    stopped = [r for r in rows if r["status"].startswith("stopped")]
+    assert stopped, "the reference tuning should stop some candidates"
+    for row in rows[::7] + stopped[:4]:
+        x = [float(row[n]) for n in spec.names]
+        if row["status"].startswith("stopped"):
+            cutoff = float(row["status"].rsplit("cutoff ", 1)[1])
+            again = objective.evaluate(x, cutoff)
+            assert (again.value, again.status) == (float(row["objective"]), row["status"])
+            full = objective.evaluate(x)
+            assert full.status != "ok" or full.value >= float(row["objective"]) > cutoff
+        else:
+            got = objective.evaluate(x)
+            assert (got.value, got.status) == (float(row["objective"]), row["status"])
     objective.close()
 
 
@@ -420,9 +449,9 @@ def test_log_has_one_row_per_distinct_evaluation_and_reproduces(case, reference)
 def test_outputs_and_tuned_parameter_file_drive_a_scenario(case, reference, tmp_path,
                                                            fmu_cache, monkeypatch):
     from cam_cosim.execution import Execution
-    from cam_cosim.scenario import load_scenario
+    from cam_cosim.fmu_build import ensure_built
 
-    _, _, spec = case
+    spec = spec_of(case)
     report, out, _ = reference
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["algorithms"]) == {"issa", "abc"}
@@ -443,7 +472,7 @@ def test_outputs_and_tuned_parameter_file_drive_a_scenario(case, reference, tmp_
     path = tmp_path / "tuned.toml"
     path.write_text(text)
     monkeypatch.setenv("CAM_COSIM_CACHE", str(fmu_cache))
-    system = load_scenario(path)
+    system = read_scenario(path, build=ensure_built)
     for name, value in zip(spec.names, best.x):
         inst, param = name.split(".")
         assert system.instances[inst].parameters[param] == value
@@ -451,7 +480,7 @@ def test_outputs_and_tuned_parameter_file_drive_a_scenario(case, reference, tmp_
         result = ex.run(raise_errors=True)
     for name, value in zip(spec.names, best.x):
         assert np.all(result.data[name] == value), name  # what the FMUs actually used
-    assert objective_value(result.data, system, TuneSpec(names=(), bounds=())) == best.fun
+    assert objective_value(result.data, system.metrics, TuneSpec()) == best.fun
 
 
 # --------------------------------------------------------------------------- CLI
@@ -497,7 +526,7 @@ def test_cli_bad_input_exits_2_with_a_message(case, tmp_path, cli_cache, capsys)
     no_tune = tmp_path / "no_tune.toml"
     no_tune.write_text(scenario_text(with_tune=False))
     assert main(_cli_args(no_tune, tmp_path / "b")) == 2
-    assert "tune.parameters" in capsys.readouterr().err
+    assert "a [tune] table is needed" in capsys.readouterr().err
 
     assert main(_cli_args(scenario, tmp_path / "c", "--population", "1")) == 2
     assert "--population" in capsys.readouterr().err
@@ -507,8 +536,6 @@ def test_cli_bad_input_exits_2_with_a_message(case, tmp_path, cli_cache, capsys)
 
 
 def test_log_scaled_parameters_are_searched_in_log10_and_reported_as_values():
-    from cam_cosim.tuning import TuneSpec
-
     spec = TuneSpec(names=("c.a", "c.b"), bounds=((10.0, 1000.0), (-1.0, 1.0)),
                     scales=("log", "linear"))
     assert spec.search_bounds() == [(1.0, 3.0), (-1.0, 1.0)]
@@ -524,9 +551,6 @@ def test_log_scaled_parameters_are_searched_in_log10_and_reported_as_values():
 
 
 def test_log_scale_bounds_are_validated(tmp_path):
-    from cam_cosim.errors import ScenarioError
-    from cam_cosim.scenario import load_scenario
-
     text = (ROOT / "scenarios" / "case_a.toml").read_text()
     start = text.index("parameters = {", text.index("\n[tune]\n"))
     end = text.index("\n", start)
@@ -538,7 +562,7 @@ def test_log_scale_bounds_are_validated(tmp_path):
     path = tmp_path / "a.toml"
     path.write_text(bad)
     with pytest.raises(ScenarioError) as info:
-        load_scenario(path, resolve_fmus=False)
+        read_scenario(path)
     problems = {p.key.replace('"', ""): p.message for p in info.value.problems}
     assert set(problems) == {"tune.parameters.ctrl1.wo", "tune.parameters.ctrl1.k1"}
     assert "lo > 0" in problems["tune.parameters.ctrl1.wo"]

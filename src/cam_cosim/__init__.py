@@ -1,3 +1,28 @@
-"""cam-cosim: FMI 2.0 co-simulation of a cable-driven aerial manipulator."""
+"""cam-cosim: FMI 2.0 co-simulation of a cable-driven aerial manipulator.
+
+The public API (see :mod:`cam_cosim.api` for an example):
+
+* :func:`load_scenario` -- read a scenario file and check it against its FMUs;
+* :func:`run` -- run one variant and get its recorded data and metrics;
+* :func:`run_scenario` -- run every variant and write the results folder;
+* :func:`tune` -- tune the ``[tune]`` parameters with ISSA, SSA or ABC;
+* :func:`build_fmus` -- build the built-in FMUs.
+
+Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` for bad input
+(its subclasses :class:`ScenarioError`, :class:`FmuFileError`, :class:`UsageError`),
+:class:`SimulationError` for a failed run.
+"""
+
+from .api import (RunReport, Scenario, TuneReport, VariantOutcome, build_fmus, load_scenario,
+                  run, run_scenario, tune)
+from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
+                     SimulationError, UsageError)
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "load_scenario", "run", "run_scenario", "tune", "build_fmus",
+    "Scenario", "VariantOutcome", "RunReport", "TuneReport",
+    "CamCosimError", "InputError", "ScenarioError", "FmuFileError", "UsageError",
+    "SimulationError", "Problem", "__version__",
+]

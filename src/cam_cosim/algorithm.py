@@ -49,23 +49,14 @@ An instance with ``rate = r`` steps only when ``k % r == 0``, with one ``fmi2DoS
 (and the observer) see its outputs of its last communication point (zero-order hold). A step
 that would pass ``t_n`` is shortened so that every instance ends exactly at ``t_n``.
 
-Observer and events protocols
------------------------------
-The observer passed to :meth:`~FixedStepAlgorithm.simulate` provides ``real_outputs`` (the
-``(instance index, value reference, name)`` of the Real outputs it records),
-``bind_outputs(values, positions, at_commit)`` (called once per run: ``values[positions[j]]``
-holds ``real_outputs[j]`` as last read by the algorithm, already checked for NaN/inf;
-``at_commit`` is True for Jacobi, where ``values`` holds every instance's outputs of the
-row's time whenever a row is written, so the observer may copy them all then),
-``needs_sample`` (per instance: with ``at_commit``, whether ``sample`` still has something
-to read), ``sample_flags`` (one ``bytes`` per instance, indexed by ``k`` in ``0..n``: sample
-this instance when it is due at ``k``), ``row_flags`` (``bytes``: write a row at ``k``),
-``sample(i, t)`` and ``commit(t)``. ``sample(i, t)`` is called after instance ``i``'s outputs
-of ``t`` have been read and its inputs of ``t`` set, before it steps; a recorded output is
-the value the connections carried (for a direct feed-through output of an instance with
-connected outputs, the value before the inputs of ``t`` were set). The events object
-provides ``next_k`` (step index of the next event, or a value past ``n``) and
-``apply(k) -> next_k``.
+Observer and events
+-------------------
+What the algorithm asks of an observer (the recorder) and of the scenario events is written
+as the typed protocols :class:`Observer` and :class:`EventSchedule`. The observer reads the
+algorithm's values; the algorithm knows nothing else of it. An observer may end a run early:
+:meth:`Observer.commit` returning True stops the run at that communication point (the
+online tuning objective does this once a candidate can no longer win), and
+:meth:`FixedStepAlgorithm.simulate` returns that step index.
 
 Units: times in seconds; values in the FMUs' own units (the connection's gain and offset
 convert).
@@ -77,7 +68,7 @@ import heapq
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -87,6 +78,9 @@ from .slave import RealBuffer
 __all__ = [
     "Link",
     "Slave",
+    "Observer",
+    "EventSchedule",
+    "delayed_links",
     "FixedStepAlgorithm",
     "JacobiAlgorithm",
     "GaussSeidelAlgorithm",
@@ -112,6 +106,63 @@ class Slave(Protocol):
 
     def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` (s) over ``h`` (s)."""
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """What the algorithm needs from an observer (:class:`~cam_cosim.observer.Recorder`).
+
+    Attributes
+    ----------
+    real_outputs : sequence of tuple(int, int, str)
+        ``(instance index, value reference, variable name)`` of the Real outputs the
+        observer wants: the algorithm reads them with the connected ones (one batched get
+        per instance and step) and checks them for NaN/inf.
+    needs_sample : sequence of bool
+        Per instance: whether :meth:`sample` still has something to read when the outputs
+        are copied at commit (``bind(..., at_commit=True)``); instances without are not
+        sampled then.
+    sample_flags : sequence of bytes
+        Per instance, indexed by step ``k`` in ``0..n``: sample it when it is due at ``k``.
+    row_flags : bytes
+        Indexed by ``k``: call :meth:`commit` at ``t_k``.
+    """
+
+    real_outputs: Sequence[tuple[int, int, str]]
+    needs_sample: Sequence[bool]
+    sample_flags: Sequence[bytes]
+    row_flags: bytes
+
+    def bind(self, values: np.ndarray, positions: Sequence[int], at_commit: bool) -> None:
+        """Called once per run: ``values[positions[j]]`` holds ``real_outputs[j]`` as last
+        read by the algorithm (kept, not copied). ``at_commit`` is True for Jacobi, where
+        ``values`` holds every instance's outputs of the row's time whenever a row is
+        committed, so the observer may copy them all then."""
+
+    def sample(self, i: int, t: float) -> None:
+        """Instance ``i``'s outputs of ``t`` (s) have been read and its inputs of ``t`` set,
+        and it has not stepped yet: take what is to be recorded of it."""
+
+    def commit(self, t: float) -> bool:
+        """Write the row of communication point ``t`` (s). Return True to stop the run
+        here (no further step is taken)."""
+
+
+@runtime_checkable
+class EventSchedule(Protocol):
+    """Scenario events (and the wall-time watchdog), by step index.
+
+    Attributes
+    ----------
+    next_k : int
+        Step index of the next event, or a value past ``n``.
+    """
+
+    next_k: int
+
+    def apply(self, k: int) -> int:
+        """Apply what is due at step ``k`` (before its values are moved); return the new
+        :attr:`next_k`."""
 
 
 @dataclass(frozen=True)
@@ -268,7 +319,8 @@ class FixedStepAlgorithm(ABC):
     slaves : sequence of Slave
         In declaration order; link indices refer to positions here.
     links : sequence of Link
-        Resolved connections; each target input appears at most once.
+        Resolved connections; each target input appears at most once (checked when the
+        system is resolved, :func:`cam_cosim.resolve.resolve`).
     rates : sequence of int, optional
         Per instance, step every ``rate`` base steps (default all 1).
     observed : sequence of tuple(int, int, str), optional
@@ -300,15 +352,9 @@ class FixedStepAlgorithm(ABC):
             raise ValueError("rates must hold one integer >= 1 per slave")
         self.rates = rates
         self.links = list(links)
-        seen_targets = set()
         for ln in self.links:
             if not (0 <= ln.source < n and 0 <= ln.target < n):
                 raise ValueError(f"link {ln} refers to an instance index outside 0..{n - 1}")
-            key = (ln.target, ln.target_vr)
-            if key in seen_targets:
-                raise ValueError(f"input vr {ln.target_vr} of instance {ln.target} is the "
-                                 "target of two links")
-            seen_targets.add(key)
         self._order = self._step_order()
         self._period = math.lcm(*rates) if rates else 1
         self._lay_out(self._checked(observed))
@@ -440,13 +486,13 @@ class FixedStepAlgorithm(ABC):
         """Make the observer's outputs part of the reads and tell it where they are.
 
         ``at_commit``: the observer may copy all recorded outputs when it writes a row (see
-        ``Recorder.bind_outputs``); then only the instances it still has to read itself, or
+        ``Recorder.bind``); then only the instances it still has to read itself, or
         that are read only when sampled, are sampled.
         """
         requested = self._checked(observer.real_outputs)
         if self.observe(requested):
             self.read_outputs(start)  # the new buffers must hold the values at start
-        observer.bind_outputs(self.outputs, [self._out_pos[(i, vr)] for i, vr, _ in requested],
+        observer.bind(self.outputs, [self._out_pos[(i, vr)] for i, vr, _ in requested],
                               at_commit)
         flags = observer.sample_flags
         for u in self._units:
@@ -555,12 +601,19 @@ class FixedStepAlgorithm(ABC):
     # -- stepping ---------------------------------------------------------------------------
 
     @abstractmethod
-    def simulate(self, start: float, step: float, n_steps: int, observer=None,
-                 events=None) -> None:
+    def simulate(self, start: float, step: float, n_steps: int,
+                 observer: Observer | None = None,
+                 events: EventSchedule | None = None) -> int | None:
         """Run ``n_steps`` macro steps from ``start`` (s) with base step ``step`` (s).
 
         Then handle the final communication point ``start + n_steps * step``. The slaves
         must have left initialization mode and :meth:`read_outputs` must have been called.
+
+        Returns
+        -------
+        int or None
+            None when the run reached ``t_n``; else the step index ``k`` whose row the
+            observer's :meth:`~Observer.commit` answered True (the run stopped there).
 
         Raises
         ------
@@ -588,8 +641,9 @@ class JacobiAlgorithm(FixedStepAlgorithm):
 
     name = "jacobi"
 
-    def simulate(self, start: float, step: float, n_steps: int, observer=None,
-                 events=None) -> None:
+    def simulate(self, start: float, step: float, n_steps: int,
+                 observer: Observer | None = None,
+                 events: EventSchedule | None = None) -> int | None:
         """Run ``n_steps`` Jacobi macro steps; see :meth:`FixedStepAlgorithm.simulate`."""
         n = int(n_steps)
         if observer is not None:
@@ -620,12 +674,13 @@ class JacobiAlgorithm(FixedStepAlgorithm):
                         if u.lazy:
                             self._read_unit(u, t)
                         sample(u.index, t)
-                if row_flags[k]:
-                    commit(t)
+                if row_flags[k] and commit(t):
+                    return k
             for u in due:
                 r = u.rate
                 u.slave.do_step(t, r * step if k + r <= n else (n - k) * step)
         self._finish(start + n * step, n, observer, already_read=False)
+        return None
 
 
 class GaussSeidelAlgorithm(FixedStepAlgorithm):
@@ -636,9 +691,14 @@ class GaussSeidelAlgorithm(FixedStepAlgorithm):
     def _step_order(self) -> list[int]:
         return gauss_seidel_order(len(self.slaves), self.links)
 
-    def simulate(self, start: float, step: float, n_steps: int, observer=None,
-                 events=None) -> None:
-        """Run ``n_steps`` Gauss-Seidel macro steps; see :meth:`FixedStepAlgorithm.simulate`."""
+    def simulate(self, start: float, step: float, n_steps: int,
+                 observer: Observer | None = None,
+                 events: EventSchedule | None = None) -> int | None:
+        """Run ``n_steps`` Gauss-Seidel macro steps; see :meth:`FixedStepAlgorithm.simulate`.
+
+        A row is committed at the end of its macro step (every instance sampled at ``t_k``
+        before it stepped), so a stop requested at ``k`` leaves the slaves at ``t_{k+1}``.
+        """
         n = int(n_steps)
         if observer is not None:
             self._attach(observer, start, False)
@@ -672,9 +732,34 @@ class GaussSeidelAlgorithm(FixedStepAlgorithm):
                     slave.get_real(ob)
                     if ob.values.dot(u.out_zeros) != 0.0:
                         self._check_unit(u, t + hh)
-            if observer is not None and row_flags[k]:
-                commit(t)
+            if observer is not None and row_flags[k] and commit(t):
+                return k
         self._finish(start + n * step, n, observer, already_read=True)
+        return None
+
+
+def delayed_links(n: int, links: Sequence[Link]) -> list[int]:
+    """Links that carry the previous macro step's value under Gauss-Seidel.
+
+    Gauss-Seidel steps the instances in :func:`gauss_seidel_order`. A link whose source
+    instance comes later in that order than its target (so, inside a cycle of the
+    connection graph), or that feeds its own instance, is read by the target before the
+    source has stepped: it breaks the cycle and delays its value by one macro step, as
+    every link does under Jacobi.
+
+    Parameters
+    ----------
+    n : int
+        Number of instances.
+    links : sequence of Link
+
+    Returns
+    -------
+    list of int
+        Indices into ``links``, in order.
+    """
+    position = {inst: p for p, inst in enumerate(gauss_seidel_order(n, links))}
+    return [i for i, ln in enumerate(links) if position[ln.source] >= position[ln.target]]
 
 
 def make_algorithm(name: str, slaves: Sequence[Slave], links: Sequence[Link],

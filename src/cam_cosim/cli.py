@@ -1,10 +1,10 @@
-"""The ``cam-cosim`` command line.
+"""The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
 Subcommands: ``run``, ``check``, ``build``, ``info`` and ``tune``; ``--help`` on each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
-written; 2 bad input (scenario, FMU path, arguments), reported as one message listing every
-problem, without a traceback.
+written; 2 bad input (scenario, FMU file, arguments), reported as one message listing every
+problem, without a traceback, and with nothing written.
 """
 
 from __future__ import annotations
@@ -14,79 +14,65 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from .errors import CamCosimError, ScenarioError
+from . import api
+from .errors import CamCosimError, InputError, Problem, UsageError
+from .fmu_build import BUILTIN_FMUS, ensure_built
+from .fmu_files import model_description
+from .results import default_out_dir
+from .scenario import load_scenario
+from .tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
 __all__ = ["main"]
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
-def _cmd_run(args) -> int:
-    from .runner import default_out_dir, run_system
-    from .scenario import check_scenario
-
-    # Validate what will run (the selected variants) against the FMUs before running.
-    system, warnings = check_scenario(args.scenario, strict=args.strict,
-                                      overrides=args.set or (), stop=args.stop,
-                                      variants=args.variant)
-    for w in warnings:
+def _warn(problems) -> None:
+    for w in problems:
         print(f"warning: {w}", file=sys.stderr)
-    out = Path(args.out) if args.out else default_out_dir(system)
-    report = run_system(system, out, variants=args.variant, plots=not args.no_plots,
-                        strict=args.strict)
+
+
+def _cmd_run(args) -> int:
+    scenario = load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
+                             variants=args.variant, strict=args.strict)
+    _warn(scenario.warnings)
+    report = api.run_scenario(scenario, args.out, plots=not args.no_plots)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
 def _cmd_check(args) -> int:
-    from .scenario import check_scenario
-
-    system, warnings = check_scenario(args.scenario, strict=args.strict)
-    for w in warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    n_var = len(system.variants) or 1
+    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None)
+    _warn(scenario.warnings)
+    system = scenario.system
+    tune = ", [tune] table" if scenario.tuning is not None else ""
     print(f"{args.scenario}: OK ({len(system.instances)} instances, "
-          f"{len(system.connections)} connections, {n_var} variant(s))")
+          f"{len(system.connections)} connections, {len(scenario.variants)} variant(s){tune})")
     return EXIT_OK
 
 
 def _cmd_build(args) -> int:
-    from .fmu_build import build_all
-
-    built = build_all(args.out)
+    built, problems = api.build_fmus(args.out, validate=args.validate)
     for name, path in built.items():
         print(f"{name:18s} {path}")
     if args.validate:
-        from fmpy.validation import validate_fmu
-
-        bad = 0
-        for name, path in built.items():
-            problems = validate_fmu(str(path))
-            for p in problems:
+        for name, found in problems.items():
+            for p in found:
                 print(f"{name}: {p}", file=sys.stderr)
-            bad += bool(problems)
-        if bad:
+        if any(problems.values()):
             return EXIT_FAILED
         print(f"all {len(built)} FMUs pass fmpy.validation.validate_fmu")
     return EXIT_OK
 
 
 def _cmd_info(args) -> int:
-    from fmpy import read_model_description
-
-    from .errors import Problem
-    from .fmu_build import BUILTIN_FMUS, ensure_built
-
     if args.fmu in BUILTIN_FMUS:
         path = ensure_built(args.fmu)
     else:
         path = Path(args.fmu)
         if not path.is_file():
-            raise ScenarioError([Problem(args.fmu, "FMU", "no such file and not a built-in FMU "
-                                         f"(built-ins: {', '.join(BUILTIN_FMUS)})")])
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:  # fmpy raises plain exceptions for unreadable archives
-        raise ScenarioError([Problem(str(path), "FMU", f"not a readable FMU: {exc}")]) from exc
+            raise UsageError.single("FMU", f"{args.fmu!r} is no file and not a built-in FMU "
+                                           f"(built-ins: {', '.join(BUILTIN_FMUS)})")
+    md = model_description(path)
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {path})")
     if md.description:
         print(f"  {md.description}")
@@ -103,9 +89,43 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from .tuning import tune_command
-
-    return tune_command(args)
+    algorithms = None
+    if args.compare is not None:
+        algorithms = [a.strip().lower() for a in args.compare.split(",") if a.strip()]
+        if not algorithms:
+            raise UsageError.single("--compare", "expected a comma-separated list of "
+                                                 "issa, ssa, abc")
+    elif args.algorithm:
+        algorithms = [args.algorithm]
+    scenario_path = args.scenario
+    requested = {"population": args.population, "iterations": args.iterations,
+                 "runs": args.runs, "seed": args.seed}
+    if args.resume:
+        saved = read_settings(Path(args.resume))
+        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
+        if scenario_path is not None and Path(scenario_path).resolve() != Path(saved["scenario"]):
+            raise UsageError.single("--resume", f"{args.resume} tunes {saved['scenario']}, "
+                                                f"not {Path(scenario_path).resolve()}")
+        scenario_path = saved["scenario"]
+        check_resume_settings(saved, {k: requested[k] for k in ("population", "iterations",
+                                                                "seed")}, key="--resume")
+        # What was not asked for again is what the tuning was started with.
+        requested = {k: (saved.get(k) if v is None else v) for k, v in requested.items()}
+        algorithms = algorithms or saved.get("algorithms")
+    if scenario_path is None:
+        raise UsageError([Problem("command line", "SCENARIO",
+                                  "name a scenario with a [tune] table, or --resume DIR")])
+    scenario = load_scenario(scenario_path, run=False, tuning=True)
+    out = args.resume or args.out or default_out_dir(scenario.name, prefix="tune_")
+    if args.resume is None and args.out is not None and (Path(out) / SETTINGS_FILE).exists():
+        saved = read_settings(Path(out))
+        if Path(saved.get("scenario", "")) != Path(scenario_path).resolve():
+            raise UsageError.single("--out", f"{out} holds a tuning of {saved.get('scenario')}; "
+                                             "use --resume DIR to continue it or another --out")
+    api.tune(scenario, out, algorithms, workers=args.workers, scheduler=args.scheduler,
+             cutoffs=not args.no_cutoff, progress=not args.no_progress, **requested)
+    return EXIT_OK
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -130,7 +150,8 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="validate a scenario without running it",
                        description="Validate syntax and schema, that every FMU exists and that "
-                                   "every variable matches its model description.")
+                                   "every variable matches its model description, for every "
+                                   "variant and the [tune] table.")
     p.add_argument("scenario")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     p.set_defaults(func=_cmd_check)
@@ -162,9 +183,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run evaluations on this Dask distributed scheduler")
+                   help="run evaluations on this Dask distributed scheduler "
+                        "(tcp://HOST:PORT)")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted tuning run")
     p.add_argument("--out", help="output folder")
+    p.add_argument("--no-cutoff", action="store_true",
+                   help="run every candidate to the end (same result, slower)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
     return parser
@@ -176,7 +200,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as exc:
+    except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

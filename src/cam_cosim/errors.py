@@ -5,23 +5,41 @@ concrete class also subclasses the closest standard exception, so that ``except 
 (bad input) or ``except RuntimeError`` (a failed simulation) still works for callers who do
 not know this package.
 
-Exit codes used by the command line: :class:`ScenarioError` and other bad input -> 2,
-:class:`SimulationError` -> 1.
+Two families:
+
+* **Bad input** -- :class:`InputError` and its subclasses :class:`ScenarioError` (a scenario,
+  a parameters file, an SSP package or a command-line override), :class:`FmuFileError` (an
+  FMU archive that cannot be used) and :class:`UsageError` (a command-line argument or an
+  API argument: an output folder, a scheduler address, settings that contradict a
+  checkpoint). Each carries every :class:`Problem` found, not just the first. The command
+  line exits with code 2.
+* **A failed run** -- :class:`SimulationError` and its subclasses (:class:`FmuCallError`,
+  :class:`NonFiniteOutputError`, :class:`InitializationError`), :class:`BuildError`,
+  :class:`TuningSetupError`. The command line exits with code 1.
+
+:class:`OptimizerError` is a programming error of the optimizer API (bad bounds or options),
+a :class:`ValueError` outside both families.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterable
 
 __all__ = [
     "CamCosimError",
-    "ScenarioError",
     "Problem",
+    "InputError",
+    "ScenarioError",
+    "FmuFileError",
+    "UsageError",
     "BuildError",
     "SimulationError",
     "FmuCallError",
     "NonFiniteOutputError",
     "InitializationError",
+    "TuningSetupError",
+    "OptimizerError",
 ]
 
 
@@ -31,14 +49,15 @@ class CamCosimError(Exception):
 
 @dataclass(frozen=True)
 class Problem:
-    """One problem found in an input file.
+    """One problem found in an input.
 
     Attributes
     ----------
     file : str
-        The file the problem is in.
+        The file the problem is in (``"command line"`` for an argument).
     key : str
-        The dotted key (``instances.ctrl1.parameters.k1``) or ``"<syntax>"``.
+        The dotted key (``instances.ctrl1.parameters.k1``), an argument (``--out``) or
+        ``"<syntax>"``.
     message : str
         What is wrong and what is expected.
     """
@@ -51,22 +70,56 @@ class Problem:
         return f"{self.file}: {self.key}: {self.message}"
 
 
-class ScenarioError(CamCosimError, ValueError):
-    """A scenario (or parameter file, or command-line override) is invalid.
-
-    Carries every problem found, not just the first.
+class InputError(CamCosimError, ValueError):
+    """Bad input: carries every problem found.
 
     Parameters
     ----------
-    problems : list of Problem
+    problems : iterable of Problem
         All problems found; at least one.
     """
 
-    def __init__(self, problems: list[Problem]):
+    #: What the input is, for the message header ("3 problems in scenario").
+    what = "input"
+
+    def __init__(self, problems: Iterable[Problem]):
         self.problems = list(problems)
         n = len(self.problems)
-        head = f"{n} problem{'s' if n != 1 else ''} in scenario"
+        head = f"{n} problem{'s' if n != 1 else ''} in {self.what}"
         super().__init__(head + ":\n" + "\n".join(f"  {p}" for p in self.problems))
+
+
+class ScenarioError(InputError):
+    """A scenario (or its parameters files, an SSP package, an override) is invalid."""
+
+    what = "scenario"
+
+
+class FmuFileError(InputError):
+    """An FMU file cannot be used: unreadable, not an FMI 2.0 co-simulation FMU, or an
+    archive with unsafe members (absolute paths, ``..``, symbolic links)."""
+
+    what = "FMU file"
+
+
+class UsageError(InputError):
+    """A command-line or API argument is invalid (output folder, scheduler, settings)."""
+
+    what = "arguments"
+
+    def __init__(self, problems: Iterable[Problem]):
+        problems = list(problems)
+        if len(problems) == 1:
+            # One argument: one line, no header.
+            self.problems = problems
+            CamCosimError.__init__(self, str(problems[0]))
+        else:
+            super().__init__(problems)
+
+    @classmethod
+    def single(cls, key: str, message: str, file: str = "command line") -> "UsageError":
+        """A usage error with one problem."""
+        return cls([Problem(file, key, message)])
 
 
 class BuildError(CamCosimError, RuntimeError):
@@ -140,3 +193,16 @@ class NonFiniteOutputError(SimulationError):
 
 class InitializationError(SimulationError):
     """Initial values did not settle along the connections, or initialization failed."""
+
+
+class TuningSetupError(CamCosimError, RuntimeError):
+    """The system cannot be set up for tuning (in this process or in a worker).
+
+    Raised instead of penalising every candidate when the fault is not the candidate's:
+    e.g. an FMU that cannot be loaded or instantiated. Takes one message, so that it
+    crosses process boundaries intact.
+    """
+
+
+class OptimizerError(CamCosimError, ValueError):
+    """Invalid optimizer input: bounds, options, budget, evaluator output or resume state."""

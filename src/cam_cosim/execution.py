@@ -2,9 +2,9 @@
 
 :class:`Execution` owns the slaves (one :class:`~cam_cosim.slave.FmuSlave` per instance), the
 master algorithm (:mod:`cam_cosim.algorithm`), the recorder (:mod:`cam_cosim.observer`) and
-the scenario events. Construction validates the system (:func:`cam_cosim.system.validate_system`;
-errors raise :class:`~cam_cosim.errors.ScenarioError`), builds missing built-in FMUs, and
-instantiates every FMU once. Each :meth:`Execution.run`:
+the scenario events. It runs a :class:`~cam_cosim.resolve.ResolvedSystem` -- a system that has
+been checked once, by :func:`cam_cosim.resolve.resolve` -- and instantiates every FMU once.
+Each :meth:`Execution.run`:
 
 1. resets every instance if it ran before (``fmi2Reset``; PythonFMU's reset re-creates the
    Python model object, so every parameter must be applied again -- and is);
@@ -19,6 +19,10 @@ instantiates every FMU once. Each :meth:`Execution.run`:
    before the first step with ``t_k >= time`` (``fmi2Set*`` on a tunable parameter or input),
    checking every output read for NaN/inf, recording;
 6. ``fmi2Terminate``.
+
+A run may also end early on purpose: a monitor given to :meth:`Execution.run` (the online
+tuning objective) stops it at a communication point; the result then has ``stopped_at`` set
+and ``complete`` false, and is not an error.
 
 A fault (an FMI call failing, a Python exception inside an FMU, a non-finite output, initial
 values not settling, the wall-time limit) never loses the recorded data: the run returns a
@@ -43,12 +47,13 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .algorithm import FixedStepAlgorithm, Link, make_algorithm
+from .algorithm import FixedStepAlgorithm, make_algorithm
 from .errors import CamCosimError, Problem, ScenarioError, SimulationError
-from .observer import Recorder, select_variables
-from .scenario_model import Instance, System
-from .system import (SystemIndex, Variable, check_values, read_variables, resolve_fmu_path,
-                     validate_system)
+from .observer import Recorder, RowMonitor
+from .resolve import ResolvedSystem, check_values, resolve
+from .slave import FmuSlave
+from .system import Instance, System
+from .variables import Variable
 
 __all__ = ["Execution", "RunResult", "DEFAULT_INIT_PASSES"]
 
@@ -77,12 +82,23 @@ class RunResult:
         What stopped an incomplete run.
     wall_time : float
         Wall-clock duration of the run (s).
+    stopped_at : float or None
+        The communication point (s) where a monitor stopped the run on purpose (then
+        ``complete`` is False and ``error`` None).
     """
 
     data: np.ndarray
     complete: bool
     error: SimulationError | None = None
     wall_time: float = 0.0
+    stopped_at: float | None = None
+
+    @property
+    def status(self) -> str:
+        """``"complete"``, ``"stopped"`` (by a monitor) or ``"failed"``."""
+        if self.complete:
+            return "complete"
+        return "stopped" if self.stopped_at is not None else "failed"
 
     def raise_for_error(self) -> "RunResult":
         """Raise :attr:`error` if the run is incomplete; return self otherwise."""
@@ -174,19 +190,20 @@ class _Settings:
 
 
 class Execution:
-    """Instantiate a system's FMUs once and run it, possibly many times.
+    """Instantiate a resolved system's FMUs once and run it, possibly many times.
 
     Parameters
     ----------
-    system : System
-        Every instance needs ``fmu_path`` set, or names a built-in FMU (built on demand with
-        :func:`cam_cosim.fmu_build.ensure_built`).
+    system : ResolvedSystem or System
+        A resolved system (see :func:`cam_cosim.resolve.resolve`); a plain
+        :class:`~cam_cosim.system.System` is resolved here.
     strict : bool
-        Unconnected inputs are errors instead of warnings.
+        With a plain System: unconnected inputs are errors instead of warnings.
     slave_factory : callable, optional
         ``slave_factory(instance) -> slave`` replaces :class:`~cam_cosim.slave.FmuSlave`; the
-        slave must also provide ``variables`` (a sequence of :class:`~cam_cosim.system.Variable`)
-        and the FmuSlave lifecycle methods. Used to test the master with pure-Python slaves.
+        slave must also provide ``variables`` (a sequence of
+        :class:`~cam_cosim.variables.Variable`) and the FmuSlave lifecycle methods. Used to
+        test the master with pure-Python slaves (give a plain System then).
     max_init_passes : int
         Zero-time passes allowed for initial values to settle.
     logging_on : bool
@@ -195,10 +212,10 @@ class Execution:
 
     Attributes
     ----------
+    resolved : ResolvedSystem
     system : System
-    warnings : list of Problem
-        Validation warnings (also logged).
-    index : SystemIndex
+    warnings : tuple of Problem
+        The resolution's warnings.
     slaves : dict
         Instance name to slave, in declaration order.
     algorithm : FixedStepAlgorithm
@@ -206,47 +223,44 @@ class Execution:
     Raises
     ------
     ScenarioError
-        If validation finds errors.
+        If a plain System has errors.
     BuildError
         If a built-in FMU cannot be built.
     SimulationError
         If an FMU cannot be loaded or instantiated (already created instances are freed).
     """
 
-    def __init__(self, system: System, strict: bool = False, *,
+    def __init__(self, system: ResolvedSystem | System, strict: bool = False, *,
                  slave_factory: Callable[[Instance], object] | None = None,
                  max_init_passes: int = DEFAULT_INIT_PASSES, logging_on: bool = True):
-        self.system = system
         self.max_init_passes = int(max_init_passes)
         self.slaves: dict[str, object] = {}
         self._closed = False
         self._ran = False
-        names = list(system.instances)
         try:
-            variables: dict[str, Sequence[Variable]] = {}
-            if slave_factory is not None:
-                for name in names:
-                    slave = slave_factory(system.instances[name])
-                    self.slaves[name] = slave
-                    variables[name] = tuple(slave.variables)
-            errors, self.warnings = validate_system(
-                system, strict, variables=variables if slave_factory is not None else None)
-            if errors:
-                raise ScenarioError(errors)
-            for w in self.warnings:
-                _log.warning("%s", w)
-            if slave_factory is None:
-                from .slave import FmuSlave
-
-                for name in names:
-                    inst = system.instances[name]
-                    path = resolve_fmu_path(inst)
-                    variables[name] = read_variables(path, name)
-                    self.slaves[name] = FmuSlave(path, name, logging_on=logging_on)
+            if isinstance(system, ResolvedSystem):
+                if slave_factory is not None:
+                    self.slaves = {n: slave_factory(system.system.instances[n])
+                                   for n in system.names}
+                resolved = system
+            else:
+                supplied = None
+                if slave_factory is not None:
+                    self.slaves = {n: slave_factory(inst)
+                                   for n, inst in system.instances.items()}
+                    supplied = {n: tuple(s.variables) for n, s in self.slaves.items()}
+                resolved = resolve(system, strict=strict, variables=supplied)
+            self.resolved = resolved
+            self.system = resolved.system
+            self.warnings = resolved.warnings
+            self.index = resolved.index
+            for name in resolved.names:
+                if name not in self.slaves:
+                    self.slaves[name] = FmuSlave(resolved.fmu_paths[name], name,
+                                                 logging_on=logging_on)
             for slave in self.slaves.values():
                 if slave.state in ("loaded", "freed"):
                     slave.instantiate()
-            self.index = SystemIndex(variables)
             self._compile()
         except BaseException:
             self._release()
@@ -255,47 +269,37 @@ class Execution:
     # -- set-up -----------------------------------------------------------------------------
 
     def _compile(self) -> None:
-        system, index = self.system, self.index
-        names = list(system.instances)
+        resolved = self.resolved
+        names = list(resolved.names)
         self._names = names
-        self._position = {n: i for i, n in enumerate(names)}
         self._slave_list = [self.slaves[n] for n in names]
-        links = []
-        for c in system.connections:
-            src, dst = index.variable(c.source), index.variable(c.target)
-            links.append(Link(self._position[src.instance], src.value_reference,
-                              self._position[dst.instance], dst.value_reference,
-                              float(c.gain), float(c.offset), src.name, dst.name))
-        self.links = links
-        self._rates = [system.instances[n].rate for n in names]
-        self._recorded = select_variables(index, system.record.variables)
+        self.links = list(resolved.links)
+        self._rates = list(resolved.rates)
+        self._recorded = list(resolved.recorded)
+        position = {n: i for i, n in enumerate(names)}
         # The recorded Real outputs are read by the algorithm with the connected ones (one
         # batched get per instance and step); the recorder copies them from its buffer.
-        observed = [(self._position[v.instance], v.value_reference, v.name)
+        observed = [(position[v.instance], v.value_reference, v.name)
                     for v in self._recorded if v.type == "Real" and v.causality == "output"]
         self.algorithm: FixedStepAlgorithm = make_algorithm(
-            system.simulation.algorithm, self._slave_list, links, self._rates, observed)
-        sim = system.simulation
-        self._every = 1 if system.record.interval is None else max(
-            1, int(round(system.record.interval / sim.step)))
-        self._events = []
-        for ev in system.events:
-            var = index.variable(ev.target)
-            self._events.append((ev.time, _setter(self.slaves[var.instance], var, ev.value)))
+            self.system.simulation.algorithm, self._slave_list, self.links, self._rates,
+            observed)
+        self._every = resolved.record_every
+        self._events = [(ev.time, _setter(self.slaves[ev.variable.instance], ev.variable,
+                                          ev.value)) for ev in resolved.events]
 
     def _settings(self, overrides: Mapping[str, object]):
         """Per instance: (before-initialization settings, during-initialization settings)."""
-        values: dict[str, dict[str, object]] = {
-            n: dict(self.system.instances[n].parameters) for n in self._names}
+        values: dict[str, dict[str, tuple[Variable, object]]] = {
+            n: {sv.variable.name: (sv.variable, sv.value)
+                for sv in self.resolved.start_values.get(n, ())} for n in self._names}
         for qname, value in overrides.items():
-            inst, _, vname = qname.partition(".")
-            values[inst][vname] = value
+            var = self.index.variable(qname)
+            values[var.instance][var.name] = (var, value)
         plan = {}
         for n in self._names:
             before, during = _Settings(), _Settings()
-            vars_ = self.index.of(n)
-            for vname, value in values[n].items():
-                var = vars_[vname]
+            for var, value in values[n].values():
                 (before if var.settable_in_instantiated else during).add(var, value)
             plan[n] = (before, during)
         return plan
@@ -303,7 +307,8 @@ class Execution:
     # -- running ----------------------------------------------------------------------------
 
     def run(self, parameters: Mapping[str, object] | None = None, stop: float | None = None,
-            *, time_limit: float | None = None, raise_errors: bool = False) -> RunResult:
+            *, time_limit: float | None = None, raise_errors: bool = False,
+            monitor: RowMonitor | None = None) -> RunResult:
         """Run the system once.
 
         Parameters
@@ -319,6 +324,9 @@ class Execution:
         raise_errors : bool
             Raise the run's error instead of returning an incomplete result; the exception
             then carries the result as its ``result`` attribute.
+        monitor : RowMonitor, optional
+            Looks at the recorded rows as they are written and may stop the run
+            (:class:`~cam_cosim.observer.RowMonitor`).
 
         Returns
         -------
@@ -337,8 +345,10 @@ class Execution:
         overrides = dict(parameters or {})
         problems = check_values(self.index, overrides, "<run parameters>")
         start, h = sim.start, sim.step
-        stop = sim.stop if stop is None else float(stop)
-        n = int(round((stop - start) / h))
+        if stop is None:
+            n = self.resolved.n_steps
+        else:
+            n = int(round((float(stop) - start) / h))
         if n < 1:
             problems.append(Problem("<run parameters>", "stop",
                                     f"stop {stop!r} s leaves no step after start {start!r} s"))
@@ -346,21 +356,24 @@ class Execution:
             raise ScenarioError(problems)
         plan = self._settings(overrides)
         recorder = Recorder(self._recorded, self._names, self._slave_list, n, self._every,
-                            self._rates)
+                            self._rates, monitor=monitor)
         error: SimulationError | None = None
+        stopped_at = None
         try:
-            self._run(plan, recorder, start, h, n, start + n * h, time_limit, wall0)
+            k_stop = self._run(plan, recorder, start, h, n, start + n * h, time_limit, wall0)
+            if k_stop is not None:
+                stopped_at = start + k_stop * h
         except SimulationError as e:
             error = e
             _log.info("run stopped: %s", e)
-        result = RunResult(recorder.result(), error is None, error,
-                           _time.perf_counter() - wall0)
+        result = RunResult(recorder.result(), error is None and stopped_at is None, error,
+                           _time.perf_counter() - wall0, stopped_at)
         if error is not None and raise_errors:
             error.result = result
             raise error
         return result
 
-    def _run(self, plan, recorder, start, h, n, stop, time_limit, wall0) -> None:
+    def _run(self, plan, recorder, start, h, n, stop, time_limit, wall0) -> int | None:
         slaves = self._slave_list
         if self._ran:
             for s in slaves:
@@ -381,9 +394,13 @@ class Execution:
         entries = [(_event_step(t, start, h), fn) for t, fn in self._events]
         deadline = None if time_limit is None else wall0 + float(time_limit)
         schedule = _Schedule(entries, n, deadline, start, h)
-        self.algorithm.simulate(start, h, n, recorder, schedule)
+        # An output turning inf or NaN is detected and reported as an error; the arithmetic
+        # on it before that point must not leak numpy RuntimeWarnings.
+        with np.errstate(invalid="ignore", over="ignore"):
+            k_stop = self.algorithm.simulate(start, h, n, recorder, schedule)
         for s in slaves:
             s.terminate()
+        return k_stop
 
     # -- closing ----------------------------------------------------------------------------
 

@@ -1,7 +1,7 @@
 """Build cam-cosim's FMUs from their sources, and cache them by source content.
 
 Each built-in FMU is one adapter script in ``fmus/`` (installed as the package
-``cam_cosim_fmus``). Its imports of ``cam_cosim.models`` and ``cam_cosim.fmi_slave`` are
+``cam_cosim_fmus``). Its imports of ``cam_cosim.models`` and ``cam_cosim.fmu_base`` are
 rewritten to a package bundled into the FMU's resources under a name unique to that FMU and
 to its source content (``<identifier>_<hash>_lib``). Two reasons:
 
@@ -27,11 +27,15 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
+
+import pythonfmu
+from pythonfmu.builder import FmuBuilder
 
 from .errors import BuildError
 
 __all__ = ["BUILTIN_FMUS", "FmuSpec", "build_fmu", "ensure_built", "build_all", "cache_dir",
-           "fmu_sources_dir"]
+           "fmu_sources_dir", "locate_fmu"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -57,7 +61,7 @@ BUILTIN_FMUS: dict[str, FmuSpec] = {
     "disturbance": FmuSpec("disturbance.py", "cosine / seeded Gaussian / zero torque"),
 }
 
-_BUNDLED_IMPORT = re.compile(r"\bcam_cosim\.(models|fmi_slave)\b")
+_BUNDLED_IMPORT = re.compile(r"\bcam_cosim\.(models|fmu_base)\b")
 
 
 def fmu_sources_dir() -> Path:
@@ -80,15 +84,13 @@ def cache_dir() -> Path:
 
 def _bundled_files() -> list[tuple[str, Path]]:
     """(relative name inside the bundle, source path) for every bundled module."""
-    files = [("fmi_slave.py", _PACKAGE_DIR / "fmi_slave.py")]
+    files = [("fmu_base.py", _PACKAGE_DIR / "fmu_base.py")]
     for p in sorted((_PACKAGE_DIR / "models").glob("*.py")):
         files.append((f"models/{p.name}", p))
     return files
 
 
 def _content_key(script: Path) -> str:
-    import pythonfmu
-
     h = hashlib.sha256()
     h.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     h.update(script.name.encode() + b"\0" + script.read_bytes())
@@ -110,8 +112,8 @@ def build_fmu(script: str | os.PathLike, out_dir: str | os.PathLike) -> Path:
     Parameters
     ----------
     script : path-like
-        The adapter (one ``CamSlave`` subclass). Imports of ``cam_cosim.models`` and
-        ``cam_cosim.fmi_slave`` are bundled; nothing else of cam-cosim may be imported.
+        The adapter (one ``CamFmu`` subclass). Imports of ``cam_cosim.models`` and
+        ``cam_cosim.fmu_base`` are bundled; nothing else of cam-cosim may be imported.
     out_dir : path-like
         Destination folder; the FMU is ``<ClassName>.fmu``.
 
@@ -120,15 +122,13 @@ def build_fmu(script: str | os.PathLike, out_dir: str | os.PathLike) -> Path:
     Path
         The written ``.fmu``.
     """
-    from pythonfmu.builder import FmuBuilder
-
     script = Path(script).resolve()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     source = script.read_text()
-    if re.search(r"\bcam_cosim\.(?!models\b|fmi_slave\b)\w+", source):
+    if re.search(r"\bcam_cosim\.(?!models\b|fmu_base\b)\w+", source):
         raise BuildError(f"{script}: an FMU adapter may import only cam_cosim.models and "
-                         "cam_cosim.fmi_slave (they are bundled); found another cam_cosim import")
+                         "cam_cosim.fmu_base (they are bundled); found another cam_cosim import")
     class_name = _model_class_name(source, script)
     key = _content_key(script)
     module = f"{class_name.lower()}_{key}"
@@ -224,3 +224,46 @@ def build_all(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
             path = dest
         result[name] = path
     return result
+
+
+def locate_fmu(fmu: str, base_dir: str | os.PathLike | None = None,
+               build: Callable[[str], Path] = ensure_built) -> tuple[Path | None, bool, str]:
+    """Where the FMU named in a scenario is: the one rule for ``fmu = "..."``.
+
+    A built-in name (a key of :data:`BUILTIN_FMUS`) wins over a file of the same name and
+    is built on demand; anything else is a path, relative to ``base_dir`` (the scenario's
+    folder).
+
+    Parameters
+    ----------
+    fmu : str
+        The value of ``fmu``.
+    base_dir : path-like, optional
+        Folder that relative paths are relative to (default: the current folder).
+    build : callable, optional
+        ``build(name) -> Path`` for built-ins (default :func:`ensure_built`); None leaves
+        built-ins unbuilt.
+
+    Returns
+    -------
+    path : Path or None
+        The absolute path of the ``.fmu`` file; None for a missing file, or a built-in
+        when ``build`` is None.
+    builtin : bool
+        Whether ``fmu`` names a built-in.
+    looked_for : str
+        What was looked for, for a message (the built-in name, or the absolute path).
+
+    Raises
+    ------
+    BuildError
+        If building a built-in FMU fails.
+    """
+    if fmu in BUILTIN_FMUS:
+        return (None if build is None else Path(build(fmu))), True, fmu
+    try:
+        path = (Path(base_dir or ".") / fmu).resolve()
+        exists = path.is_file()
+    except (OSError, ValueError):  # a NUL character, a name too long
+        return None, False, str(Path(base_dir or ".") / fmu)
+    return (path if exists else None), False, str(path)

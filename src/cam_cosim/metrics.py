@@ -7,7 +7,7 @@ Conventions
   the paper's objective, eq. (47) ``F = int_0^T t e^2(t) dt``; restricting them to a window
   ``[t0, t1]`` changes the limits of integration, not the weight (it is not ``t - t0``).
 * Tracking error ``e = reference - measured``, in the unit of the signals (rad, or degrees
-  after :attr:`~cam_cosim.scenario_model.Metrics.unit_scale`). Integrals therefore come in
+  after :attr:`~cam_cosim.system.Metrics.unit_scale`). Integrals therefore come in
   ``unit*s`` (IAE), ``unit^2*s`` (ISE), ``unit*s^2`` (ITAE), ``unit^2*s^2`` (ITSE).
 * Integrals use the trapezoidal rule on the recorded grid. A window edge that falls between
   two samples gets a linearly interpolated sample, so the integral covers exactly
@@ -29,10 +29,10 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .errors import Problem, ScenarioError
-from .scenario_model import Metrics
+from .system import Metrics
 
 __all__ = [
-    "window_mask", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
+    "window_mask", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
     "overshoot", "settling_time", "peak_abs", "step_start", "compute_metrics",
     "format_table", "ERROR_METRICS",
 ]
@@ -81,8 +81,24 @@ def window_mask(t, window: tuple[float, float] | None) -> np.ndarray:
     return (t >= t0 - tol) & (t <= t1 + tol)
 
 
-def _restrict(t, f, window):
-    """Samples of ``f(t)`` inside the window, with interpolated samples at inner edges."""
+def restrict_to_window(t, f, window: tuple[float, float] | None):
+    """Samples of ``f(t)`` inside the window, with interpolated samples at inner edges.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times (s), increasing.
+    f : array_like
+        Samples, same shape.
+    window : (float, float) or None
+        ``(t0, t1)`` in seconds; None keeps everything.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Times and values. An edge strictly inside the recorded span but not on a sample
+        gets a linearly interpolated sample, so that integrals cover exactly ``[t0, t1]``.
+    """
     t = np.asarray(t, dtype=float)
     f = np.asarray(f, dtype=float)
     if t.shape != f.shape or t.ndim != 1:
@@ -181,7 +197,7 @@ def iae(t, e, window: tuple[float, float] | None = None) -> float:
     float
         NaN if the window holds no data.
     """
-    tw, ew = _restrict(t, e, window)
+    tw, ew = restrict_to_window(t, e, window)
     return _trapezoid(tw, np.abs(ew))
 
 
@@ -202,7 +218,7 @@ def ise(t, e, window: tuple[float, float] | None = None) -> float:
     float
         In unit^2*s; NaN if the window holds no data.
     """
-    tw, ew = _restrict(t, e, window)
+    tw, ew = restrict_to_window(t, e, window)
     return _trapezoid(tw, ew * ew)
 
 
@@ -224,7 +240,7 @@ def itae(t, e, window: tuple[float, float] | None = None) -> float:
     float
         In unit*s^2; NaN if the window holds no data.
     """
-    tw, ew = _restrict(t, e, window)
+    tw, ew = restrict_to_window(t, e, window)
     return _trapezoid(tw, tw * np.abs(ew))
 
 
@@ -246,7 +262,7 @@ def itse(t, e, window: tuple[float, float] | None = None) -> float:
     float
         In unit^2*s^2; NaN if the window holds no data.
     """
-    tw, ew = _restrict(t, e, window)
+    tw, ew = restrict_to_window(t, e, window)
     return _trapezoid(tw, tw * ew * ew)
 
 

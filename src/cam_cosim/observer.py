@@ -1,6 +1,7 @@
-"""Recording: chosen variables into one preallocated structured array, and CSV files.
+"""Recording: chosen variables into one preallocated structured array.
 
-:class:`Recorder` is the observer of a run. It only reads. Its result is one numpy structured
+:class:`Recorder` is the observer of a run (it implements
+:class:`cam_cosim.algorithm.Observer`). It only reads. Its result is one numpy structured
 array whose first field is ``time`` (s) and whose other fields are named ``instance.variable``
 (all float64: Integer, Enumeration and Boolean values are stored exactly as 0/1 or whole
 numbers). The array is allocated once, for every row the run can produce; a run that fails
@@ -18,38 +19,50 @@ Columns are grouped by instance (in declaration order); within an instance come 
 outputs, the other Real variables, then Integer/Enumeration and Boolean variables, each in
 model-description order. Recorded Real outputs are read by the algorithm together with the
 connected ones, checked for NaN/inf like them, and copied from the algorithm's buffer
-(:meth:`Recorder.bind_outputs`); the recorder itself reads only the other recorded variables.
+(:meth:`Recorder.bind`); the recorder itself reads only the other recorded variables.
 
-CSV files (:func:`write_csv`) have a header line of field names and one line per row, values
-written with Python's shortest round-trip ``repr``. An incomplete result is marked by a first
-line ``# incomplete: <error>``; :func:`read_csv` understands that line.
+A :class:`RowMonitor` given to the recorder looks at the rows written so far every
+``monitor.every`` rows and may end the run (the online tuning objective,
+:mod:`cam_cosim.objective`). Writing results to files is :mod:`cam_cosim.results`' job.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import os
-import warnings
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
 from .slave import RealBuffer
-from .system import RECORDABLE_TYPES, SystemIndex, Variable
+from .variables import RECORDABLE_TYPES, Variable, VariableIndex
 
-__all__ = ["Recorder", "select_variables", "write_csv", "read_csv", "INCOMPLETE_PREFIX"]
-
-#: First line of a CSV file holding an incomplete result.
-INCOMPLETE_PREFIX = "# incomplete: "
+__all__ = ["Recorder", "RowMonitor", "select_variables"]
 
 
-def select_variables(index: SystemIndex, patterns: Sequence[str]) -> list[Variable]:
+class RowMonitor(Protocol):
+    """Looks at the rows a :class:`Recorder` has written and may stop the run.
+
+    Attributes
+    ----------
+    first : int
+        Rows written at the first call of :meth:`check` (>= 1).
+    every : int
+        Rows between two calls of :meth:`check` (>= 1).
+    """
+
+    first: int
+    every: int
+
+    def check(self, rows: np.ndarray, n: int) -> bool:
+        """``rows[:n]`` are written (a 2-D float64 array, columns as
+        :attr:`Recorder.names`); return True to stop the run now."""
+
+
+def select_variables(index: VariableIndex, patterns: Sequence[str]) -> list[Variable]:
     """Variables matched by any of the glob patterns, without duplicates.
 
     Parameters
     ----------
-    index : SystemIndex
+    index : VariableIndex
     patterns : sequence of str
         :func:`fnmatch.fnmatchcase` patterns over ``instance.variable``; ``"time"`` is
         ignored (time is always recorded).
@@ -78,7 +91,7 @@ class Recorder:
 
     Recorded Real outputs are not read again: the algorithm reads them together with the
     connected outputs (one batched get per instance, see :mod:`cam_cosim.algorithm`), checks
-    them for NaN/inf and hands the recorder its output array (:meth:`bind_outputs`), from
+    them for NaN/inf and hands the recorder its output array (:meth:`bind`), from
     which the recorder copies them into the staging row (instance by instance in
     :meth:`sample`, or all at once in :meth:`commit`). The recorder reads only the other
     recorded variables (Real parameters, inputs and locals; Integer, Enumeration and
@@ -98,6 +111,9 @@ class Recorder:
         Record every ``every`` base steps (the interval divided by the base step).
     rates : sequence of int, optional
         Instance rates (default all 1), to know when each instance must be read.
+    monitor : RowMonitor, optional
+        Called once ``monitor.first`` rows are written, then every ``monitor.every`` rows;
+        a True answer makes :meth:`commit` return True, which stops the run.
 
     Attributes
     ----------
@@ -106,7 +122,7 @@ class Recorder:
         in column order: what the algorithm must read for the recorder.
     needs_sample : tuple of bool
         Per instance: it has recorded variables besides Real outputs, which :meth:`sample`
-        reads. With the outputs copied at commit (``bind_outputs(..., at_commit=True)``),
+        reads. With the outputs copied at commit (``bind(..., at_commit=True)``),
         :meth:`sample` does nothing for the other instances and need not be called.
     sample_flags : list of bytes
         Per instance, indexed by step ``k`` in ``0..n_steps``: sample it when it is due at
@@ -117,7 +133,7 @@ class Recorder:
 
     def __init__(self, variables: Sequence[Variable], instances: Sequence[str],
                  slaves: Sequence, n_steps: int, every: int = 1,
-                 rates: Sequence[int] | None = None):
+                 rates: Sequence[int] | None = None, monitor: RowMonitor | None = None):
         n = int(n_steps)
         every = int(every)
         if every < 1:
@@ -148,6 +164,11 @@ class Recorder:
         self._flat = self.data.view(np.float64).reshape(self.n_rows, len(names))
         self._stage = np.zeros(len(names))
         self._row = 0
+        self._monitor = monitor
+        if monitor is not None and (int(monitor.every) < 1 or int(monitor.first) < 1):
+            raise ValueError("monitor.first and monitor.every must be >= 1")
+        # Row count at which the monitor looks next (never, without a monitor).
+        self._next_check = int(monitor.first) if monitor is not None else -1
         self._take = None
         self._commit_pos = None
 
@@ -207,7 +228,7 @@ class Recorder:
         """Rows written so far."""
         return self._row
 
-    def bind_outputs(self, values: np.ndarray, positions: Sequence[int],
+    def bind(self, values: np.ndarray, positions: Sequence[int],
                      at_commit: bool = False) -> None:
         """Tell the recorder where the algorithm keeps the recorded Real outputs.
 
@@ -259,20 +280,26 @@ class Recorder:
         if col.bool_vrs:
             self._stage[col.bool_slice] = col.slave.get_boolean(col.bool_vrs)
 
-    def commit(self, t: float) -> None:
+    def commit(self, t: float) -> bool:
         """Write the staging row as the next row, at time ``t`` (s).
+
+        Returns
+        -------
+        bool
+            True when the monitor asks to stop the run (checked every ``monitor.every``
+            rows); False otherwise.
 
         Raises
         ------
         RuntimeError
-            If Real outputs are recorded and :meth:`bind_outputs` was not called.
+            If Real outputs are recorded and :meth:`bind` was not called.
         IndexError
             If every preallocated row is written.
         """
         if self._row >= self.n_rows:
             raise IndexError("recorder is full")
         if not self._bound:
-            raise RuntimeError("recorder: Real outputs are recorded but bind_outputs was "
+            raise RuntimeError("recorder: Real outputs are recorded but bind was "
                                "not called")
         if self._commit_pos is not None:
             self._take(self._commit_pos, out=self._commit_values, mode="clip")
@@ -280,72 +307,11 @@ class Recorder:
         self._stage[0] = t
         self._flat[self._row] = self._stage
         self._row += 1
+        if self._row == self._next_check:
+            self._next_check += self._monitor.every
+            return bool(self._monitor.check(self._flat, self._row))
+        return False
 
     def result(self) -> np.ndarray:
         """The rows written so far (a view of the preallocated array)."""
         return self.data[:self._row]
-
-
-def _one_line(error) -> str:
-    text = str(error) if error is not None else "unknown error"
-    return " | ".join(part.strip() for part in text.splitlines() if part.strip()) or "error"
-
-
-def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
-              error: BaseException | str | None = None) -> None:
-    """Write a structured result array to CSV.
-
-    Parameters
-    ----------
-    path : path-like
-    array : numpy.ndarray
-        Structured array, ``time`` first (a :class:`Recorder` result).
-    complete : bool
-        False marks the file: its first line is ``# incomplete: <error>``.
-    error : exception or str, optional
-        What stopped the run, for the marker line (newlines become `` | ``).
-    """
-    names = array.dtype.names
-    if not names:
-        raise ValueError("expected a structured array")
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        if not complete:
-            f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
-        csv.writer(f, lineterminator="\n").writerow(names)
-        for row in array.tolist():
-            f.write(",".join(map(repr, row)) + "\n")
-
-
-def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
-    """Read a file written by :func:`write_csv`.
-
-    Returns
-    -------
-    array : numpy.ndarray
-        Structured float64 array with the header's field names.
-    complete : bool
-        False when the file starts with the incomplete marker.
-    error : str or None
-        The marker's text.
-    """
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
-    lines = text.splitlines()
-    complete, error = True, None
-    if lines and lines[0].startswith(INCOMPLETE_PREFIX):
-        complete, error = False, lines[0][len(INCOMPLETE_PREFIX):]
-        lines = lines[1:]
-    if not lines:
-        raise ValueError(f"{path}: no header line")
-    names = next(csv.reader([lines[0]]))
-    body = "\n".join(lines[1:])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
-        values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
-    if values.size == 0:
-        values = values.reshape(0, len(names))
-    if values.shape[1] != len(names):
-        raise ValueError(f"{path}: {values.shape[1]} values per line, {len(names)} names")
-    out = np.zeros(len(values), dtype=[(nm, np.float64) for nm in names])
-    out.view(np.float64).reshape(len(values), len(names))[:] = values
-    return out, complete, error

@@ -27,6 +27,16 @@ Conventions
   bit-identical results.
 * A non-finite objective value (NaN, +-inf) counts as ``+inf``: the worst possible value.
 * The best point ever evaluated is kept (the SSA "food source"); it is what is returned.
+* Cutoffs (``minimize(..., cutoffs=True)``): with each batch the optimizer tells the
+  evaluator, per candidate, the value it must beat to change anything the optimizer
+  decides -- ``evaluator(objective, X, cutoffs)``. SSA and ISSA use a candidate's value only
+  to update the food source, so the cutoff is the best value before the batch; ABC's greedy
+  selection compares a candidate only with its own source, so the cutoff is that source's
+  value; the initial population and scouts, whose values are kept whatever they are, get
+  ``+inf``. An evaluator may then stop a losing candidate early and return a lower bound
+  (at least the cutoff) instead of its value, flagging it (it returns ``(values,
+  stopped)``): the run is the same, bit for bit, as without cutoffs. Only the mean of an
+  iteration could differ; it is computed over the evaluated values that are exact.
 * ``n_evaluations`` counts every point passed to the evaluator, the initial population
   included. ``max_evaluations`` is a hard cap: the last iteration is cut short if needed.
 * After the initial population and after every iteration the complete optimizer state is
@@ -62,11 +72,11 @@ __all__ = [
 ALGORITHMS = ("ssa", "issa", "abc")
 """Names accepted by :func:`minimize` (case-insensitive)."""
 
-STATE_FORMAT = "cam_cosim.optimize/1"
+STATE_FORMAT = "cam_cosim.optimize/2"
 """Value of ``state["format"]``; bumped whenever the state layout changes."""
 
 Objective = Callable[[np.ndarray], float]
-Evaluator = Callable[[Objective, np.ndarray], Any]
+Evaluator = Callable[..., Any]
 
 
 class OptimizerError(CamCosimError, ValueError):
@@ -86,14 +96,18 @@ class IterationRecord:
     best : float
         Best objective value ever found (``inf`` if every value so far was non-finite).
     mean : float
-        Mean objective value of the current population over its finite members
-        (``inf`` if none is finite). For ABC the population is the set of food sources.
+        Mean objective value of the current population over its finite members whose value
+        is exact -- not a lower bound from a stopped evaluation (``inf`` if none). For ABC
+        the population is the set of food sources (always exact).
+    n_stopped : int
+        Evaluations so far that the evaluator stopped at their cutoff.
     """
 
     iteration: int
     n_evaluations: int
     best: float
     mean: float
+    n_stopped: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +130,8 @@ class OptimizeResult:
         ``max_evaluations`` ran out).
     n_nonfinite : int
         How many evaluations returned a non-finite value (counted as ``+inf``).
+    n_stopped : int
+        How many evaluations were stopped at their cutoff (values are lower bounds).
     stop_reason : str
         ``"iterations"`` or ``"max_evaluations"``.
     algorithm : str
@@ -134,6 +150,7 @@ class OptimizeResult:
     stop_reason: str
     algorithm: str
     options: Mapping[str, Any]
+    n_stopped: int = 0
 
 
 def serial_evaluator(objective: Objective, X: np.ndarray) -> np.ndarray:
@@ -394,7 +411,7 @@ class _Optimizer:
 
     def __init__(self, objective: Objective, lower: np.ndarray, upper: np.ndarray,
                  population: int, iterations: int | None, max_evaluations: int | None,
-                 evaluator: Evaluator, options: dict):
+                 evaluator: Evaluator, options: dict, cutoffs: bool = False):
         self.objective = objective
         self.lower = lower
         self.upper = upper
@@ -412,6 +429,11 @@ class _Optimizer:
         self.iteration = 0
         self.n_evaluations = 0
         self.n_nonfinite = 0
+        self.n_stopped = 0
+        self.use_cutoffs = bool(cutoffs)
+        # Per population member: its fitness is a lower bound (a stopped evaluation).
+        self.bounded = np.zeros(0, dtype=bool)
+        self.last_stopped = np.zeros(0, dtype=bool)
         self.history: list[IterationRecord] = []
 
     # ---- budget and evaluation
@@ -428,13 +450,35 @@ class _Optimizer:
             return "iterations"
         return None
 
-    def evaluate(self, X: np.ndarray) -> np.ndarray:
-        """Evaluate as many leading rows of ``X`` as the budget allows; update the best."""
+    def evaluate(self, X: np.ndarray, cutoffs: np.ndarray | float = math.inf) -> np.ndarray:
+        """Evaluate as many leading rows of ``X`` as the budget allows; update the best.
+
+        ``cutoffs`` (one per row, or one for all) are passed to the evaluator when the run
+        uses cutoffs; which values came back as lower bounds is left in
+        :attr:`last_stopped`.
+        """
         n = int(min(X.shape[0], self.remaining()))
+        self.last_stopped = np.zeros(max(n, 0), dtype=bool)
         if n <= 0:
             return np.empty(0)
         batch = np.array(X[:n], dtype=float)  # a copy: the evaluator cannot touch our state
-        raw = self.evaluator(self.objective, batch)
+        if self.use_cutoffs:
+            cut = np.broadcast_to(np.asarray(cutoffs, dtype=float), (X.shape[0],))[:n].copy()
+            raw = self.evaluator(self.objective, batch, cut)
+            if isinstance(raw, tuple):
+                raw, stopped = raw
+                stopped = np.asarray(stopped, dtype=bool).reshape(-1)
+                if stopped.size != n:
+                    raise OptimizerError(f"evaluator returned {stopped.size} stopped flags "
+                                         f"for {n} candidates")
+                low = np.asarray(raw, dtype=float).reshape(-1)
+                if low.size == n and np.any(stopped & ~(low >= cut)):
+                    raise OptimizerError("evaluator stopped a candidate below its cutoff: "
+                                         "a stopped value must be a lower bound >= cutoff")
+                self.last_stopped = stopped.copy()
+                self.n_stopped += int(stopped.sum())
+        else:
+            raw = self.evaluator(self.objective, batch)
         try:
             values = np.array(raw, dtype=float).reshape(-1) if raw is not None else None
         except (TypeError, ValueError) as exc:
@@ -459,10 +503,10 @@ class _Optimizer:
         return np.minimum(np.maximum(X, self.lower), self.upper)
 
     def record(self) -> None:
-        finite = self.fitness[np.isfinite(self.fitness)]
-        mean = float(np.mean(finite)) if finite.size else math.inf
+        exact = np.isfinite(self.fitness) & ~self.bounded
+        mean = float(np.mean(self.fitness[exact])) if exact.any() else math.inf
         self.history.append(IterationRecord(self.iteration, self.n_evaluations,
-                                            self.best_f, mean))
+                                            self.best_f, mean, self.n_stopped))
 
     # ---- lifecycle
 
@@ -471,7 +515,8 @@ class _Optimizer:
         self.positions = rng.uniform(self.lower, self.upper,
                                      size=(self.population, self.dimension))
         self.best_x = self.positions[0].copy()
-        self.fitness = self.evaluate(self.positions)
+        self.fitness = self.evaluate(self.positions)   # no cutoff: every value is kept
+        self.bounded = np.zeros(self.population, dtype=bool)
         self.init_extra()
         self.record()
 
@@ -509,12 +554,15 @@ class _Optimizer:
             "iteration": self.iteration,
             "n_evaluations": self.n_evaluations,
             "n_nonfinite": self.n_nonfinite,
+            "n_stopped": self.n_stopped,
+            "bounded": self.bounded.tolist(),
             "positions": self.positions.tolist(),
             "fitness": _floats_out(self.fitness),
             "best_x": self.best_x.tolist(),
             "best_f": _float_out(self.best_f),
             "history": [{"iteration": r.iteration, "n_evaluations": r.n_evaluations,
-                         "best": _float_out(r.best), "mean": _float_out(r.mean)}
+                         "best": _float_out(r.best), "mean": _float_out(r.mean),
+                         "n_stopped": r.n_stopped}
                         for r in self.history],
             "extra": self.extra_state(),
             "rng": _jsonable_rng_state(self.rng.bit_generator.state),
@@ -545,18 +593,22 @@ class _Optimizer:
             self.iteration = int(state["iteration"])
             self.n_evaluations = int(state["n_evaluations"])
             self.n_nonfinite = int(state["n_nonfinite"])
+            self.n_stopped = int(state["n_stopped"])
+            self.bounded = np.array(state["bounded"], dtype=bool)
             self.positions = np.array(state["positions"], dtype=float)
             self.fitness = _floats_in(state["fitness"])
             self.best_x = np.array(state["best_x"], dtype=float)
             self.best_f = _float_in(state["best_f"])
             self.history = [IterationRecord(int(r["iteration"]), int(r["n_evaluations"]),
-                                            _float_in(r["best"]), _float_in(r["mean"]))
+                                            _float_in(r["best"]), _float_in(r["mean"]),
+                                            int(r["n_stopped"]))
                             for r in state["history"]]
             self.restore_extra(state["extra"])
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise OptimizerError(f"state is incomplete or malformed: {exc!r}") from exc
         shape = (self.population, self.dimension)
         if (self.positions.shape != shape or self.fitness.shape != (self.population,)
+                or self.bounded.shape != (self.population,)
                 or self.best_x.shape != (self.dimension,)):
             raise OptimizerError(f"state arrays do not match population x dimension {shape}")
 
@@ -569,7 +621,8 @@ class _Optimizer:
         return OptimizeResult(
             x=x, fun=self.best_f, history=tuple(self.history),
             n_evaluations=self.n_evaluations, n_iterations=self.iteration,
-            n_nonfinite=self.n_nonfinite, stop_reason=self.finished() or "iterations",
+            n_nonfinite=self.n_nonfinite, n_stopped=self.n_stopped,
+            stop_reason=self.finished() or "iterations",
             algorithm=self.name,
             options=MappingProxyType({"population": self.population,
                                       "iterations": self.iterations,
@@ -629,11 +682,13 @@ class _SalpSwarm(_Optimizer):
                 moved = w[k] * new[i] + (1.0 - w[k]) * new[i - 1]
             new[i] = self.clamp(moved)
 
-        values = self.evaluate(new)
+        # A salp's value only matters if it beats the food source: that is its cutoff.
+        values = self.evaluate(new, cutoffs=self.best_f)
         n = values.size
         # Points beyond the budget were never evaluated: they keep their old place.
         self.positions[:n] = new[:n]
         self.fitness[:n] = values
+        self.bounded[:n] = self.last_stopped
 
 
 # --------------------------------------------------------------------------- ABC
@@ -680,7 +735,9 @@ class _BeeColony(_Optimizer):
     def phase(self, sources: np.ndarray) -> bool:
         """One batched bee phase; False when the budget ran out during it."""
         V = self.neighbours(sources)
-        values = self.evaluate(V)
+        # Greedy selection compares each candidate with its source only: the source's value
+        # (as it is before the phase; it can only go down during it) is the cutoff.
+        values = self.evaluate(V, cutoffs=self.fitness[sources])
         self.greedy(sources, V, values)
         return values.size == sources.size and self.remaining() > 0
 
@@ -736,7 +793,8 @@ def minimize(objective: Objective, bounds: Sequence[Sequence[float]], population
              evaluator: Evaluator | None = None, algorithm: str = "issa",
              max_evaluations: int | None = None,
              callback: Callable[[dict], Any] | None = None,
-             state: Mapping[str, Any] | None = None, **options: Any) -> OptimizeResult:
+             state: Mapping[str, Any] | None = None, cutoffs: bool = False,
+             **options: Any) -> OptimizeResult:
     """Minimize ``objective`` over a box with SSA, ISSA or ABC.
 
     Parameters
@@ -768,6 +826,11 @@ def minimize(objective: Objective, bounds: Sequence[Sequence[float]], population
         Hard cap on evaluations, initial population included (``>= population``). The
         iteration that reaches it is cut short: only the first candidates of a batch are
         evaluated, the others are dropped.
+    cutoffs : bool, optional
+        Call ``evaluator(objective, X, cutoffs)`` with each candidate's cutoff (see the
+        module docstring); the evaluator may then return ``(values, stopped)``, where
+        ``stopped[i]`` flags a lower bound ``values[i] >= cutoffs[i]``. The result is the
+        same as without. Default False: ``evaluator(objective, X)``.
     callback : callable, optional
         ``callback(state)`` after the initial population and after every iteration, with
         the complete state as JSON-serializable data (``json.dumps(state,
@@ -809,7 +872,7 @@ def minimize(objective: Objective, bounds: Sequence[Sequence[float]], population
 
     Examples
     --------
-    >>> from cam_cosim.test_functions import sphere
+    >>> from cam_cosim.benchmark_functions import sphere
     >>> res = minimize(sphere, [(-5.0, 5.0)] * 3, iterations=100, seed=1, algorithm="ssa")
     >>> res.fun < 1e-3
     True
@@ -829,8 +892,10 @@ def minimize(objective: Objective, bounds: Sequence[Sequence[float]], population
     else:
         iterations = _positive_int("iterations", iterations, 1)
     resolved = _resolve_options(name, population, options)
+    if cutoffs and evaluator is None:
+        raise OptimizerError("cutoffs=True needs an evaluator that takes them")
     args = (objective, lower, upper, population, iterations, max_evaluations,
-            evaluator or serial_evaluator, resolved)
+            evaluator or serial_evaluator, resolved, cutoffs)
     optimizer: _Optimizer = _BeeColony(*args) if name == "abc" else \
         _SalpSwarm(*args, name=name)
 

@@ -9,24 +9,32 @@ N·m. Only reading: nothing here changes results.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from .scenario_model import Metrics
+from .system import Metrics
 
-__all__ = ["plot_results"]
+__all__ = ["plot_results", "new_figure"]
 
 
-def _figure():
-    import matplotlib
+def new_figure(width: float = 7.0, height: float = 3.6):
+    """A figure and its axes, independent of pyplot (no GUI backend, safe in threads).
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    width, height : float
+        Size in inches (110 dpi).
 
-    fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
-    return plt, fig, ax
+    Returns
+    -------
+    (matplotlib.figure.Figure, matplotlib.axes.Axes)
+    """
+    fig = Figure(figsize=(width, height), dpi=110)
+    return fig, fig.add_subplot()
 
 
 def _column(data: np.ndarray, name: str) -> np.ndarray | None:
@@ -60,7 +68,7 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     written: list[Path] = []
 
     for sig in metrics.errors:
-        plt, fig, ax = _figure()
+        fig, ax = new_figure()
         ref_drawn = False
         for variant, data in results.items():
             ref, meas = _column(data, sig.reference), _column(data, sig.measured)
@@ -71,10 +79,10 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
                 ax.plot(t, ref * scale, "k--", lw=1.2, label="reference")
                 ref_drawn = True
             ax.plot(t, meas * scale, lw=1.2, label=labels.get(variant, variant))
-        _finish(plt, fig, ax, f"{sig.name}: angle", f"angle ({unit})",
+        _finish(fig, ax, f"{sig.name}: angle", f"angle ({unit})",
                 out_dir / f"{sig.name}_angle.png", written)
 
-        plt, fig, ax = _figure()
+        fig, ax = new_figure()
         for variant, data in results.items():
             ref, meas = _column(data, sig.reference), _column(data, sig.measured)
             if ref is None or meas is None:
@@ -83,12 +91,12 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
         if metrics.window is not None:
             for edge in metrics.window:
                 ax.axvline(edge, color="0.6", lw=0.8, ls=":")
-        _finish(plt, fig, ax, f"{sig.name}: tracking error", f"error ({unit})",
+        _finish(fig, ax, f"{sig.name}: tracking error", f"error ({unit})",
                 out_dir / f"{sig.name}_error.png", written)
 
         if metrics.window is not None:
             # The metrics window on its own: the start transient would hide its scale.
-            plt, fig, ax = _figure()
+            fig, ax = new_figure()
             lo, hi = metrics.window
             for variant, data in results.items():
                 ref, meas = _column(data, sig.reference), _column(data, sig.measured)
@@ -98,22 +106,23 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
                 inside = (t >= lo) & (t <= hi)
                 ax.plot(t[inside], (ref - meas)[inside] * scale, lw=1.2,
                         label=labels.get(variant, variant))
-            _finish(plt, fig, ax, f"{sig.name}: tracking error in the metrics window",
+            _finish(fig, ax, f"{sig.name}: tracking error in the metrics window",
                     f"error ({unit})", out_dir / f"{sig.name}_error_window.png", written)
 
     for torque in metrics.torques:
-        plt, fig, ax = _figure()
+        fig, ax = new_figure()
         for variant, data in results.items():
             col = _column(data, torque)
             if col is not None:
                 ax.plot(data["time"], col, lw=1.0, label=labels.get(variant, variant))
-        safe = torque.replace(".", "_")
-        _finish(plt, fig, ax, f"control torque {torque}", "torque (N·m)",
+        # A variable name may hold any character; the file name keeps the safe ones.
+        safe = re.sub(r"[^A-Za-z0-9_-]", "_", torque)
+        _finish(fig, ax, f"control torque {torque}", "torque (N·m)",
                 out_dir / f"torque_{safe}.png", written)
     return written
 
 
-def _finish(plt, fig, ax, title: str, ylabel: str, path: Path, written: list[Path]) -> None:
+def _finish(fig, ax, title: str, ylabel: str, path: Path, written: list[Path]) -> None:
     ax.set_title(title)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
@@ -122,5 +131,4 @@ def _finish(plt, fig, ax, title: str, ylabel: str, path: Path, written: list[Pat
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     written.append(path)

@@ -14,10 +14,9 @@ the FMI functions and batched getters/setters working on :class:`RealBuffer` obj
 references and values live in arrays allocated once, so the master's hot loop calls the raw
 ``fmi2GetReal``/``fmi2SetReal`` function pointers without converting or allocating anything.
 
-FMU archives are extracted by :func:`extract_fmu`, once per file content (SHA-256) per process,
-into a private temporary directory removed at exit. Extraction refuses absolute paths, drive
-letters, ``..`` components, backslashes and symbolic links. Nothing from the archive is executed
-except the FMU's shared library, which is what loading an FMU means.
+FMU archives are read and extracted by :mod:`cam_cosim.fmu_files` (safely, once per file
+content per process). Nothing from the archive is executed except the FMU's shared library,
+which is what loading an FMU means.
 
 After ``fmi2Fatal`` the standard allows no further call on an instance, and PythonFMU 0.7's
 error path has already released the instance's Python objects (a later ``fmi2FreeInstance`` or
@@ -29,32 +28,26 @@ All times are in seconds.
 
 from __future__ import annotations
 
-import atexit
 import ctypes
-import hashlib
 import logging
 import os
-import shutil
-import stat
-import tempfile
 import threading
-import zipfile
 from collections import deque
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+from fmpy import calloc, free
+from fmpy.fmi2 import FMU2Slave
 
-from .errors import FmuCallError, Problem, ScenarioError, SimulationError
+from .errors import FmuCallError, SimulationError
+from .fmu_files import extract_fmu, fmu_digest, model_description
 
 __all__ = [
     "FmuSlave",
     "FmuState",
     "RealBuffer",
-    "extract_fmu",
-    "fmu_digest",
-    "model_description",
 ]
 
 _log = logging.getLogger("cam_cosim.fmu")
@@ -127,178 +120,6 @@ _PROTOTYPES: dict[str, tuple[object, tuple[object, ...]]] = {
 _STATE_FUNCTIONS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")
 _SERIALIZE_FUNCTIONS = ("fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate",
                         "fmi2DeSerializeFMUstate")
-
-
-# --------------------------------------------------------------------------------------------
-# FMU files: digest, model description, safe extraction
-# --------------------------------------------------------------------------------------------
-
-_lock = threading.Lock()
-_digests: dict[tuple[str, int, int], str] = {}
-_descriptions: dict[str, object] = {}
-_extracted: dict[tuple[str, int], Path] = {}
-_cache_root: Path | None = None
-
-
-def _bad_fmu(path: Path | str, key: str, message: str) -> ScenarioError:
-    # An unusable FMU file is bad input (exit code 2), like a bad scenario value.
-    return ScenarioError([Problem(str(path), key, message)])
-
-
-def fmu_digest(path: str | os.PathLike) -> str:
-    """Return the SHA-256 hex digest of an FMU file's content.
-
-    The digest is cached per (path, size, modification time), so asking again for an unchanged
-    file does not read it again.
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.fmu`` file.
-
-    Returns
-    -------
-    str
-        64 hexadecimal digits.
-
-    Raises
-    ------
-    ScenarioError
-        If the file does not exist or cannot be read.
-    """
-    p = Path(path).resolve()
-    try:
-        st = p.stat()
-        key = (str(p), st.st_size, st.st_mtime_ns)
-        with _lock:
-            if key in _digests:
-                return _digests[key]
-        h = hashlib.sha256()
-        with open(p, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                h.update(block)
-    except OSError as e:
-        raise _bad_fmu(path, "<file>", f"cannot read the FMU file ({e.strerror or e})") from e
-    digest = h.hexdigest()
-    with _lock:
-        _digests[key] = digest
-    return digest
-
-
-def model_description(path: str | os.PathLike):
-    """Read (once per file content) and return an FMU's model description.
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.fmu`` file.
-
-    Returns
-    -------
-    fmpy.model_description.ModelDescription
-        Shared between callers: treat it as read-only.
-
-    Raises
-    ------
-    ScenarioError
-        If the file cannot be read or holds no valid FMI 2.0 co-simulation model description.
-    """
-    from fmpy import read_model_description
-
-    digest = fmu_digest(path)
-    with _lock:
-        if digest in _descriptions:
-            return _descriptions[digest]
-    try:
-        md = read_model_description(str(path), validate=True)
-    except Exception as e:  # fmpy raises bare Exception for schema problems
-        raise _bad_fmu(path, "modelDescription.xml", f"invalid model description: {e}") from e
-    if md.fmiVersion != "2.0":
-        raise _bad_fmu(path, "modelDescription.xml",
-                       f"fmiVersion is {md.fmiVersion!r}; expected '2.0'")
-    if md.coSimulation is None:
-        raise _bad_fmu(path, "modelDescription.xml",
-                       "the FMU does not support co-simulation (no <CoSimulation> element)")
-    with _lock:
-        _descriptions[digest] = md
-    return md
-
-
-def _cache_directory() -> Path:
-    global _cache_root
-    if _cache_root is None:
-        _cache_root = Path(tempfile.mkdtemp(prefix="cam-cosim-fmu-"))
-        atexit.register(shutil.rmtree, _cache_root, True)
-    return _cache_root
-
-
-def _check_member(fmu: Path, info: zipfile.ZipInfo) -> None:
-    name = info.filename
-    if "\\" in name:
-        raise _bad_fmu(fmu, name, "archive member name contains a backslash")
-    if name.startswith("/") or (len(name) > 1 and name[1] == ":"):
-        raise _bad_fmu(fmu, name, "archive member has an absolute path")
-    if ".." in PurePosixPath(name).parts:
-        raise _bad_fmu(fmu, name, "archive member escapes the extraction folder ('..')")
-    mode = info.external_attr >> 16
-    if stat.S_ISLNK(mode):
-        raise _bad_fmu(fmu, name, "archive member is a symbolic link")
-
-
-def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
-    """Extract an FMU safely, once per file content per process.
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.fmu`` file.
-    copy : int, optional
-        Index of a private copy. FMUs that declare ``canBeInstantiatedOnlyOncePerProcess`` need
-        one extracted (and so separately loaded) library per instance; every other FMU shares
-        copy 0.
-
-    Returns
-    -------
-    Path
-        The folder holding ``modelDescription.xml``, ``binaries/`` and ``resources/``.
-
-    Raises
-    ------
-    ScenarioError
-        If the file is not a readable ZIP archive or a member has an absolute path, a drive
-        letter, a ``..`` component, a backslash or is a symbolic link.
-    """
-    fmu = Path(path)
-    digest = fmu_digest(fmu)
-    key = (digest, copy)
-    with _lock:
-        if key in _extracted:
-            return _extracted[key]
-        target = _cache_directory() / f"{digest[:20]}-{copy}"
-        partial = target.with_name(target.name + ".partial")
-        shutil.rmtree(partial, ignore_errors=True)
-        try:
-            with zipfile.ZipFile(fmu) as zf:
-                members = zf.infolist()
-                for info in members:
-                    _check_member(fmu, info)
-                partial.mkdir(parents=True)
-                root = partial.resolve()
-                for info in members:
-                    dest = (partial / info.filename).resolve()
-                    # Belt and braces after the name checks: the resolved path must stay inside.
-                    if dest != root and root not in dest.parents:
-                        raise _bad_fmu(fmu, info.filename, "archive member escapes the folder")
-                    zf.extract(info, partial)
-        except zipfile.BadZipFile as e:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise _bad_fmu(fmu, "<archive>", f"not a ZIP archive ({e})") from e
-        except BaseException:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
-        partial.rename(target)
-        _extracted[key] = target
-        return target
 
 
 # --------------------------------------------------------------------------------------------
@@ -406,8 +227,6 @@ class FmuSlave:
 
     def __init__(self, fmu_path: str | os.PathLike, name: str, *, logging_on: bool = True,
                  log_capacity: int = 50):
-        from fmpy.fmi2 import FMU2Slave
-
         self.name = name
         self.path = Path(fmu_path)
         self.model_description = md = model_description(self.path)
@@ -486,8 +305,6 @@ class FmuSlave:
         raise FmuCallError(self.name, function, status, self.time, list(self.log_messages))
 
     def _make_callbacks(self) -> _CallbackFunctions:
-        from fmpy import calloc, free
-
         own = self.log_messages
         levels = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
 
@@ -775,6 +592,7 @@ class FmuSlave:
 
 
 # Private copies for FMUs that may be instantiated only once per process.
+_lock = threading.Lock()
 _copies_in_use: dict[str, set[int]] = {}
 
 

@@ -1,6 +1,7 @@
-"""Base class for cam-cosim's pythonfmu slaves.
+"""FMU-side base classes: what every cam-cosim FMU (a pythonfmu slave) is built on.
 
-Every FMU adapter in ``fmus/`` derives from :class:`CamSlave`. The class adds, on top of
+This is the exporter side, bundled into each FMU; the importer side, which loads and drives
+FMUs, is :mod:`cam_cosim.slave`. Every FMU adapter in ``fmus/`` derives from :class:`CamFmu`. The class adds, on top of
 :class:`pythonfmu.Fmi2Slave`, what a demanding importer expects from a model description and
 what pythonfmu leaves out:
 
@@ -29,7 +30,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["CamSlave", "JointControllerSlave", "UNITS", "SlaveModelError"]
+__all__ = ["CamFmu", "JointControllerFmu", "UNITS", "FmuModelError"]
 
 #: Units used by cam-cosim FMUs, with their SI base-unit exponents
 #: (kg, m, s, A, K, mol, cd, rad) as FMI 2.0 ``BaseUnit`` attributes.
@@ -65,11 +66,11 @@ UNITS: Dict[str, Dict[str, int]] = {
 }
 
 
-class SlaveModelError(ValueError):
+class FmuModelError(ValueError):
     """A parameter set makes the model meaningless (e.g. a non-positive mass)."""
 
 
-class CamSlave(Fmi2Slave):
+class CamFmu(Fmi2Slave):
     """pythonfmu slave with units, InitialUnknowns and full internal-state save/restore.
 
     Subclasses declare their interface in ``__init__`` with :meth:`add_parameter`,
@@ -189,7 +190,7 @@ class CamSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ helpers
     def check_range(self) -> None:
-        """Raise :class:`SlaveModelError` if a parameter lies outside its declared range.
+        """Raise :class:`FmuModelError` if a parameter lies outside its declared range.
 
         Called by subclasses in ``exit_initialization_mode`` so that a bad value set by an
         importer that ignores min/max fails loudly instead of producing garbage.
@@ -198,11 +199,11 @@ class CamSlave(Fmi2Slave):
             v = getattr(self, name)
             lo, hi = meta["min"], meta["max"]
             if isinstance(v, float) and not math.isfinite(v):
-                raise SlaveModelError(f"{name} = {v!r} is not finite")
+                raise FmuModelError(f"{name} = {v!r} is not finite")
             if lo is not None and v < lo:
-                raise SlaveModelError(f"{name} = {v!r} is below its minimum {lo}")
+                raise FmuModelError(f"{name} = {v!r} is below its minimum {lo}")
             if hi is not None and v > hi:
-                raise SlaveModelError(f"{name} = {v!r} is above its maximum {hi}")
+                raise FmuModelError(f"{name} = {v!r} is above its maximum {hi}")
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:  # noqa: B006 (pythonfmu API)
@@ -270,10 +271,10 @@ class CamSlave(Fmi2Slave):
             What went wrong; the importer reports it with the instance name and time.
         """
         self.log(message, Fmi2Status.error)
-        raise SlaveModelError(message)
+        raise FmuModelError(message)
 
 
-class JointControllerSlave(CamSlave):
+class JointControllerFmu(CamFmu):
     """Skeleton of the joint controllers: the controller-slot interface, cached coefficients.
 
     Every joint controller FMU has the inputs ``q_ref`` (rad), ``dq_ref`` (rad/s),

@@ -1,4 +1,4 @@
-"""Name resolution and validation of a System against model descriptions."""
+"""Resolving a System against model descriptions: name resolution and every check."""
 
 from __future__ import annotations
 
@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from cam_cosim.scenario_model import (Connection, Event, Instance, Record, Simulation, System)
-from cam_cosim.system import (SystemIndex, check_values, read_variables, split_name,
-                              validate_system)
+from cam_cosim.errors import ScenarioError
+from cam_cosim.resolve import check_values, resolve
+from cam_cosim.system import (Connection, Event, Instance, Record, Simulation, System)
+from cam_cosim.variables import VariableIndex, read_variables, split_name
 
 from cosim_testkit import Constant, Gain, Integrator, MockSlave, MockVar, build_test_fmus
 
@@ -30,6 +31,15 @@ def make_system(connections=(), parameters=None, events=(), record=("*.y",), sou
     return System(simulation=simulation or Simulation(0.0, 1.0, 0.1), instances=instances,
                   connections=tuple(connections), events=tuple(events),
                   record=Record(tuple(record), interval), source=source)
+
+
+def validate_system(system, strict=False, variables=None):
+    """``(errors, warnings)`` of resolving ``system``."""
+    try:
+        resolved = resolve(system, strict=strict, variables=variables)
+    except ScenarioError as e:
+        return e.problems, list(e.warnings)
+    return [], list(resolved.warnings)
 
 
 def check(system, strict=False):
@@ -62,7 +72,7 @@ def test_split_name_splits_at_the_first_dot_only():
 
 def test_index_resolves_value_references_and_globs():
     a = Integrator("a")
-    index = SystemIndex({"a": a.variables})
+    index = VariableIndex({"a": a.variables})
     assert index.variable("a.y").value_reference == a._vr["y"]
     assert index.find("a.nope") is None and index.find("z.y") is None
     with pytest.raises(KeyError):
@@ -197,7 +207,7 @@ def test_parameter_on_a_connected_input_warns():
 
 def test_check_values_for_run_overrides():
     a = Integrator("a")
-    index = SystemIndex({"a": a.variables})
+    index = VariableIndex({"a": a.variables})
     problems = check_values(index, {"a.k": 2.0, "a.y": 1.0, "b.k": 1.0, "k": 1.0, "a.x0": "z"},
                             "<run parameters>")
     assert [p.key for p in problems] == ["a.y", "b.k", "k", "a.x0"]
@@ -218,19 +228,21 @@ def test_event_targets_must_be_tunable_and_values_typed():
         Event(0.7, "zz.c", 1.0),       # unknown instance
     ])
     errors, warnings = check(system)
-    assert keys(errors) == ["events[1].target", "events[2].value", "events[3].target",
-                            "events[6].target"]
+    assert keys(errors) == ["events[1].set", "events[2].value", "events[3].set",
+                            "events[4].time", "events[6].set"]
     assert "input or a tunable parameter" in errors[0].message
-    assert keys(warnings) == ["events[4].time", "events[5].target"]
+    assert "outside the simulation" in errors[3].message
+    assert keys(warnings) == ["events[5].set"]
 
 
 # --- record and simulation ------------------------------------------------------------------
 
 
-def test_record_pattern_matching_nothing_warns():
-    _, warnings = check(make_system(CHAIN, record=("*.y", "arm.q*", "time")))
+def test_record_pattern_matching_no_variable_warns_and_no_instance_is_an_error():
+    errors, warnings = check(make_system(CHAIN, record=("*.y", "a.q*", "time", "arm.q*")))
     assert "matches no variable" in only(warnings, "record.variables[1]").message
     assert len(warnings) == 1
+    assert "matches no instance" in only(errors, "record.variables[3]").message
 
 
 def test_simulation_and_instance_settings_are_checked():
@@ -279,7 +291,7 @@ def test_validate_against_real_model_descriptions(fmus):
         events=(Event(0.5, "g.k", 1.0), Event(0.5, "i2.x0", 0.0)))
     errors, warnings = validate_system(system)
     assert keys(errors) == ["connections[2].to", "instances.i2.parameters.gainn",
-                            "events[1].target"]
+                            "events[1].set"]
     assert warnings == []
     v = read_variables(fmus["gain"], "g")
     assert {x.name: x.causality for x in v} == {"k": "parameter", "u": "input", "y": "output"}

@@ -1,0 +1,334 @@
+"""The tuning objective of one candidate: run the system, integrate the tracking errors.
+
+A candidate is a vector of FMU parameters named ``instance.parameter`` in the scenario's
+``[tune]`` table. :class:`TuningObjective` sets it as per-run parameters and runs the very
+same co-simulation master as ``cam-cosim run`` (:class:`cam_cosim.execution.Execution`),
+instantiating the FMUs once per process and resetting them between evaluations.
+
+Objective (``objective =``), summed over the ``[metrics]`` error signals, over the tuning
+window (default: the whole run), ``t`` the absolute simulation time in s and ``e`` the
+tracking error ``reference - measured`` in the signals' own unit (rad for joint angles):
+
+* ``"itae"`` (default): ∫ t·|e| dt, what the paper's text calls ITAE;
+* ``"itse"``: ∫ t·e² dt, what the paper's eq. (47) prints;
+* ``"iae"``: ∫ |e| dt;
+
+plus, when ``effort_weight`` w > 0, ``w · Σ ∫ τ² dt`` over the ``[metrics]`` torque signals
+(N²·m²·s).
+
+Quadrature. The trapezoidal rule on the recorded grid, with linearly interpolated samples at
+window edges between samples (as :mod:`cam_cosim.metrics`). The interval terms are summed in
+fixed blocks of :data:`BLOCK` intervals (numpy's sum within a block), and the block sums one
+after the other. Every term is >= 0 (``t >= 0``), and floating-point addition is monotone, so
+the running value after any number of whole blocks is an exact lower bound of the final
+value. That is what makes early stopping exact (:class:`ObjectiveMonitor`): a candidate
+stopped once its running value exceeds its cutoff would have ended above the cutoff too.
+
+Early stopping. :meth:`TuningObjective.evaluate` takes a ``cutoff``: the value the candidate
+must beat to change anything the optimizer decides (see :mod:`cam_cosim.optimize`). The
+run's recorder then checks the running value every :data:`BLOCK` rows and stops the run as
+soon as it exceeds the cutoff; the evaluation is ``stopped``: its value is the running value
+(a lower bound, capped at the penalty), not a failure.
+
+Penalties. A candidate whose run fails gets the value ``penalty`` (default 1e6) and a status
+other than ``ok``:
+
+* ``error: ...``: the master refused the candidate's values before running (e.g. a value
+  outside the variable's declared ``min``/``max``);
+* ``failed: ...``: the run stopped early: an FMU error, a non-finite output, initial values
+  not settling, or a run over ``time_limit`` seconds of wall time;
+* ``non-finite objective``;
+* ``diverged: ...``: a finite objective ``>= penalty``, capped at ``penalty`` so that a failed
+  run never looks better than a completed one.
+
+What is *not* a candidate's fault -- an FMU that cannot be loaded or instantiated -- raises
+:class:`~cam_cosim.errors.TuningSetupError` instead.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import CamCosimError, ScenarioError, TuningSetupError
+from .execution import Execution
+from .metrics import restrict_to_window
+from .resolve import ResolvedSystem
+from .system import Metrics, TuneSpec
+
+__all__ = ["Evaluation", "TuningObjective", "ObjectiveMonitor", "objective_value",
+           "cutoffs_apply", "BLOCK", "STATUS_OK", "STATUS_STOPPED"]
+
+#: Intervals per block of the objective's sum, and rows between two online checks.
+BLOCK = 64
+
+#: Status of a finished evaluation, and the prefix of one stopped at its cutoff.
+STATUS_OK = "ok"
+STATUS_STOPPED = "stopped"
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluated candidate.
+
+    Attributes
+    ----------
+    value : float
+        The objective; for a ``stopped`` evaluation a lower bound (>= its cutoff); for a
+        penalised one the penalty.
+    status : str
+        ``ok``, ``stopped at t=... s: objective >= ...`` or why it was penalised.
+    wall_time : float
+        Wall-clock time (s).
+    simulated : float
+        Simulated time (s) the run covered (less than the horizon when stopped or failed).
+    """
+
+    value: float
+    status: str
+    wall_time: float
+    simulated: float = 0.0
+
+    @property
+    def stopped(self) -> bool:
+        """Whether the run was stopped at its cutoff (``value`` is a lower bound)."""
+        return self.status.startswith(STATUS_STOPPED)
+
+    @property
+    def penalised(self) -> bool:
+        """Whether the candidate failed and got the penalty."""
+        return not (self.status == STATUS_OK or self.stopped)
+
+
+def _integrand(kind: str, t: np.ndarray, e: np.ndarray) -> np.ndarray:
+    if kind == "itae":
+        return t * np.abs(e)
+    if kind == "itse":
+        return t * e * e
+    if kind == "iae":
+        return np.abs(e)
+    if kind == "ise":
+        return e * e
+    raise ValueError(f"unknown integrand {kind!r}")
+
+
+def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bool
+                      ) -> float:
+    """Trapezoid of ``integrand(kind)`` over the window, summed block by block.
+
+    ``whole``: the final value (every interval, the last block partial); else only the
+    whole blocks of the samples given (the running lower bound).
+    """
+    tw, fw = restrict_to_window(t, f, window)
+    if tw.size < 2:
+        return 0.0
+    g = _integrand(kind, tw, fw)
+    terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+    n = terms.size if whole else (terms.size // BLOCK) * BLOCK
+    total = 0.0
+    for a in range(0, n, BLOCK):
+        total += float(terms[a:min(a + BLOCK, n)].sum())
+    return total
+
+
+def _total(columns, kind: str, window, weight: float, whole: bool) -> float:
+    """Objective from ``(t, [(reference, measured)], [torque])`` columns, in fixed order."""
+    t, pairs, torques = columns
+    total = 0.0
+    for ref, meas in pairs:
+        total += _blocked_integral(t, ref - meas, kind, window, whole)
+    if weight > 0.0:
+        for tau in torques:
+            total += weight * _blocked_integral(t, tau, "ise", window, whole)
+    return total
+
+
+def cutoffs_apply(spec: TuneSpec, start: float) -> bool:
+    """Whether the objective only grows with time, so that cutoffs are exact: every
+    integrand is >= 0 when the integration starts at ``t >= 0``."""
+    t0 = spec.window[0] if spec.window is not None else start
+    return spec.objective == "iae" or t0 >= 0.0
+
+
+def objective_value(data: np.ndarray, metrics: Metrics, spec: TuneSpec) -> float:
+    """The tuning objective of one recorded run (see the module docstring).
+
+    Parameters
+    ----------
+    data : structured ndarray
+        Recorded run, ``time`` (s) first.
+    metrics : Metrics
+        Which error and torque signals.
+    spec : TuneSpec
+        The objective, window and effort weight.
+
+    Returns
+    -------
+    float
+        The objective (rad·s² for ITAE, rad²·s² for ITSE, rad·s for IAE, plus the weighted
+        effort term).
+    """
+    columns = (data["time"],
+               [(data[s.reference], data[s.measured]) for s in metrics.errors],
+               [data[name] for name in metrics.torques])
+    return _total(columns, spec.objective, spec.window, spec.effort_weight, whole=True)
+
+
+class ObjectiveMonitor:
+    """Stops a run once its running objective exceeds a cutoff (a recorder's RowMonitor).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The recorder's column names (``time`` first).
+    metrics : Metrics
+    spec : TuneSpec
+    cutoff : float
+        Stop once the running value (whole blocks only) is above this.
+
+    Attributes
+    ----------
+    first : int
+        Rows at the first check: when the first block of intervals is complete.
+    every : int
+        Rows between checks (:data:`BLOCK`): one more block each time.
+    value : float
+        The running value at the last check.
+    """
+
+    every = BLOCK
+
+    def __init__(self, names: Sequence[str], metrics: Metrics, spec: TuneSpec,
+                 cutoff: float, first_row: int = 0):
+        col = {n: i for i, n in enumerate(names)}
+        self._t = col["time"]
+        self._pairs = [(col[s.reference], col[s.measured]) for s in metrics.errors]
+        self._torques = [col[n] for n in metrics.torques]
+        self._spec = spec
+        self.cutoff = float(cutoff)
+        self.value = 0.0
+        # Blocks count intervals from the window's first sample (row ``first_row``): check
+        # when a block has just been completed.
+        self.first = first_row + BLOCK + 1
+
+    def check(self, rows: np.ndarray, n: int) -> bool:
+        """True once the running objective of ``rows[:n]`` exceeds the cutoff."""
+        block = rows[:n]
+        columns = (block[:, self._t],
+                   [(block[:, a], block[:, b]) for a, b in self._pairs],
+                   [block[:, c] for c in self._torques])
+        self.value = _total(columns, self._spec.objective, self._spec.window,
+                            self._spec.effort_weight, whole=False)
+        return self.value > self.cutoff
+
+
+def _one_line(exc) -> str:
+    if isinstance(exc, ScenarioError):  # the problems without the "N problems in" header
+        text = "; ".join(f"{p.key}: {p.message}" for p in exc.problems)
+    else:
+        text = " | ".join(str(exc).splitlines())
+    return text[:300]
+
+
+class TuningObjective:
+    """Picklable objective: run the system with a candidate's parameters, return the value.
+
+    The :class:`~cam_cosim.execution.Execution` is created on first use in each process and
+    kept, so FMUs are instantiated once per worker and only reset between evaluations.
+
+    Parameters
+    ----------
+    resolved : ResolvedSystem
+        The system to tune, resolved for tuning (its ``tuned`` variables name the vector).
+    spec : TuneSpec
+    """
+
+    def __init__(self, resolved: ResolvedSystem, spec: TuneSpec):
+        self.resolved = resolved
+        self.spec = spec
+        sim = resolved.system.simulation
+        self._cutoffs_exact = cutoffs_apply(spec, sim.start)
+        # The first recorded row inside the tuning window (blocks are counted from there).
+        row_step = sim.step * resolved.record_every
+        t0 = spec.window[0] if spec.window is not None else sim.start
+        self._first_row = max(0, math.ceil((t0 - sim.start) / row_step - 1e-9))
+        self._execution = None
+
+    def __getstate__(self):
+        return {"resolved": self.resolved, "spec": self.spec}
+
+    def __setstate__(self, state):
+        self.__init__(state["resolved"], state["spec"])
+
+    def _get_execution(self) -> Execution:
+        if self._execution is None:
+            try:
+                self._execution = Execution(self.resolved)
+            except CamCosimError as exc:
+                # Not the candidate's fault: every candidate would fail the same way.
+                raise TuningSetupError(f"cannot set up '{self.resolved.system.name}' for "
+                                       f"tuning: {exc}") from None
+        return self._execution
+
+    def evaluate(self, x: Sequence[float], cutoff: float = math.inf) -> Evaluation:
+        """Run one candidate; never raises for a failing candidate (see module docstring).
+
+        Parameters
+        ----------
+        x : sequence of float
+            Parameter values, in the order of ``spec.names``.
+        cutoff : float
+            Stop the run once the objective is sure to exceed this (``inf``: never).
+
+        Raises
+        ------
+        TuningSetupError
+            If the FMUs cannot be loaded or instantiated.
+        """
+        execution = self._get_execution()
+        start = time.perf_counter()
+        spec = self.spec
+        cutoff = float(cutoff)
+        parameters = {name: float(v) for name, v in zip(spec.names, x)}
+        monitor = None
+        if math.isfinite(cutoff) and self._cutoffs_exact:
+            names = ["time"] + [v.qualified for v in execution.resolved.recorded]
+            monitor = ObjectiveMonitor(names, self.resolved.system.metrics, spec, cutoff,
+                                       self._first_row)
+        try:
+            result = execution.run(parameters=parameters, time_limit=spec.time_limit,
+                                   monitor=monitor)
+        except CamCosimError as exc:
+            return Evaluation(spec.penalty, f"error: {_one_line(exc)}",
+                              time.perf_counter() - start)
+        wall = time.perf_counter() - start
+        t = result.data["time"]
+        simulated = float(t[-1] - t[0]) if len(t) else 0.0
+        if result.stopped_at is not None:
+            bound = min(monitor.value, spec.penalty)
+            return Evaluation(bound, f"{STATUS_STOPPED} at t={result.stopped_at:.6g} s: "
+                                     f"objective > {monitor.value!r} > cutoff {cutoff!r}",
+                              wall, simulated)
+        if not result.complete:
+            return Evaluation(spec.penalty, f"failed: {_one_line(result.error)}", wall,
+                              simulated)
+        value = objective_value(result.data, self.resolved.system.metrics, spec)
+        if not math.isfinite(value):
+            return Evaluation(spec.penalty, "non-finite objective", wall, simulated)
+        if value >= spec.penalty:
+            return Evaluation(spec.penalty, f"diverged: objective {value!r} >= penalty", wall,
+                              simulated)
+        return Evaluation(value, STATUS_OK, wall, simulated)
+
+    def __call__(self, x) -> float:
+        return self.evaluate(x).value
+
+    def close(self) -> None:
+        """Free this process's FMU instances (a later evaluation creates them again)."""
+        if self._execution is not None:
+            self._execution.close()
+            self._execution = None

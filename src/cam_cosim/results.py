@@ -1,0 +1,291 @@
+"""Results on disk: CSV files, the results folder of a run, output folders.
+
+A run writes, to ``results/<scenario>/<timestamp>/`` or to a chosen folder:
+
+* ``<variant>.csv``: the recorded variables, ``time`` first (an incomplete run is marked);
+* ``metrics.json``: per variant and error signal, RMSE, MAE, ITAE, overshoot, settling time,
+  and peak torque per torque signal, computed over the ``[metrics]`` window, with the
+  variant's status (``complete``, or ``failed`` with the error and its time);
+* ``scenario.resolved.toml``: the scenario as resolved (built-in FMUs, overrides, stop
+  time), which ``cam-cosim run`` accepts to reproduce the run;
+* ``plots/*.png``: angles against the reference, tracking errors and torques; a failed
+  variant is marked in the legends.
+
+CSV files (:func:`write_csv`) have a header line of field names and one line per row, values
+written with Python's shortest round-trip ``repr``. An incomplete result is marked by a first
+line ``# incomplete: <error>``; :func:`read_csv` understands that line.
+
+Output folders are input too (:func:`prepare_out_dir`): a folder that cannot be created or
+written to is refused with one :class:`~cam_cosim.errors.UsageError` before anything runs,
+and leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import io
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import SimulationError, UsageError
+from .metrics import compute_metrics, format_table
+from .plots import plot_results
+from .system import System
+from .toml_writer import dump_scenario
+
+__all__ = [
+    "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
+    "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
+]
+
+#: First line of a CSV file holding an incomplete result.
+INCOMPLETE_PREFIX = "# incomplete: "
+
+
+@dataclass
+class VariantOutcome:
+    """What one variant's run produced.
+
+    Attributes
+    ----------
+    name, label : str
+        The variant's name (its CSV file) and its label (tables, legends).
+    data : numpy.ndarray
+        The recorded rows, ``time`` first.
+    complete : bool
+        Whether the run reached its stop time.
+    error : SimulationError or None
+        What stopped it early.
+    wall_time : float
+        Wall-clock duration (s).
+    metrics : dict
+        :func:`cam_cosim.metrics.compute_metrics` of the recorded rows.
+    csv : Path or None
+        The CSV file, once written.
+    """
+
+    name: str
+    label: str
+    data: np.ndarray
+    complete: bool
+    error: Exception | None
+    wall_time: float
+    metrics: dict
+    csv: Path | None = None
+
+    @property
+    def display_label(self) -> str:
+        """The label, marked ``(FAILED at t = ... s)`` when the run did not complete."""
+        return self.label if self.complete else f"{self.label} {failure_label(self.error)}"
+
+
+@dataclass
+class RunReport:
+    """All variants of a run and where their files are."""
+
+    out_dir: Path | None
+    outcomes: list[VariantOutcome] = field(default_factory=list)
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        """True when any variant stopped before its stop time."""
+        return any(not o.complete for o in self.outcomes)
+
+
+def failure_label(error) -> str:
+    """``(FAILED at t = 1.2 s)``, or ``(FAILED)`` when the time is unknown."""
+    t = getattr(error, "time", None)
+    return f"(FAILED at t = {t:.6g} s)" if t is not None else "(FAILED)"
+
+
+def _one_line(error) -> str:
+    text = str(error) if error is not None else "unknown error"
+    return " | ".join(part.strip() for part in text.splitlines() if part.strip()) or "error"
+
+
+def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
+              error: BaseException | str | None = None) -> None:
+    """Write a structured result array to CSV.
+
+    Parameters
+    ----------
+    path : path-like
+    array : numpy.ndarray
+        Structured array, ``time`` first (a recorder result).
+    complete : bool
+        False marks the file: its first line is ``# incomplete: <error>``.
+    error : exception or str, optional
+        What stopped the run, for the marker line (newlines become `` | ``).
+    """
+    names = array.dtype.names
+    if not names:
+        raise ValueError("expected a structured array")
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        if not complete:
+            f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
+        csv.writer(f, lineterminator="\n").writerow(names)
+        for row in array.tolist():
+            f.write(",".join(map(repr, row)) + "\n")
+
+
+def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
+    """Read a file written by :func:`write_csv`.
+
+    Returns
+    -------
+    array : numpy.ndarray
+        Structured float64 array with the header's field names.
+    complete : bool
+        False when the file starts with the incomplete marker.
+    error : str or None
+        The marker's text.
+    """
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    lines = text.splitlines()
+    complete, error = True, None
+    if lines and lines[0].startswith(INCOMPLETE_PREFIX):
+        complete, error = False, lines[0][len(INCOMPLETE_PREFIX):]
+        lines = lines[1:]
+    if not lines:
+        raise ValueError(f"{path}: no header line")
+    names = next(csv.reader([lines[0]]))
+    body = "\n".join(lines[1:])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
+        values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+    if values.size == 0:
+        values = values.reshape(0, len(names))
+    if values.shape[1] != len(names):
+        raise ValueError(f"{path}: {values.shape[1]} values per line, {len(names)} names")
+    out = np.zeros(len(values), dtype=[(nm, np.float64) for nm in names])
+    out.view(np.float64).reshape(len(values), len(names))[:] = values
+    return out, complete, error
+
+
+def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Path:
+    """``results/<name>/<prefix><UTC timestamp>/`` below ``root`` (default: current folder).
+
+    ``name`` must already be checked as a file name (the resolver does).
+    """
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
+    return (root or Path.cwd()) / "results" / name / f"{prefix}{stamp}"
+
+
+def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
+    """Create an output folder and make sure it can be written to.
+
+    Parameters
+    ----------
+    path : path-like
+    key : str
+        The argument that named it, for the message.
+
+    Returns
+    -------
+    Path
+        The folder (it exists and is writable).
+
+    Raises
+    ------
+    UsageError
+        If it cannot be created (a parent is a file, no permission) or written to. Folders
+        created by this call are removed again.
+    """
+    path = Path(path)
+    created = []
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        created.append(probe)
+        probe = probe.parent
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(dir=path, prefix=".cam-cosim-write-test-")
+        os.close(fd)
+        os.unlink(name)
+    except OSError as e:
+        for folder in created:  # deepest first
+            shutil.rmtree(folder, ignore_errors=True)
+        reason = e.strerror or str(e)
+        raise UsageError.single(key, f"cannot write the output folder {path}: {reason}") \
+            from None
+    return path
+
+
+def _jsonable(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: Path,
+                  plots: bool = True, echo: Callable[[str], None] = print) -> RunReport:
+    """Write every result file of a run into ``out_dir`` (already prepared).
+
+    Parameters
+    ----------
+    system : System
+        The scenario (for its name, metrics and the resolved scenario file).
+    outcomes : sequence of VariantOutcome
+        One per variant run.
+    out_dir : Path
+        The results folder.
+    plots : bool
+        Write PNG plots.
+    echo : callable
+        Where the metrics table and the folder name go.
+
+    Returns
+    -------
+    RunReport
+    """
+    out_dir = Path(out_dir)
+    (out_dir / "scenario.resolved.toml").write_text(dump_scenario(system))
+    report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
+    for o in report.outcomes:
+        o.csv = out_dir / f"{o.name}.csv"
+        write_csv(o.csv, o.data, complete=o.complete, error=o.error)
+    summary = {
+        o.name: {"label": o.label, "complete": o.complete,
+                 "status": "complete" if o.complete else "failed",
+                 "error": None if o.error is None else str(o.error),
+                 "failed_at_s": getattr(o.error, "time", None),
+                 "wall_time_s": o.wall_time, "metrics": o.metrics}
+        for o in report.outcomes
+    }
+    summary_doc = {"scenario": system.name, "window_s": system.metrics.window,
+                   "unit": system.metrics.unit_label, "variants": summary}
+    (out_dir / "metrics.json").write_text(json.dumps(summary_doc, indent=2, default=_jsonable))
+    table_input = {o.display_label: o.metrics for o in report.outcomes if o.metrics}
+    if table_input:
+        echo(format_table(table_input))
+    if plots:
+        report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
+                                    system.metrics, out_dir / "plots",
+                                    labels={o.name: o.display_label for o in report.outcomes})
+    echo(f"results in {out_dir}")
+    return report
+
+
+def run_outcome(name: str, label: str, result, metrics_spec) -> VariantOutcome:
+    """A :class:`VariantOutcome` from an :class:`~cam_cosim.execution.RunResult`."""
+    metrics = compute_metrics(result.data, metrics_spec) if len(result.data) else {}
+    error = result.error
+    if not result.complete and error is None:
+        error = SimulationError(f"stopped at t={result.stopped_at!r} s", time=result.stopped_at)
+    return VariantOutcome(name, label, result.data, result.complete, error,
+                          result.wall_time, metrics)

@@ -1,0 +1,235 @@
+"""The one TOML writer of cam-cosim: resolved scenarios and parameters files.
+
+Python's standard library reads TOML but does not write it. This module writes the subset the
+project needs -- tables, arrays of tables, strings, booleans, integers, finite floats and
+arrays of those -- so that what it writes reads back (with :mod:`tomllib`) to the same values,
+floats bit for bit (``repr`` is the shortest round-trip form).
+
+* :func:`dump_scenario` writes a resolved :class:`~cam_cosim.system.System` as a scenario;
+* :func:`write_parameter_file` writes ``[instance] parameter = value`` tables, which
+  scenarios include with ``parameters_file`` (the tuner writes its results this way).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from .errors import Problem, ScenarioError
+from .fmu_build import BUILTIN_FMUS
+from .system import Instance, Metrics, System
+
+__all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
+           "write_parameter_file", "UNITS"]
+
+#: Error units of ``[metrics] unit``: name -> factor from rad.
+UNITS = {"rad": 1.0, "deg": 180.0 / math.pi}
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string holding ``text`` (quotes, backslashes, controls escaped)."""
+    out = ['"']
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ch in "\b\t\n\f\r":
+            out.append({"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def toml_key(name: str) -> str:
+    """A key as written: bare when it can be, else quoted."""
+    return name if _BARE_KEY.match(name) else toml_string(name)
+
+
+def toml_value(value: Any, where: str = "") -> str:
+    """A TOML value.
+
+    Raises
+    ------
+    ScenarioError
+        For a non-finite number or a type TOML cannot hold (``where`` names the key).
+    """
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        value = float(value)  # numpy scalars repr as "np.float64(...)"
+        if not math.isfinite(value):
+            raise ScenarioError([Problem("<dump>", where, f"cannot write {value!r}: "
+                                                          "TOML files hold finite numbers")])
+        return repr(value)
+    if isinstance(value, str):
+        return toml_string(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v, where) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{ " + ", ".join(f"{toml_key(str(k))} = {toml_value(v, where)}"
+                                for k, v in value.items()) + " }"
+    raise ScenarioError([Problem("<dump>", where,
+                                 f"cannot write a {type(value).__name__} to TOML")])
+
+
+def _is_table_array(value: Any) -> bool:
+    return (isinstance(value, (list, tuple)) and len(value) > 0
+            and all(isinstance(v, dict) for v in value))
+
+
+def _emit(lines: list[str], path: list[str], table: Mapping, array: bool = False) -> None:
+    scalars = [(k, v) for k, v in table.items()
+               if not isinstance(v, dict) and not _is_table_array(v)]
+    header = ".".join(toml_key(k) for k in path)
+    if array:
+        lines += ["", f"[[{header}]]"]
+    elif path and (scalars or not table):
+        lines += ["", f"[{header}]"]
+    for k, v in scalars:
+        lines.append(f"{toml_key(k)} = {toml_value(v, header + '.' + k)}")
+    # Tables and arrays of tables in the order given, so the text reads like a scenario.
+    for k, v in table.items():
+        if isinstance(v, dict):
+            _emit(lines, path + [k], v)
+        elif _is_table_array(v):
+            for item in v:
+                _emit(lines, path + [k], item, array=True)
+
+
+def dump_document(doc: Mapping[str, Any], comment: str = "") -> str:
+    """TOML text of a document of nested dicts (dicts become tables, lists of dicts arrays
+    of tables); ``comment`` lines go first, as ``#`` lines."""
+    lines = [f"# {line}" if line else "#" for line in comment.splitlines()]
+    _emit(lines, [], doc)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _instance_doc(inst: Instance) -> dict:
+    fmu = inst.fmu
+    if fmu not in BUILTIN_FMUS and inst.fmu_path is not None:
+        fmu = str(inst.fmu_path)
+    return {"fmu": fmu, "rate": inst.rate, "parameters": dict(inst.parameters)}
+
+
+def _unit_name(metrics: Metrics) -> str:
+    for name, scale in UNITS.items():
+        if metrics.unit_label == name and math.isclose(metrics.unit_scale, scale,
+                                                       rel_tol=1e-12):
+            return name
+    raise ScenarioError([Problem("<dump>", "metrics.unit",
+                                 f"unit {metrics.unit_label!r} with scale "
+                                 f"{metrics.unit_scale!r} cannot be written: the format "
+                                 f"knows 'rad' (1) and 'deg' (180/pi)")])
+
+
+def dump_scenario(system: System) -> str:
+    """Write a system as a scenario that loads back to an equal system.
+
+    Every value is written explicitly (parameters merged from files, inline tables and
+    overrides; defaults; variant slots in full), and file FMUs as absolute paths, so that
+    the text reproduces the run from any folder. Loading it gives a :class:`System` equal
+    to ``system`` except for ``source`` (the file it was read from).
+
+    Parameters
+    ----------
+    system : System
+
+    Returns
+    -------
+    str
+        TOML text.
+
+    Raises
+    ------
+    ScenarioError
+        If the system holds something the format cannot express (a non-finite number, a
+        unit other than rad/deg).
+    """
+    sim = system.simulation
+    doc: dict[str, Any] = {
+        "simulation": {"name": system.name, "start": sim.start, "stop": sim.stop,
+                       "step": sim.step, "algorithm": sim.algorithm},
+        "instances": {n: _instance_doc(i) for n, i in system.instances.items()},
+        "connections": [{"from": c.source, "to": c.target, "gain": c.gain,
+                         "offset": c.offset} for c in system.connections],
+    }
+    record: dict[str, Any] = {"variables": list(system.record.variables)}
+    if system.record.interval is not None:
+        record["interval"] = system.record.interval
+    doc["record"] = record
+    doc["events"] = [{"time": e.time, "set": e.target, "value": e.value}
+                     for e in system.events]
+    m = system.metrics
+    metrics: dict[str, Any] = {
+        "errors": [{"name": e.name, "reference": e.reference, "measured": e.measured}
+                   for e in m.errors],
+        "torques": list(m.torques), "settling_band": m.settling_band, "unit": _unit_name(m),
+    }
+    if m.window is not None:
+        metrics["window"] = list(m.window)
+    doc["metrics"] = metrics
+    if system.variants:
+        compare = {}
+        for vname, variant in system.variants.items():
+            entry: dict[str, Any] = {}
+            if variant.label is not None:
+                entry["label"] = variant.label
+            entry["instances"] = {n: _instance_doc(i) for n, i in variant.instances.items()}
+            compare[vname] = entry
+        doc["compare"] = compare
+    if system.tune is not None:
+        t = system.tune
+        scales = t.scales or ("linear",) * len(t.names)
+        tune: dict[str, Any] = {}
+        if t.names:   # a [tune] table without parameters is written without them
+            tune["parameters"] = {n: ([lo, hi, "log"] if sc == "log" else [lo, hi])
+                                  for n, (lo, hi), sc in zip(t.names, t.bounds, scales)}
+        tune.update({
+            "objective": t.objective, "effort_weight": t.effort_weight,
+            "penalty": t.penalty, "algorithm": t.algorithm, "population": t.population,
+            "iterations": t.iterations, "runs": t.runs, "seed": t.seed})
+        if t.window is not None:
+            tune["window"] = list(t.window)
+        if t.time_limit is not None:
+            tune["time_limit"] = t.time_limit
+        if t.variant is not None:
+            tune["variant"] = t.variant
+        doc["tune"] = tune
+    source = system.source if system.source is not None else "(no file)"
+    return dump_document(doc, comment=f"Resolved scenario written by cam-cosim from {source}.")
+
+
+def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[float],
+                         comment: str = "", fixed: Mapping[str, Mapping] | None = None) -> None:
+    """Write tuned parameters as a TOML parameters file (``[instance] param = value``).
+
+    Scenarios include it with ``parameters_file = "..."`` in an ``[instances.NAME]`` table.
+    Values are written with ``repr``, so they read back bit-identically.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+    names, x
+        ``instance.parameter`` names and their tuned values.
+    comment : str
+        Written as ``#`` lines at the top.
+    fixed : mapping, optional
+        Instance -> the parameters the tuned instances ran with that were not tuned (for
+        example an FNTSMC-LESO's ``mbar``). They are written too, before the tuned ones, so
+        that a scenario including the file reproduces the tuning's conditions exactly.
+    """
+    by_instance: dict[str, dict[str, object]] = {}
+    for name, value in zip(names, x):
+        inst, param = name.split(".", 1)
+        by_instance.setdefault(inst, dict((fixed or {}).get(inst, {})))[param] = float(value)
+    Path(path).write_text(dump_document(by_instance, comment=comment))

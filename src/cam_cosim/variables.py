@@ -1,0 +1,274 @@
+"""FMU variables as the runtime needs them, and name resolution over a system's instances.
+
+Each FMU's model description (read once per file content by
+:func:`cam_cosim.fmu_files.model_description`) becomes a tuple of :class:`Variable` records
+holding the value reference, type, causality, variability, initial, unit, start and bounds.
+:class:`VariableIndex` resolves ``"instance.variable"`` names and glob patterns over the
+instances of a system. :func:`value_problem` is the one rule deciding whether a value may be
+given to a variable (FMI 2.0 causality/variability, section 2.2.7 of the standard; type;
+declared ``min``/``max``), used when a system is resolved and when a run is given
+per-run parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from fnmatch import fnmatchcase
+from typing import Iterable, Mapping, Sequence
+
+from .fmu_files import model_description
+
+__all__ = [
+    "Variable",
+    "VariableIndex",
+    "split_name",
+    "variables_from_model_description",
+    "read_variables",
+    "value_problem",
+    "RECORDABLE_TYPES",
+]
+
+#: Variable types the observer can record (Enumeration as its integer value).
+RECORDABLE_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable of one instance.
+
+    Attributes
+    ----------
+    instance : str
+        Instance name.
+    name : str
+        Variable name within the FMU (may contain dots).
+    value_reference : int
+        FMI value reference.
+    type : str
+        ``"Real"``, ``"Integer"``, ``"Boolean"``, ``"String"`` or ``"Enumeration"``.
+    causality, variability : str
+        FMI 2.0 causality and variability.
+    initial : str or None
+        FMI 2.0 ``initial`` (with the standard's defaults filled in by fmpy).
+    unit : str or None
+        Declared unit, of the variable or of its declared type.
+    start : float, int, bool, str or None
+        Start value, converted to the variable's type.
+    min, max : float or None
+        Bounds, when declared.
+    """
+
+    instance: str
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    initial: str | None = None
+    unit: str | None = None
+    start: object = None
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def qualified(self) -> str:
+        """``"instance.variable"``."""
+        return f"{self.instance}.{self.name}"
+
+    @property
+    def settable_before_start(self) -> bool:
+        """May be given a value before or during initialization (FMI 2.0 table 2.2.7)."""
+        if self.variability == "constant":
+            return False
+        if self.causality in ("calculatedParameter", "independent"):
+            return False
+        return (self.causality in ("parameter", "input")
+                or self.initial in ("exact", "approx"))
+
+    @property
+    def settable_in_instantiated(self) -> bool:
+        """May be set between ``fmi2Instantiate`` and ``fmi2EnterInitializationMode``."""
+        return self.causality == "input" or (
+            self.variability != "constant" and self.initial in ("approx", "exact"))
+
+    @property
+    def tunable(self) -> bool:
+        """May be set between steps: an input, or a tunable parameter."""
+        return self.causality == "input" or (
+            self.causality == "parameter" and self.variability == "tunable")
+
+
+def split_name(qualified: str) -> tuple[str, str] | None:
+    """Split ``"instance.variable"`` at the first dot; None if there is no dot on either side.
+
+    Instance names cannot contain dots; variable names may.
+    """
+    if not isinstance(qualified, str):
+        return None
+    instance, dot, variable = qualified.partition(".")
+    if not dot or not instance or not variable:
+        return None
+    return instance, variable
+
+
+def _convert(text, vtype: str):
+    if text is None:
+        return None
+    try:
+        if vtype == "Real":
+            return float(text)
+        if vtype in ("Integer", "Enumeration"):
+            return int(text)
+        if vtype == "Boolean":
+            if isinstance(text, str):
+                return text.strip().lower() in ("true", "1")
+            return bool(text)
+    except (TypeError, ValueError):
+        return None
+    return text
+
+
+def variables_from_model_description(md, instance: str) -> tuple[Variable, ...]:
+    """Convert an fmpy model description's scalar variables to :class:`Variable` records."""
+    out = []
+    for v in md.modelVariables:
+        dt = v.declaredType
+        vtype = v.type
+        unit = v.unit or (getattr(dt, "unit", None) if dt is not None else None)
+        vmin = v.min if v.min is not None else (getattr(dt, "min", None) if dt else None)
+        vmax = v.max if v.max is not None else (getattr(dt, "max", None) if dt else None)
+        numeric = vtype in ("Real", "Integer", "Enumeration")
+        out.append(Variable(
+            instance=instance, name=v.name, value_reference=int(v.valueReference), type=vtype,
+            causality=v.causality or "local", variability=v.variability or "continuous",
+            initial=v.initial, unit=unit or None, start=_convert(v.start, vtype),
+            min=float(vmin) if numeric and vmin is not None else None,
+            max=float(vmax) if numeric and vmax is not None else None))
+    return tuple(out)
+
+
+def read_variables(fmu_path: str | os.PathLike, instance: str) -> tuple[Variable, ...]:
+    """Read an FMU's model description (cached, archive checked) and return its variables.
+
+    Raises
+    ------
+    FmuFileError
+        If the FMU cannot be read, is unsafe to extract, or is not FMI 2.0 co-simulation.
+    """
+    return variables_from_model_description(model_description(fmu_path), instance)
+
+
+class VariableIndex:
+    """Name resolution over the variables of every instance.
+
+    Parameters
+    ----------
+    variables : Mapping[str, Iterable[Variable]]
+        Per instance name, its variables.
+    """
+
+    def __init__(self, variables: Mapping[str, Iterable[Variable]]):
+        self._by_instance: dict[str, dict[str, Variable]] = {
+            inst: {v.name: v for v in vs} for inst, vs in variables.items()}
+
+    @property
+    def instances(self) -> tuple[str, ...]:
+        """Instance names, in the order given."""
+        return tuple(self._by_instance)
+
+    def of(self, instance: str) -> Mapping[str, Variable]:
+        """The variables of one instance, by name, in model-description order."""
+        return self._by_instance[instance]
+
+    def find(self, qualified: str) -> Variable | None:
+        """Resolve ``"instance.variable"``; None when it does not exist."""
+        parts = split_name(qualified)
+        if parts is None:
+            return None
+        inst = self._by_instance.get(parts[0])
+        return None if inst is None else inst.get(parts[1])
+
+    def variable(self, qualified: str) -> Variable:
+        """Resolve ``"instance.variable"``.
+
+        Raises
+        ------
+        KeyError
+            If the instance or variable does not exist.
+        """
+        v = self.find(qualified)
+        if v is None:
+            raise KeyError(qualified)
+        return v
+
+    def match(self, pattern: str, types: Sequence[str] | None = RECORDABLE_TYPES
+              ) -> list[Variable]:
+        """Variables whose qualified name matches a glob pattern, in instance order.
+
+        Parameters
+        ----------
+        pattern : str
+            :func:`fnmatch.fnmatchcase` pattern over ``instance.variable``.
+        types : sequence of str or None
+            Keep only these types; None keeps all.
+        """
+        found = []
+        for vs in self._by_instance.values():
+            for v in vs.values():
+                if (types is None or v.type in types) and fnmatchcase(v.qualified, pattern):
+                    found.append(v)
+        return found
+
+
+def _type_problem(var: Variable, value) -> str | None:
+    t = var.type
+    if t == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"expected a number for Real variable '{var.name}', got {value!r}"
+        if not math.isfinite(value):
+            return f"expected a finite number for '{var.name}', got {value!r}"
+    elif t in ("Integer", "Enumeration"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"expected an integer for {t} variable '{var.name}', got {value!r}"
+    elif t == "Boolean":
+        if not isinstance(value, bool):
+            return f"expected true or false for Boolean variable '{var.name}', got {value!r}"
+    elif t == "String":
+        if not isinstance(value, str):
+            return f"expected a string for String variable '{var.name}', got {value!r}"
+    if t in ("Real", "Integer", "Enumeration"):
+        if var.min is not None and value < var.min:
+            return f"{value!r} is below the minimum {var.min:g} of '{var.name}'"
+        if var.max is not None and value > var.max:
+            return f"{value!r} is above the maximum {var.max:g} of '{var.name}'"
+    return None
+
+
+def value_problem(var: Variable, value, during_run: bool = False) -> str | None:
+    """Why ``value`` cannot be given to ``var``, or None if it can.
+
+    Parameters
+    ----------
+    var : Variable
+    value : float, int, bool or str
+    during_run : bool
+        False: a start value (before or during initialization: a parameter, an input, or a
+        variable with ``initial`` exact/approx, not constant). True: a value set between
+        steps (an event: an input or a tunable parameter).
+
+    Returns
+    -------
+    str or None
+        The reason, naming what is expected.
+    """
+    if during_run:
+        if not var.tunable:
+            return (f"'{var.name}' has causality {var.causality} and variability "
+                    f"{var.variability}; an event can only set an input or a tunable parameter")
+    elif not var.settable_before_start:
+        return (f"'{var.name}' has causality {var.causality}, variability {var.variability} "
+                f"and initial {var.initial}; it cannot be set (expected a parameter, an input, "
+                "or a variable with initial exact/approx, not constant)")
+    return _type_problem(var, value)
