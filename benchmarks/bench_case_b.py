@@ -1,34 +1,32 @@
-"""Case B through the FMUs against the same model functions called directly, in one process.
+"""Case B through the master, against a bare FMU loop and against direct model calls.
 
 Usage::
 
     python benchmarks/bench_case_b.py [--repeat 5] [--scenario scenarios/case_b.toml]
+                                      [--json PATH]
 
-For each controller variant of the scenario (FNTSMC-LESO, LADRC, PID), measured in the same
-run with :func:`time.perf_counter`, best of ``--repeat``:
+For each controller variant of the scenario, measured in the same run with
+:func:`time.perf_counter`, the three runs interleaved and the best of ``--repeat`` kept
+(the machine is shared; interleaving keeps a slow spell from favouring one of them):
 
-* **FMU**: the co-simulation through :class:`cam_cosim.execution.Execution` (Jacobi, 5 s at
-  1 ms, 7 FMU instances, the scenario's recording). *First run* is constructing the execution
-  (loading the FMUs' libraries and ``fmi2Instantiate``) plus its first run; the very first
-  one in the process (*cold*) also pays the one-time costs of extracting the FMUs and
-  importing their Python code, so it is printed apart. *Reused* is a further run of an
-  execution that has already run (``fmi2Reset``, parameters applied again, initialization,
-  the steps, ``fmi2Terminate``). Building the FMUs is not timed: they are built (or taken from
-  the cache) first.
-* **direct**: the same system without FMI -- the arm, the two joint references, the two
-  disturbances and the two controllers of the variant as the pure functions of
-  :mod:`cam_cosim.models`, called in a plain Python loop with the same Jacobi coupling (every
-  model sees the others' outputs of ``t_k``; a controller's torque reaches the arm one step
-  later) and the same parameters (each FMU's start values updated with the scenario's). It
-  records the same eight signals per step. It does what a hand-written simulation would do,
-  and no more: coefficients computed once, no per-step NaN check (one check at the end).
-  The benchmark asserts that its ``q1``, ``q2`` agree with the FMU run's within 1e-9 rad,
-  so both compute the same thing.
-* **ratio**: reused FMU run over direct run.
+* **master**: a reused run of :class:`cam_cosim.execution.Execution` (``fmi2Reset``,
+  parameters applied again, initialization, the steps with their NaN checks and the
+  recording, ``fmi2Terminate``). *first run* is constructing the execution (loading the
+  libraries, ``fmi2Instantiate``) plus its first run; the very first one in the process
+  (*cold*) also pays extracting the FMUs and importing their code.
+* **bare**: the same FMU call sequence on the same instances in a bare loop -- reset, setup,
+  start values, one initialization pass, then per step the same batched ``fmi2GetReal`` of
+  the same value references, the same ``fmi2SetReal`` and ``fmi2DoStep`` -- with no NaN
+  check, no recording, no events and no watchdog. The master's overhead over this floor,
+  *master / bare*, is the figure to keep small (target at most 1.10x). The bare loop must
+  reproduce the master's final joint angles exactly (it computes the same thing).
+* **direct**: the same system without FMI -- the arm, references, disturbances and
+  controllers as the pure functions of :mod:`cam_cosim.models` in a plain Python loop with
+  the same Jacobi coupling (no per-step check, one at the end). Its ``q1``, ``q2`` must agree
+  with the master's within 1e-9 rad. *master / direct* is the whole cost of co-simulating
+  through pythonfmu FMUs (target 1.25x).
 
-Then it prints PASS or MISS against the brief's targets: the FMU co-simulation within 1.25x
-of direct calls (the ratio), and one Case B variant in under 1 s (the cold first run, the
-first runs, and the reused runs, each judged on its own line).
+Also the brief's target of one Case B variant (5 s at 1 ms) in under 1 s.
 """
 
 from __future__ import annotations
@@ -42,24 +40,26 @@ from pathlib import Path
 
 import numpy as np
 
-try:
-    from cam_cosim.execution import Execution
-except ImportError:  # run from a source checkout without installing
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-    from cam_cosim.execution import Execution
-from cam_cosim.models import cable_manipulator as arm_model
-from cam_cosim.models.disturbance import disturbance_torque
-from cam_cosim.models.fntsmc import fntsmc_coefficients, fntsmc_step
-from cam_cosim.models.joint_reference import joint_reference
-from cam_cosim.models.ladrc import ladrc_coefficients, ladrc_step
-from cam_cosim.models.pid import pid_coefficients, pid_step
-from cam_cosim.scenario import load_scenario
-from cam_cosim.system import read_variables, resolve_fmu_path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_report import Figures, add_json_argument, ensure_importable  # noqa: E402
+
+ensure_importable()
+
+from cam_cosim.execution import Execution  # noqa: E402
+from cam_cosim.models import cable_manipulator as arm_model  # noqa: E402
+from cam_cosim.models.disturbance import disturbance_torque  # noqa: E402
+from cam_cosim.models.fntsmc import fntsmc_coefficients, fntsmc_step  # noqa: E402
+from cam_cosim.models.joint_reference import joint_reference  # noqa: E402
+from cam_cosim.models.ladrc import ladrc_coefficients, ladrc_step  # noqa: E402
+from cam_cosim.models.pid import pid_coefficients, pid_step  # noqa: E402
+from cam_cosim.scenario import load_scenario  # noqa: E402
+from cam_cosim.slave import RealBuffer  # noqa: E402
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "case_b.toml"
 
-#: Targets from the brief.
-TARGET_RATIO = 1.25
+#: Targets.
+TARGET_BARE_RATIO = 1.10
+TARGET_DIRECT_RATIO = 1.25
 TARGET_WALL_S = 1.0
 
 #: Recorded signals compared (and recorded by the direct loop), in this order.
@@ -77,16 +77,12 @@ COUPLING = {(f"ref{j}.{s}", f"ctrl{j}.{s}") for j in (1, 2)
 TOLERANCE_RAD = 1e-9
 
 
-def instance_values(instance) -> dict:
-    """Parameter values an FMU instance runs with: its start values, then the scenario's.
-
-    Values are converted to the variable's type, as the execution does when it sets them.
-    """
-    variables = {v.name: v for v in read_variables(resolve_fmu_path(instance), instance.name)}
-    values = {name: v.start for name, v in variables.items()}
-    for name, value in instance.parameters.items():
-        kind = variables[name].type
-        values[name] = float(value) if kind == "Real" else int(value)
+def instance_values(resolved, name: str) -> dict:
+    """Parameter values an instance runs with: its start values, then the scenario's."""
+    values = {v.name: v.start for v in resolved.index.of(name).values()}
+    for sv in resolved.start_values[name]:
+        values[sv.variable.name] = (float(sv.value) if sv.variable.type == "Real"
+                                    else int(sv.value))
     return values
 
 
@@ -120,8 +116,9 @@ def controller(fmu: str, p: dict, h: float):
     return step
 
 
-def direct_setup(system):
+def direct_setup(resolved):
     """Everything the direct loop needs that does not depend on the run: parameters."""
+    system = resolved.system
     got = {(c.source, c.target) for c in system.connections}
     if got != COUPLING or any(c.gain != 1.0 or c.offset != 0.0 for c in system.connections):
         raise SystemExit("the scenario's connections are not the ones the direct loop "
@@ -129,7 +126,7 @@ def direct_setup(system):
     sim = system.simulation
     if sim.algorithm != "jacobi" or any(i.rate != 1 for i in system.instances.values()):
         raise SystemExit("the direct loop implements Jacobi with every rate 1")
-    values = {name: instance_values(inst) for name, inst in system.instances.items()}
+    values = {name: instance_values(resolved, name) for name in resolved.names}
     # The arm FMU starts from DEFAULT_ARM itself; its model description declares those start
     # values to 16 significant digits only (a few differ in the last bit), so take the
     # defaults from the model module and the scenario's values on top.
@@ -139,10 +136,11 @@ def direct_setup(system):
     return sim, values, arm_p
 
 
-def direct_run(system, sim, values, arm_p) -> np.ndarray:
+def direct_run(resolved, sim, values, arm_p) -> np.ndarray:
     """Case B with the model functions called directly; rows of :data:`SIGNALS` at ``t_k``."""
+    system = resolved.system
     start, h = sim.start, sim.step
-    n = int(round((sim.stop - start) / h))
+    n = resolved.n_steps
     a = values["arm"]
     r1, r2 = ([p[k] for k in ("mode", "q0", "qf", "t_step", "t0", "duration")]
               for p in (values["ref1"], values["ref2"]))
@@ -183,14 +181,107 @@ def direct_run(system, sim, values, arm_p) -> np.ndarray:
     return out
 
 
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    """Smallest wall time (s) of ``repeat`` calls, and the last call's result."""
-    best, result = math.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
+class BareLoop:
+    """The master's FMU call sequence on an execution's instances, and nothing else.
+
+    Per instance it reads the same value references as the master (the connected outputs
+    and the recorded ones, in one batched ``fmi2GetReal``) and writes the same inputs (one
+    batched ``fmi2SetReal``); it moves values along the links with one ``take``.
+    """
+
+    def __init__(self, execution: Execution):
+        resolved = execution.resolved
+        self.slaves = [execution.slaves[n] for n in resolved.names]
+        self.execution = execution
+        position = {n: i for i, n in enumerate(resolved.names)}
+        wanted: list[list[int]] = [[] for _ in self.slaves]
+        for ln in resolved.links:
+            wanted[ln.source].append(ln.source_vr)
+        for v in resolved.recorded:
+            if v.type == "Real" and v.causality == "output":
+                wanted[position[v.instance]].append(v.value_reference)
+        reads, flat = [], []
+        for i, vrs in enumerate(wanted):
+            vrs = list(dict.fromkeys(vrs))
+            if vrs:
+                reads.append((i, vrs))
+                flat += [(i, vr) for vr in vrs]
+        pos = {key: j for j, key in enumerate(flat)}
+        self.outputs = np.zeros(len(flat))
+        self.reads = []
+        o = 0
+        for i, vrs in reads:
+            self.reads.append((self.slaves[i], RealBuffer(vrs, self.outputs[o:o + len(vrs)])))
+            o += len(vrs)
+        links = sorted(resolved.links, key=lambda ln: ln.target)
+        self.inputs = np.zeros(len(links))
+        self.src = np.array([pos[(ln.source, ln.source_vr)] for ln in links], dtype=np.intp)
+        self.sets = []
+        a = 0
+        while a < len(links):
+            b = a
+            while b < len(links) and links[b].target == links[a].target:
+                b += 1
+            self.sets.append((self.slaves[links[a].target],
+                              RealBuffer([ln.target_vr for ln in links[a:b]],
+                                         self.inputs[a:b])))
+            a = b
+        self.resolved = resolved
+
+    def run(self) -> np.ndarray:
+        """One run from reset to terminate; returns the outputs at the end."""
+        sim = self.resolved.system.simulation
+        start, h, n = sim.start, sim.step, self.resolved.n_steps
+        slaves, reads, sets = self.slaves, self.reads, self.sets
+        outputs, inputs, src = self.outputs, self.inputs, self.src
+        for s in slaves:
+            s.reset()
+            s.setup_experiment(start, start + n * h)
+        for name, s in zip(self.resolved.names, slaves):
+            for sv in self.resolved.start_values[name]:
+                v = sv.variable
+                if v.type == "Real":
+                    s.set_real_values([v.value_reference], [float(sv.value)])
+                else:
+                    s.set_integer([v.value_reference], [int(sv.value)])
+        for s in slaves:
+            s.enter_initialization_mode()
+        for _ in range(3):   # the master settles initial values in about this many passes
+            for s, buf in reads:
+                s.get_real(buf)
+            outputs.take(src, out=inputs, mode="clip")
+            for s, buf in sets:
+                s.set_real(buf)
+        for s in slaves:
+            s.exit_initialization_mode()
+        for s, buf in reads:
+            s.get_real(buf)
+        for k in range(n):
+            t = start + k * h
+            for s, buf in reads:
+                s.get_real(buf)
+            outputs.take(src, out=inputs, mode="clip")
+            for s, buf in sets:
+                s.set_real(buf)
+            for s in slaves:
+                s.do_step(t, h)
+        for s, buf in reads:
+            s.get_real(buf)
+        for s in slaves:
+            s.terminate()
+        return outputs.copy()
+
+    def angle(self, name: str) -> float:
+        """The last value read of output ``instance.variable``."""
+        var = self.resolved.index.variable(name)
+        i = self.resolved.names.index(var.instance)
+        o = 0
+        for s, buf in self.reads:
+            if s is self.slaves[i]:
+                j = list(buf.vrs).index(var.value_reference)
+                return float(self.outputs[o + j])
+            o += len(buf)
+        raise KeyError(name)
 
 
 def verdict(ok: bool) -> str:
@@ -199,75 +290,104 @@ def verdict(ok: bool) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5, help="best of N (default 5)")
+    parser.add_argument("--repeat", type=int, default=9, help="best of N (default 9)")
     parser.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
+    add_json_argument(parser)
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
+    figures = Figures("bench_case_b")
 
-    base = load_scenario(args.scenario)
-    variants = list(base.variants.values())
-    systems = [(v.label or v.name, base.with_variant(v)) for v in variants]
-    for _, system in systems:  # build (or fetch from the cache) outside the timings
-        for inst in system.instances.values():
-            resolve_fmu_path(inst)
-    sim = base.simulation
-    n = int(round((sim.stop - sim.start) / sim.step))
+    scenario = load_scenario(args.scenario)   # builds the FMUs outside the timings
+    first = next(iter(scenario.variants.values()))
+    sim, n = first.system.simulation, first.n_steps
     print(f"{args.scenario.name}: {sim.stop - sim.start:g} s at {sim.step:g} s = {n} steps, "
-          f"{len(base.instances)} instances, {sim.algorithm}; best of {args.repeat}")
-    header = (f"{'variant':<12} {'cold 1st':>9} {'1st run':>9} {'reused':>9} "
-              f"{'us/step':>8} {'direct':>9} {'us/step':>8} {'ratio':>6} {'q diff':>8} "
-              f"{'all diff':>8}")
+          f"{len(first.names)} instances, {sim.algorithm}; best of {args.repeat}, interleaved")
+    header = (f"{'variant':<20} {'cold 1st':>9} {'1st run':>9} {'master':>8} {'us/step':>8} "
+              f"{'bare':>8} {'direct':>8} {'m/bare':>7} {'m/direct':>8} {'q diff':>8}")
     print(header)
     print("-" * len(header))
-    results = []
-    for label, system in systems:
-        # (a) through the FMUs: construction + first run, then reused runs.
-        first_times, cold = [], None
-        for _ in range(args.repeat):
+    figures["steps"] = n
+    rows = []
+    for name, resolved in scenario.variants.items():
+        label = scenario.labels[name]
+        t0 = time.perf_counter()
+        execution = Execution(resolved)
+        result = execution.run(raise_errors=True)
+        cold = time.perf_counter() - t0
+        execution.close()
+        first_times = []
+        for _ in range(min(args.repeat, 3)):
             t0 = time.perf_counter()
-            execution = Execution(system)
-            fmu_result = execution.run(raise_errors=True)
+            ex = Execution(resolved)
+            ex.run(raise_errors=True)
             first_times.append(time.perf_counter() - t0)
-            if cold is None:
-                cold = first_times[-1]
-            if len(first_times) < args.repeat:
-                execution.close()
-        with execution:
-            reused, fmu_result = best_of(lambda: execution.run(raise_errors=True), args.repeat)
-        # (b) the same system, the same model functions, no FMI.
-        setup = direct_setup(system)
-        direct, rows = best_of(lambda: direct_run(system, *setup), args.repeat)
-        fmu_rows = np.column_stack([fmu_result.data[s] for s in SIGNALS])
-        if fmu_rows.shape != rows.shape:
-            raise SystemExit(f"{label}: FMU run has {fmu_rows.shape} values, direct "
-                             f"{rows.shape}")
-        dq = float(np.max(np.abs(fmu_rows[:, 2:4] - rows[:, 2:4])))
-        d_all = float(np.max(np.abs(fmu_rows - rows)))
+            ex.close()
+        setup = direct_setup(resolved)
+        master_t, bare_t, direct_t = [], [], []
+        with Execution(resolved) as execution:
+            bare = BareLoop(execution)
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                result = execution.run(raise_errors=True)
+                master_t.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                bare.run()
+                bare_t.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                direct = direct_run(resolved, *setup)
+                direct_t.append(time.perf_counter() - t0)
+            bare_q = (bare.angle("arm.q1"), bare.angle("arm.q2"))
+        master_rows = np.column_stack([result.data[s] for s in SIGNALS])
+        dq = float(np.max(np.abs(master_rows[:, 2:4] - direct[:, 2:4])))
         if not dq < TOLERANCE_RAD:  # also refuses NaN
-            raise SystemExit(f"{label}: the direct run's q1, q2 differ from the FMU run's by "
-                             f"{dq:.3g} rad (tolerance {TOLERANCE_RAD:g}): not the same system")
-        ratio = reused / direct
-        results.append((label, cold, min(first_times), reused, direct, ratio))
-        print(f"{label:<12} {cold:>8.3f}s {min(first_times):>8.3f}s {reused:>8.3f}s "
-              f"{reused / n * 1e6:>8.1f} {direct:>8.3f}s {direct / n * 1e6:>8.1f} "
-              f"{ratio:>5.2f}x {dq:>8.2g} {d_all:>8.2g}")
-
-    print(f"q diff: max |FMU run - direct run| of q1, q2 (rad); all diff: the same over all "
-          f"{len(SIGNALS)} recorded signals")
+            raise SystemExit(f"{label}: the direct run's q1, q2 differ from the master's by "
+                             f"{dq:.3g} rad: not the same system")
+        master_q = (float(result.data["arm.q1"][-1]), float(result.data["arm.q2"][-1]))
+        if bare_q != master_q:
+            raise SystemExit(f"{label}: the bare loop ends at q = {bare_q}, the master at "
+                             f"{master_q}: not the same call sequence")
+        m, b, d = min(master_t), min(bare_t), min(direct_t)
+        # Each master run is paired with the bare run right after it: the median of the
+        # pairs' ratios is robust to a slow spell of the machine, as the bests are.
+        paired = float(np.median(np.array(master_t) / np.array(bare_t)))
+        rows.append((name, label, cold, min(first_times), m, b, d))
+        print(f"{label:<20} {cold:>8.3f}s {min(first_times):>8.3f}s {m:>7.3f}s "
+              f"{m / n * 1e6:>8.1f} {b:>7.3f}s {d:>7.3f}s {m / b:>6.3f}x {m / d:>7.2f}x "
+              f"{dq:>8.2g}   (paired median m/bare {paired:.3f}x)")
+        figures[f"{name}.master_over_bare_paired_median"] = paired
+        for key, value in (("cold_first_run_s", cold), ("first_run_s", min(first_times)),
+                           ("master_s", m), ("master_us_per_step", m / n * 1e6),
+                           ("bare_s", b), ("direct_s", d), ("master_over_bare", m / b),
+                           ("master_over_direct", m / d), ("q_diff_rad", dq)):
+            figures[f"{name}.{key}"] = value
+    print("master: a reused run; bare: the same FMU calls with nothing else; direct: the "
+          "model functions without FMI. q diff: max |master - direct| of q1, q2 (rad).\n"
+          "Ratios are of the best times; the paired median is the median over the "
+          "interleaved (master, bare) pairs.")
     print()
-    print(f"Target: FMU co-simulation within {TARGET_RATIO}x of direct calls (reused run / "
-          "direct run)")
-    for label, _, _, _, _, ratio in results:
-        print(f"  {verdict(ratio <= TARGET_RATIO)}  {label:<12} {ratio:.2f}x")
+    worst_bare = max(r[4] / r[5] for r in rows)
+    worst_direct = max(r[4] / r[6] for r in rows)
+    print(f"Target: the master within {TARGET_BARE_RATIO}x of the bare FMU loop")
+    for name, label, _, _, m, b, _ in rows:
+        print(f"  {verdict(m / b <= TARGET_BARE_RATIO)}  {label:<20} {m / b:.3f}x")
+    print(f"Target: FMU co-simulation within {TARGET_DIRECT_RATIO}x of direct calls")
+    for name, label, _, _, m, _, d in rows:
+        print(f"  {verdict(m / d <= TARGET_DIRECT_RATIO)}  {label:<20} {m / d:.2f}x")
     print(f"Target: one Case B variant ({sim.stop - sim.start:g} s at {sim.step:g} s) in "
           f"under {TARGET_WALL_S:g} s")
-    for label, cold, first, reused, _, _ in results:
-        print(f"  {verdict(cold < TARGET_WALL_S)}  {label:<12} cold first run incl. "
+    for name, label, cold, first_run, m, _, _ in rows:
+        print(f"  {verdict(cold < TARGET_WALL_S)}  {label:<20} cold first run incl. "
               f"instantiate {cold:.3f} s")
-        print(f"  {verdict(first < TARGET_WALL_S)}  {label:<12} first run incl. "
-              f"instantiate {first:.3f} s")
-        print(f"  {verdict(reused < TARGET_WALL_S)}  {label:<12} reused run {reused:.3f} s")
+        print(f"  {verdict(first_run < TARGET_WALL_S)}  {label:<20} first run incl. "
+              f"instantiate {first_run:.3f} s")
+        print(f"  {verdict(m < TARGET_WALL_S)}  {label:<20} reused run {m:.3f} s")
+    figures["worst_master_over_bare"] = worst_bare
+    figures["worst_master_over_direct"] = worst_direct
+    figures["target_master_over_bare"] = TARGET_BARE_RATIO
+    figures["target_master_over_direct"] = TARGET_DIRECT_RATIO
+    figures["bare_target_met"] = worst_bare <= TARGET_BARE_RATIO
+    figures.write(args.json)
     return 0
 
 

@@ -396,24 +396,28 @@ class CctRaiser(Fmi2Slave):
         return True
 '''),
     "nan": ("cct_nan", '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
 class CctNan(Fmi2Slave):
-    """y = u until t >= nan_at, then NaN."""
+    """y = u until t >= nan_at, then NaN (or +inf when infinite = 1)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.nan_at = 0.3
+        self.infinite = 0
         self.u = 0.0
         self.y = 0.0
         self.register_variable(Real("nan_at", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed))
+        self.register_variable(Integer("infinite", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed))
         self.register_variable(Real("u", causality=Fmi2Causality.input))
         self.register_variable(Real("y", causality=Fmi2Causality.output))
 
     def do_step(self, current_time, step_size):
-        self.y = float("nan") if current_time >= self.nan_at - 1e-12 else self.u
+        bad = float("inf") if self.infinite else float("nan")
+        self.y = bad if current_time >= self.nan_at - 1e-12 else self.u
         return True
 '''),
 }

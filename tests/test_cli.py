@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -20,6 +21,7 @@ CASE_B = ROOT / "scenarios" / "case_b.toml"
 
 def _copy_case_b(tmp_path: Path) -> Path:
     """Case B and its gain files in a scratch folder (so tests can edit it)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     shutil.copy(CASE_B, tmp_path / "case_b.toml")
     shutil.copytree(ROOT / "scenarios" / "gains", tmp_path / "gains")
     return tmp_path / "case_b.toml"
@@ -195,3 +197,252 @@ def test_help_on_every_command(capsys):
             main([cmd, "--help"])
         assert exc.value.code == 0
         assert "usage" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- hostile input
+# Each of these got through once: a traceback, a file outside the output folder, a wait,
+# or a silent surprise. Bad input is exit code 2, one message, nothing written.
+
+
+def _edit(path: Path, old: str, new: str) -> Path:
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def _nothing_written(root: Path) -> bool:
+    return not any(p.name == "results" or p.name == "x" for p in root.rglob("*"))
+
+
+@pytest.mark.parametrize("name", ["../../../x", "ABSOLUTE", "..", "a b"])
+def test_a_scenario_name_that_would_leave_the_results_folder_is_refused(
+        tmp_path, cli_cache, capsys, monkeypatch, name):
+    work = tmp_path / "deep" / "er" / "work"
+    work.mkdir(parents=True)
+    if name == "ABSOLUTE":
+        name = str(tmp_path / "x")
+    scenario = _edit(_copy_case_b(work), 'name = "case_b"', f'name = "{name}"')
+    monkeypatch.chdir(work)
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "simulation.name" in err and "file or folder name" in err
+    assert main(["run", str(scenario), "--variant", "pid", "--no-plots"]) == 2
+    assert _nothing_written(tmp_path)
+
+
+@pytest.mark.parametrize("variant", ['"../../../x"', '"ABSOLUTE"', '""'])
+def test_a_variant_name_that_would_leave_the_output_folder_is_refused(
+        tmp_path, cli_cache, capsys, variant):
+    if variant == '"ABSOLUTE"':
+        variant = f'"{tmp_path / "x"}"'
+    scenario = _edit(_copy_case_b(tmp_path / "s"), "[compare.pid]", f"[compare.{variant}]")
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert f"compare.{variant}" in err and "(variant" not in err
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--no-plots"]) == 2
+    assert not out.exists() and not (tmp_path / "x").exists()
+
+
+def _zip(path: Path, members: dict) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def test_check_refuses_an_fmu_that_run_would_refuse(tmp_path, cli_cache, capsys, builtin_fmu):
+    import zipfile
+
+    good = builtin_fmu("pid")
+    with zipfile.ZipFile(good) as zf:
+        members = {i.filename: zf.read(i) for i in zf.infolist()}
+    scenario = _copy_case_b(tmp_path / "s")
+    evil = _zip(tmp_path / "s" / "evil.fmu", {**members, "../../escaped.txt": "x"})
+    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml" }',
+          'instances.ctrl1 = { fmu = "evil.fmu", parameters_file = "gains/case_a_tuned_pid.toml" }')
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "compare.pid.instances.ctrl1.fmu" in err and "../../escaped.txt" in err
+    assert "escapes the extraction folder" in err
+    assert not (tmp_path / "escaped.txt").exists() and evil.exists()
+
+
+def test_a_recording_that_cannot_fit_in_memory_is_refused_by_check(tmp_path, cli_cache, capsys):
+    scenario = _edit(_copy_case_b(tmp_path), "step = 1e-3", "step = 1e-9")
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "GiB" in err and "larger step" in err and "Traceback" not in err
+    # A fine step with a coarse recording fits: check says how to record less.
+    _edit(scenario, "step = 1e-9", "step = 1e-7")
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "[record] interval" in err
+    _edit(scenario, "[record]\n", "[record]\ninterval = 1e-3\n")
+    assert main(["check", str(scenario)]) == 0
+
+
+def test_a_rate_larger_than_the_run_is_refused(tmp_path, cli_cache, capsys):
+    scenario = _edit(_copy_case_b(tmp_path), '[instances.arm]\nfmu = "manipulator"',
+                     '[instances.arm]\nfmu = "manipulator"\nrate = 100000000000000000')
+    assert main(["check", str(scenario)]) == 2
+    assert "instances.arm.rate" in capsys.readouterr().err
+
+
+def test_toml_nested_too_deeply_is_a_syntax_problem(tmp_path, capsys):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 200_000 + "]" * 200_000 + "\n")
+    assert main(["check", str(deep)]) == 2
+    err = capsys.readouterr().err
+    assert "<syntax>" in err and "nested too deeply" in err and "Traceback" not in err
+
+
+def test_an_output_folder_under_a_file_is_refused_before_anything_runs(tmp_path, cli_cache,
+                                                                      capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    rc = main(["run", str(CASE_B), "--variant", "pid", "--out", str(blocker / "x")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and "Not a directory" in err
+    assert blocker.read_text() == "not a folder"
+
+
+def test_problems_of_a_variant_and_of_set_name_their_own_key(tmp_path, cli_cache, capsys):
+    scenario = _copy_case_b(tmp_path)
+    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml" }',
+          'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml", '
+          'parameters = { kp = -1.0 } }')
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "compare.pid.instances.ctrl1.parameters.kp: -1.0 is below the minimum" in err
+    assert "instances.ctrl1.parameters.kp" not in err.replace("compare.pid.instances", "")
+    assert main(["run", str(CASE_B), "--variant", "pid", "--set", "ctrl2.tau_max=-3",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "command line: --set ctrl2.tau_max: -3 is below the minimum" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_file_problem_and_an_fmu_problem_are_reported_together(tmp_path, cli_cache, capsys):
+    scenario = _edit(_copy_case_b(tmp_path), "step = 1e-3", "step = 3e-3")
+    _edit(scenario, "parameters = { mode = 1, amplitude = 2.0, omega = 3.141592653589793 }",
+          "parameters = { mode = 1, amplitude = 2.0, omegaa = 3.141592653589793 }")
+    assert main(["check", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "simulation.step" in err and "instances.dist1.parameters.omegaa" in err
+
+
+def test_a_warning_is_printed_once(tmp_path, cli_cache, capsys):
+    scenario = _edit(_copy_case_b(tmp_path), '[[connections]]\nfrom = "dist2.tau"\n'
+                                             'to = "arm.tau_ext2"\n', "")
+    assert main(["run", str(scenario), "--variant", "pid", "--no-plots", "--stop", "1.2",
+                 "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("input 'tau_ext2' is not connected") == 1
+
+
+def test_gauss_seidel_names_the_connections_that_close_a_loop(tmp_path, cli_cache, capsys):
+    scenario = _edit(_copy_case_b(tmp_path), 'algorithm = "jacobi"',
+                     'algorithm = "gauss-seidel"')
+    assert main(["check", str(scenario)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("closes a loop") == 2
+    assert "connections[5]: 'ctrl1.tau' -> 'arm.u1'" in err and "one-step delay" in err
+
+
+def test_set_reaches_the_slot_whatever_fmu_a_variant_puts_there(tmp_path, cli_cache, capsys):
+    # As docs/scenario_format.md says: every variant's slot ctrl1 gets it, and a variant
+    # whose FMU has no such parameter is named.
+    assert main(["check", str(CASE_B)]) == 0
+    rc = main(["run", str(CASE_B), "--set", "ctrl1.kp=3", "--out", str(tmp_path / "o")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "--set ctrl1.kp: (variants 'fntsmc_leso', 'fntsmc_leso_hand') instance 'ctrl1' " \
+           "has no variable 'kp'" in err
+    assert "--set ctrl1.kp: (variants 'ladrc', 'ladrc_hand') instance 'ctrl1' has no " \
+           "variable 'kp'" in err
+    out = tmp_path / "pid"
+    assert main(["run", str(CASE_B), "--set", "ctrl1.kp=3", "--variant", "pid",
+                 "--variant", "pid_hand", "--stop", "1.1", "--no-plots",
+                 "--out", str(out)]) == 0
+    import tomllib
+
+    resolved = tomllib.loads((out / "scenario.resolved.toml").read_text())
+    for variant in ("pid", "pid_hand"):
+        assert resolved["compare"][variant]["instances"]["ctrl1"]["parameters"]["kp"] == 3
+        assert resolved["compare"][variant]["instances"]["ctrl2"]["parameters"]["kp"] != 3
+
+
+def test_a_failed_variant_is_marked_in_the_table_the_metrics_and_the_legends(
+        tmp_path, cli_cache, capsys):
+    from cam_cosim.fmu_build import build_fmu
+
+    script = tmp_path / "failing.py"
+    script.write_text(FAILING_CONTROLLER)
+    fmu = build_fmu(script, tmp_path / "fmus")
+    scenario = _copy_case_b(tmp_path)
+    scenario.write_text(scenario.read_text() + f'''
+[compare.broken]
+label = "broken"
+instances.ctrl1 = {{ fmu = "{fmu.as_posix()}", parameters = {{ t_fail = 0.5 }} }}
+''')
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--variant", "pid", "--variant", "broken",
+                 "--stop", "1.5", "--out", str(out)]) == 1
+    table = capsys.readouterr().out
+    assert "broken (FAILED at t = 0.5 s)" in table
+    metrics = json.loads((out / "metrics.json").read_text())["variants"]
+    assert metrics["broken"]["status"] == "failed" and metrics["broken"]["failed_at_s"] == 0.5
+    assert metrics["pid"]["status"] == "complete"
+
+
+def test_an_infinite_output_stops_the_run_without_numpy_warnings(tmp_path, capsys):
+    import warnings
+
+    from cosim_testkit import build_test_fmus
+
+    fmus = build_test_fmus(tmp_path_factory=_Factory(tmp_path))
+    scenario = tmp_path / "inf.toml"
+    scenario.write_text(f'''
+[simulation]
+stop = 1.0
+step = 0.01
+
+[instances.src]
+fmu = "{fmus['integrator'].as_posix()}"
+parameters = {{ x0 = 1.0 }}
+
+[instances.bad]
+fmu = "{fmus['nan'].as_posix()}"
+parameters = {{ nan_at = 0.5, infinite = 1 }}
+
+[[connections]]
+from = "src.y"
+to = "bad.u"
+
+[[connections]]
+from = "bad.y"
+to = "src.u"
+''')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["run", str(scenario), "--out", str(tmp_path / "o"), "--no-plots"]) == 1
+    assert [w for w in caught if issubclass(w.category, RuntimeWarning)] == []
+    text = "".join(capsys.readouterr())
+    assert "instance 'bad'" in text and "'y' is inf" in text and "t=0.51" in text
+
+
+class _Factory:
+    """A stand-in for pytest's tmp_path_factory, for build_test_fmus."""
+
+    def __init__(self, root):
+        self.root = root
+
+    def mktemp(self, name):
+        path = self.root / name
+        path.mkdir(exist_ok=True)
+        return path

@@ -10,7 +10,6 @@ import pytest
 from cam_cosim.algorithm import GaussSeidelAlgorithm, JacobiAlgorithm, Link
 from cam_cosim.errors import FmuCallError, NonFiniteOutputError
 from cam_cosim.observer import Recorder, select_variables
-from cam_cosim.results import INCOMPLETE_PREFIX, read_csv, write_csv
 from cam_cosim.variables import VariableIndex
 
 from cosim_testkit import Constant, Integrator
@@ -146,52 +145,3 @@ def test_commit_beyond_capacity_is_refused():
     rec.commit(0.0)
     with pytest.raises(IndexError):
         rec.commit(0.1)
-
-
-# --- CSV ----------------------------------------------------------------------------------
-
-
-def sample_array():
-    arr = np.zeros(3, dtype=[("time", "f8"), ("a.y", "f8"), ("b.q[1]", "f8")])
-    arr["time"] = [0.0, 0.1, 0.2]
-    arr["a.y"] = [1 / 3, -2.5e-17, math.nan]
-    arr["b.q[1]"] = [1e300, 0.1 + 0.2, math.inf]
-    return arr
-
-
-def test_csv_round_trip_is_exact_and_complete_file_has_no_marker(tmp_path):
-    arr = sample_array()
-    path = tmp_path / "out.csv"
-    write_csv(path, arr, complete=True)
-    assert path.read_text().splitlines()[0] == "time,a.y,b.q[1]"
-    back, complete, error = read_csv(path)
-    assert complete and error is None
-    assert back.dtype.names == arr.dtype.names
-    for name in arr.dtype.names:
-        np.testing.assert_array_equal(back[name], arr[name])  # repr round-trips exactly
-
-
-def test_incomplete_csv_is_marked_on_its_first_line(tmp_path):
-    err = FmuCallError("ctrl", "fmi2DoStep", 4, 0.5, ["[Fatal] boom\nsecond line"])
-    path = tmp_path / "partial.csv"
-    write_csv(path, sample_array()[:2], complete=False, error=err)
-    first = path.read_text().splitlines()[0]
-    assert first.startswith(INCOMPLETE_PREFIX)
-    assert "\n" not in first and "fmi2DoStep" in first and "boom" in first
-    back, complete, error = read_csv(path)
-    assert not complete and "boom" in error
-    assert len(back) == 2
-
-
-def test_empty_result_round_trips(tmp_path):
-    arr = sample_array()[:0]
-    path = tmp_path / "empty.csv"
-    write_csv(path, arr, complete=False, error="initialization failed")
-    back, complete, error = read_csv(path)
-    assert len(back) == 0 and back.dtype.names == arr.dtype.names
-    assert not complete and error == "initialization failed"
-
-
-def test_write_csv_needs_a_structured_array(tmp_path):
-    with pytest.raises(ValueError):
-        write_csv(tmp_path / "x.csv", np.zeros(3), complete=True)

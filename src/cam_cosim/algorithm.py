@@ -646,39 +646,59 @@ class JacobiAlgorithm(FixedStepAlgorithm):
                  events: EventSchedule | None = None) -> int | None:
         """Run ``n_steps`` Jacobi macro steps; see :meth:`FixedStepAlgorithm.simulate`."""
         n = int(n_steps)
+        sampling = False
         if observer is not None:
             self._attach(observer, start, True)
             sample, commit, row_flags = observer.sample, observer.commit, observer.row_flags
+            # With the outputs copied at commit, only instances with something else to
+            # record (or read only for the recorder) are ever sampled.
+            sampling = any(any(u.flags) for u in self._units)
         next_event = events.next_k if events is not None else n + 1
         outputs, zeros, inputs = self.outputs, self._zeros, self.inputs
         take, src_index, identity = self._take, self._src_index, self._identity
         table, period = self._due_table, self._period
+        # The hot loop calls bound methods held in tuples: per step and instance, nothing
+        # is looked up. Steps before `tail` are never shortened (no step passes t_n).
+        bound = None
+        if table is not None:
+            bound = [(tuple((u.slave.get_real, u.read_buf) for u in reads),
+                      tuple((u.slave.set_real, u.in_buf) for u in sets),
+                      tuple((u.slave.do_step, u.rate * step) for u in due), due)
+                     for due, reads, sets in table]
+        tail = n - max(self.rates, default=1) + 1 if bound is not None else 0
         for k in range(n):
             t = start + k * step
             if k == next_event:
                 next_event = events.apply(k)
-            due, reads, sets = table[k % period] if table is not None else self._entry(k)
-            for u in reads:
-                u.slave.get_real(u.read_buf)
+            if k < tail:
+                gets, puts, steps, due = bound[k % period]
+            else:
+                due, reads, sets = table[k % period] if table is not None else self._entry(k)
+                gets = tuple((u.slave.get_real, u.read_buf) for u in reads)
+                puts = tuple((u.slave.set_real, u.in_buf) for u in sets)
+                steps = tuple((u.slave.do_step, u.rate * step if k + u.rate <= n
+                               else (n - k) * step) for u in due)
+            for get, buf in gets:
+                get(buf)
             if outputs.dot(zeros) != 0.0:
                 self._check_all(t)
             take(src_index, out=inputs, mode="clip")
             if not identity:
                 np.multiply(inputs, self._gain, out=inputs)
                 np.add(inputs, self._offset, out=inputs)
-            for u in sets:
-                u.slave.set_real(u.in_buf)
+            for put, buf in puts:
+                put(buf)
             if observer is not None:
-                for u in due:
-                    if u.flags[k]:
-                        if u.lazy:
-                            self._read_unit(u, t)
-                        sample(u.index, t)
+                if sampling:
+                    for u in due:
+                        if u.flags[k]:
+                            if u.lazy:
+                                self._read_unit(u, t)
+                            sample(u.index, t)
                 if row_flags[k] and commit(t):
                     return k
-            for u in due:
-                r = u.rate
-                u.slave.do_step(t, r * step if k + r <= n else (n - k) * step)
+            for do_step, hh in steps:
+                do_step(t, hh)
         self._finish(start + n * step, n, observer, already_read=False)
         return None
 

@@ -196,8 +196,8 @@ class DaskEvaluator:
     objective : TuningObjective
     address : str or distributed.Client
         Scheduler address (``tcp://host:8786``) or an existing client.
-    timeout : float
-        Seconds allowed to connect.
+    timeout : float, optional
+        Seconds allowed to connect (default :data:`CONNECT_TIMEOUT_S`).
 
     Raises
     ------
@@ -205,12 +205,13 @@ class DaskEvaluator:
         If the address is malformed or no scheduler answers there within ``timeout``.
     """
 
-    def __init__(self, objective: TuningObjective, address, timeout: float = CONNECT_TIMEOUT_S):
+    def __init__(self, objective: TuningObjective, address, timeout: float | None = None):
         # distributed is imported only here: it is slow to import, and only a tuning on a
         # cluster needs it.
         from distributed import Client
 
         self._own = not isinstance(address, Client)
+        timeout = CONNECT_TIMEOUT_S if timeout is None else float(timeout)
         if self._own:
             text = check_scheduler_address(address)
             try:

@@ -171,6 +171,7 @@ class Recorder:
         self._next_check = int(monitor.first) if monitor is not None else -1
         self._take = None
         self._commit_pos = None
+        self._direct = False
 
         self._columns: list[_InstanceColumns | None] = []
         real_outputs = []
@@ -253,6 +254,14 @@ class Recorder:
             raise ValueError("a position lies outside the values array")
         self._take = values.take
         self._commit_pos = pos if at_commit and len(pos) else None
+        # The recorded Real outputs fill columns 1..m and nothing else is recorded: commit
+        # copies them straight into the row, without the staging row.
+        m = len(pos)
+        self._direct = (self._commit_pos is not None and not any(self.needs_sample)
+                        and np.array_equal(self._out_columns, np.arange(1, m + 1))
+                        and len(self.names) == m + 1)
+        self._out_block = self._flat[:, 1:m + 1]
+        self._times = self._flat[:, 0]
         j = 0
         for col in self._columns:
             if col is not None and col.out_stage is not None:
@@ -296,17 +305,22 @@ class Recorder:
         IndexError
             If every preallocated row is written.
         """
-        if self._row >= self.n_rows:
+        row = self._row
+        if row >= self.n_rows:
             raise IndexError("recorder is full")
         if not self._bound:
             raise RuntimeError("recorder: Real outputs are recorded but bind was "
                                "not called")
-        if self._commit_pos is not None:
-            self._take(self._commit_pos, out=self._commit_values, mode="clip")
-            self._stage.put(self._out_columns, self._commit_values)
-        self._stage[0] = t
-        self._flat[self._row] = self._stage
-        self._row += 1
+        if self._direct:
+            self._take(self._commit_pos, out=self._out_block[row], mode="clip")
+            self._times[row] = t
+        else:
+            if self._commit_pos is not None:
+                self._take(self._commit_pos, out=self._commit_values, mode="clip")
+                self._stage.put(self._out_columns, self._commit_values)
+            self._stage[0] = t
+            self._flat[row] = self._stage
+        self._row = row + 1
         if self._row == self._next_check:
             self._next_check += self._monitor.every
             return bool(self._monitor.check(self._flat, self._row))

@@ -3,8 +3,13 @@
 For every error signal of ``[metrics]`` (one per joint) the figures are: the measured angle
 of every variant overlaid on the reference, the tracking error ``e = reference - measured``
 over the whole run and within the metrics window; and for every torque signal, the control
-torque of every variant. Angles and errors are drawn in the metrics' unit (``rad`` or ``deg``); torques in
-N·m. Only reading: nothing here changes results.
+torque of every variant. Angles and errors are drawn in the metrics' unit (``rad`` or
+``deg``); torques in N·m; time in s. A variant's legend label is what the caller gives
+(a failed run's label says so). Only reading: nothing here changes results.
+
+Figures are made with :class:`matplotlib.figure.Figure` directly, not pyplot: no GUI backend
+is touched, so plotting works headless, in threads, and in a notebook without changing its
+backend.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from matplotlib.figure import Figure
 
 from .system import Metrics
 
-__all__ = ["plot_results", "new_figure"]
+__all__ = ["plot_results", "result_figures", "new_figure"]
 
 
 def new_figure(width: float = 7.0, height: float = 3.6):
@@ -41,9 +46,20 @@ def _column(data: np.ndarray, name: str) -> np.ndarray | None:
     return data[name] if name in (data.dtype.names or ()) else None
 
 
-def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: Path,
-                 labels: Mapping[str, str] | None = None) -> list[Path]:
-    """Write angle, error and torque plots for all variants.
+def _finish(fig, ax, title: str, ylabel: str) -> Figure:
+    ax.set_title(title)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
+                   labels: Mapping[str, str] | None = None) -> list[tuple[str, Figure]]:
+    """The figures of a run, by file name.
 
     Parameters
     ----------
@@ -51,63 +67,55 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
         Variant name -> recorded structured array (``time`` first, in s).
     metrics : Metrics
         Which reference/measured pairs and which torque signals to draw.
-    out_dir : Path
-        Folder for the PNG files.
     labels : mapping, optional
         Variant name -> legend label.
 
     Returns
     -------
-    list of Path
-        The files written.
+    list of (str, Figure)
+        ``(file name, figure)``: ``<error>_angle.png``, ``<error>_error.png``,
+        ``<error>_error_window.png`` (with a window), ``torque_<signal>.png``.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     labels = dict(labels or {})
     scale, unit = metrics.unit_scale, metrics.unit_label
-    written: list[Path] = []
+    out: list[tuple[str, Figure]] = []
+
+    def pairs(sig):
+        for variant, data in results.items():
+            ref, meas = _column(data, sig.reference), _column(data, sig.measured)
+            if ref is not None and meas is not None:
+                yield labels.get(variant, variant), data["time"], ref, meas
 
     for sig in metrics.errors:
         fig, ax = new_figure()
         ref_drawn = False
-        for variant, data in results.items():
-            ref, meas = _column(data, sig.reference), _column(data, sig.measured)
-            if ref is None or meas is None:
-                continue
-            t = data["time"]
+        for label, t, ref, meas in pairs(sig):
             if not ref_drawn:
                 ax.plot(t, ref * scale, "k--", lw=1.2, label="reference")
                 ref_drawn = True
-            ax.plot(t, meas * scale, lw=1.2, label=labels.get(variant, variant))
-        _finish(fig, ax, f"{sig.name}: angle", f"angle ({unit})",
-                out_dir / f"{sig.name}_angle.png", written)
+            ax.plot(t, meas * scale, lw=1.2, label=label)
+        out.append((f"{sig.name}_angle.png",
+                    _finish(fig, ax, f"{sig.name}: angle", f"angle ({unit})")))
 
         fig, ax = new_figure()
-        for variant, data in results.items():
-            ref, meas = _column(data, sig.reference), _column(data, sig.measured)
-            if ref is None or meas is None:
-                continue
-            ax.plot(data["time"], (ref - meas) * scale, lw=1.2, label=labels.get(variant, variant))
+        for label, t, ref, meas in pairs(sig):
+            ax.plot(t, (ref - meas) * scale, lw=1.2, label=label)
         if metrics.window is not None:
             for edge in metrics.window:
                 ax.axvline(edge, color="0.6", lw=0.8, ls=":")
-        _finish(fig, ax, f"{sig.name}: tracking error", f"error ({unit})",
-                out_dir / f"{sig.name}_error.png", written)
+        out.append((f"{sig.name}_error.png",
+                    _finish(fig, ax, f"{sig.name}: tracking error", f"error ({unit})")))
 
         if metrics.window is not None:
             # The metrics window on its own: the start transient would hide its scale.
             fig, ax = new_figure()
             lo, hi = metrics.window
-            for variant, data in results.items():
-                ref, meas = _column(data, sig.reference), _column(data, sig.measured)
-                if ref is None or meas is None:
-                    continue
-                t = data["time"]
+            for label, t, ref, meas in pairs(sig):
                 inside = (t >= lo) & (t <= hi)
-                ax.plot(t[inside], (ref - meas)[inside] * scale, lw=1.2,
-                        label=labels.get(variant, variant))
-            _finish(fig, ax, f"{sig.name}: tracking error in the metrics window",
-                    f"error ({unit})", out_dir / f"{sig.name}_error_window.png", written)
+                ax.plot(t[inside], (ref - meas)[inside] * scale, lw=1.2, label=label)
+            out.append((f"{sig.name}_error_window.png",
+                        _finish(fig, ax, f"{sig.name}: tracking error in the metrics window",
+                                f"error ({unit})")))
 
     for torque in metrics.torques:
         fig, ax = new_figure()
@@ -117,18 +125,24 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
                 ax.plot(data["time"], col, lw=1.0, label=labels.get(variant, variant))
         # A variable name may hold any character; the file name keeps the safe ones.
         safe = re.sub(r"[^A-Za-z0-9_-]", "_", torque)
-        _finish(fig, ax, f"control torque {torque}", "torque (N·m)",
-                out_dir / f"torque_{safe}.png", written)
+        out.append((f"torque_{safe}.png",
+                    _finish(fig, ax, f"control torque {torque}", "torque (N·m)")))
+    return out
+
+
+def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: Path,
+                 labels: Mapping[str, str] | None = None) -> list[Path]:
+    """Write the figures of :func:`result_figures` as PNG files into ``out_dir``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, fig in result_figures(results, metrics, labels):
+        fig.savefig(out_dir / name)
+        written.append(out_dir / name)
     return written
-
-
-def _finish(fig, ax, title: str, ylabel: str, path: Path, written: list[Path]) -> None:
-    ax.set_title(title)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    written.append(path)

@@ -749,7 +749,8 @@ def check_values(index: VariableIndex, values: Mapping[str, object], file: str,
 def _tagged(ident: tuple[str, str, str], where: list, n_checked: int) -> Problem:
     """One problem, naming the variants it occurs in unless every checked system has it."""
     file, key, message = ident
-    if None in where or len(set(where)) >= n_checked:
+    # A key of a variant's own table names the variant already.
+    if None in where or len(set(where)) >= n_checked or key.startswith("compare."):
         return Problem(file, key, message)
     names = ", ".join(f"'{v}'" for v in dict.fromkeys(where))
     plural = "s" if len(set(where)) > 1 else ""

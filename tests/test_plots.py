@@ -1,0 +1,67 @@
+"""Plots: every figure is drawn with labelled axes and the variants' labels in its legend."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cam_cosim.plots import plot_results, result_figures
+from cam_cosim.system import ErrorSignal, Metrics
+
+
+def _run(n, offset):
+    d = np.zeros(n, dtype=[("time", "f8"), ("ref.q", "f8"), ("arm.q", "f8"), ("c.tau", "f8"),
+                           ("c.x[1]/y", "f8")])
+    d["time"] = np.linspace(0.0, 2.0, n)
+    d["ref.q"] = 1.0
+    d["arm.q"] = 1.0 - np.exp(-3 * d["time"]) + offset
+    d["c.tau"] = np.cos(d["time"])
+    d["c.x[1]/y"] = d["time"]
+    return d
+
+
+METRICS = Metrics(errors=(ErrorSignal("joint1", "ref.q", "arm.q"),), window=(0.5, 2.0),
+                  torques=("c.tau", "c.x[1]/y"), unit_scale=180 / np.pi, unit_label="deg")
+RESULTS = {"a": _run(201, 0.0), "b": _run(50, 0.01)}
+LABELS = {"a": "FNTSMC-LESO", "b": "PID (FAILED at t = 1 s)"}
+
+
+def test_every_figure_has_labelled_axes_a_title_and_the_variants_in_its_legend():
+    figures = dict(result_figures(RESULTS, METRICS, LABELS))
+    assert sorted(figures) == ["joint1_angle.png", "joint1_error.png",
+                               "joint1_error_window.png", "torque_c_tau.png",
+                               "torque_c_x_1__y.png"]
+    for name, fig in figures.items():
+        (ax,) = fig.axes
+        assert ax.get_xlabel() == "time (s)", name
+        assert ax.get_ylabel(), name
+        assert ax.get_title(), name
+        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert "FNTSMC-LESO" in legend and "PID (FAILED at t = 1 s)" in legend, name
+    assert figures["joint1_angle.png"].axes[0].get_ylabel() == "angle (deg)"
+    assert "reference" in [t.get_text() for t in
+                           figures["joint1_angle.png"].axes[0].get_legend().get_texts()]
+    assert figures["torque_c_tau.png"].axes[0].get_ylabel() == "torque (N·m)"
+
+
+def test_the_errors_are_drawn_in_the_metrics_unit():
+    figures = dict(result_figures(RESULTS, METRICS, LABELS))
+    line = figures["joint1_error.png"].axes[0].get_lines()[0]
+    expected = (RESULTS["a"]["ref.q"] - RESULTS["a"]["arm.q"]) * 180 / np.pi
+    np.testing.assert_allclose(line.get_ydata(), expected)
+    window = figures["joint1_error_window.png"].axes[0].get_lines()[0]
+    assert window.get_xdata().min() >= 0.5
+
+
+def test_plot_results_writes_each_figure_as_png(tmp_path):
+    written = plot_results(RESULTS, METRICS, tmp_path / "plots", LABELS)
+    assert [p.name for p in written] == [name for name, _ in
+                                         result_figures(RESULTS, METRICS, LABELS)]
+    for path in written:
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_a_variant_without_the_signals_is_left_out():
+    other = np.zeros(3, dtype=[("time", "f8"), ("x.y", "f8")])
+    figures = dict(result_figures({"a": RESULTS["a"], "z": other}, METRICS, LABELS))
+    legend = [t.get_text() for t in figures["joint1_angle.png"].axes[0].get_legend().get_texts()]
+    assert legend == ["reference", "FNTSMC-LESO"]
