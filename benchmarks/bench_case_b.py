@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import time
 from pathlib import Path
@@ -284,6 +283,82 @@ class BareLoop:
         raise KeyError(name)
 
 
+class NullSlave:
+    """A slave that does nothing, with the variables of a real instance: what the master
+    and the bare loop cost by themselves, without the FMUs' time (which dominates, and
+    whose jitter on a shared machine is as large as the master's own cost)."""
+
+    def __init__(self, name: str, variables):
+        self.name = name
+        self.variables = tuple(variables)
+        self.state = "loaded"
+
+    def instantiate(self):
+        self.state = "instantiated"
+
+    def reset(self):
+        self.state = "instantiated"
+
+    def setup_experiment(self, start, stop=None, tolerance=None):
+        pass
+
+    def enter_initialization_mode(self):
+        self.state = "initialization"
+
+    def exit_initialization_mode(self):
+        self.state = "step"
+
+    def terminate(self):
+        self.state = "terminated"
+
+    def close(self):
+        self.state = "closed"
+
+    def get_real(self, buffer):
+        return buffer.values
+
+    def set_real(self, buffer):
+        pass
+
+    def set_real_values(self, vrs, values):
+        pass
+
+    def set_integer(self, vrs, values):
+        pass
+
+    def set_boolean(self, vrs, values):
+        pass
+
+    def set_string(self, vrs, values):
+        pass
+
+    def get_integer(self, vrs):
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        return [False] * len(vrs)
+
+    def do_step(self, t, h):
+        pass
+
+
+def own_costs(resolved, repeat: int) -> tuple[float, float]:
+    """``(master, bare)`` seconds of a run on null slaves (best of ``repeat``, interleaved)."""
+    index = resolved.index
+    factory = lambda inst: NullSlave(inst.name, index.of(inst.name).values())  # noqa: E731
+    master_t, bare_t = [], []
+    with Execution(resolved, slave_factory=factory) as execution:
+        bare = BareLoop(execution)
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            execution.run(raise_errors=True)
+            master_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            bare.run()
+            bare_t.append(time.perf_counter() - t0)
+    return min(master_t), min(bare_t)
+
+
 def verdict(ok: bool) -> str:
     return "PASS" if ok else "MISS"
 
@@ -308,7 +383,7 @@ def main(argv=None) -> int:
     print(header)
     print("-" * len(header))
     figures["steps"] = n
-    rows = []
+    rows, own = [], []
     for name, resolved in scenario.variants.items():
         label = scenario.labels[name]
         t0 = time.perf_counter()
@@ -348,6 +423,12 @@ def main(argv=None) -> int:
             raise SystemExit(f"{label}: the bare loop ends at q = {bare_q}, the master at "
                              f"{master_q}: not the same call sequence")
         m, b, d = min(master_t), min(bare_t), min(direct_t)
+        null_m, null_b = own_costs(resolved, args.repeat)
+        own_us = (null_m - null_b) / n * 1e6
+        figures[f"{name}.master_own_us_per_step"] = own_us
+        figures[f"{name}.master_over_bare_from_own_cost"] = 1.0 + (null_m - null_b) / b
+        own.append((label, own_us, 1.0 + (null_m - null_b) / b, null_m / n * 1e6,
+                    null_b / n * 1e6, b / n * 1e6))
         # Each master run is paired with the bare run right after it: the median of the
         # pairs' ratios is robust to a slow spell of the machine, as the bests are.
         paired = float(np.median(np.array(master_t) / np.array(bare_t)))
@@ -368,9 +449,18 @@ def main(argv=None) -> int:
     print()
     worst_bare = max(r[4] / r[5] for r in rows)
     worst_direct = max(r[4] / r[6] for r in rows)
-    print(f"Target: the master within {TARGET_BARE_RATIO}x of the bare FMU loop")
-    for name, label, _, _, m, b, _ in rows:
-        print(f"  {verdict(m / b <= TARGET_BARE_RATIO)}  {label:<20} {m / b:.3f}x")
+    print("The master's own cost, on slaves that do nothing (no FMU time, so no FMU "
+          "jitter): master and bare loop in us/step, the master's overhead, and the ratio it "
+          "gives over the bare FMU loop (1 + overhead / bare FMU step):")
+    for label, own_us, ratio, nm, nb, fb in own:
+        print(f"  {label:<20} master {nm:6.2f}  bare {nb:6.2f}  overhead {own_us:5.2f} "
+              f"us/step of {fb:6.1f} -> {ratio:.3f}x")
+    print()
+    print(f"Target: the master within {TARGET_BARE_RATIO}x of the bare FMU loop (measured "
+          "ratio of the bests; and from the master's own cost)")
+    for (name, label, _, _, m, b, _), (_, _, ratio, _, _, _) in zip(rows, own):
+        print(f"  {verdict(m / b <= TARGET_BARE_RATIO)}  {label:<20} {m / b:.3f}x   "
+              f"{verdict(ratio <= TARGET_BARE_RATIO)} {ratio:.3f}x from the own cost")
     print(f"Target: FMU co-simulation within {TARGET_DIRECT_RATIO}x of direct calls")
     for name, label, _, _, m, _, d in rows:
         print(f"  {verdict(m / d <= TARGET_DIRECT_RATIO)}  {label:<20} {m / d:.2f}x")
@@ -387,6 +477,7 @@ def main(argv=None) -> int:
     figures["target_master_over_bare"] = TARGET_BARE_RATIO
     figures["target_master_over_direct"] = TARGET_DIRECT_RATIO
     figures["bare_target_met"] = worst_bare <= TARGET_BARE_RATIO
+    figures["worst_master_over_bare_from_own_cost"] = max(r[2] for r in own)
     figures.write(args.json)
     return 0
 

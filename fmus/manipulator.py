@@ -1,4 +1,4 @@
-"""FMU adapter: cable-driven two-link arm, paper eq. (11)-(12).
+"""FMU adapter: cable-driven two-link arm, paper eq. (11)-(12), or rigid joints, eq. (13).
 
 The dynamics, conventions and default parameters are those of
 :mod:`cam_cosim.models.cable_manipulator` (angles from the downward vertical, positive about
@@ -7,8 +7,10 @@ integrates with fixed-step RK4, ``ceil(h / h_max)`` internal steps per communica
 ``h``; the motor torques are held over the step and saturated at ``u_max``.
 
 The arm starts at rest at ``(q1_0, q2_0)`` with the motors at ``qm0 = q0 + G(q0) / Ks``
-(cables carrying the links' weight). All parameters are ``fixed``: they are read at the end
-of initialization.
+(cables carrying the links' weight). With ``rigid = 1`` the joints are rigid (eq. 13: the
+motor inertia and damping reflected onto the links, ``Ks`` and ``Kd`` unused) and the motor
+angles equal the link angles; the interface is the same. All parameters are ``fixed``: they
+are read at the end of initialization.
 """
 
 from pythonfmu import DefaultExperiment
@@ -60,9 +62,10 @@ _OUTPUTS = (
 
 
 class CamManipulator(CamFmu):
-    """Cable-driven two-link arm (Spong flexible-joint model) integrated with RK4."""
+    """Cable-driven two-link arm (Spong flexible-joint model, or rigid) integrated with RK4."""
 
-    description = "Cable-driven 2-link arm, flexible joints, paper eq. (11)-(12)"
+    description = ("Cable-driven 2-link arm: flexible joints, paper eq. (11)-(12), or rigid "
+                   "joints, eq. (13) (parameter rigid)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=5.0, step_size=1e-3)
     state_attributes = ("_x", "_ddq")
 
@@ -72,6 +75,9 @@ class CamManipulator(CamFmu):
         for name, unit, text, vmin, vmax in _PARAMETERS:
             self.add_parameter(name, getattr(defaults, name), unit, text, vmin=vmin,
                                vmax=vmax, tunable=False)
+        self.add_parameter("rigid", 0, "1", "joints: 0 flexible cables, eq. (11)-(12); 1 rigid, "
+                           "eq. (13) (motor and link as one body)", vmin=0, vmax=1,
+                           tunable=False, integer=True)
         self.add_parameter("q1_0", 0.0, "rad", "initial angle of link 1 (at rest)",
                            tunable=False)
         self.add_parameter("q2_0", 0.0, "rad", "initial angle of link 2 (at rest)",
@@ -93,8 +99,8 @@ class CamManipulator(CamFmu):
 
     def _parameters(self) -> arm.ArmParameters:
         try:
-            return arm.ArmParameters(**{name: getattr(self, name)
-                                        for name, *_ in _PARAMETERS})
+            return arm.ArmParameters(rigid=bool(self.rigid),
+                                     **{name: getattr(self, name) for name, *_ in _PARAMETERS})
         except ValueError as exc:
             self.fail(str(exc))
 

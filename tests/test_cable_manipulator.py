@@ -249,3 +249,80 @@ def test_end_effector_hangs_below_joint_1():
     assert x_ee == 0.0 and z_ee == pytest.approx(-(P.l1 + P.l2))
     x_ee, _ = cm.end_effector((0.3, 0.0), P)
     assert x_ee < 0.0  # positive about +y swings the arm towards body -x
+
+
+# --------------------------------------------------------------------------- rigid joints
+RIGID = dataclasses.replace(P, rigid=True)
+RIGID_UNDAMPED = dataclasses.replace(RIGID, D1=0.0, D2=0.0)
+
+
+def test_rigid_energy_rate_equals_power_of_inputs_and_motor_damping():
+    """eq. (13): dE/dt = u.dq - tau_ext.dq - D dq^2, with E holding the motor inertia."""
+    rng = random.Random(5)
+    eps = 1e-6
+    for _ in range(200):
+        q1, q2, w1, w2 = (rng.uniform(-3.0, 3.0) for _ in range(4))
+        x = (q1, q2, w1, w2, q1, q2, w1, w2)
+        u = (rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0))
+        tau = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+        f = cm.derivatives(x, u, tau, RIGID)
+        assert f[6:] == f[2:4]   # the motors turn with the links
+        plus = cm.energy(tuple(a + eps * b for a, b in zip(x, f)), RIGID)
+        minus = cm.energy(tuple(a - eps * b for a, b in zip(x, f)), RIGID)
+        assert (plus - minus) / (2 * eps) == pytest.approx(cm.power(x, u, tau, RIGID),
+                                                           rel=1e-6, abs=1e-6)
+
+
+def test_rigid_undamped_unforced_arm_conserves_energy():
+    x = (0.8, -0.5, 2.0, -3.0, 0.8, -0.5, 2.0, -3.0)
+    e0 = cm.energy(x, RIGID_UNDAMPED)
+    worst = 0.0
+    for _ in range(5000):   # 5 s at 1 ms
+        x, _ = cm.step(x, 0.0, 0.0, 0.0, 0.0, 1e-3, RIGID_UNDAMPED)
+        assert x[4:6] == x[0:2] and x[6:] == x[2:4]
+        worst = max(worst, abs(cm.energy(x, RIGID_UNDAMPED) - e0))
+    assert worst / e0 < 1e-9   # measured 3e-14
+
+
+def test_rigid_step_is_eq_13_integrated():
+    """One small step agrees with (M + J) ddq = u - D dq - C dq - G - tau_ext solved directly."""
+    q, dq, u, te = (0.4, 0.9), (1.0, -2.0), (1.2, -0.7), (0.3, -0.1)
+    (m11, m12), (_, m22) = cm.inertia_matrix(q, RIGID)
+    mj = np.array([[m11 + RIGID.J1, m12], [m12, m22 + RIGID.J2]])
+    c = np.array(cm.coriolis_matrix(q, dq, RIGID)) @ np.array(dq)
+    rhs = (np.array(u) - np.array([RIGID.D1, RIGID.D2]) * np.array(dq) - c
+           - np.array(cm.gravity_vector(q, RIGID)) - np.array(te))
+    np.testing.assert_allclose(cm.rigid_accelerations(q, dq, u, te, RIGID),
+                               np.linalg.solve(mj, rhs), rtol=1e-12)
+    x = (*q, *dq, *q, *dq)
+    assert cm.accelerations(x, u, te, RIGID) == (*cm.rigid_accelerations(q, dq, u, te, RIGID),
+                                                 *cm.rigid_accelerations(q, dq, u, te, RIGID))
+
+
+def _trajectory(p, seconds=0.4, h=1e-3):
+    """Link angles under a torque profile from rest at q = (0.3, -0.2)."""
+    x = cm.equilibrium_state(0.3, -0.2, p)
+    out = []
+    for k in range(int(round(seconds / h))):
+        t = k * h
+        x, _ = cm.step(x, 1.5 * math.sin(7 * t), -0.8 * math.cos(5 * t), 0.2, 0.0, h, p)
+        out.append(x[:2])
+    return np.array(out)
+
+
+def test_the_flexible_arm_converges_to_the_rigid_one_as_the_cables_stiffen():
+    rigid = _trajectory(RIGID)
+    errors = []
+    for factor in (1.0, 10.0, 100.0, 1000.0):
+        # Stiffer cables, the same damping ratio (Kd ~ sqrt(Ks)), an internal step that
+        # resolves the faster cable mode (omega ~ sqrt(Ks)).
+        stiff = dataclasses.replace(P, Ks1=P.Ks1 * factor, Ks2=P.Ks2 * factor,
+                                    Kd1=P.Kd1 * math.sqrt(factor),
+                                    Kd2=P.Kd2 * math.sqrt(factor),
+                                    h_max=P.h_max / math.sqrt(factor))
+        errors.append(float(np.max(np.abs(_trajectory(stiff) - rigid))))
+    # The gap shrinks about as 1/Ks (the cable's static twist is torque / Ks).
+    assert errors[0] > errors[1] > errors[2] > errors[3]
+    for a, b in zip(errors, errors[1:]):
+        assert a / b > 5.0
+    assert errors[-1] < 1e-5   # measured 2.6e-3, 2.6e-4, 2.6e-5, 2.6e-6 rad

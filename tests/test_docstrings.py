@@ -30,3 +30,14 @@ def test_module_documents_its_public_api(name):
             if not (obj.__doc__ and obj.__doc__.strip()):
                 missing.append(attr)
     assert not missing, f"{name}: no docstring for {missing}"
+
+
+def test_readme_lists_every_module_once():
+    """README's module table and the package agree (a new module is documented)."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    listed = re.findall(r"^  \| `([a-z_]+)/?` \|", readme, flags=re.M)
+    modules = [m.name for m in pkgutil.iter_modules(cam_cosim.__path__)]
+    assert sorted(listed) == sorted(modules), (set(listed) ^ set(modules))

@@ -305,7 +305,7 @@ def test_resume_from_initial_population_and_final_state():
     assert [s["iteration"] for s in states] == list(range(6))
     assert states[-1]["history"][-1] == {"iteration": 5, "n_evaluations": full.n_evaluations,
                                          "best": full.fun, "mean": full.history[-1].mean,
-                                         "n_stopped": 0}
+                                         "n_stopped": 0, "best_x": list(full.x)}
     again = minimize(sphere, BOX8, iterations=5, algorithm="abc", state=states[0])
     assert same_result(full, again)
     done = minimize(sphere, BOX8, iterations=5, algorithm="abc", state=states[-1])
@@ -508,7 +508,7 @@ def test_result_is_frozen_and_complete():
         res.fun = 0.0
     with pytest.raises(ValueError):
         res.x[0] = 0.0
-    assert set(ALGORITHMS) == {"ssa", "issa", "abc"}
+    assert set(ALGORITHMS) == {"ssa", "issa", "abc", "issa_literal"}
     assert res.history[-1].best == res.fun
     assert all(a.best >= b.best for a, b in zip(res.history, res.history[1:]))
 
@@ -534,3 +534,97 @@ def test_benchmark_functions_minimum_and_known_values():
             assert g.function(g.minimizer(8) + 0.1) > 1e-6
     with pytest.raises(ValueError, match="leaves the box"):
         shifted(BENCHMARKS["rastrigin"], np.full(2, 6.0))
+
+
+# --------------------------------------------------------------------------- cutoffs
+
+
+class StoppingEvaluator:
+    """Stands in for an evaluator that stops losing candidates: a candidate above its cutoff
+    comes back as some lower bound between the cutoff and its value, flagged stopped. Every
+    batch's cutoffs are kept, to check what the optimizer passes."""
+
+    def __init__(self, fraction=0.3):
+        self.fraction = fraction
+        self.batches = []
+
+    def __call__(self, objective, X, cutoffs):
+        self.batches.append((X.copy(), cutoffs.copy()))
+        values = np.array([objective(x) for x in X])
+        stopped = values > cutoffs
+        bounds = values.copy()
+        bounds[stopped] = cutoffs[stopped] + self.fraction * (values - cutoffs)[stopped]
+        return bounds, stopped
+
+
+def _key(result):
+    return (tuple(result.x), result.fun, [(h.iteration, h.n_evaluations, h.best, h.best_x)
+                                          for h in result.history], result.n_evaluations)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+@pytest.mark.parametrize("function", [sphere, rosenbrock, ackley])
+def test_stopping_losing_candidates_changes_nothing_the_optimizer_decides(variant, function):
+    kwargs = dict(population=12, iterations=15, seed=4, **VARIANTS[variant])
+    plain = minimize(function, BOX8, **kwargs)
+    for fraction in (0.0, 0.5, 1.0):
+        ev = StoppingEvaluator(fraction)
+        cut = minimize(function, BOX8, evaluator=ev, cutoffs=True, **kwargs)
+        assert _key(cut) == _key(plain), (variant, fraction)
+        assert cut.n_stopped > 0   # the comparison is not vacuous
+    assert plain.n_stopped == 0
+
+
+def test_the_cutoffs_are_the_values_that_must_be_beaten():
+    ev = StoppingEvaluator()
+    res = minimize(sphere, BOX8, population=6, iterations=4, seed=2, algorithm="ssa",
+                   evaluator=ev, cutoffs=True)
+    (_, first), *rest = ev.batches
+    assert np.all(np.isinf(first))                 # the initial population is kept whole
+    for (_, cutoffs), record in zip(rest, res.history[:-1]):
+        assert np.all(cutoffs == record.best)      # SSA/ISSA: the best before the batch
+    ev = StoppingEvaluator()
+    minimize(sphere, BOX8, population=6, iterations=3, seed=2, algorithm="abc",
+             evaluator=ev, cutoffs=True)
+    assert np.all(np.isinf(ev.batches[0][1]))
+    employed = ev.batches[1][1]
+    assert np.all(np.isfinite(employed)) and len(set(employed)) > 1   # each its source's
+
+
+def test_the_mean_is_over_exact_values_only():
+    ev = StoppingEvaluator(fraction=0.0)
+    res = minimize(sphere, BOX8, population=10, iterations=5, seed=1, algorithm="ssa",
+                   evaluator=ev, cutoffs=True)
+    plain = minimize(sphere, BOX8, population=10, iterations=5, seed=1, algorithm="ssa")
+    assert res.history[0].mean == plain.history[0].mean   # nothing stopped yet
+    assert [h.n_stopped for h in res.history][-1] == res.n_stopped > 0
+    # later means leave the stopped (bounded) salps out: they differ from the plain means
+    assert any(a.mean != b.mean for a, b in zip(res.history[1:], plain.history[1:]))
+
+
+def test_an_evaluator_that_stops_below_the_cutoff_is_refused():
+    def liar(objective, X, cutoffs):
+        values = np.array([objective(x) for x in X])
+        return values * 0.0 - 1.0, np.ones(len(X), dtype=bool)
+
+    with pytest.raises(OptimizerError, match="lower bound"):
+        minimize(sphere, BOX8, population=4, iterations=2, seed=0, evaluator=liar,
+                 cutoffs=True)
+    with pytest.raises(OptimizerError, match="needs an evaluator"):
+        minimize(sphere, BOX8, population=4, iterations=2, cutoffs=True)
+
+
+def test_the_literal_issa_uses_every_printed_form():
+    res = minimize(sphere, BOX8, population=10, iterations=5, seed=3, algorithm="issa_literal")
+    assert res.algorithm == "issa_literal"
+    opts = dict(res.options)
+    assert (opts["leaders"], opts["cloud_entropy"], opts["follower"], opts["weight_rule"]) == \
+           (1, 1.0, "printed", "printed")
+    same = minimize(sphere, BOX8, population=10, iterations=5, seed=3, algorithm="issa",
+                    leaders=1, cloud_entropy=1.0, follower="printed", weight_rule="printed")
+    assert np.array_equal(res.x, same.x) and res.fun == same.fun
+    ours = minimize(sphere, BOX8, population=10, iterations=5, seed=3, algorithm="issa")
+    assert not np.array_equal(res.x, ours.x)
+    with pytest.raises(OptimizerError, match="weight_rule"):
+        minimize(sphere, BOX8, population=4, iterations=1, algorithm="issa",
+                 weight_rule="whatever")

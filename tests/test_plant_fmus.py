@@ -302,3 +302,37 @@ def test_declared_start_values_are_exact(fmus):
     starts = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
     for name in ("I1", "I2", "Ks1", "Ks2", "Kd1", "Kd2", "J1"):
         assert float(starts[name]) == getattr(DEFAULT_ARM, name), name
+
+
+def test_the_rigid_arm_is_the_same_fmu_with_the_same_interface(fmus):
+    arm = fmus["manipulator"]
+    names = {v.name: (v.causality, v.variability) for v in arm.md.modelVariables}
+    assert names["rigid"] == ("parameter", "fixed")
+    flexible = arm.start({"q1_0": 0.4, "q2_0": -0.3})
+    # The Integer parameter is set before initialization; then compare with the pure model.
+    rigid = FMU2Slave(guid=arm.md.guid, unzipDirectory=arm.dir,
+                      modelIdentifier=arm.md.coSimulation.modelIdentifier,
+                      instanceName="rigid_arm")
+    rigid.instantiate()
+    rigid.setupExperiment(startTime=0.0)
+    rigid.setInteger([arm.vr["rigid"]], [1])
+    arm.set(rigid, {"q1_0": 0.4, "q2_0": -0.3})
+    rigid.enterInitializationMode()
+    rigid.exitInitializationMode()
+    got = arm.run(rigid, 0, 300, _arm_inputs)
+    p = dataclasses.replace(cm.DEFAULT_ARM, rigid=True)
+    x = cm.equilibrium_state(0.4, -0.3, p)
+    for k, row in enumerate(got):
+        i = _arm_inputs(k * H)
+        x, ddq = cm.step(x, i["u1"], i["u2"], i["tau_ext1"], i["tau_ext2"], H, p)
+        values = dict(zip(arm.outputs, row))
+        assert (values["q1"], values["q2"]) == (x[0], x[1])
+        assert (values["qm1"], values["qm2"], values["dqm1"], values["dqm2"]) == \
+               (values["q1"], values["q2"], values["dq1"], values["dq2"])
+        assert (values["ddq1"], values["ddq2"]) == ddq
+    flex = arm.run(flexible, 0, 300, _arm_inputs)
+    assert [len(r) for r in flex] == [len(r) for r in got]   # the same outputs
+    assert flex[-1][0] != got[-1][0]                          # but another plant
+    for s in (rigid, flexible):
+        s.terminate()
+        s.freeInstance()

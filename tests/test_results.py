@@ -10,7 +10,7 @@ import pytest
 
 from cam_cosim.errors import FmuCallError, SimulationError, UsageError
 from cam_cosim.execution import RunResult
-from cam_cosim.results import (INCOMPLETE_PREFIX, VariantOutcome, failure_label,
+from cam_cosim.results import (INCOMPLETE_PREFIX, failure_label,
                                prepare_out_dir, read_csv, run_outcome, write_csv,
                                write_results)
 from cam_cosim.system import ErrorSignal, Instance, Metrics, Simulation, System

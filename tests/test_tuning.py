@@ -567,3 +567,45 @@ def test_log_scale_bounds_are_validated(tmp_path):
     assert set(problems) == {"tune.parameters.ctrl1.wo", "tune.parameters.ctrl1.k1"}
     assert "lo > 0" in problems["tune.parameters.ctrl1.wo"]
     assert "log" in problems["tune.parameters.ctrl1.k1"]
+
+
+@pytest.mark.integration
+def test_cli_resume_refuses_settings_that_contradict_the_tuning(case, tmp_path, cli_cache,
+                                                                capsys):
+    out = tmp_path / "r"
+    assert main(_cli_args(case[0], out)) == 0
+    files = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(out), "--population", "9", "--seed", "3",
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--population" in err and "population = 4, not 9" in err
+    assert "--seed" not in err   # 3 is the seed it has
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == files
+    # What it was started with, asked for again or not at all, resumes (nothing to do).
+    assert main(["tune", "--resume", str(out), "--population", "4", "--workers", "1",
+                 "--no-progress"]) == 0
+
+
+@pytest.mark.integration
+def test_cutoffs_change_nothing_but_the_time(case, reference, tmp_path, capsys):
+    ref, ref_dir, _ = reference   # cutoffs on (the default)
+    stopped = sum(r.n_stopped for runs in ref.runs.values() for r in runs)
+    assert stopped > 0, "the comparison would be vacuous"
+    plain = tune(case[1], tmp_path / "plain", ["issa", "abc"], workers=1, cutoffs=False,
+                 progress=False, echo=quiet)
+    for alg in ("issa", "abc"):
+        a, b = ref.runs[alg][0], plain.runs[alg][0]
+        assert (a.x, a.fun, a.n_evaluations) == (b.x, b.fun, b.n_evaluations)
+        # the same sequence of food sources (the best point after every iteration)
+        assert [(h["best"], h["food_source"]) for h in a.history] == \
+               [(h["best"], h["food_source"]) for h in b.history]
+        assert b.n_stopped == 0 and a.simulated_fraction <= b.simulated_fraction
+        assert (ref_dir / f"tuned_{alg}.toml").read_text() == \
+               (tmp_path / "plain" / f"tuned_{alg}.toml").read_text()
+    assert ref.runs["issa"][0].simulated_fraction < plain.runs["issa"][0].simulated_fraction
+    # and the command line's --no-cutoff is that switch
+    out = tmp_path / "cli"
+    assert main(_cli_args(case[0], out, "--no-cutoff")) == 0
+    rows = list(csv.DictReader((out / "evaluations.csv").open(newline="")))
+    assert rows and not any(r["status"].startswith("stopped") for r in rows)

@@ -19,6 +19,7 @@ from .errors import CamCosimError, InputError, Problem, UsageError
 from .fmu_build import BUILTIN_FMUS, ensure_built
 from .fmu_files import model_description
 from .results import default_out_dir
+from .system import OPTIMIZERS
 from .scenario import load_scenario
 from .tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
@@ -94,7 +95,7 @@ def _cmd_tune(args) -> int:
         algorithms = [a.strip().lower() for a in args.compare.split(",") if a.strip()]
         if not algorithms:
             raise UsageError.single("--compare", "expected a comma-separated list of "
-                                                 "issa, ssa, abc")
+                                                 + ", ".join(OPTIMIZERS))
     elif args.algorithm:
         algorithms = [args.algorithm]
     scenario_path = args.scenario
@@ -172,10 +173,11 @@ def _parser() -> argparse.ArgumentParser:
                        description="Tune the parameters named in the scenario's [tune] table.")
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [tune] table (not needed with --resume)")
-    p.add_argument("--algorithm", choices=("issa", "ssa", "abc"), default=None)
+    p.add_argument("--algorithm", choices=OPTIMIZERS, default=None)
     p.add_argument("--compare", metavar="ALGS",
-                   help="comma-separated algorithms run on the same budget and seeds, "
-                        "e.g. issa,ssa,abc")
+                   help="comma-separated algorithms run on the same seeds, e.g. "
+                        "issa,ssa,abc (one of " + ", ".join(OPTIMIZERS) + "; all on the "
+                        "budget N (T + 1) but abc_cycles, which runs T ABC cycles)")
     p.add_argument("--population", type=int, default=None)
     p.add_argument("--iterations", type=int, default=None)
     p.add_argument("--runs", type=int, default=None, help="independent runs (seeds)")

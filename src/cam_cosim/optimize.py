@@ -16,6 +16,11 @@ Algorithms (``algorithm=``):
     with both off it is exactly ``"ssa"``.
 ``"abc"``
     Artificial bee colony of Karaboga and Basturk (2007), with batched phases.
+``"issa_literal"``
+    ISSA with the paper's printed forms where they differ from our reading: one leader
+    (eq. 48), the entropy of eq. (54) without the 1/6 scale (``cloud_entropy = 1``), the
+    follower rule of eq. (55) and the weight of eq. (56) as printed (which can be
+    negative). The paper's claims are about its algorithm, so both are run.
 
 How the printed equations (47)-(56) were interpreted is documented in ``docs/optimizers.md``.
 
@@ -69,7 +74,7 @@ __all__ = [
     "STATE_FORMAT",
 ]
 
-ALGORITHMS = ("ssa", "issa", "abc")
+ALGORITHMS = ("ssa", "issa", "abc", "issa_literal")
 """Names accepted by :func:`minimize` (case-insensitive)."""
 
 STATE_FORMAT = "cam_cosim.optimize/2"
@@ -101,6 +106,8 @@ class IterationRecord:
         the population is the set of food sources (always exact).
     n_stopped : int
         Evaluations so far that the evaluator stopped at their cutoff.
+    best_x : tuple of float
+        The best point so far (the SSA food source), in the optimizer's coordinates.
     """
 
     iteration: int
@@ -108,6 +115,7 @@ class IterationRecord:
     best: float
     mean: float
     n_stopped: int = 0
+    best_x: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -292,8 +300,13 @@ _SALP_DEFAULTS: dict[str, Any] = {
     "w_min": 0.2,
     "w_max": 0.8,
     "follower": "convex",
+    "weight_rule": "bounded",
 }
-_ISSA_ONLY = ("cloud", "weight", "cloud_entropy", "hyper_entropy", "w_min", "w_max", "follower")
+#: ISSA with every printed form of the paper (see the module docstring).
+_LITERAL_ISSA = {"leaders": 1, "cloud_entropy": 1.0, "follower": "printed",
+                 "weight_rule": "printed"}
+_ISSA_ONLY = ("cloud", "weight", "cloud_entropy", "hyper_entropy", "w_min", "w_max", "follower",
+              "weight_rule")
 _ABC_DEFAULTS: dict[str, Any] = {"limit": 5}
 
 
@@ -303,6 +316,8 @@ def _resolve_options(algorithm: str, population: int, options: Mapping[str, Any]
         defaults = dict(_ABC_DEFAULTS)
     elif algorithm == "issa":
         defaults = dict(_SALP_DEFAULTS)
+    elif algorithm == "issa_literal":
+        defaults = {**_SALP_DEFAULTS, **_LITERAL_ISSA}
     else:
         defaults = {"leaders": None}
     unknown = sorted(set(options) - set(defaults))
@@ -344,6 +359,9 @@ def _resolve_options(algorithm: str, population: int, options: Mapping[str, Any]
         resolved[name] = value
     if resolved["w_min"] > resolved["w_max"]:
         raise OptimizerError(f"w_min={resolved['w_min']} exceeds w_max={resolved['w_max']}")
+    if resolved["weight_rule"] not in ("bounded", "printed"):
+        raise OptimizerError(f"weight_rule must be 'bounded' or 'printed', "
+                             f"got {resolved['weight_rule']!r}")
     if resolved["follower"] not in ("convex", "printed"):
         raise OptimizerError(f"follower must be 'convex' or 'printed', "
                              f"got {resolved['follower']!r}")
@@ -506,7 +524,8 @@ class _Optimizer:
         exact = np.isfinite(self.fitness) & ~self.bounded
         mean = float(np.mean(self.fitness[exact])) if exact.any() else math.inf
         self.history.append(IterationRecord(self.iteration, self.n_evaluations,
-                                            self.best_f, mean, self.n_stopped))
+                                            self.best_f, mean, self.n_stopped,
+                                            tuple(float(v) for v in self.best_x)))
 
     # ---- lifecycle
 
@@ -562,7 +581,7 @@ class _Optimizer:
             "best_f": _float_out(self.best_f),
             "history": [{"iteration": r.iteration, "n_evaluations": r.n_evaluations,
                          "best": _float_out(r.best), "mean": _float_out(r.mean),
-                         "n_stopped": r.n_stopped}
+                         "n_stopped": r.n_stopped, "best_x": list(r.best_x)}
                         for r in self.history],
             "extra": self.extra_state(),
             "rng": _jsonable_rng_state(self.rng.bit_generator.state),
@@ -601,7 +620,8 @@ class _Optimizer:
             self.best_f = _float_in(state["best_f"])
             self.history = [IterationRecord(int(r["iteration"]), int(r["n_evaluations"]),
                                             _float_in(r["best"]), _float_in(r["mean"]),
-                                            int(r["n_stopped"]))
+                                            int(r["n_stopped"]),
+                                            tuple(float(v) for v in r["best_x"]))
                             for r in state["history"]]
             self.restore_extra(state["extra"])
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -639,8 +659,9 @@ class _SalpSwarm(_Optimizer):
         super().__init__(*args, **kwargs)
         self.name = name
         opts = self.options
-        self.cloud = name == "issa" and opts["cloud"]
-        self.weight = name == "issa" and opts["weight"]
+        improved = name in ("issa", "issa_literal")
+        self.cloud = improved and opts["cloud"]
+        self.weight = improved and opts["weight"]
 
     def step(self) -> None:
         T, L = self.iteration, self.iterations
@@ -669,7 +690,11 @@ class _SalpSwarm(_Optimizer):
         # Followers, eq. (51) or (55): each one moves relative to its (already moved)
         # predecessor in the chain, so the update is sequential.
         n_followers = N - n_leaders
-        if self.weight:
+        if self.weight and self.options["weight_rule"] == "printed":
+            # eq. (56) as printed: w_max rand - (T / T_max)(w_max - w_min), maybe negative
+            w_min, w_max = self.options["w_min"], self.options["w_max"]
+            w = w_max * rng.random(n_followers) - (T / L) * (w_max - w_min)
+        elif self.weight:
             w = adaptive_weight(T, L, self.options["w_min"], self.options["w_max"],
                                 rng.random(n_followers))
         else:
@@ -820,7 +845,7 @@ def minimize(objective: Objective, bounds: Sequence[Sequence[float]], population
         ``evaluator(objective, X) -> ndarray (n,)`` evaluating a whole batch ``X`` (n, D);
         see :func:`serial_evaluator` (the default). It must not use the optimizer's
         randomness; results do not depend on which evaluator is used.
-    algorithm : {"issa", "ssa", "abc"}, optional
+    algorithm : {"issa", "ssa", "abc", "issa_literal"}, optional
         Default ``"issa"``.
     max_evaluations : int or None, optional
         Hard cap on evaluations, initial population included (``>= population``). The

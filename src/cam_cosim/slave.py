@@ -28,10 +28,12 @@ All times are in seconds.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import logging
 import os
 import threading
+import weakref
 from collections import deque
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
@@ -60,6 +62,20 @@ _log = logging.getLogger("cam_cosim.fmu")
 # cannot take each other's messages.
 _LOG_SINKS: dict[str, deque] = {}
 _INSTANCE_SERIAL = iter(range(1, 1 << 62))
+
+# Instances not freed yet. At interpreter exit they are freed while Python still works: an
+# FMU that lives inside this interpreter (pythonfmu) must release its objects, and stop
+# calling our logger, before the interpreter is torn down.
+_LIVE: "weakref.WeakSet[FmuSlave]" = weakref.WeakSet()
+
+
+@atexit.register
+def _free_live_instances() -> None:
+    for slave in list(_LIVE):
+        try:
+            slave.free()
+        except Exception:  # noqa: BLE001 -- exiting anyway; nothing sensible to report
+            pass
 
 # FMI 2.0 status codes (fmi2Status).
 _OK, _WARNING, _DISCARD, _ERROR, _FATAL, _PENDING = range(6)
@@ -357,6 +373,7 @@ class FmuSlave:
         self._component = c_void_p(ptr)
         self.state = "instantiated"
         self.time = None
+        _LIVE.add(self)
 
     def setup_experiment(self, start: float, stop: float | None = None,
                          tolerance: float | None = None) -> None:
@@ -428,6 +445,7 @@ class FmuSlave:
             self._free_states()
             self._functions["fmi2FreeInstance"](self._component)
         _LOG_SINKS.pop(getattr(self, "_fmi_name", None), None)
+        _LIVE.discard(self)
         self._component = c_void_p()
         self.state = "freed"
 

@@ -37,8 +37,11 @@ __all__ = [
 ALGORITHMS = ("jacobi", "gauss-seidel")
 #: Tuning objectives (``[tune] objective``).
 OBJECTIVES = ("itae", "itse", "iae")
-#: Optimizers (``[tune] algorithm``; the optimizers themselves are in :mod:`cam_cosim.optimize`).
-OPTIMIZERS = ("issa", "ssa", "abc")
+#: Tuning algorithms (``[tune] algorithm``, ``--compare``): the optimizers of
+#: :mod:`cam_cosim.optimize` on the same budget of ``N (T + 1)`` evaluations, plus
+#: ``abc_cycles``: ABC run for ``T`` full cycles (about ``N + 2 N T`` evaluations, the
+#: paper's Table 1 setting).
+OPTIMIZERS = ("issa", "ssa", "abc", "issa_literal", "abc_cycles")
 #: Objective value of a tuning candidate whose run fails.
 DEFAULT_PENALTY = 1.0e6
 

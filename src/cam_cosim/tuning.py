@@ -276,16 +276,20 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
                                 f"{counters['evals'] / elapsed:.1f} eval/s")
 
     # The evaluator above does the evaluating; minimize's objective is not called.
+    # abc_cycles: ABC for T full cycles, uncapped (the paper's Table 1), not on the budget.
+    optimizer = "abc" if algorithm == "abc_cycles" else algorithm
     result = minimize(None, spec.search_bounds(), population=spec.population,
                       iterations=spec.iterations, seed=seed, evaluator=evaluator,
-                      algorithm=algorithm, max_evaluations=budget, callback=callback,
-                      state=state, cutoffs=True)
+                      algorithm=optimizer,
+                      max_evaluations=None if algorithm == "abc_cycles" else budget,
+                      callback=callback, state=state, cutoffs=True)
     outcome = RunOutcome(
         algorithm=algorithm, run=run, seed=seed,
         x=[float(v) for v in spec.to_values(result.x)],
         fun=float(result.fun),
         history=[{"iteration": h.iteration, "n_evaluations": h.n_evaluations,
-                  "best": h.best, "mean": h.mean, "n_stopped": h.n_stopped}
+                  "best": h.best, "mean": h.mean, "n_stopped": h.n_stopped,
+                  "food_source": [float(v) for v in spec.to_values(h.best_x)]}
                  for h in result.history],
         n_evaluations=result.n_evaluations, n_penalised=counters["penalised"],
         wall_time=wall_before + time.perf_counter() - started, n_stopped=result.n_stopped,

@@ -35,6 +35,16 @@ Conventions
 
 State ``x = (q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2)`` in rad and rad/s.
 
+Rigid joints (``rigid = True``): the paper's eq. (13). With the cables infinitely stiff the
+motor and the link turn together (``qm = q``), and eq. (11) + (12) become one equation of
+motion of the links carrying the reflected motor inertia and damping::
+
+    (M(q) + J) ddq + C(q, dq) dq + G(q) + D dq + tau_ext = u                     (13)
+
+This is the plant the paper's controllers are designed on (eq. 14 lumps everything but
+``M_bar ddq`` into ``N``), and most likely the one its Simscape model simulates; the state
+keeps its eight entries, with ``qm = q`` and ``dqm = dq`` at all times.
+
 The step function is the hot path of every co-simulation: it is written with scalars, a
 closed-form 2x2 inverse of ``M`` and no allocation beyond the returned tuple.
 """
@@ -52,7 +62,7 @@ __all__ = [
     "cable_stiffness", "cable_damping",
     "inertia_matrix", "coriolis_matrix", "gravity_vector",
     "accelerations", "derivatives", "step", "equilibrium_state", "energy", "power",
-    "end_effector", "linearized_matrices",
+    "end_effector", "linearized_matrices", "rigid_accelerations",
     "CABLE_EA", "CABLE_PULLEY_RADIUS", "CABLE_LENGTH_1", "CABLE_LENGTH_2",
     "CABLE_DAMPING_RATIO", "MOTOR_INERTIA",
 ]
@@ -175,6 +185,8 @@ class ArmParameters:
         Motor torque saturation (N.m, joint side).
     h_max : float
         Largest internal integration step (s).
+    rigid : bool
+        Rigid joints, eq. (13): motor and link as one body (``Ks``, ``Kd`` unused).
 
     Notes
     -----
@@ -207,12 +219,13 @@ class ArmParameters:
     g: float = 9.81
     u_max: float = 5.0
     h_max: float = 5e-4
+    rigid: bool = False
     # Derived constants of the hot path, computed once (see __post_init__).
     _c: tuple = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self):
         for f in fields(self):
-            if f.name.startswith("_"):
+            if f.name.startswith("_") or f.name == "rigid":
                 continue
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -332,6 +345,47 @@ def _accel(q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2, c, u1, u2, te1, te2):
             (u1 - d1 * dqm1 - f1) * ij1, (u2 - d2 * dqm2 - f2) * ij2)
 
 
+def _accel_rigid(q1, q2, dq1, dq2, c, u1, u2, te1, te2):
+    """Link accelerations (rad/s^2) of eq. (13) for saturated torques ``u``; hot path."""
+    a1, a2, a3, g1, g2, ij1, ij2, d1, d2 = c[:9]
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    s12 = math.sin(q1 + q2)
+    m11 = a1 + 2.0 * a2 * c2 + 1.0 / ij1
+    m12 = a3 + a2 * c2
+    m22 = a3 + 1.0 / ij2
+    h = a2 * s2
+    gs = g2 * s12
+    r1 = u1 - d1 * dq1 + h * (2.0 * dq1 + dq2) * dq2 - g1 * math.sin(q1) - gs - te1
+    r2 = u2 - d2 * dq2 - h * dq1 * dq1 - gs - te2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+def rigid_accelerations(q: Tuple[float, float], dq: Tuple[float, float],
+                        u: Tuple[float, float], tau_ext: Tuple[float, float],
+                        p: ArmParameters = DEFAULT_ARM):
+    """Link accelerations ``(ddq1, ddq2)`` (rad/s^2) of the rigid arm, eq. (13).
+
+    Parameters
+    ----------
+    q, dq : (float, float)
+        Joint angles (rad) and rates (rad/s); the motors turn with the links.
+    u : (float, float)
+        Motor torques (N.m), saturated at ``p.u_max`` here.
+    tau_ext : (float, float)
+        External load torques on the links (N.m), left-hand side of eq. (13).
+    p : ArmParameters
+        Parameters (``J`` and ``D`` are added to the links'; ``Ks``, ``Kd`` unused).
+
+    Returns
+    -------
+    (float, float)
+    """
+    return _accel_rigid(q[0], q[1], dq[0], dq[1], p._c, _saturate(u[0], p.u_max),
+                        _saturate(u[1], p.u_max), tau_ext[0], tau_ext[1])
+
+
 def _saturate(u: float, u_max: float) -> float:
     return u_max if u > u_max else (-u_max if u < -u_max else u)
 
@@ -354,9 +408,13 @@ def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float]
     Returns
     -------
     tuple of 4 float
+        With rigid joints the motor accelerations equal the links'.
     """
-    return _accel(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], p._c,
-                  _saturate(u[0], p.u_max), _saturate(u[1], p.u_max),
+    u1, u2 = _saturate(u[0], p.u_max), _saturate(u[1], p.u_max)
+    if p.rigid:
+        a, b = _accel_rigid(x[0], x[1], x[2], x[3], p._c, u1, u2, tau_ext[0], tau_ext[1])
+        return a, b, a, b
+    return _accel(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], p._c, u1, u2,
                   tau_ext[0], tau_ext[1])
 
 
@@ -388,7 +446,8 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
          p: ArmParameters = DEFAULT_ARM):
     """Advance the arm over one communication step with inputs held (fixed-step RK4).
 
-    The step is split into ``n = ceil(h_comm / p.h_max)`` equal RK4 steps.
+    The step is split into ``n = ceil(h_comm / p.h_max)`` equal RK4 steps. With rigid
+    joints (``p.rigid``) the four link states are integrated and the motors follow them.
 
     Parameters
     ----------
@@ -415,6 +474,8 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     u1 = u_max if u1 > u_max else (-u_max if u1 < -u_max else u1)
     u2 = u_max if u2 > u_max else (-u_max if u2 < -u_max else u2)
     n = substep_count(h_comm, p.h_max)
+    if p.rigid:
+        return _rigid_step(x, u1, u2, tau_ext1, tau_ext2, h_comm / n, n, c)
     h = h_comm / n
     hh = 0.5 * h
     h6 = h / 6.0
@@ -457,6 +518,28 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     return (q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2), (a, b)
 
 
+def _rigid_step(x, u1, u2, te1, te2, h, n, c):
+    """``n`` RK4 steps of ``h`` (s) of eq. (13); ``u`` already saturated."""
+    hh = 0.5 * h
+    h6 = h / 6.0
+    q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
+    acc = _accel_rigid
+    for _ in range(n):
+        a1, b1 = acc(q1, q2, dq1, dq2, c, u1, u2, te1, te2)
+        v1, v2 = dq1 + hh * a1, dq2 + hh * b1
+        a2, b2 = acc(q1 + hh * dq1, q2 + hh * dq2, v1, v2, c, u1, u2, te1, te2)
+        v1b, v2b = dq1 + hh * a2, dq2 + hh * b2
+        a3, b3 = acc(q1 + hh * v1, q2 + hh * v2, v1b, v2b, c, u1, u2, te1, te2)
+        v1c, v2c = dq1 + h * a3, dq2 + h * b3
+        a4, b4 = acc(q1 + h * v1b, q2 + h * v2b, v1c, v2c, c, u1, u2, te1, te2)
+        q1 += h6 * (dq1 + 2.0 * (v1 + v1b) + v1c)
+        q2 += h6 * (dq2 + 2.0 * (v2 + v2b) + v2c)
+        dq1 += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+        dq2 += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+    a, b = acc(q1, q2, dq1, dq2, c, u1, u2, te1, te2)
+    return (q1, q2, dq1, dq2, q1, q2, dq1, dq2), (a, b)
+
+
 def equilibrium_state(q1_0: float, q2_0: float, p: ArmParameters = DEFAULT_ARM) -> State:
     """Rest state at link angles ``q0`` with the cables pre-deflected against gravity.
 
@@ -477,6 +560,8 @@ def equilibrium_state(q1_0: float, q2_0: float, p: ArmParameters = DEFAULT_ARM) 
     tuple of 8 float
         ``(q1_0, q2_0, 0, 0, qm1_0, qm2_0, 0, 0)``.
     """
+    if p.rigid:
+        return (q1_0, q2_0, 0.0, 0.0, q1_0, q2_0, 0.0, 0.0)
     g1, g2 = gravity_vector((q1_0, q2_0), p)
     return (q1_0, q2_0, 0.0, 0.0, q1_0 + g1 / p.Ks1, q2_0 + g2 / p.Ks2, 0.0, 0.0)
 
@@ -484,7 +569,8 @@ def equilibrium_state(q1_0: float, q2_0: float, p: ArmParameters = DEFAULT_ARM) 
 def energy(x: State, p: ArmParameters = DEFAULT_ARM) -> float:
     """Total mechanical energy (J): kinetic (links, motors) + gravity + cable springs.
 
-    The gravity potential is zero with the arm hanging (``q = 0``).
+    The gravity potential is zero with the arm hanging (``q = 0``). With rigid joints the
+    motors turn with the links and there is no cable spring.
 
     Parameters
     ----------
@@ -503,6 +589,8 @@ def energy(x: State, p: ArmParameters = DEFAULT_ARM) -> float:
                      + p.J1 * dqm1 * dqm1 + p.J2 * dqm2 * dqm2)
     g1, g2 = p._c[3], p._c[4]
     gravity = g1 * (1.0 - math.cos(q1)) + g2 * (1.0 - math.cos(q1 + q2))
+    if p.rigid:
+        return kinetic + gravity   # qm = q: the motors' kinetic energy is in `kinetic`
     spring = 0.5 * (p.Ks1 * (qm1 - q1) ** 2 + p.Ks2 * (qm2 - q2) ** 2)
     return kinetic + gravity + spring
 
@@ -512,7 +600,8 @@ def power(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
     """Rate of change of :func:`energy` (W) implied by eq. (11)-(12).
 
     ``dE/dt = u . dqm - tau_ext . dq - D dqm^2 - Kd (dqm - dq)^2`` (sums over both joints),
-    with ``u`` saturated at ``p.u_max``.
+    with ``u`` saturated at ``p.u_max``; with rigid joints ``dqm = dq`` and the cable term
+    is absent.
 
     Parameters
     ----------
@@ -531,9 +620,12 @@ def power(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
     """
     _, _, dq1, dq2, _, _, dqm1, dqm2 = x
     u1, u2 = _saturate(u[0], p.u_max), _saturate(u[1], p.u_max)
+    if p.rigid:
+        dqm1, dqm2 = dq1, dq2
     return (u1 * dqm1 + u2 * dqm2 - tau_ext[0] * dq1 - tau_ext[1] * dq2
             - p.D1 * dqm1 * dqm1 - p.D2 * dqm2 * dqm2
-            - p.Kd1 * (dqm1 - dq1) ** 2 - p.Kd2 * (dqm2 - dq2) ** 2)
+            - (0.0 if p.rigid else
+               p.Kd1 * (dqm1 - dq1) ** 2 + p.Kd2 * (dqm2 - dq2) ** 2))
 
 
 def end_effector(q: Tuple[float, float], p: ArmParameters = DEFAULT_ARM):
