@@ -139,3 +139,15 @@ def test_joint_controller_coefficients_are_cached_on_parameters_and_step():
     c.kp = -1.0
     with pytest.raises(FmuModelError, match="t = 0.003 s: kp must be >= 0"):
         c.do_step(0.003, 0.001)
+
+
+def test_a_step_that_differs_by_an_ulp_keeps_the_coefficients():
+    # libcosim's integer-nanosecond grid gives 1 ms steps that differ in the last bit.
+    Counting.calls.clear()
+    c = Counting(instance_name="c")
+    c.exit_initialization_mode()
+    for k in range(100):
+        c.do_step(k * 1e-3, (k + 1) * 1e-3 - k * 1e-3)
+    assert Counting.calls == [(2.0, 0.001)]
+    c.do_step(0.1, 1.001e-3)   # a different step: recomputed
+    assert Counting.calls[-1] == (2.0, 1.001e-3) and len(Counting.calls) == 2

@@ -30,7 +30,11 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["CamFmu", "JointControllerFmu", "UNITS", "FmuModelError"]
+__all__ = ["CamFmu", "JointControllerFmu", "UNITS", "FmuModelError", "STEP_RTOL"]
+
+#: Relative difference of two step sizes below which a joint controller keeps its
+#: discretised coefficients (see :meth:`JointControllerFmu.coefficients`).
+STEP_RTOL = 1e-9
 
 #: Units used by cam-cosim FMUs, with their SI base-unit exponents
 #: (kg, m, s, A, K, mol, cd, rad) as FMI 2.0 ``BaseUnit`` attributes.
@@ -319,14 +323,21 @@ class JointControllerFmu(CamFmu):
         raise NotImplementedError
 
     def coefficients(self, h: float, t: float | None):
-        """Coefficients for sample time ``h`` (s); ``t`` (s) only names the time in errors."""
-        key = (h,) + tuple(getattr(self, name) for name in self.coefficient_parameters)
-        if key != self._key:
+        """Coefficients for sample time ``h`` (s); ``t`` (s) only names the time in errors.
+
+        The cache holds while the parameters are the same and ``h`` is within
+        :data:`STEP_RTOL` (relative) of the step they were computed for: a master on an
+        integer-nanosecond grid (libcosim) passes steps that differ by an ulp from one step
+        to the next, which must not recompute the coefficients every step.
+        """
+        params = tuple(getattr(self, name) for name in self.coefficient_parameters)
+        key = self._key
+        if key is None or params != key[1] or abs(h - key[0]) > STEP_RTOL * key[0]:
             try:
-                self._coeffs = self.make_coefficients(*key[1:], h)
+                self._coeffs = self.make_coefficients(*params, h)
             except ValueError as exc:
                 self.fail(("at initialization" if t is None else f"t = {t:.9g} s") + f": {exc}")
-            self._key = key
+            self._key = (h, params)
         return self._coeffs
 
     def exit_initialization_mode(self):
