@@ -2,8 +2,12 @@
 
 Usage::
 
-    python benchmarks/bench_case_b.py [--repeat 5] [--scenario scenarios/case_b.toml]
+    python benchmarks/bench_case_b.py [--repeat 5] [--scenario scenarios/case_b_cable.toml]
                                       [--json PATH]
+
+The default scenario is Case B on the cable arm at a single rate of 1 ms (the direct loop
+implements Jacobi with every rate 1); the paper profile's case_b.toml is multi-rate and is
+timed by bench_case_c.py.
 
 For each controller variant of the scenario, measured in the same run with
 :func:`time.perf_counter`, the three runs interleaved and the best of ``--repeat`` kept
@@ -54,7 +58,7 @@ from cam_cosim.models.pid import pid_coefficients, pid_step  # noqa: E402
 from cam_cosim.scenario import load_scenario  # noqa: E402
 from cam_cosim.slave import RealBuffer  # noqa: E402
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "case_b.toml"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "case_b_cable.toml"
 
 #: Targets.
 TARGET_BARE_RATIO = 1.10

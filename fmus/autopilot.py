@@ -96,7 +96,8 @@ class CamAutopilot(CamFmu):
             self.add_parameter(name, getattr(defaults, name), unit, text, vmin=vmin,
                                vmax=vmax, tunable=False)
         for name, unit, text in _REFERENCES + _MEASUREMENTS:
-            self.add_input(name, 0.0, unit, text)
+            # The feedforwards may stay unconnected: zero is a set-point reference.
+            self.add_input(name, 0.0, unit, text, optional=name in ("vz_ref", "az_ref"))
         for name, unit, text in _OUTPUTS:
             self.add_output(name, 0.0, unit, text)
         self._p = defaults

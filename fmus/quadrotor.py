@@ -48,6 +48,21 @@ _OUTPUTS = (
     ("wx", "rad/s", "body rate about body x"),
     ("wy", "rad/s", "body rate about body y"),
     ("wz", "rad/s", "body rate about body z"),
+    ("ax", "m/s2", "acceleration along inertial x at the end of the step (inputs held)"),
+    ("ay", "m/s2", "acceleration along inertial y at the end of the step (inputs held)"),
+    ("az", "m/s2", "acceleration along inertial z at the end of the step (inputs held)"),
+    ("dwx", "rad/s2", "body angular acceleration about body x at the end of the step"),
+    ("dwy", "rad/s2", "body angular acceleration about body y at the end of the step"),
+    ("dwz", "rad/s2", "body angular acceleration about body z at the end of the step"),
+)
+
+_EXTERNAL = (
+    ("fx", "N", "external force along inertial x"),
+    ("fy", "N", "external force along inertial y"),
+    ("fz", "N", "external force along inertial z (up)"),
+    ("mx", "N.m", "external torque about body x"),
+    ("my", "N.m", "external torque about body y"),
+    ("mz", "N.m", "external torque about body z"),
 )
 
 _ROTORS = ("rear left, counter-clockwise", "rear right, clockwise",
@@ -74,12 +89,9 @@ class CamQuadrotor(CamFmu):
         self.add_parameter("psi0", 0.0, "rad", "initial yaw", tunable=False)
         for i, where in enumerate(_ROTORS, start=1):
             self.add_input(f"w{i}", 0.0, "rad/s", f"rotor {i} speed command ({where})")
-        self.add_input("fx", 0.0, "N", "external force along inertial x")
-        self.add_input("fy", 0.0, "N", "external force along inertial y")
-        self.add_input("fz", 0.0, "N", "external force along inertial z (up)")
-        self.add_input("mx", 0.0, "N.m", "external torque about body x")
-        self.add_input("my", 0.0, "N.m", "external torque about body y")
-        self.add_input("mz", 0.0, "N.m", "external torque about body z")
+        # The external wrench is zero unless something (the arm's reaction) is connected.
+        for name, unit, text in _EXTERNAL:
+            self.add_input(name, 0.0, unit, text, optional=True)
         for name, unit, text in _OUTPUTS:
             self.add_output(name, 0.0, unit, text)
         self._p = defaults
@@ -96,6 +108,14 @@ class CamQuadrotor(CamFmu):
     def _publish(self) -> None:
         (self.x, self.y, self.z, self.vx, self.vy, self.vz, self.phi, self.theta, self.psi,
          self.wx, self.wy, self.wz) = quad.outputs(self._x)
+        # The accelerations a coupled arm needs: the derivative at the end of the step, with
+        # the inputs held (the rotor commands as the step limited them).
+        lo, hi = self._p.w_min, self._p.w_max
+        w = tuple(min(max(v, lo), hi) for v in (self.w1, self.w2, self.w3, self.w4))
+        d = quad.derivatives(self._x, w, (self.fx, self.fy, self.fz),
+                             (self.mx, self.my, self.mz), self._p)
+        self.ax, self.ay, self.az = d[3], d[4], d[5]
+        self.dwx, self.dwy, self.dwz = d[9], d[10], d[11]
 
     def exit_initialization_mode(self):
         self.check_range()

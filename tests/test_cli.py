@@ -16,7 +16,7 @@ from cam_cosim.results import read_csv
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
-CASE_B = ROOT / "scenarios" / "case_b.toml"
+CASE_B = ROOT / "scenarios" / "case_b_cable.toml"
 
 
 def _copy_case_b(tmp_path: Path) -> Path:
@@ -222,7 +222,7 @@ def test_a_scenario_name_that_would_leave_the_results_folder_is_refused(
     work.mkdir(parents=True)
     if name == "ABSOLUTE":
         name = str(tmp_path / "x")
-    scenario = _edit(_copy_case_b(work), 'name = "case_b"', f'name = "{name}"')
+    scenario = _edit(_copy_case_b(work), 'name = "case_b_cable"', f'name = "{name}"')
     monkeypatch.chdir(work)
     assert main(["check", str(scenario)]) == 2
     err = capsys.readouterr().err
@@ -262,8 +262,8 @@ def test_check_refuses_an_fmu_that_run_would_refuse(tmp_path, cli_cache, capsys,
         members = {i.filename: zf.read(i) for i in zf.infolist()}
     scenario = _copy_case_b(tmp_path / "s")
     evil = _zip(tmp_path / "s" / "evil.fmu", {**members, "../../escaped.txt": "x"})
-    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml" }',
-          'instances.ctrl1 = { fmu = "evil.fmu", parameters_file = "gains/case_a_tuned_pid.toml" }')
+    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/cable_tuned_pid.toml" }',
+          'instances.ctrl1 = { fmu = "evil.fmu", parameters_file = "gains/cable_tuned_pid.toml" }')
     assert main(["check", str(scenario)]) == 2
     err = capsys.readouterr().err
     assert "compare.pid.instances.ctrl1.fmu" in err and "../../escaped.txt" in err
@@ -313,8 +313,8 @@ def test_an_output_folder_under_a_file_is_refused_before_anything_runs(tmp_path,
 
 def test_problems_of_a_variant_and_of_set_name_their_own_key(tmp_path, cli_cache, capsys):
     scenario = _copy_case_b(tmp_path)
-    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml" }',
-          'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/case_a_tuned_pid.toml", '
+    _edit(scenario, 'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/cable_tuned_pid.toml" }',
+          'instances.ctrl1 = { fmu = "pid", parameters_file = "gains/cable_tuned_pid.toml", '
           'parameters = { kp = -1.0 } }')
     assert main(["check", str(scenario)]) == 2
     err = capsys.readouterr().err

@@ -159,6 +159,34 @@ def case(zeta=0.5, step_rad=math.pi / 4):
                                     "arm.tau1": tau, "ref.traj": np.sin(t)})
 
 
+def test_an_error_with_its_own_window_is_measured_there_and_the_others_in_the_common_one():
+    t, y, tau, data = case()
+    m = Metrics(errors=(ErrorSignal("a", "ref.q1_ref", "arm.q1", window=(0.5, 2.0)),
+                        ErrorSignal("b", "ref.q1_ref", "arm.q1")), window=(1.0, 5.0))
+    out = mt.compute_metrics(data, m)
+    e = math.pi / 4 - y
+    for name, (lo, hi) in (("a", (0.5, 2.0)), ("b", (1.0, 5.0))):
+        inside = (t >= lo) & (t <= hi)
+        got = out["errors"][name]
+        assert got["rmse"] == pytest.approx(math.sqrt(np.mean(e[inside] ** 2)), rel=1e-12)
+        assert got["iae"] == pytest.approx(mt.iae(t, e, (lo, hi)), rel=1e-12)
+    assert out["errors"]["a"]["window"] == [0.5, 2.0] and "window" not in out["errors"]["b"]
+    assert out["errors"]["a"]["rmse"] != out["errors"]["b"]["rmse"]
+
+
+def test_an_error_with_its_own_unit_is_reported_in_it_and_the_table_says_so():
+    t, y, tau, data = case()
+    m = Metrics(errors=(ErrorSignal("a", "ref.q1_ref", "arm.q1", unit="m"),
+                        ErrorSignal("b", "ref.q1_ref", "arm.q1")), window=(1.0, 5.0),
+                unit_scale=180 / math.pi, unit_label="deg")
+    out = mt.compute_metrics(data, m)
+    a, b = out["errors"]["a"], out["errors"]["b"]
+    assert a["unit"] == "m" and "unit" not in b
+    assert b["rmse"] == pytest.approx(a["rmse"] * 180 / math.pi, rel=1e-12)
+    table = mt.format_table({"v": out})
+    assert "RMSE [m]" in table and "RMSE [deg]" in table
+
+
 def test_compute_metrics_step_in_degrees():
     t, y, tau, data = case()
     m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),), window=(1.0, 5.0),

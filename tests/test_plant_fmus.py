@@ -117,9 +117,12 @@ def _quad_reference(params, n):
     out = []
     for k in range(n):
         i = _quad_inputs(k * H)
-        x = qd.step(x, (i["w1"], i["w2"], i["w3"], i["w4"]), (i["fx"], i["fy"], i["fz"]),
-                    (i["mx"], i["my"], i["mz"]), H, p)
-        out.append(qd.outputs(x))
+        w, f, m = (i["w1"], i["w2"], i["w3"], i["w4"]), (i["fx"], i["fy"], i["fz"]), \
+            (i["mx"], i["my"], i["mz"])
+        x = qd.step(x, w, f, m, H, p)
+        d = qd.derivatives(x, tuple(min(max(v, p.w_min), p.w_max) for v in w), f, m, p)
+        out.append(qd.outputs(x) + d[3:6] + d[9:12])   # and the accelerations
+    assert len(out[0]) == 18
     return out
 
 
@@ -264,12 +267,15 @@ def test_take_off_through_the_fmus_matches_the_pure_closed_loop(fmus):
     fref, fap, fq = fmus["flight_reference"], fmus["autopilot"], fmus["quadrotor"]
     r = fref.start(ref_p)
     q = fq.start()
-    a = fap.start(None, {**fref.get(r), **fq.get(q)})
+    state = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz"]
+    a = fap.start(None, {**fref.get(r), **fq.get(q, state)})
     n = 6000
     z_fmu = []
     for k in range(n):
         t = k * H
-        ys_r, ys_q, ys_a = fref.get(r), fq.get(q), fap.get(a, ["w1", "w2", "w3", "w4"])
+        ys_r, ys_a = fref.get(r), fap.get(a, ["w1", "w2", "w3", "w4"])
+        ys_q = fq.get(q, ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy",
+                          "wz"])
         fq.set(q, ys_a)
         fap.set(a, {**ys_r, **ys_q})
         for slave in (r, a, q):

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cam_cosim.plots import plot_results, result_figures
-from cam_cosim.system import ErrorSignal, Metrics
+from cam_cosim.system import ErrorSignal, Metrics, PlotGroup, Plots
 
 
 def _run(n, offset):
@@ -50,6 +51,40 @@ def test_the_errors_are_drawn_in_the_metrics_unit():
     np.testing.assert_allclose(line.get_ydata(), expected)
     window = figures["joint1_error_window.png"].axes[0].get_lines()[0]
     assert window.get_xdata().min() >= 0.5
+
+
+def test_an_error_with_its_own_unit_and_window_is_drawn_in_those():
+    metrics = Metrics(errors=(ErrorSignal("joint1", "ref.q", "arm.q"),
+                              ErrorSignal("x", "ref.q", "arm.q", window=(1.0, 1.5), unit="m")),
+                      window=(0.5, 2.0), unit_scale=180 / np.pi, unit_label="deg")
+    figures = dict(result_figures(RESULTS, metrics, LABELS))
+    assert figures["x_value.png"].axes[0].get_ylabel() == "value (m)"
+    line = figures["x_error.png"].axes[0].get_lines()[0]
+    np.testing.assert_allclose(line.get_ydata(), RESULTS["a"]["ref.q"] - RESULTS["a"]["arm.q"])
+    window = figures["x_error_window.png"].axes[0].get_lines()[0].get_xdata()
+    assert window.min() >= 1.0 and window.max() <= 1.5
+    assert figures["joint1_angle.png"].axes[0].get_ylabel() == "angle (deg)"
+
+
+def test_plot_groups_have_a_panel_per_signal_and_the_trajectory_equal_scales():
+    plots = Plots(groups=(PlotGroup("both", ("arm.q", "ref.q"), ("ref.q", "ref.q"), "deg"),
+                          PlotGroup("one", ("c.tau",))),
+                  trajectory=("arm.q", "ref.q", "c.tau"),
+                  trajectory_reference=("ref.q", "ref.q", "ref.q"))
+    figures = dict(result_figures(RESULTS, METRICS, LABELS, plots))
+    assert list(figures)[-3:] == ["both.png", "one.png", "trajectory_3d.png"]
+    both = figures["both.png"].axes
+    assert len(both) == 2 and both[0].get_ylabel() == "arm.q (deg)"
+    lines = both[0].get_lines()
+    assert lines[0].get_linestyle() == "--"   # the reference first, once
+    np.testing.assert_allclose(lines[1].get_ydata(), np.degrees(RESULTS["a"]["arm.q"]))
+    assert [t.get_text() for t in both[0].get_legend().get_texts()] == [
+        "reference (ref.q)", "FNTSMC-LESO", "PID (FAILED at t = 1 s)"]
+    assert figures["one.png"].axes[0].get_ylabel() == "c.tau"
+    ax = figures["trajectory_3d.png"].axes[0]
+    spans = [hi - lo for lo, hi in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+    assert max(spans) == pytest.approx(min(spans))
+    assert len(ax.get_lines()) == 3   # reference and two variants
 
 
 def test_plot_results_writes_each_figure_as_png(tmp_path):

@@ -209,11 +209,15 @@ def test_example_scenario_loads_and_documents_every_key(built):
     assert set(doc["record"]) == set(sc._RECORD_KEYS)
     assert set(doc["events"][0]) == set(sc._EVENT_KEYS)
     assert set(doc["metrics"]) == set(sc._METRICS_KEYS)
-    assert set(doc["metrics"]["errors"][0]) == set(sc._ERROR_SIGNAL_KEYS)
+    assert set().union(*map(set, doc["metrics"]["errors"])) == set(sc._ERROR_SIGNAL_KEYS)
     assert set().union(*(set(v) for v in doc["compare"].values())) == set(sc._VARIANT_KEYS)
-    # `variant` is shown commented out (it needs a variant to tune); every other key is set.
+    assert set(doc["plots"]) == set(sc._PLOTS_KEYS) - {"trajectory", "trajectory_reference"}
+    assert set().union(*map(set, doc["plots"]["groups"])) == set(sc._PLOT_GROUP_KEYS)
+    # `variant` is shown commented out (it needs a variant to tune), and the trajectory
+    # (the arm has no 3D path); every other key is set.
     assert set(doc["tune"]) == set(sc._TUNE_KEYS) - {"variant"}
-    assert "# variant = " in path.read_text()
+    for key in ("variant", "trajectory", "trajectory_reference"):
+        assert f"# {key} = " in path.read_text()
 
 
 def test_docs_list_every_key():
@@ -222,7 +226,7 @@ def test_docs_list_every_key():
         assert f"## `[{key}" in text or f"## `[[{key}" in text, key
     for table in (sc._SIMULATION_KEYS, sc._INSTANCE_KEYS, sc._CONNECTION_KEYS,
                   sc._RECORD_KEYS, sc._EVENT_KEYS, sc._METRICS_KEYS, sc._ERROR_SIGNAL_KEYS,
-                  sc._VARIANT_KEYS, sc._TUNE_KEYS):
+                  sc._PLOTS_KEYS, sc._PLOT_GROUP_KEYS, sc._VARIANT_KEYS, sc._TUNE_KEYS):
         for key in table:
             assert f"`{key}`" in text, key
 
@@ -260,7 +264,7 @@ value = 1.0
 when = 2
 
 [metrics]
-errors = [{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", unit = "rad" }]
+errors = [{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", scale = 2.0 }]
 windows = [0.0, 1.0]
 
 [compare.v]
@@ -279,7 +283,7 @@ objectve = "itae"
     find(problems, "connections[2].scale", "unknown key", "from, to, gain, offset")
     find(problems, "record.intervall", "did you mean 'interval'")
     find(problems, "events[0].when", "unknown key")
-    find(problems, "metrics.errors[0].unit", "unknown key")
+    find(problems, "metrics.errors[0].scale", "unknown key")
     find(problems, "metrics.windows", "did you mean 'window'")
     find(problems, "compare.v.lable", "did you mean 'label'")
     find(problems, "compare.v.instances.ctrl1.gains", "unknown key")
@@ -480,7 +484,7 @@ unit = "grad"
     find(problems, "metrics.torques[1]", "'instance.variable'", "'tau2'")
     find(problems, "metrics.window", "outside the simulation")
     find(problems, "metrics.settling_band", "(0, 1)")
-    find(problems, "metrics.unit", "'rad' or 'deg'", "'grad'")
+    find(problems, "metrics.unit", "'rad', 'deg' or 'm'", "'grad'")
     assert len(problems) == 8
 
 
@@ -497,6 +501,110 @@ unit = "deg"
     assert m.window == (1.0, 2.0) and m.torques == ("arm.tau1",)
     assert m.unit_label == "deg" and math.isclose(m.unit_scale, 57.29577951308232)
     assert m.settling_band == 0.02
+
+
+def test_an_error_signal_may_have_its_own_window(built, tmp_path):
+    text = BASE + """
+[metrics]
+errors = [{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", window = [0.5, 1.5] },
+          { name = "q2", reference = "ref.q1_ref", measured = "arm.q1" }]
+window = [1, 2]
+"""
+    m = read_scenario(write(tmp_path, text)).metrics
+    assert m.errors[0].window == (0.5, 1.5) and m.errors[1].window is None
+
+
+def test_an_error_signal_may_have_its_own_unit_and_a_bad_one_is_named(built, tmp_path):
+    text = BASE + """
+[metrics]
+errors = [{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", unit = "m" },
+          { name = "q2", reference = "ref.q1_ref", measured = "arm.q1", unit = "ft" }]
+unit = "deg"
+"""
+    (p,) = problems_of(write(tmp_path, text))
+    assert p.key == "metrics.errors[1].unit" and "'ft'" in p.message
+    m = read_scenario(write(tmp_path, text.replace('"ft"', '"rad"'))).metrics
+    assert [e.unit for e in m.errors] == ["m", "rad"]
+
+
+@pytest.mark.parametrize("window", ["[2.0, 1.0]", "[1.0]", '"a"'])
+def test_a_bad_error_window_names_that_error(built, tmp_path, window):
+    text = BASE + f"""
+[metrics]
+errors = [{{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", window = {window} }}]
+"""
+    (p,) = problems_of(write(tmp_path, text))
+    assert p.key == "metrics.errors[0].window"
+
+
+PLOTS = """
+[record]
+variables = ["arm.q*", "ref.*", "ctrl1.tau"]
+
+[metrics]
+errors = [{ name = "joint1", reference = "ref.q1_ref", measured = "arm.q1" }]
+
+[plots]
+groups = [
+    { name = "joints", signals = ["arm.q1", "arm.q2"], references = ["ref.q1_ref", "ref.q2_ref"], unit = "deg" },
+    { name = "effort", signals = ["ctrl1.tau"] },
+]
+trajectory = ["arm.q1", "arm.q2", "ctrl1.tau"]
+trajectory_reference = ["ref.q1_ref", "ref.q2_ref", "ctrl1.tau"]
+"""
+
+
+def test_plots_valid_and_round_trip(built, tmp_path):
+    system = read_scenario(write(tmp_path, BASE + PLOTS))
+    joints, effort = system.plots.groups
+    assert joints.name == "joints" and joints.signals == ("arm.q1", "arm.q2")
+    assert joints.references == ("ref.q1_ref", "ref.q2_ref") and joints.unit == "deg"
+    assert effort.references == () and effort.unit is None
+    assert system.plots.trajectory == ("arm.q1", "arm.q2", "ctrl1.tau")
+    assert system.plots.trajectory_reference[0] == "ref.q1_ref"
+    resolve_mocked(write(tmp_path, BASE + PLOTS))
+    round_trip(system, tmp_path)
+
+
+def test_plots_problems_all_at_once(built, tmp_path):
+    text = BASE + """
+[record]
+variables = ["arm.q1", "ref.*"]
+
+[metrics]
+errors = [{ name = "joint1", reference = "ref.q1_ref", measured = "arm.q1" }]
+
+[plots]
+colour = "red"
+groups = [
+    { name = "a", signals = ["arm.q1", "arm.q2"], references = ["ref.q1_ref"] },
+    { name = "a", signals = ["arm.q1"] },
+    { name = "b", signals = [] },
+    { name = "c", signals = ["ghost.x"], unit = "ft" },
+    { name = "joint1_error", signals = ["arm.q1"] },
+    { name = "d", signals = ["arm.q1"], style = "dots" },
+    { name = "e", signals = ["arm.q2"] },
+]
+trajectory = ["arm.q1", "arm.q1"]
+"""
+    problems = problems_of(write(tmp_path, text))
+    find(problems, "plots.colour", "unknown key")
+    find(problems, "plots.groups[0].references", "one per signal (2)")
+    find(problems, "plots.groups[1].name", "duplicate figure name 'a'")
+    find(problems, "plots.groups[2].signals", "non-empty array")
+    find(problems, "plots.groups[3].signals[0]", "unknown instance 'ghost'")
+    find(problems, "plots.groups[3].unit", "'ft'")
+    find(problems, "plots.groups[4].name", "taken by a metrics figure")
+    find(problems, "plots.groups[5].style", "unknown key")
+    find(problems, "plots.trajectory", "three recorded")
+    # Resolving still checks what parsed: arm.q2 is not recorded.
+    text = BASE + PLOTS.replace('"arm.q*"', '"arm.q1"')
+    problems = problems_of(write(tmp_path, text))
+    assert {p.key for p in problems} == {"plots.groups[0].signals[1]", "plots.trajectory[1]"}
+    assert all("not recorded" in p.message for p in problems)
+    text = BASE + '\n[plots]\ntrajectory_reference = ["arm.q1", "arm.q1", "arm.q1"]\n'
+    find(problems_of(write(tmp_path, text)), "plots.trajectory_reference",
+         "needs a plots.trajectory")
 
 
 @pytest.mark.parametrize("window", ["[2.0, 1.0]", "[1.0]", '["a", 2]', "[1.0, 1.0]"])
@@ -725,14 +833,19 @@ time = 8.0
 set = "arm.tau_d1"
 value = 0.0
 
+[record]
+variables = ["arm.q1", "ref.q1_ref"]
+
 [metrics]
 window = [1.0, 8.0]
+errors = [{ name = "q1", reference = "ref.q1_ref", measured = "arm.q1", window = [0.2, 9] }]
 
 [tune]
 window = [0.0, 9.0]
 """
     path = write(tmp_path, text)
     system = read_scenario(path, stop=5.0)
+    assert system.metrics.errors[0].window == (0.2, 5.0)
     assert system.simulation.stop == 5.0 and system.simulation.n_steps == 500
     assert [e.time for e in system.events] == [1.0]
     assert system.metrics.window == (1.0, 5.0)

@@ -64,7 +64,7 @@ def test_swapping_a_slot_needs_only_the_scenario(tmp_path, foreign_fmu, cli_cach
     fmu_dir = tmp_path / "scenarios" / "third_party"
     fmu_dir.mkdir()
     shutil.copy(foreign_fmu, fmu_dir / "pd.fmu")
-    scenario = tmp_path / "scenarios" / "case_b.toml"
+    scenario = tmp_path / "scenarios" / "case_b_cable.toml"
     # The only change: a variant that names the foreign FMU (a path relative to the
     # scenario) in both controller slots, with its own parameters.
     scenario.write_text(scenario.read_text() + '''

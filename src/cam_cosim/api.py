@@ -30,6 +30,7 @@ from typing import Callable, Mapping
 
 from fmpy.validation import validate_fmu
 
+from .animation import animate
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
@@ -38,7 +39,7 @@ from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_di
 from .scenario import load_scenario
 from .tuning import TuneReport, tune
 
-__all__ = ["load_scenario", "run", "run_scenario", "tune", "build_fmus", "Scenario",
+__all__ = ["load_scenario", "run", "run_scenario", "tune", "build_fmus", "animate", "Scenario",
            "VariantOutcome", "RunReport", "TuneReport"]
 
 

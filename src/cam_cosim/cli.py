@@ -1,6 +1,7 @@
 """The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
-Subcommands: ``run``, ``check``, ``build``, ``info`` and ``tune``; ``--help`` on each.
+Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune`` and ``animate``; ``--help`` on
+each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
 written; 2 bad input (scenario, FMU file, arguments), reported as one message listing every
@@ -129,6 +130,12 @@ def _cmd_tune(args) -> int:
     return EXIT_OK
 
 
+def _cmd_animate(args) -> int:
+    api.animate(args.results, args.out, variant=args.variant, fps=args.fps, speed=args.speed,
+                quad=args.quad, arm=args.arm)
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cam-cosim",
@@ -193,6 +200,21 @@ def _parser() -> argparse.ArgumentParser:
                    help="run every candidate to the end (same result, slower)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("animate", help="animate a run: the vehicle flying, its arm moving",
+                       description="Draw the quadrotor and its arm frame by frame from a "
+                                   "folder written by `run`, as GIF or MP4 (needs ffmpeg).")
+    p.add_argument("results", metavar="RESULTS_DIR", help="a folder written by `run`")
+    p.add_argument("--variant", metavar="NAME", help="the variant to draw (needed when the "
+                                                     "run has several)")
+    p.add_argument("--out", help="output .gif or .mp4 (default "
+                                 "RESULTS_DIR/animation_<variant>.gif)")
+    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per video second (default 1: real time)")
+    p.add_argument("--quad", metavar="INSTANCE", help="the quadrotor instance, if several")
+    p.add_argument("--arm", metavar="INSTANCE", help="the manipulator instance, if several")
+    p.set_defaults(func=_cmd_animate)
     return parser
 
 

@@ -30,7 +30,11 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["CamFmu", "JointControllerFmu", "UNITS", "FmuModelError", "STEP_RTOL"]
+__all__ = ["CamFmu", "JointControllerFmu", "UNITS", "FmuModelError", "STEP_RTOL",
+           "VENDOR_TOOL"]
+
+#: Tool name of cam-cosim's vendor annotation in the model description.
+VENDOR_TOOL = "cam-cosim"
 
 #: Relative difference of two step sizes below which a joint controller keeps its
 #: discretised coefficients (see :meth:`JointControllerFmu.coefficients`).
@@ -93,6 +97,7 @@ class CamFmu(Fmi2Slave):
         # get_real for why).
         self._real_getters: Dict[int, str] = {}
         self._real_setters: Dict[int, str] = {}
+        self._optional_inputs: list = []
 
     # ------------------------------------------------------------------ declaration
     def _declare(self, name: str, start: Any, unit: Optional[str], description: str,
@@ -134,10 +139,20 @@ class CamFmu(Fmi2Slave):
                       Fmi2Variability.tunable if tunable else Fmi2Variability.fixed,
                       Fmi2Initial.exact, vmin, vmax, integer)
 
-    def add_input(self, name: str, start: float, unit: str, description: str) -> None:
-        """Declare a continuous Real input with a start value."""
+    def add_input(self, name: str, start: float, unit: str, description: str,
+                  optional: bool = False) -> None:
+        """Declare a continuous Real input with a start value.
+
+        ``optional``: the input may stay unconnected, its start value being the right value
+        then (e.g. the manipulator's base motion, zero for an arm on a fixed base). Listed in
+        the model description's ``VendorAnnotations`` (tool ``cam-cosim``,
+        ``OptionalInputs``), so that a master can leave it out of "unconnected input"
+        warnings.
+        """
         self._declare(name, start, unit, description, Fmi2Causality.input,
                       Fmi2Variability.continuous, None)
+        if optional:
+            self._optional_inputs.append(name)
 
     def add_output(self, name: str, start: float, unit: str, description: str) -> None:
         """Declare a continuous Real output (initial calculated)."""
@@ -220,6 +235,13 @@ class CamFmu(Fmi2Slave):
         children = list(root)
         cosim_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
         root.insert(cosim_index + 1, units)
+        if self._optional_inputs:
+            vendor = Element("VendorAnnotations")
+            tool = SubElement(vendor, "Tool", {"name": VENDOR_TOOL})
+            SubElement(tool, "OptionalInputs", {"names": " ".join(self._optional_inputs)})
+            children = list(root)
+            root.insert(next(i for i, c in enumerate(children) if c.tag == "ModelVariables"),
+                        vendor)
 
         initial_unknowns = []
         for index, sv in enumerate(root.find("ModelVariables"), start=1):

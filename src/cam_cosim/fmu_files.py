@@ -30,6 +30,7 @@ import threading
 import time
 import zipfile
 from pathlib import Path, PurePosixPath
+from xml.etree import ElementTree
 
 try:
     import fcntl
@@ -40,8 +41,12 @@ from fmpy import read_model_description
 
 from .errors import FmuFileError, Problem
 
-__all__ = ["fmu_digest", "check_archive", "model_description", "extract_fmu",
-           "remove_stale_folders", "FOLDER_PREFIX"]
+__all__ = ["fmu_digest", "check_archive", "model_description", "optional_inputs",
+           "extract_fmu", "remove_stale_folders", "FOLDER_PREFIX", "VENDOR_TOOL"]
+
+#: The tool name of the vendor annotation that lists inputs which may stay unconnected
+#: (``<Tool name="cam-cosim"><OptionalInputs names="a b"/></Tool>``).
+VENDOR_TOOL = "cam-cosim"
 
 #: Prefix of the per-process extraction folders in the temporary directory.
 FOLDER_PREFIX = "cam-cosim-fmu-"
@@ -53,6 +58,7 @@ _UNLOCKED_GRACE_S = 60.0
 _lock = threading.Lock()
 _digests: dict[tuple[str, int, int], str] = {}
 _descriptions: dict[str, object] = {}
+_optional: dict[str, frozenset] = {}
 _extracted: dict[tuple[str, int], Path] = {}
 _folder: Path | None = None
 _folder_lock_fd: int | None = None
@@ -184,6 +190,37 @@ def model_description(path: str | os.PathLike):
     with _lock:
         _descriptions[digest] = md
     return md
+
+
+def optional_inputs(path: str | os.PathLike) -> frozenset:
+    """Inputs the FMU declares may stay unconnected (its vendor annotation), by name.
+
+    An FMU without the annotation (any FMU not built by cam-cosim) has none.
+
+    Raises
+    ------
+    FmuFileError
+        As :func:`model_description`.
+    """
+    model_description(path)   # checks the archive
+    digest = fmu_digest(path)
+    with _lock:
+        if digest in _optional:
+            return _optional[digest]
+    names: set[str] = set()
+    try:
+        with zipfile.ZipFile(path) as zf:
+            root = ElementTree.fromstring(zf.read("modelDescription.xml"))
+        for tool in root.iterfind("VendorAnnotations/Tool"):
+            if tool.get("name") == VENDOR_TOOL:
+                for element in tool.iterfind("OptionalInputs"):
+                    names.update((element.get("names") or "").split())
+    except (KeyError, ElementTree.ParseError, zipfile.BadZipFile, OSError):
+        pass   # read as plain FMI: no optional inputs
+    found = frozenset(names)
+    with _lock:
+        _optional[digest] = found
+    return found
 
 
 def _lock_is_free(lock_file: Path) -> bool:

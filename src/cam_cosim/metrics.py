@@ -403,7 +403,9 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     -------
     dict
         ``{"unit": str, "window": [t0, t1] or None, "errors": {name: {key: float}},
-        "torques": {signal: {"peak_abs": float}}}``. Error keys are those of
+        "torques": {signal: {"peak_abs": float}}}``. An error signal with a window or a
+        unit of its own is measured over that window and reported in that unit
+        (``errors[name]["window"]``, ``errors[name]["unit"]``). Error keys are those of
         :data:`ERROR_METRICS`: RMSE, max/mean absolute error and the integrals over the
         window, in ``unit`` (errors are multiplied by ``unit_scale``); overshoot (%) and
         settling time (s after the step) over the whole record from the step, NaN when
@@ -416,10 +418,11 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         If a signal named in ``metrics`` is not a column of ``data``.
     """
     t = _column(data, "time", "time")
-    scale = metrics.unit_scale
-    mask = window_mask(t, metrics.window)
     errors: dict[str, dict[str, float]] = {}
     for i, sig in enumerate(metrics.errors):
+        window = metrics.window_of(sig)
+        scale, _ = metrics.unit_of(sig)
+        mask = window_mask(t, window)
         r = scale * _column(data, sig.reference, f"metrics.errors[{i}].reference")
         y = scale * _column(data, sig.measured, f"metrics.errors[{i}].measured")
         e = r - y
@@ -427,10 +430,10 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
             "rmse": rmse(e[mask]),
             "max_abs_error": max_abs_error(e[mask]),
             "mean_abs_error": mean_abs_error(e[mask]),
-            "iae": iae(t, e, metrics.window),
-            "ise": ise(t, e, metrics.window),
-            "itae": itae(t, e, metrics.window),
-            "itse": itse(t, e, metrics.window),
+            "iae": iae(t, e, window),
+            "ise": ise(t, e, window),
+            "itae": itae(t, e, window),
+            "itse": itse(t, e, window),
             "overshoot_percent": math.nan,
             "settling_time": math.nan,
         }
@@ -440,6 +443,10 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
             values["overshoot_percent"] = overshoot(y[k:], target, initial)
             values["settling_time"] = settling_time(t[k:], y[k:], target, initial,
                                                     metrics.settling_band)
+        if sig.window is not None:
+            values["window"] = list(sig.window)
+        if sig.unit is not None:
+            values["unit"] = sig.unit
         errors[sig.name] = values
     torques = {}
     for i, name in enumerate(metrics.torques):
@@ -489,10 +496,12 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
 
     rows: list[list[str]] = []
     for name in union("errors"):
+        own = next((r["errors"][name]["unit"] for r in metrics_by_variant.values()
+                    if "unit" in r.get("errors", {}).get(name, {})), unit)
         for key, label in ERROR_METRICS.items():
             cells = [_cell(metrics_by_variant[v].get("errors", {}).get(name, {}).get(key))
                      for v in variants]
-            rows.append([name, label.format(u=unit)] + cells)
+            rows.append([name, label.format(u=own)] + cells)
     for name in union("torques"):
         cells = [_cell(metrics_by_variant[v].get("torques", {}).get(name, {}).get("peak_abs"))
                  for v in variants]

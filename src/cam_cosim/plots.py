@@ -1,11 +1,13 @@
-"""PNG plots of co-simulation results, in the manner of the paper's Figs. 7-12.
+"""PNG plots of co-simulation results, in the manner of the paper's Figs. 7-21.
 
 For every error signal of ``[metrics]`` (one per joint) the figures are: the measured angle
 of every variant overlaid on the reference, the tracking error ``e = reference - measured``
-over the whole run and within the metrics window; and for every torque signal, the control
-torque of every variant. Angles and errors are drawn in the metrics' unit (``rad`` or
-``deg``); torques in N·m; time in s. A variant's legend label is what the caller gives
-(a failed run's label says so). Only reading: nothing here changes results.
+over the whole run and within its window; and for every torque signal, the control torque
+of every variant. Angles and errors are drawn in the error's unit (``rad``, ``deg`` or
+``m``); torques in N·m; time in s. ``[plots]`` adds groups of signals (one panel each, like
+the paper's attitude and position responses, Figs. 14-15) and a 3D trajectory (Fig. 13). A
+variant's legend label is what the caller gives (a failed run's label says so). Only
+reading: nothing here changes results.
 
 Figures are made with :class:`matplotlib.figure.Figure` directly, not pyplot: no GUI backend
 is touched, so plotting works headless, in threads, and in a notebook without changing its
@@ -21,7 +23,7 @@ from typing import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from .system import Metrics
+from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
 __all__ = ["plot_results", "result_figures", "new_figure"]
 
@@ -58,7 +60,8 @@ def _finish(fig, ax, title: str, ylabel: str) -> Figure:
 
 
 def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
-                   labels: Mapping[str, str] | None = None) -> list[tuple[str, Figure]]:
+                   labels: Mapping[str, str] | None = None,
+                   plots: Plots | None = None) -> list[tuple[str, Figure]]:
     """The figures of a run, by file name.
 
     Parameters
@@ -69,15 +72,18 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
         Which reference/measured pairs and which torque signals to draw.
     labels : mapping, optional
         Variant name -> legend label.
+    plots : Plots, optional
+        ``[plots]``: signal groups and a 3D trajectory.
 
     Returns
     -------
     list of (str, Figure)
-        ``(file name, figure)``: ``<error>_angle.png``, ``<error>_error.png``,
-        ``<error>_error_window.png`` (with a window), ``torque_<signal>.png``.
+        ``(file name, figure)``: ``<error>_angle.png`` (``<error>_value.png`` for an error
+        that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (with a
+        window), ``torque_<signal>.png``; then ``<group>.png`` per ``[plots]`` group and
+        ``trajectory_3d.png``.
     """
     labels = dict(labels or {})
-    scale, unit = metrics.unit_scale, metrics.unit_label
     out: list[tuple[str, Figure]] = []
 
     def pairs(sig):
@@ -87,6 +93,8 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                 yield labels.get(variant, variant), data["time"], ref, meas
 
     for sig in metrics.errors:
+        scale, unit = metrics.unit_of(sig)
+        what = "angle" if unit in ANGLE_UNITS else "value"
         fig, ax = new_figure()
         ref_drawn = False
         for label, t, ref, meas in pairs(sig):
@@ -94,22 +102,23 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                 ax.plot(t, ref * scale, "k--", lw=1.2, label="reference")
                 ref_drawn = True
             ax.plot(t, meas * scale, lw=1.2, label=label)
-        out.append((f"{sig.name}_angle.png",
-                    _finish(fig, ax, f"{sig.name}: angle", f"angle ({unit})")))
+        out.append((f"{sig.name}_{what}.png",
+                    _finish(fig, ax, f"{sig.name}: {what}", f"{what} ({unit})")))
 
+        window = metrics.window_of(sig)
         fig, ax = new_figure()
         for label, t, ref, meas in pairs(sig):
             ax.plot(t, (ref - meas) * scale, lw=1.2, label=label)
-        if metrics.window is not None:
-            for edge in metrics.window:
+        if window is not None:
+            for edge in window:
                 ax.axvline(edge, color="0.6", lw=0.8, ls=":")
         out.append((f"{sig.name}_error.png",
                     _finish(fig, ax, f"{sig.name}: tracking error", f"error ({unit})")))
 
-        if metrics.window is not None:
+        if window is not None:
             # The metrics window on its own: the start transient would hide its scale.
             fig, ax = new_figure()
-            lo, hi = metrics.window
+            lo, hi = window
             for label, t, ref, meas in pairs(sig):
                 inside = (t >= lo) & (t <= hi)
                 ax.plot(t[inside], (ref - meas)[inside] * scale, lw=1.2, label=label)
@@ -127,11 +136,80 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
         safe = re.sub(r"[^A-Za-z0-9_-]", "_", torque)
         out.append((f"torque_{safe}.png",
                     _finish(fig, ax, f"control torque {torque}", "torque (N·m)")))
+    if plots is not None:
+        for group in plots.groups:
+            out.append((f"{group.name}.png", _group_figure(results, group, labels)))
+        if plots.trajectory:
+            out.append((TRAJECTORY_FIGURE, _trajectory_figure(results, plots, labels)))
     return out
 
 
+def _group_figure(results, group: PlotGroup, labels) -> Figure:
+    """One panel per signal, the variants overlaid on the reference (dashed)."""
+    n = len(group.signals)
+    fig = Figure(figsize=(7.0, 1.2 + 1.9 * n), dpi=110)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    scale = UNITS[group.unit] if group.unit is not None else 1.0
+    unit = f" ({group.unit})" if group.unit is not None else ""
+    for i, (ax, signal) in enumerate(zip(axes, group.signals)):
+        ref_drawn = False
+        for variant, data in results.items():
+            col = _column(data, signal)
+            if col is None:
+                continue
+            ref = _column(data, group.references[i]) if group.references else None
+            if ref is not None and not ref_drawn:
+                ax.plot(data["time"], ref * scale, "k--", lw=1.1,
+                        label=f"reference ({group.references[i]})")
+                ref_drawn = True
+            ax.plot(data["time"], col * scale, lw=1.1, label=labels.get(variant, variant))
+        ax.set_ylabel(f"{signal}{unit}", fontsize=8)
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    axes[0].set_title(group.name)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return fig
+
+
+def _trajectory_figure(results, plots: Plots, labels) -> Figure:
+    """The 3D path (m) of every variant, with its reference (dashed)."""
+    fig = Figure(figsize=(6.0, 5.5), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    ref_drawn = False
+    spans = []
+    for variant, data in results.items():
+        path = [_column(data, s) for s in plots.trajectory]
+        if any(c is None for c in path):
+            continue
+        ref = [_column(data, s) for s in plots.trajectory_reference]
+        if ref and all(c is not None for c in ref) and not ref_drawn:
+            ax.plot(*ref, "k--", lw=1.1, label="reference")
+            ref_drawn = True
+        ax.plot(*path, lw=1.2, label=labels.get(variant, variant))
+        spans.append([(float(np.nanmin(c)), float(np.nanmax(c))) for c in path])
+    if spans:
+        # Equal scales on the three axes: a path is a shape, not three signals.
+        lo = [min(s[i][0] for s in spans) for i in range(3)]
+        hi = [max(s[i][1] for s in spans) for i in range(3)]
+        half = max(max(h - low for low, h in zip(lo, hi)) / 2.0, 1e-3)
+        for setter, low, h in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+            mid = (low + h) / 2.0
+            setter(mid - half, mid + half)
+    ax.set_xlabel(f"{plots.trajectory[0]} (m)", fontsize=8)
+    ax.set_ylabel(f"{plots.trajectory[1]} (m)", fontsize=8)
+    ax.set_zlabel(f"{plots.trajectory[2]} (m)", fontsize=8)
+    ax.set_title("3D trajectory")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: Path,
-                 labels: Mapping[str, str] | None = None) -> list[Path]:
+                 labels: Mapping[str, str] | None = None,
+                 plots: Plots | None = None) -> list[Path]:
     """Write the figures of :func:`result_figures` as PNG files into ``out_dir``.
 
     Returns
@@ -142,7 +220,7 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fig in result_figures(results, metrics, labels):
+    for name, fig in result_figures(results, metrics, labels, plots):
         fig.savefig(out_dir / name)
         written.append(out_dir / name)
     return written

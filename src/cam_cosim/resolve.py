@@ -485,8 +485,8 @@ def _check_unconnected_inputs(r: _Resolution) -> None:
         params = r.system.instances[name].parameters
         for var in r.index.of(name).values():
             q = var.qualified
-            if (var.causality == "input" and q not in r.connected and var.name not in params
-                    and q not in r.event_targets):
+            if (var.causality == "input" and not var.optional and q not in r.connected
+                    and var.name not in params and q not in r.event_targets):
                 msg = (f"input '{var.name}' is not connected and not set by parameters or "
                        f"events; it keeps its start value {var.start!r}")
                 (r.err if r.strict else r.warn)(r.system.instances[name].table_key, msg)
@@ -564,19 +564,23 @@ def _check_recording_size(r: _Resolution, columns: int) -> None:
 
 
 def _check_metrics(r: _Resolution) -> None:
-    """Metrics signals are recorded; the window lies in the horizon."""
+    """Metrics and plot signals are recorded; the windows lie in the horizon."""
     m = r.system.metrics
     recorded = {v.qualified for v in r.recorded}
     signals = [(f"{e.key or f'metrics.errors[{i}]'}.{part}", getattr(e, part))
                for i, e in enumerate(m.errors) for part in ("reference", "measured")]
     signals += [(m.torque_keys[i] if i < len(m.torque_keys) else f"metrics.torques[{i}]", s)
                 for i, s in enumerate(m.torques)]
+    signals += [(k, s) for k, s in r.system.plots.signals()]
     for key, signal in signals:
-        var = r.variable(signal, key, "metric signal")
+        var = r.variable(signal, key, "plotted signal" if key.startswith("plots")
+                         else "metric signal")
         if var is not None and signal not in recorded:
             r.err(key, f"{signal!r} is not recorded: add it (or a glob matching it) to "
                        "[record] variables")
     _check_window(r, m.window, "metrics.window")
+    for i, e in enumerate(m.errors):
+        _check_window(r, e.window, f"{e.key or f'metrics.errors[{i}]'}.window")
 
 
 def _check_window(r: _Resolution, window, key: str) -> None:

@@ -276,7 +276,8 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     if plots:
         report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
                                     system.metrics, out_dir / "plots",
-                                    labels={o.name: o.display_label for o in report.outcomes})
+                                    labels={o.name: o.display_label for o in report.outcomes},
+                                    plots=system.plots)
     echo(f"results in {out_dir}")
     return report
 

@@ -30,9 +30,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .resolve import Scenario, resolve_scenario
-from .system import (ALGORITHMS, OBJECTIVES, OPTIMIZERS, Connection, ErrorSignal, Event,
-                     Instance, Metrics, Origin, Record, Simulation, System, TuneSpec, Variant)
-from .toml_writer import UNITS, toml_key
+from .system import (ALGORITHMS, OBJECTIVES, OPTIMIZERS, UNITS, Connection, ErrorSignal,
+                     Event, Instance, Metrics, Origin, PlotGroup, Plots, Record, Simulation,
+                     System, TRAJECTORY_FIGURE, TuneSpec, Variant)
+from .toml_writer import toml_key
 
 __all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
            "TUNE_SCALES"]
@@ -56,6 +57,7 @@ _TOP_KEYS = {
     "record": "a table [record]",
     "events": "an array of tables [[events]]",
     "metrics": "a table [metrics]",
+    "plots": "a table [plots]",
     "compare": "tables [compare.NAME]",
     "tune": "a table [tune]",
 }
@@ -92,12 +94,25 @@ _METRICS_KEYS = {
     "window": "[t0, t1] in seconds, start <= t0 < t1 <= stop",
     "torques": "an array of 'instance.variable' names",
     "settling_band": "a number in (0, 1): fraction of the step size",
-    "unit": "'rad' or 'deg'",
+    "unit": "'rad', 'deg' or 'm' (the unit errors are reported in)",
 }
 _ERROR_SIGNAL_KEYS = {
     "name": "a name (letters, digits, underscore)",
     "reference": "a recorded 'instance.variable'",
     "measured": "a recorded 'instance.variable'",
+    "window": "[t0, t1] in seconds: this error's own window (default: [metrics] window)",
+    "unit": "'rad', 'deg' or 'm': this error's own unit (default: [metrics] unit)",
+}
+_PLOTS_KEYS = {
+    "groups": "an array of tables {name, signals, references, unit}",
+    "trajectory": "three recorded 'instance.variable' names: x, y, z (m) of a 3D path",
+    "trajectory_reference": "three recorded 'instance.variable' names: the path's reference",
+}
+_PLOT_GROUP_KEYS = {
+    "name": "a name (letters, digits, underscore): the figure is NAME.png",
+    "signals": "a non-empty array of recorded 'instance.variable' names, one panel each",
+    "references": "an array of recorded 'instance.variable' names, one per signal",
+    "unit": "'rad', 'deg' or 'm' (default: the signals' own unit, unscaled)",
 }
 _VARIANT_KEYS = {
     "label": "a string",
@@ -652,8 +667,13 @@ def _metrics(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> M
             if "reference" in et else None
         meas = _signal(p, et["measured"], f"{key}.measured", names) \
             if "measured" in et else None
-        if None not in (name, ref, meas):
-            errors.append(ErrorSignal(name=name, reference=ref, measured=meas, key=key))
+        own = _window(p, et, "window", key)
+        unit = _string(p, et, "unit", key, _ERROR_SIGNAL_KEYS["unit"], default=None,
+                       choices=tuple(UNITS))
+        if (None not in (name, ref, meas) and ("window" not in et or own is not None)
+                and ("unit" not in et or unit is not None)):
+            errors.append(ErrorSignal(name=name, reference=ref, measured=meas, window=own,
+                                      unit=unit, key=key))
     torques, torque_keys = [], []
     items = tbl.get("torques", [])
     if not isinstance(items, list):
@@ -680,6 +700,81 @@ def _metrics(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> M
                    settling_band=band if band is not None else Metrics().settling_band,
                    unit_scale=UNITS.get(unit or "rad"), unit_label=unit or "rad",
                    torque_keys=tuple(torque_keys))
+
+
+def _plots(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> Plots:
+    if "plots" not in doc:
+        return Plots()
+    before = p.count()
+    tbl = _table(p, doc["plots"], "plots", _PLOTS_KEYS)
+    if tbl is None:
+        out.incomplete.add("plots")
+        return Plots()
+
+    def signals(value, key: str, form: str, count: int | None = None) -> tuple[str, ...]:
+        if (not isinstance(value, list) or not value
+                or (count is not None and len(value) != count)):
+            p.add(key, f"expected {form}, got {_describe(value)}")
+            return ()
+        got = tuple(_signal(p, v, f"{key}[{i}]", names) for i, v in enumerate(value))
+        return () if None in got else got
+
+    groups, seen = [], set()
+    items = tbl.get("groups", [])
+    if not isinstance(items, list):
+        p.add("plots.groups", f"expected {_PLOTS_KEYS['groups']}, got {_describe(items)}")
+        items = []
+    for i, item in enumerate(items):
+        key = f"plots.groups[{i}]"
+        g = _table(p, item, key, _PLOT_GROUP_KEYS, ("name", "signals"))
+        if g is None:
+            continue
+        name = g.get("name")
+        if "name" in g and (not isinstance(name, str) or not _NAME.match(name)):
+            p.add(f"{key}.name", f"expected {_PLOT_GROUP_KEYS['name']}, got "
+                                 f"{_describe(name)}")
+            name = None
+        elif name in seen:
+            p.add(f"{key}.name", f"duplicate figure name {name!r}")
+            name = None
+        seen.add(name)
+        sigs = signals(g["signals"], f"{key}.signals", _PLOT_GROUP_KEYS["signals"]) \
+            if "signals" in g else ()
+        refs = ()
+        if "references" in g:
+            refs = signals(g["references"], f"{key}.references",
+                           f"{_PLOT_GROUP_KEYS['references']} ({len(sigs)})",
+                           len(sigs) if sigs else None)
+        unit = _string(p, g, "unit", key, _PLOT_GROUP_KEYS["unit"], default=None,
+                       choices=tuple(UNITS))
+        if name is not None and sigs and ("references" not in g or refs) \
+                and ("unit" not in g or unit is not None):
+            groups.append(PlotGroup(name=name, signals=sigs, references=refs, unit=unit,
+                                    key=key))
+    path = ref = ()
+    if "trajectory" in tbl:
+        path = signals(tbl["trajectory"], "plots.trajectory", _PLOTS_KEYS["trajectory"], 3)
+    if "trajectory_reference" in tbl:
+        ref = signals(tbl["trajectory_reference"], "plots.trajectory_reference",
+                      _PLOTS_KEYS["trajectory_reference"], 3)
+        if "trajectory" not in tbl:
+            p.add("plots.trajectory_reference", "a reference needs a plots.trajectory")
+    if p.count() > before:
+        out.incomplete.add("plots")
+    return Plots(groups=tuple(groups), trajectory=path, trajectory_reference=ref)
+
+
+def _check_figure_names(p: _Problems, metrics: Metrics, plots: Plots) -> None:
+    """A group's figure may not overwrite one of the metrics' figures (plots.py names)."""
+    taken = {TRAJECTORY_FIGURE[:-4]}
+    for e in metrics.errors:
+        taken |= {f"{e.name}_angle", f"{e.name}_value", f"{e.name}_error",
+                  f"{e.name}_error_window"}
+    for g in plots.groups:
+        if g.name in taken or g.name.startswith("torque_"):
+            p.add(f"{g.key}.name", f"figure name {g.name!r} is taken by a metrics figure "
+                                   "(<error>_angle, _value, _error, _error_window, torque_*, "
+                                   f"{TRAJECTORY_FIGURE[:-4]}); choose another")
 
 
 def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
@@ -925,6 +1020,8 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     record = _record(p, doc, out)
     events = _events(p, doc, names, out)
     metrics = _metrics(p, doc, names, out)
+    plots = _plots(p, doc, names, out)
+    _check_figure_names(p, metrics, plots)
     variants = _variants(p, doc, slots, names, base_dir, out)
     tune = _tune(p, doc, names, variants, out)
 
@@ -942,7 +1039,10 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     # Clip to a --stop that makes a horizon (one that does not is the resolver's problem).
     if stop is not None and "simulation" not in out.incomplete and sim.stop > sim.start:
         events = [e for e in events if e.time <= sim.stop]
-        metrics = replace(metrics, window=_clip(p, metrics.window, sim, "metrics.window"))
+        metrics = replace(metrics, window=_clip(p, metrics.window, sim, "metrics.window"),
+                          errors=tuple(replace(e, window=_clip(p, e.window, sim,
+                                                               f"{e.key}.window"))
+                                       for e in metrics.errors))
         if tune is not None and tune.window is not None:
             tune = replace(tune, window=_clip(p, tune.window, sim, "tune.window"))
 
@@ -962,6 +1062,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
         record=record,
         events=tuple(events),
         metrics=metrics,
+        plots=plots,
         variants={v: Variant(name=v, label=label,
                              instances={n: s.instance(n) for n, s in replaced.items()})
                   for v, (label, replaced) in variants.items()},

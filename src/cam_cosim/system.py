@@ -29,8 +29,9 @@ import numpy as np
 
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
-    "Metrics", "Variant", "TuneSpec", "System", "ALGORITHMS", "OBJECTIVES", "OPTIMIZERS",
-    "STEP_TOLERANCE", "whole_steps", "file_name_problem", "DEFAULT_PENALTY",
+    "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "System", "ALGORITHMS",
+    "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
+    "file_name_problem", "DEFAULT_PENALTY",
 ]
 
 #: Master algorithms (``[simulation] algorithm``).
@@ -204,13 +205,25 @@ class Event:
     key: str = field(default="", compare=False)   # "events[0]"
 
 
+#: Units errors can be reported in: name -> factor from the signal's SI unit (rad or m).
+UNITS = {"rad": 1.0, "deg": 180.0 / math.pi, "m": 1.0}
+
+#: The units that are angles (plots call those responses "angle").
+ANGLE_UNITS = ("rad", "deg")
+
+
 @dataclass(frozen=True)
 class ErrorSignal:
-    """One tracking error for metrics: ``e = reference - measured``, in the signals' unit."""
+    """One tracking error for metrics: ``e = reference - measured``, in the signals' unit.
+
+    ``window`` and ``unit`` are the error's own; ``None`` takes ``[metrics]``'s.
+    """
 
     name: str
     reference: str   # recorded variable name, e.g. "ref1.q_ref"
     measured: str    # e.g. "arm.q1"
+    window: tuple[float, float] | None = None   # its own window (s); None: [metrics] window
+    unit: str | None = None   # a key of UNITS; None: [metrics] unit
     key: str = field(default="", compare=False)   # "metrics.errors[0]"
 
 
@@ -230,6 +243,59 @@ class Metrics:
     unit_scale: float = 1.0
     unit_label: str = "rad"
     torque_keys: tuple[str, ...] = field(default=(), compare=False)   # "metrics.torques[1]"
+
+    def window_of(self, sig: ErrorSignal) -> tuple[float, float] | None:
+        """The window (s) an error is measured over: its own, else the common one."""
+        return sig.window if sig.window is not None else self.window
+
+    def unit_of(self, sig: ErrorSignal) -> tuple[float, str]:
+        """``(scale, label)`` an error is reported in: its own unit, else the common one."""
+        if sig.unit is not None:
+            return UNITS[sig.unit], sig.unit
+        return self.unit_scale, self.unit_label
+
+
+#: File name of the 3D trajectory figure (``[plots] trajectory``).
+TRAJECTORY_FIGURE = "trajectory_3d.png"
+
+
+@dataclass(frozen=True)
+class PlotGroup:
+    """One figure of ``[plots] groups``: recorded signals against time, one panel each.
+
+    ``references`` (as many as ``signals``, or none) are drawn dashed in their panels;
+    ``unit`` (a key of :data:`UNITS`, or None for the signals' own) scales and labels them.
+    """
+
+    name: str
+    signals: tuple[str, ...]
+    references: tuple[str, ...] = ()
+    unit: str | None = None
+    key: str = field(default="", compare=False)   # "plots.groups[0]"
+
+
+@dataclass(frozen=True)
+class Plots:
+    """``[plots]``: figures beyond the metrics' own.
+
+    ``trajectory`` names the recorded ``(x, y, z)`` of a 3D path (m), and
+    ``trajectory_reference`` its reference; both empty when there is none.
+    """
+
+    groups: tuple[PlotGroup, ...] = ()
+    trajectory: tuple[str, ...] = ()
+    trajectory_reference: tuple[str, ...] = ()
+
+    def signals(self) -> list[tuple[str, str]]:
+        """Every ``(key, signal)`` the figures draw, for checks that they are recorded."""
+        out = []
+        for g in self.groups:
+            out += [(f"{g.key}.signals[{i}]", s) for i, s in enumerate(g.signals)]
+            out += [(f"{g.key}.references[{i}]", s) for i, s in enumerate(g.references)]
+        out += [(f"plots.trajectory[{i}]", s) for i, s in enumerate(self.trajectory)]
+        out += [(f"plots.trajectory_reference[{i}]", s)
+                for i, s in enumerate(self.trajectory_reference)]
+        return out
 
 
 @dataclass(frozen=True)
@@ -326,7 +392,7 @@ class System:
     simulation : Simulation
     instances : Mapping[str, Instance]
         In declaration order.
-    connections, record, events, metrics
+    connections, record, events, metrics, plots
         As in the scenario.
     variants : Mapping[str, Variant]
         ``[compare.NAME]`` tables, in order.
@@ -346,6 +412,7 @@ class System:
     record: Record = field(default_factory=Record)
     events: tuple[Event, ...] = ()
     metrics: Metrics = field(default_factory=Metrics)
+    plots: Plots = field(default_factory=Plots)
     variants: Mapping[str, Variant] = field(default_factory=dict)
     tune: TuneSpec | None = None
     source: Path | None = None

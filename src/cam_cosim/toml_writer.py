@@ -20,13 +20,11 @@ from typing import Any, Mapping, Sequence
 
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS
-from .system import Instance, Metrics, System
+from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
-           "write_parameter_file", "UNITS"]
+           "write_parameter_file"]
 
-#: Error units of ``[metrics] unit``: name -> factor from rad.
-UNITS = {"rad": 1.0, "deg": 180.0 / math.pi}
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -128,7 +126,7 @@ def _unit_name(metrics: Metrics) -> str:
     raise ScenarioError([Problem("<dump>", "metrics.unit",
                                  f"unit {metrics.unit_label!r} with scale "
                                  f"{metrics.unit_scale!r} cannot be written: the format "
-                                 f"knows 'rad' (1) and 'deg' (180/pi)")])
+                                 f"knows {', '.join(map(repr, UNITS))}")])
 
 
 def dump_scenario(system: System) -> str:
@@ -170,13 +168,25 @@ def dump_scenario(system: System) -> str:
                      for e in system.events]
     m = system.metrics
     metrics: dict[str, Any] = {
-        "errors": [{"name": e.name, "reference": e.reference, "measured": e.measured}
+        "errors": [{"name": e.name, "reference": e.reference, "measured": e.measured,
+                    **({} if e.window is None else {"window": list(e.window)}),
+                    **({} if e.unit is None else {"unit": e.unit})}
                    for e in m.errors],
         "torques": list(m.torques), "settling_band": m.settling_band, "unit": _unit_name(m),
     }
     if m.window is not None:
         metrics["window"] = list(m.window)
     doc["metrics"] = metrics
+    plots: dict[str, Any] = {
+        "groups": [{"name": g.name, "signals": list(g.signals),
+                    **({"references": list(g.references)} if g.references else {}),
+                    **({} if g.unit is None else {"unit": g.unit})}
+                   for g in system.plots.groups]}
+    if system.plots.trajectory:
+        plots["trajectory"] = list(system.plots.trajectory)
+    if system.plots.trajectory_reference:
+        plots["trajectory_reference"] = list(system.plots.trajectory_reference)
+    doc["plots"] = plots
     if system.variants:
         compare = {}
         for vname, variant in system.variants.items():

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from fnmatch import fnmatchcase
 from typing import Iterable, Mapping, Sequence
 
-from .fmu_files import model_description
+from .fmu_files import model_description, optional_inputs
 
 __all__ = [
     "Variable",
@@ -58,6 +58,8 @@ class Variable:
         Start value, converted to the variable's type.
     min, max : float or None
         Bounds, when declared.
+    optional : bool
+        An input the FMU declares may stay unconnected (:func:`cam_cosim.fmu_files.optional_inputs`).
     """
 
     instance: str
@@ -71,6 +73,7 @@ class Variable:
     start: object = None
     min: float | None = None
     max: float | None = None
+    optional: bool = False
 
     @property
     def qualified(self) -> str:
@@ -130,8 +133,11 @@ def _convert(text, vtype: str):
     return text
 
 
-def variables_from_model_description(md, instance: str) -> tuple[Variable, ...]:
-    """Convert an fmpy model description's scalar variables to :class:`Variable` records."""
+def variables_from_model_description(md, instance: str,
+                                     optional: frozenset = frozenset()) -> tuple[Variable, ...]:
+    """Convert an fmpy model description's scalar variables to :class:`Variable` records.
+
+    ``optional`` names the inputs that may stay unconnected."""
     out = []
     for v in md.modelVariables:
         dt = v.declaredType
@@ -145,7 +151,8 @@ def variables_from_model_description(md, instance: str) -> tuple[Variable, ...]:
             causality=v.causality or "local", variability=v.variability or "continuous",
             initial=v.initial, unit=unit or None, start=_convert(v.start, vtype),
             min=float(vmin) if numeric and vmin is not None else None,
-            max=float(vmax) if numeric and vmax is not None else None))
+            max=float(vmax) if numeric and vmax is not None else None,
+            optional=v.causality == "input" and v.name in optional))
     return tuple(out)
 
 
@@ -157,7 +164,8 @@ def read_variables(fmu_path: str | os.PathLike, instance: str) -> tuple[Variable
     FmuFileError
         If the FMU cannot be read, is unsafe to extract, or is not FMI 2.0 co-simulation.
     """
-    return variables_from_model_description(model_description(fmu_path), instance)
+    return variables_from_model_description(model_description(fmu_path), instance,
+                                            optional_inputs(fmu_path))
 
 
 class VariableIndex:

@@ -55,6 +55,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Tuple
 
+from .arm_base import base_forces
 from .integrators import substep_count
 
 __all__ = [
@@ -391,7 +392,7 @@ def _saturate(u: float, u_max: float) -> float:
 
 
 def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
-                  p: ArmParameters = DEFAULT_ARM):
+                  p: ArmParameters = DEFAULT_ARM, base=None):
     """Accelerations ``(ddq1, ddq2, ddqm1, ddqm2)`` (rad/s^2) of eq. (11)-(12).
 
     Parameters
@@ -404,6 +405,8 @@ def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float]
         External load torques on the links (N.m), left-hand side of eq. (11).
     p : ArmParameters
         Parameters.
+    base : tuple, optional
+        The base's motion (see :func:`step`); default at rest and level.
 
     Returns
     -------
@@ -411,6 +414,9 @@ def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float]
         With rigid joints the motor accelerations equal the links'.
     """
     u1, u2 = _saturate(u[0], p.u_max), _saturate(u[1], p.u_max)
+    if base is not None:
+        bf = base_forces((x[0], x[1]), (x[2], x[3]), p, base)
+        tau_ext = (tau_ext[0] - bf[0], tau_ext[1] - bf[1])
     if p.rigid:
         a, b = _accel_rigid(x[0], x[1], x[2], x[3], p._c, u1, u2, tau_ext[0], tau_ext[1])
         return a, b, a, b
@@ -443,11 +449,14 @@ def derivatives(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
 
 
 def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_comm: float,
-         p: ArmParameters = DEFAULT_ARM):
+         p: ArmParameters = DEFAULT_ARM, base=None):
     """Advance the arm over one communication step with inputs held (fixed-step RK4).
 
     The step is split into ``n = ceil(h_comm / p.h_max)`` equal RK4 steps. With rigid
     joints (``p.rigid``) the four link states are integrated and the motors follow them.
+    With ``base`` (the quadrotor's motion, held over the step; see
+    :mod:`cam_cosim.models.arm_base`) the joints also carry the moving base's generalized
+    forces; without it the base is at rest and level (the planar model).
 
     Parameters
     ----------
@@ -462,6 +471,10 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     p : ArmParameters
         Parameters.
 
+    base : tuple, optional
+        ``(g_b, a_O, w, dw)``: gravity, the mount's inertial acceleration, the body's angular
+        velocity and acceleration, in body coordinates (:data:`arm_base.Base`).
+
     Returns
     -------
     x_new : tuple of 8 float
@@ -474,6 +487,8 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     u1 = u_max if u1 > u_max else (-u_max if u1 < -u_max else u1)
     u2 = u_max if u2 > u_max else (-u_max if u2 < -u_max else u2)
     n = substep_count(h_comm, p.h_max)
+    if base is not None:
+        return _moving_base_step(x, u1, u2, tau_ext1, tau_ext2, h_comm / n, n, p, base)
     if p.rigid:
         return _rigid_step(x, u1, u2, tau_ext1, tau_ext2, h_comm / n, n, c)
     h = h_comm / n
@@ -538,6 +553,31 @@ def _rigid_step(x, u1, u2, te1, te2, h, n, c):
         dq2 += h6 * (b1 + 2.0 * (b2 + b3) + b4)
     a, b = acc(q1, q2, dq1, dq2, c, u1, u2, te1, te2)
     return (q1, q2, dq1, dq2, q1, q2, dq1, dq2), (a, b)
+
+
+def _moving_base_step(x, u1, u2, te1, te2, h, n, p, base):
+    """``n`` RK4 steps of ``h`` (s) on a moving base; the base's generalized forces act as
+    load torques (``- base_forces`` on the left-hand side), re-evaluated at every stage."""
+    c = p._c
+
+    def f(y):
+        bf = base_forces((y[0], y[1]), (y[2], y[3]), p, base)
+        if p.rigid:
+            a, b = _accel_rigid(y[0], y[1], y[2], y[3], c, u1, u2, te1 - bf[0], te2 - bf[1])
+            return (y[2], y[3], a, b, y[2], y[3], a, b)
+        a, b, cm, dm = _accel(*y, c, u1, u2, te1 - bf[0], te2 - bf[1])
+        return (y[2], y[3], a, b, y[6], y[7], cm, dm)
+
+    y = tuple(x)
+    for _ in range(n):
+        k1 = f(y)
+        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(y, k1)))
+        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(y, k2)))
+        k4 = f(tuple(a + h * b for a, b in zip(y, k3)))
+        y = tuple(a + h / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
+                  for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4))
+    end = f(y)
+    return y, (end[2], end[3])
 
 
 def equilibrium_state(q1_0: float, q2_0: float, p: ArmParameters = DEFAULT_ARM) -> State:
