@@ -218,6 +218,10 @@ def test_example_scenario_loads_and_documents_every_key(built):
     assert set(doc["tune"]) == set(sc._TUNE_KEYS) - {"variant"}
     for key in ("variant", "trajectory", "trajectory_reference"):
         assert f"# {key} = " in path.read_text()
+    # One form of [sweep] is set, the two others are shown commented out.
+    assert set(doc["sweep"]) == set(sc._SWEEP_KEYS) - {"points", "samples", "distributions"}
+    for key in ("points", "samples", "distributions"):
+        assert f"# {key} = " in path.read_text()
 
 
 def test_docs_list_every_key():
@@ -226,7 +230,8 @@ def test_docs_list_every_key():
         assert f"## `[{key}" in text or f"## `[[{key}" in text, key
     for table in (sc._SIMULATION_KEYS, sc._INSTANCE_KEYS, sc._CONNECTION_KEYS,
                   sc._RECORD_KEYS, sc._EVENT_KEYS, sc._METRICS_KEYS, sc._ERROR_SIGNAL_KEYS,
-                  sc._PLOTS_KEYS, sc._PLOT_GROUP_KEYS, sc._VARIANT_KEYS, sc._TUNE_KEYS):
+                  sc._PLOTS_KEYS, sc._PLOT_GROUP_KEYS, sc._VARIANT_KEYS, sc._TUNE_KEYS,
+                  sc._SWEEP_KEYS):
         for key in table:
             assert f"`{key}`" in text, key
 

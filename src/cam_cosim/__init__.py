@@ -6,6 +6,7 @@ The public API (see :mod:`cam_cosim.api` for an example):
 * :func:`run` -- run one variant and get its recorded data and metrics;
 * :func:`run_scenario` -- run every variant and write the results folder;
 * :func:`tune` -- tune the ``[tune]`` parameters with ISSA, SSA or ABC;
+* :func:`sweep` -- run every variant at every point of ``[sweep]`` (grid, Monte Carlo);
 * :func:`build_fmus` -- build the built-in FMUs;
 * :func:`animate` -- draw a run's vehicle and arm as a GIF or MP4.
 
@@ -14,16 +15,16 @@ Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` fo
 :class:`SimulationError` for a failed run.
 """
 
-from .api import (RunReport, Scenario, TuneReport, VariantOutcome, animate, build_fmus,
-                  load_scenario, run, run_scenario, tune)
+from .api import (RunReport, Scenario, SweepReport, TuneReport, VariantOutcome, animate,
+                  build_fmus, load_scenario, run, run_scenario, sweep, tune)
 from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
                      SimulationError, UsageError)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "load_scenario", "run", "run_scenario", "tune", "build_fmus", "animate",
-    "Scenario", "VariantOutcome", "RunReport", "TuneReport",
+    "load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
+    "Scenario", "VariantOutcome", "RunReport", "TuneReport", "SweepReport",
     "CamCosimError", "InputError", "ScenarioError", "FmuFileError", "UsageError",
     "SimulationError", "Problem", "__version__",
 ]

@@ -37,9 +37,11 @@ from .resolve import Scenario
 from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_dir,
                       run_outcome, write_results)
 from .scenario import load_scenario
+from .sweeps import SweepReport, run_sweep as sweep
 from .tuning import TuneReport, tune
 
-__all__ = ["load_scenario", "run", "run_scenario", "tune", "build_fmus", "animate", "Scenario",
+__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
+           "Scenario", "SweepReport",
            "VariantOutcome", "RunReport", "TuneReport"]
 
 

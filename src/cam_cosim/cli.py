@@ -1,7 +1,7 @@
 """The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
-Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune`` and ``animate``; ``--help`` on
-each.
+Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep`` and ``animate``;
+``--help`` on each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
 written; 2 bad input (scenario, FMU file, arguments), reported as one message listing every
@@ -130,6 +130,32 @@ def _cmd_tune(args) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args) -> int:
+    scenario_path = args.scenario
+    if args.resume:
+        from .sweeps import read_sweep_settings
+
+        saved = read_sweep_settings(Path(args.resume))
+        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
+        if scenario_path is not None and Path(scenario_path).resolve() != Path(saved["scenario"]):
+            raise UsageError.single("--resume", f"{args.resume} sweeps {saved['scenario']}, "
+                                                f"not {Path(scenario_path).resolve()}")
+        scenario_path = saved["scenario"]
+    if scenario_path is None:
+        raise UsageError([Problem("command line", "SCENARIO",
+                                  "name a scenario with a [sweep] table, or --resume DIR")])
+    scenario = load_scenario(scenario_path)
+    _warn(scenario.warnings)
+    if scenario.system.sweep is None:
+        raise UsageError.single("SCENARIO", f"{scenario_path} has no [sweep] table")
+    out = args.resume or args.out or default_out_dir(scenario.name, prefix="sweep_")
+    report = api.sweep(scenario, out, workers=args.workers, scheduler=args.scheduler,
+                       resume=args.resume is not None, progress=not args.no_progress,
+                       plots=not args.no_plots)
+    return EXIT_FAILED if report.failed == report.jobs else EXIT_OK
+
+
 def _cmd_animate(args) -> int:
     api.animate(args.results, args.out, variant=args.variant, fps=args.fps, speed=args.speed,
                 quad=args.quad, arm=args.arm)
@@ -200,6 +226,22 @@ def _parser() -> argparse.ArgumentParser:
                    help="run every candidate to the end (same result, slower)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("sweep", help="run every variant at every point of [sweep]",
+                       description="Run the scenario's variants at every point of its "
+                                   "[sweep] table (a grid, explicit points or Monte Carlo) "
+                                   "and write points.csv, summary.md and plots.")
+    p.add_argument("scenario", nargs="?",
+                   help="scenario TOML with a [sweep] table (not needed with --resume)")
+    p.add_argument("--out", help="output folder (default results/<scenario>/sweep_<time>/)")
+    p.add_argument("--resume", metavar="DIR", help="continue an interrupted sweep")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on this Dask distributed scheduler (tcp://HOST:PORT)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("animate", help="animate a run: the vehicle flying, its arm moving",
                        description="Draw the quadrotor and its arm frame by frame from a "

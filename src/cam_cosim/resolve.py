@@ -72,6 +72,7 @@ from .fmu_build import ensure_built, locate_fmu
 from .observer import select_variables
 from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
+from .toml_writer import toml_key
 from .variables import Variable, VariableIndex, read_variables, split_name, value_problem
 
 __all__ = [
@@ -621,6 +622,57 @@ def _check_tune(r: _Resolution) -> None:
     _check_window(r, spec.window, "tune.window")
 
 
+def _check_sweep(r: _Resolution) -> None:
+    """Swept names are settable parameters; every point's value (every Monte Carlo draw's
+    support) is one they accept."""
+    spec = r.system.sweep
+    if spec is None or (spec.variants and r.system.variant_name not in spec.variants):
+        return
+    variables = {}
+    for name in spec.names:
+        var = r.variable(name, _sweep_key(spec, name), "swept parameter")
+        if var is not None:
+            msg = value_problem(var, var.start if var.start is not None else 0.0)
+            if not var.settable_before_start:
+                r.err(_sweep_key(spec, name), msg)
+            else:
+                variables[name] = var
+    for name, values in spec.grid:
+        var = variables.get(name)
+        for i, value in enumerate(values if var is not None else ()):
+            msg = value_problem(var, value)
+            if msg:
+                r.err(f"{_sweep_key(spec, name)}[{i}]", msg)
+    for i, (_, pairs) in enumerate(spec.points):
+        for name, value in pairs:
+            var = variables.get(name)
+            msg = value_problem(var, value) if var is not None else None
+            if msg:
+                r.err(f"sweep.points[{i}].{toml_key(name)}", msg)
+    for name, d in spec.distributions:
+        var = variables.get(name)
+        if var is None:
+            continue
+        key = _sweep_key(spec, name)
+        if var.type != "Real":
+            r.err(key, f"'{var.name}' is {var.type}: only Real parameters can be drawn")
+            continue
+        lo, hi = (d.a, d.b) if d.kind != "normal" else (d.lo, d.hi)
+        low_ok = var.min is None or (lo is not None and lo >= var.min)
+        high_ok = var.max is None or (hi is not None and hi <= var.max)
+        if not (low_ok and high_ok):
+            support = f"[{lo!r}, {hi!r}]" if lo is not None else "the whole real line"
+            r.err(key, f"the draws' support {support} leaves the declared range "
+                       f"[{var.min}, {var.max}] of '{var.name}'"
+                       + ("; give bounds: [\"normal\", mean, sd, lo, hi]"
+                          if d.kind == "normal" else ""))
+
+
+def _sweep_key(spec, name: str) -> str:
+    table = "grid" if spec.grid else ("points" if spec.points else "distributions")
+    return f"sweep.{table}.{toml_key(name)}"
+
+
 def _check_loops(r: _Resolution) -> None:
     """Under Gauss-Seidel, name the connections that close a cycle (one-step delay)."""
     if r.system.simulation.algorithm != "gauss-seidel" or not r.links:
@@ -690,6 +742,7 @@ def resolve(system: System, *, strict: bool = False,
     _check_unconnected_inputs(r)
     _check_record(r)
     _check_metrics(r)
+    _check_sweep(r)
     if tuning:
         _check_tune(r)
     if not r.errors:

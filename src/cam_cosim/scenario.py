@@ -30,9 +30,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .resolve import Scenario, resolve_scenario
-from .system import (ALGORITHMS, OBJECTIVES, OPTIMIZERS, UNITS, Connection, ErrorSignal,
-                     Event, Instance, Metrics, Origin, PlotGroup, Plots, Record, Simulation,
-                     System, TRAJECTORY_FIGURE, TuneSpec, Variant)
+from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, UNITS, Connection,
+                     Distribution, ErrorSignal, Event, Instance, Metrics, Origin, PlotGroup,
+                     Plots, Record, Simulation, SweepSpec, System, TRAJECTORY_FIGURE,
+                     TuneSpec, Variant)
 from .toml_writer import toml_key
 
 __all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
@@ -60,6 +61,7 @@ _TOP_KEYS = {
     "plots": "a table [plots]",
     "compare": "tables [compare.NAME]",
     "tune": "a table [tune]",
+    "sweep": "a table [sweep]",
 }
 _SIMULATION_KEYS = {
     "name": "a name of letters, digits, '_', '-' and '.' (it names the results folder)",
@@ -132,6 +134,24 @@ _TUNE_KEYS = {
     "time_limit": "a positive number of seconds",
     "variant": "the name of a [compare.NAME] variant to tune instead of the base system",
 }
+
+_SWEEP_KEYS = {
+    "grid": "a table of \"instance.parameter\" = [values...]: every combination",
+    "points": "an array of tables { name, \"instance.parameter\" = value, ... }",
+    "samples": "an integer >= 1: Monte Carlo points drawn from `distributions`",
+    "seed": "an integer >= 0: the Monte Carlo draw's seed",
+    "distributions": "a table of \"instance.parameter\" = [\"uniform\", lo, hi], "
+                     "[\"loguniform\", lo, hi] or [\"normal\", mean, sd] (optionally "
+                     "[\"normal\", mean, sd, lo, hi])",
+    "variants": "an array of [compare] variant names to sweep (default: all)",
+    "rank_by": "an error metric (rmse, max_abs_error, mean_abs_error, iae, ise, itae, itse) "
+               "whose sum over the errors ranks the variants",
+}
+#: Error metrics a sweep can rank by (the keys of cam_cosim.metrics.ERROR_METRICS that are
+#: measured over a window).
+_RANKABLE = ("rmse", "max_abs_error", "mean_abs_error", "iae", "ise", "itae", "itse")
+#: Most points a sweep may have (a grid's product or a Monte Carlo sample count).
+MAX_SWEEP_POINTS = 100_000
 
 _ABSENT = object()
 
@@ -900,6 +920,157 @@ def _tune(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str]
                     **values)
 
 
+def _sweep_value(p: _Problems, value: Any, key: str) -> Any:
+    """A point's value: a finite number or a boolean (None and a problem otherwise)."""
+    if isinstance(value, bool) or (_is_number(value) and math.isfinite(value)):
+        return value
+    p.add(key, f"expected a finite number or boolean, got {_describe(value)}")
+    return None
+
+
+def _distribution(p: _Problems, value: Any, key: str) -> Distribution | None:
+    form = _SWEEP_KEYS["distributions"].split("= ", 1)[1]
+    if (not isinstance(value, list) or not value or value[0] not in DISTRIBUTIONS
+            or not all(_is_number(v) and math.isfinite(v) for v in value[1:])):
+        p.add(key, f"expected {form}, got {_describe(value)}")
+        return None
+    kind, args = value[0], [float(v) for v in value[1:]]
+    if kind in ("uniform", "loguniform"):
+        if len(args) != 2 or not args[0] < args[1]:
+            p.add(key, f"expected [\"{kind}\", lo, hi] with lo < hi, got {_describe(value)}")
+            return None
+        if kind == "loguniform" and not args[0] > 0:
+            p.add(key, f"a log-uniform distribution needs lo > 0, got {args[0]!r}")
+            return None
+        return Distribution(kind, args[0], args[1])
+    if len(args) not in (2, 4) or not args[1] > 0 or (len(args) == 4 and not (
+            args[2] < args[3] and args[2] < args[0] + 10 * args[1]
+            and args[3] > args[0] - 10 * args[1])):
+        p.add(key, "expected [\"normal\", mean, sd] with sd > 0, or [\"normal\", mean, sd, "
+                   f"lo, hi] with lo < hi overlapping mean +- 10 sd, got {_describe(value)}")
+        return None
+    return Distribution("normal", *args)
+
+
+def _sweep(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str],
+           out: ParsedScenario) -> SweepSpec | None:
+    if "sweep" not in doc:
+        return None
+    before = p.count()
+    tbl = _table(p, doc["sweep"], "sweep", _SWEEP_KEYS)
+    if tbl is None:
+        out.incomplete.add("sweep")
+        return SweepSpec()
+    forms = [k for k in ("grid", "points", "distributions") if k in tbl]
+    if len(forms) != 1:
+        p.add("sweep", "expected exactly one of `grid`, `points` or `distributions` (with "
+                       f"`samples`), got {', '.join(forms) or 'none'}")
+    grid, points, dists = [], [], []
+    if "grid" in tbl:
+        value = tbl["grid"]
+        if not isinstance(value, dict) or not value:
+            p.add("sweep.grid", f"expected {_SWEEP_KEYS['grid']} (at least one), "
+                                f"got {_describe(value)}")
+        else:
+            size = 1
+            for name, values in value.items():
+                k = _key("sweep.grid", name)
+                if _signal(p, name, k, names, "a key \"instance.parameter\"") is None:
+                    continue
+                if not isinstance(values, list) or not values:
+                    p.add(k, f"expected a non-empty array of values, got {_describe(values)}")
+                    continue
+                got = [_sweep_value(p, v, f"{k}[{i}]") for i, v in enumerate(values)]
+                if None not in got:
+                    if len(set(map(repr, got))) != len(got):
+                        p.add(k, "the values repeat: a grid point would run twice")
+                    grid.append((name, tuple(got)))
+                    size *= len(got)
+            if size > MAX_SWEEP_POINTS:
+                p.add("sweep.grid", f"the grid has {size} points, more than the "
+                                    f"{MAX_SWEEP_POINTS} allowed")
+    if "points" in tbl:
+        value = tbl["points"]
+        if not isinstance(value, list) or not value:
+            p.add("sweep.points", f"expected {_SWEEP_KEYS['points']} (at least one), "
+                                  f"got {_describe(value)}")
+            value = []
+        seen = set()
+        for i, item in enumerate(value):
+            k = f"sweep.points[{i}]"
+            if not isinstance(item, dict):
+                p.add(k, f"expected a table, got {_describe(item)}")
+                continue
+            label = item.get("name", f"p{i}")
+            if not isinstance(label, str) or not _NAME.match(label):
+                p.add(f"{k}.name", f"expected a name (letters, digits, underscore), got "
+                                   f"{_describe(label)}")
+                continue
+            if label in seen:
+                p.add(f"{k}.name", f"duplicate point name {label!r}")
+                continue
+            seen.add(label)
+            pairs = []
+            for name, v in item.items():
+                if name == "name":
+                    continue
+                kk = _key(k, name)
+                if _signal(p, name, kk, names, "\"instance.parameter\" = value") is None:
+                    continue
+                got = _sweep_value(p, v, kk)
+                if got is not None:
+                    pairs.append((name, got))
+            points.append((label, tuple(pairs)))
+    samples = 0
+    if "distributions" in tbl:
+        value = tbl["distributions"]
+        if not isinstance(value, dict) or not value:
+            p.add("sweep.distributions", f"expected {_SWEEP_KEYS['distributions']}, "
+                                         f"got {_describe(value)}")
+        else:
+            for name, d in value.items():
+                k = _key("sweep.distributions", name)
+                if _signal(p, name, k, names, "a key \"instance.parameter\"") is None:
+                    continue
+                got = _distribution(p, d, k)
+                if got is not None:
+                    dists.append((name, got))
+        if "samples" not in tbl:
+            p.add("sweep.samples", f"missing: a Monte Carlo sweep needs "
+                                   f"{_SWEEP_KEYS['samples']}")
+    if "samples" in tbl:
+        samples = _integer(p, tbl, "samples", "sweep", _SWEEP_KEYS["samples"], 1) or 0
+        if samples > MAX_SWEEP_POINTS:
+            p.add("sweep.samples", f"expected at most {MAX_SWEEP_POINTS} samples, "
+                                   f"got {samples}")
+        if "distributions" not in tbl:
+            p.add("sweep.samples", "samples are drawn from `distributions`, which is missing")
+    seed = _integer(p, tbl, "seed", "sweep", _SWEEP_KEYS["seed"], 0) if "seed" in tbl else 0
+    variants: list[str] = []
+    if "variants" in tbl:
+        value = tbl["variants"]
+        known = tuple(variant_names)
+        if not isinstance(value, list) or not value:
+            p.add("sweep.variants", f"expected {_SWEEP_KEYS['variants']}, "
+                                    f"got {_describe(value)}")
+        else:
+            for i, v in enumerate(value):
+                if v not in known:
+                    p.add(f"sweep.variants[{i}]", f"unknown variant {v!r}; variants: "
+                                                  f"{', '.join(known) or 'none'}")
+                elif v in variants:
+                    p.add(f"sweep.variants[{i}]", f"variant {v!r} given twice")
+                else:
+                    variants.append(v)
+    rank_by = _string(p, tbl, "rank_by", "sweep", _SWEEP_KEYS["rank_by"], default="rmse",
+                      choices=_RANKABLE)
+    if p.count() > before:
+        out.incomplete.add("sweep")
+    return SweepSpec(grid=tuple(grid), points=tuple(points), samples=samples,
+                     seed=seed if seed is not None else 0, distributions=tuple(dists),
+                     variants=tuple(variants), rank_by=rank_by or "rmse")
+
+
 # --------------------------------------------------------------------------- overrides
 
 
@@ -1024,6 +1195,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     _check_figure_names(p, metrics, plots)
     variants = _variants(p, doc, slots, names, base_dir, out)
     tune = _tune(p, doc, names, variants, out)
+    sweep = _sweep(p, doc, names, variants, out)
 
     overridden, problems = _overrides(overrides, names)
     p.items.extend(problems)
@@ -1067,6 +1239,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                              instances={n: s.instance(n) for n, s in replaced.items()})
                   for v, (label, replaced) in variants.items()},
         tune=tune,
+        sweep=sweep,
         source=source,
         name=name if name is not None else path.stem,
     )

@@ -29,7 +29,8 @@ import numpy as np
 
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
-    "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "System", "ALGORITHMS",
+    "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
+    "DISTRIBUTIONS", "System", "ALGORITHMS",
     "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
     "file_name_problem", "DEFAULT_PENALTY",
 ]
@@ -307,6 +308,60 @@ class Variant:
     label: str | None = None
 
 
+#: Distributions of a Monte Carlo sweep (``[sweep] distributions``).
+DISTRIBUTIONS = ("uniform", "normal", "loguniform")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One parameter's distribution in a Monte Carlo sweep.
+
+    ``uniform``: on ``[a, b]``; ``loguniform``: ``log10`` uniform on ``[log10 a, log10 b]``
+    (``0 < a``); ``normal``: mean ``a``, standard deviation ``b``, truncated to
+    ``[lo, hi]`` when those are given (None: unbounded).
+    """
+
+    kind: str
+    a: float
+    b: float
+    lo: float | None = None
+    hi: float | None = None
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """``[sweep]``: the points a sweep runs every variant at.
+
+    Exactly one of three forms: ``grid`` (every combination of each parameter's values, the
+    first parameter varying slowest), ``points`` (explicit points, each a name and its
+    ``(parameter, value)`` pairs) or Monte Carlo (``samples`` points drawn with ``seed``
+    from ``distributions``). ``variants`` limits the variants swept (empty: all);
+    ``rank_by`` is the error metric whose sum over the error signals ranks the variants.
+    """
+
+    grid: tuple[tuple[str, tuple], ...] = ()
+    points: tuple[tuple[str, tuple[tuple[str, object], ...]], ...] = ()
+    samples: int = 0
+    seed: int = 0
+    distributions: tuple[tuple[str, Distribution], ...] = ()
+    variants: tuple[str, ...] = ()
+    rank_by: str = "rmse"
+
+    @property
+    def mode(self) -> str:
+        """``"grid"``, ``"points"`` or ``"montecarlo"``."""
+        return "grid" if self.grid else ("points" if self.points else "montecarlo")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every ``instance.parameter`` a point may set, in order of first mention."""
+        if self.grid:
+            return tuple(n for n, _ in self.grid)
+        if self.points:
+            return tuple(dict.fromkeys(n for _, pairs in self.points for n, _ in pairs))
+        return tuple(n for n, _ in self.distributions)
+
+
 @dataclass(frozen=True)
 class TuneSpec:
     """``[tune]``: what the tuner searches and how, with defaults filled in.
@@ -398,6 +453,8 @@ class System:
         ``[compare.NAME]`` tables, in order.
     tune : TuneSpec or None
         ``[tune]``.
+    sweep : SweepSpec or None
+        ``[sweep]``.
     source : Path or None
         The scenario file, for messages and for resolving relative paths.
     name : str
@@ -415,6 +472,7 @@ class System:
     plots: Plots = field(default_factory=Plots)
     variants: Mapping[str, Variant] = field(default_factory=dict)
     tune: TuneSpec | None = None
+    sweep: SweepSpec | None = None
     source: Path | None = None
     name: str = "scenario"
     variant_name: str | None = None

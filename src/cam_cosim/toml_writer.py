@@ -129,6 +129,24 @@ def _unit_name(metrics: Metrics) -> str:
                                  f"knows {', '.join(map(repr, UNITS))}")])
 
 
+def _sweep_doc(s) -> dict:
+    doc: dict[str, Any] = {}
+    if s.grid:
+        doc["grid"] = {n: list(v) for n, v in s.grid}
+    if s.points:
+        doc["points"] = [{"name": label, **dict(pairs)} for label, pairs in s.points]
+    doc["seed"] = s.seed
+    if s.distributions:
+        doc["samples"] = s.samples
+        doc["distributions"] = {
+            n: [d.kind, d.a, d.b] + ([d.lo, d.hi] if d.lo is not None else [])
+            for n, d in s.distributions}
+    if s.variants:
+        doc["variants"] = list(s.variants)
+    doc["rank_by"] = s.rank_by
+    return doc
+
+
 def dump_scenario(system: System) -> str:
     """Write a system as a scenario that loads back to an equal system.
 
@@ -214,6 +232,8 @@ def dump_scenario(system: System) -> str:
         if t.variant is not None:
             tune["variant"] = t.variant
         doc["tune"] = tune
+    if system.sweep is not None:
+        doc["sweep"] = _sweep_doc(system.sweep)
     source = system.source if system.source is not None else "(no file)"
     return dump_document(doc, comment=f"Resolved scenario written by cam-cosim from {source}.")
 

@@ -34,7 +34,7 @@ from .objective import Evaluation
 from .resolve import ResolvedSystem
 from .system import TuneSpec
 
-__all__ = ["EvaluationLog", "atomic_write", "fingerprint", "claim_out_dir",
+__all__ = ["EvaluationLog", "atomic_write", "fingerprint", "system_digest", "claim_out_dir",
            "SETTINGS_FILE", "check_resume_settings", "read_settings", "write_settings"]
 
 #: The settings file of a tuning folder.
@@ -137,12 +137,9 @@ class EvaluationLog:
         self._fh.close()
 
 
-def fingerprint(resolved: ResolvedSystem, spec: TuneSpec) -> dict:
-    """What the evaluations of a tuning depend on, as JSON data.
-
-    The runs count and the algorithms are left out (adding runs or algorithms to a tuning
-    is fine), and so are file locations (the FMU files' contents are hashed instead).
-    """
+def system_digest(resolved: ResolvedSystem) -> str:
+    """SHA-256 of what a resolved system's runs depend on: its FMUs' contents and its
+    description, file locations, variants, ``[tune]`` and ``[sweep]`` left out."""
     digest = hashlib.sha256()
     contents: dict[Path, str] = {}
     for name, path in resolved.fmu_paths.items():
@@ -153,10 +150,20 @@ def fingerprint(resolved: ResolvedSystem, spec: TuneSpec) -> dict:
     bare = replace(system, instances={n: replace(i, fmu=Path(str(i.fmu)).name, fmu_path=None,
                                                  key="", origins={})
                                       for n, i in system.instances.items()},
-                   variants={}, tune=None, source=None)
+                   variants={}, tune=None, sweep=None, source=None)
     digest.update(repr(bare).encode())
+    return digest.hexdigest()
+
+
+def fingerprint(resolved: ResolvedSystem, spec: TuneSpec) -> dict:
+    """What the evaluations of a tuning depend on, as JSON data.
+
+    The runs count and the algorithms are left out (adding runs or algorithms to a tuning
+    is fine), and so are file locations (the FMU files' contents are hashed instead).
+    """
     settings = {k: v for k, v in spec.__dict__.items() if k not in ("runs", "algorithm")}
-    return json.loads(json.dumps({"settings": settings, "system_sha256": digest.hexdigest()}))
+    return json.loads(json.dumps({"settings": settings,
+                                  "system_sha256": system_digest(resolved)}))
 
 
 def claim_out_dir(out_dir: Path, fp: dict) -> None:

@@ -1,0 +1,262 @@
+"""Sweeps: the points, the [sweep] table's checks, and running, resuming and summarizing."""
+
+from __future__ import annotations
+
+import csv
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cam_cosim
+from cam_cosim import sweeps as sw
+from cam_cosim.cli import main
+from cam_cosim.errors import ScenarioError, UsageError
+from cam_cosim.scenario import parse_scenario, read_scenario
+from cam_cosim.system import Distribution, SweepSpec
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# --------------------------------------------------------------------------- points
+
+
+def test_a_grid_is_every_combination_the_first_parameter_slowest():
+    spec = SweepSpec(grid=(("a.x", (1.0, 2.0)), ("b.y", (10, 20, 30))))
+    names, labels, values = sw.sweep_points(spec)
+    assert names == ["a.x", "b.y"] and labels[0] == "g0000" and len(labels) == 6
+    np.testing.assert_array_equal(values, [[1, 10], [1, 20], [1, 30], [2, 10], [2, 20],
+                                           [2, 30]])
+
+
+def test_explicit_points_leave_what_they_do_not_set():
+    spec = SweepSpec(points=(("nominal", ()), ("stiff", (("a.k", 5.0),)),
+                             ("rigid", (("a.rigid", True), ("a.k", 1.0)))))
+    names, labels, values = sw.sweep_points(spec)
+    assert names == ["a.k", "a.rigid"] and labels == ["nominal", "stiff", "rigid"]
+    assert np.isnan(values[0]).all() and values[1, 0] == 5.0 and np.isnan(values[1, 1])
+    assert list(values[2]) == [1.0, 1.0]
+
+
+def test_monte_carlo_draws_are_the_seeds_and_stay_in_their_support():
+    spec = SweepSpec(samples=4000, seed=3, distributions=(
+        ("a.u", Distribution("uniform", 1.0, 2.0)),
+        ("a.l", Distribution("loguniform", 1e-3, 1e1)),
+        ("a.n", Distribution("normal", 5.0, 2.0)),
+        ("a.t", Distribution("normal", 0.0, 1.0, -0.5, 2.0))))
+    names, labels, v = sw.sweep_points(spec)
+    assert labels[-1] == "mc3999" and v.shape == (4000, 4)
+    np.testing.assert_array_equal(v, sw.sweep_points(spec)[2])   # same seed, same draw
+    assert not np.array_equal(v, sw.sweep_points(SweepSpec(
+        samples=4000, seed=4, distributions=spec.distributions))[2])
+    assert v[:, 0].min() >= 1.0 and v[:, 0].max() <= 2.0
+    assert abs(np.mean(v[:, 0]) - 1.5) < 0.02
+    logs = np.log10(v[:, 1])
+    assert logs.min() >= -3 and logs.max() <= 1 and abs(np.mean(logs) + 1.0) < 0.1
+    assert abs(np.mean(v[:, 2]) - 5.0) < 0.1 and abs(np.std(v[:, 2]) - 2.0) < 0.1
+    assert v[:, 3].min() >= -0.5 and v[:, 3].max() <= 2.0
+    # the truncated normal's mean (standard result for [a, b] = [-0.5, 2])
+    from scipy.stats import truncnorm
+
+    assert abs(np.mean(v[:, 3]) - truncnorm.mean(-0.5, 2.0)) < 0.03
+
+
+# --------------------------------------------------------------------------- the table
+
+def _scenario(tmp_path: Path, sweep: str, stop: float = 0.2) -> Path:
+    """Case B on the cable arm, shortened, with its gains files, plus a [sweep] table."""
+    text = (REPO / "scenarios" / "case_b_cable.toml").read_text()
+    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
+        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
+    path = tmp_path / "s.toml"
+    path.write_text(text + "\n" + textwrap.dedent(sweep))
+    return path
+
+
+def _problems(path, **kw):
+    with pytest.raises(ScenarioError) as info:
+        cam_cosim.load_scenario(path, **kw)
+    return info.value.problems
+
+
+def _find(problems, key, *fragments):
+    for p in problems:
+        if p.key == key and all(f in p.message for f in fragments):
+            return p
+    pytest.fail(f"no problem at {key!r} with {fragments}:\n" + "\n".join(map(str, problems)))
+
+
+def test_the_three_forms_parse_and_round_trip(tmp_path):
+    from cam_cosim.toml_writer import dump_scenario
+
+    forms = {
+        "grid": '[sweep]\ngrid = { "arm.Ks1" = [50.0, 100.0], "arm.rigid" = [0, 1] }\n'
+                'variants = ["pid_hand"]\nrank_by = "itae"\n',
+        "points": '[sweep]\npoints = [{ name = "soft", "arm.Ks1" = 50.0 }, '
+                  '{ name = "rigid", "arm.rigid" = 1 }]\n',
+        "mc": '[sweep]\nsamples = 5\nseed = 2\ndistributions = { "arm.m1" = ["uniform", 0.07, '
+              '0.13], "arm.J1" = ["normal", 0.02, 0.002, 0.014, 0.026] }\n',
+    }
+    for form, text in forms.items():
+        system = read_scenario(_scenario(tmp_path, text))
+        again = tmp_path / f"{form}.toml"
+        again.write_text(dump_scenario(system))
+        assert read_scenario(again).sweep == system.sweep, form
+    s = read_scenario(_scenario(tmp_path, forms["grid"])).sweep
+    assert s.mode == "grid" and s.variants == ("pid_hand",) and s.rank_by == "itae"
+    s = read_scenario(_scenario(tmp_path, forms["mc"])).sweep
+    assert s.mode == "montecarlo" and s.samples == 5 and s.distributions[1][1].hi == 0.026
+
+
+def test_sweep_table_problems_all_at_once(tmp_path):
+    path = _scenario(tmp_path, """
+    [sweep]
+    grid = { "arm.Ks1" = [1.0, 1.0], "nodot" = [1.0], "arm.D1" = [], "arm.m1" = ["a"] }
+    points = [{ name = "x" }]
+    variants = ["ghost", "pid_hand", "pid_hand"]
+    rank_by = "overshoot_percent"
+    colour = 1
+    """)
+    problems = _problems(path)
+    _find(problems, "sweep", "exactly one of", "grid, points")
+    _find(problems, 'sweep.grid."arm.Ks1"', "repeat")
+    _find(problems, "sweep.grid.nodot", "instance.parameter")
+    _find(problems, 'sweep.grid."arm.D1"', "non-empty")
+    _find(problems, 'sweep.grid."arm.m1"[0]', "finite number")
+    _find(problems, "sweep.variants[0]", "unknown variant 'ghost'")
+    _find(problems, "sweep.variants[2]", "given twice")
+    _find(problems, "sweep.rank_by", "'overshoot_percent'")
+    _find(problems, "sweep.colour", "unknown key")
+    path = _scenario(tmp_path, """
+    [sweep]
+    samples = 0
+    distributions = { "arm.m1" = ["uniform", 2.0, 1.0], "arm.m2" = ["loguniform", 0.0, 1.0], "arm.J1" = ["normal", 0.0, -1.0], "arm.J2" = ["beta", 1, 2] }
+    """)
+    problems = _problems(path)
+    _find(problems, "sweep.samples", "integer >= 1")
+    _find(problems, 'sweep.distributions."arm.m1"', "lo < hi")
+    _find(problems, 'sweep.distributions."arm.m2"', "lo > 0")
+    _find(problems, 'sweep.distributions."arm.J1"', "sd > 0")
+    _find(problems, 'sweep.distributions."arm.J2"', "uniform")
+    _find(_problems(_scenario(tmp_path, '[sweep]\ndistributions = { "arm.m1" = '
+                                        '["uniform", 0.1, 0.2] }\n')),
+          "sweep.samples", "missing")
+
+
+def test_swept_values_are_checked_against_the_fmus(tmp_path):
+    path = _scenario(tmp_path, """
+    [sweep]
+    grid = { "arm.m1" = [0.1, -1.0], "arm.q1" = [0.0], "arm.nope" = [1.0] }
+    """)
+    problems = _problems(path)
+    _find(problems, 'sweep.grid."arm.m1"[1]', "minimum")
+    _find(problems, 'sweep.grid."arm.q1"', "cannot be set")
+    _find(problems, 'sweep.grid."arm.nope"', "no variable")
+    path = _scenario(tmp_path, """
+    [sweep]
+    samples = 3
+    distributions = { "arm.m1" = ["normal", 0.1, 0.01], "arm.m2" = ["uniform", -0.1, 0.1], "arm.rigid" = ["uniform", 0.0, 1.0] }
+    """)
+    problems = _problems(path)
+    _find(problems, 'sweep.distributions."arm.m1"', "whole real line", "give bounds")
+    _find(problems, 'sweep.distributions."arm.m2"', "[-0.1, 0.1]")
+    _find(problems, 'sweep.distributions."arm.rigid"', "only Real")
+
+
+# --------------------------------------------------------------------------- running
+
+GRID = """
+[sweep]
+grid = { "arm.Ks1" = [60.0, 125.7], "arm.D1" = [0.03, 0.08] }
+variants = ["fntsmc_leso_hand", "pid_hand"]
+"""
+
+
+def _rows(out: Path):
+    with open(out / "points.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    wall = rows[0].index("wall_s")
+    return [r[:wall] + r[wall + 1:] for r in rows[:1]][0], \
+        [r[:wall] + r[wall + 1:] for r in rows[1:]]
+
+
+@pytest.mark.integration
+def test_a_sweep_is_the_same_on_one_or_two_workers_and_resumes_to_the_same(tmp_path,
+                                                                           cli_cache):
+    scenario = cam_cosim.load_scenario(_scenario(tmp_path, GRID))
+    one = cam_cosim.sweep(scenario, tmp_path / "one", workers=1, progress=False,
+                          echo=lambda s: None)
+    two = cam_cosim.sweep(scenario, tmp_path / "two", workers=2, progress=False,
+                          echo=lambda s: None)
+    assert one.jobs == two.jobs == 8 and one.failed == 0
+    header, rows = _rows(tmp_path / "one")
+    assert _rows(tmp_path / "two") == (header, rows)
+    assert [r[:3] for r in rows[:3]] == [["0", "g0000", "fntsmc_leso_hand"],
+                                         ["0", "g0000", "pid_hand"],
+                                         ["1", "g0001", "fntsmc_leso_hand"]]
+    # every run's metrics are those of a plain run at that point
+    alone = cam_cosim.run(scenario, "pid_hand", parameters={"arm.Ks1": 60.0, "arm.D1": 0.08})
+    col = header.index("joint1.rmse")
+    assert float(rows[3][col]) == alone.metrics["errors"]["joint1"]["rmse"]
+    assert (tmp_path / "one" / "summary.md").read_text() == \
+        (tmp_path / "two" / "summary.md").read_text()
+    assert {p.name for p in one.plots} == {"heatmap_fntsmc_leso_hand.png",
+                                           "heatmap_pid_hand.png", "heatmap_best.png"}
+    # Interrupted: three runs done and a line cut short; resuming ends with the same file.
+    lines = (tmp_path / "one" / "points.csv").read_text().splitlines(keepends=True)
+    part = tmp_path / "part"
+    part.mkdir()
+    (part / "sweep.json").write_text((tmp_path / "one" / "sweep.json").read_text())
+    (part / "points.csv").write_text("".join(lines[:4]) + lines[4][:20])
+    with pytest.raises(UsageError, match="--resume"):
+        cam_cosim.sweep(scenario, part, workers=1, progress=False)
+    again = cam_cosim.sweep(scenario, part, workers=2, resume=True, progress=False,
+                            echo=lambda s: None)
+    assert again.done_before == 3
+    assert _rows(part) == (header, rows)
+    # another sweep in that folder is refused
+    other = cam_cosim.load_scenario(_scenario(tmp_path, GRID.replace("0.08", "0.09")))
+    with pytest.raises(UsageError, match="holds another sweep"):
+        cam_cosim.sweep(other, part, resume=True, progress=False)
+
+
+@pytest.mark.integration
+def test_a_failing_point_is_recorded_with_its_reason_and_the_sweep_goes_on(tmp_path,
+                                                                         cli_cache):
+    # lc1 > l1 is refused by the arm model when the FMU leaves initialization
+    text = '[sweep]\npoints = [{ name = "bad", "arm.lc1" = 0.3 }, { name = "good" }]\n' \
+           'variants = ["pid_hand"]\n'
+    scenario = cam_cosim.load_scenario(_scenario(tmp_path, text))
+    report = cam_cosim.sweep(scenario, tmp_path / "out", workers=1, progress=False,
+                             echo=lambda s: None)
+    header, rows = _rows(tmp_path / "out")
+    status = header.index("status")
+    assert rows[0][status].startswith("failed:") and "centre of" in rows[0][status]
+    assert math.isnan(float(rows[0][header.index("joint1.rmse")]))
+    assert rows[1][status] == "ok" and report.failed == 1
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Failed runs" in summary and "| bad | pid_hand | failed:" in summary
+
+
+@pytest.mark.integration
+def test_cli_sweep(tmp_path, cli_cache, capsys):
+    path = _scenario(tmp_path, '[sweep]\ngrid = { "arm.D1" = [0.03, 0.06] }\n'
+                               'variants = ["pid_hand"]\n', stop=0.1)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1",
+                 "--no-progress"]) == 0
+    assert (out / "plots" / "score.png").is_file()
+    assert main(["sweep", str(path), "--out", str(out), "--no-progress"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["sweep", "--resume", str(out), "--no-progress"]) == 0
+    assert "2 runs (2 done before)" in capsys.readouterr().out
+    plain = tmp_path / "plain.toml"
+    plain.write_text(path.read_text().split("[sweep]")[0])
+    assert main(["sweep", str(plain), "--out", str(tmp_path / "x")]) == 2
+    assert "no [sweep] table" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert main(["sweep", "--resume", str(tmp_path)]) == 2
+    parse_scenario(path)   # the file itself is untouched
