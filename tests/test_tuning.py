@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -640,8 +641,9 @@ def test_a_robust_score_aggregates_the_conditions_objectives(robust_cases, how):
     scenario = robust_cases[how]
     resolved, spec = scenario.tuning, scenario.tuning.system.tune
     conditions = tuning_conditions(resolved, spec)
-    assert [label for label, _ in conditions] == ["nominal", "heavy", "calm"]
-    assert conditions[1][1] == {"arm.m2": 0.104, "dist1.amplitude": 3.0}
+    assert [c.label for c in conditions] == ["nominal", "heavy", "calm"]
+    assert conditions[1].values == {"arm.m2": 0.104, "dist1.amplitude": 3.0}
+    assert all(c.system is None for c in conditions)   # points run on the tuned system
     x = [60.0, 0.02, 30.0, 60.0, 5.0]
     robust = TuningObjective(resolved, spec, conditions)
     each = [TuningObjective(resolved, spec, [c]).evaluate(x).value for c in conditions]
@@ -693,3 +695,110 @@ def test_robust_tuning_input_is_checked(tmp_path, fmu_cache):
     with pytest.raises(ScenarioError) as info:
         load_for_tuning(missing, fmu_cache)
     assert "no [sweep] table" in str(info.value)
+
+
+# ----------------------------------------------------------- robust tuning over variants
+ROBUST_VARIANTS = """
+[compare.posture_a]
+label = "Case A's posture"
+
+[compare.posture_b]
+label = "Case B's posture, a heavier disturbance"
+instances.ref1 = { fmu = "joint_reference", parameters = { mode = 0, q0 = 0.0, qf = 0.7853981633974483, t_step = 0.0 } }
+instances.ref2 = { fmu = "joint_reference", parameters = { mode = 0, q0 = 0.0, qf = 0.7853981633974483, t_step = 0.0 } }
+instances.dist1 = { fmu = "disturbance", parameters = { mode = 1, amplitude = 3.0, omega = 3.141592653589793 } }
+"""
+
+
+@pytest.fixture(scope="module")
+def variant_cases(tmp_path_factory, fmu_cache):
+    """The short Case A scored on two variants (two postures), as mean and max; and each
+    variant tuned alone, the reference the robust score must equal."""
+    out = {}
+    folder = tmp_path_factory.mktemp("robust_variants")
+    for key, extra in (("mean", 'conditions = ["posture_a", "posture_b"]'),
+                       ("max", 'conditions = ["posture_b", "posture_a"]\naggregate = "max"'),
+                       ("a", 'variant = "posture_a"'), ("b", 'variant = "posture_b"')):
+        path = folder / f"variants_{key}.toml"
+        path.write_text(scenario_text(tune_extra=extra) + ROBUST_VARIANTS)
+        out[key] = load_for_tuning(path, fmu_cache)
+    return out
+
+
+@pytest.mark.parametrize("how", ["mean", "max"])
+def test_a_robust_score_over_variants_aggregates_each_variant_tuned_alone(variant_cases,
+                                                                          how):
+    from cam_cosim.tuning import tuning_conditions
+    scenario = variant_cases[how]
+    resolved, spec = scenario.tuning, scenario.tuning.system.tune
+    conditions = tuning_conditions(resolved, spec, scenario.tuning_variants)
+    order = ["posture_a", "posture_b"] if how == "mean" else ["posture_b", "posture_a"]
+    assert [c.label for c in conditions] == order
+    assert all(c.values == {} and c.system is scenario.tuning_variants[c.label]
+               for c in conditions)
+    x = [60.0, 0.02, 30.0, 60.0, 5.0]
+    alone = {}
+    for key, name in (("a", "posture_a"), ("b", "posture_b")):
+        single = variant_cases[key]
+        objective = TuningObjective(single.tuning, single.tuning.system.tune)
+        alone[name] = objective.evaluate(x).value
+        objective.close()
+    assert alone["posture_a"] != alone["posture_b"]   # the variants are different systems
+    expected = (sum(alone.values()) / 2 if how == "mean" else max(alone.values()))
+    robust = TuningObjective(resolved, spec, conditions)
+    got = robust.evaluate(x)
+    assert got.status == "ok" and got.value == pytest.approx(expected, rel=1e-15)
+    # the pickled objective (what a worker gets) scores the same
+    again = pickle.loads(pickle.dumps(robust)).evaluate(x)
+    assert again.value == got.value
+    stopped = robust.evaluate(x, cutoff=0.5 * expected)
+    assert stopped.stopped and 0.5 * expected < stopped.value <= got.value
+    robust.close()
+
+
+def test_robust_tuning_over_variants_runs_and_records_its_conditions(variant_cases,
+                                                                     tmp_path):
+    scenario = variant_cases["mean"]
+    a = tune(scenario, tmp_path / "cut", ["issa"], workers=1, progress=False, echo=quiet)
+    b = tune(scenario, tmp_path / "plain", ["issa"], workers=1, cutoffs=False,
+             progress=False, echo=quiet)
+    ra, rb = a.runs["issa"][0], b.runs["issa"][0]
+    assert (ra.x, ra.fun) == (rb.x, rb.fun)
+    report = (tmp_path / "cut" / "report.md").read_text()
+    assert "the variants posture_a, posture_b, aggregated as mean" in report
+    fp = json.loads((tmp_path / "cut" / "fingerprint.json").read_text())
+    points = fp["settings"]["condition_points"]
+    assert [p[0] for p in points] == ["posture_a", "posture_b"]
+    assert len(points[1]) == 3 and points[1][2] != points[0][2]   # each system's digest
+    assert fp["settings"]["conditions"] == ["posture_a", "posture_b"]
+
+
+def test_robust_tuning_over_variants_input_is_checked(tmp_path, fmu_cache):
+    cases = {
+        "unknown": ('conditions = ["posture_a", "nowhere"]', "tune.conditions[1]",
+                    "expected the name of a [compare] variant"),
+        "twice": ('conditions = ["posture_a", "posture_a"]', "tune.conditions[1]",
+                  "listed twice"),
+        "empty": ("conditions = []", "tune.conditions", "a list of [compare] variant names"),
+        "both": ('conditions = ["posture_a"]\nvariant = "posture_b"', "tune.variant",
+                 "drop `variant`"),
+    }
+    for name, (extra, key, message) in cases.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(scenario_text(tune_extra=extra) + ROBUST_VARIANTS)
+        with pytest.raises(ScenarioError) as info:
+            load_for_tuning(path, fmu_cache)
+        text = str(info.value)
+        assert key in text and message in text, (name, text)
+    # A tuned parameter one listed variant lacks (its slot holds another FMU) is named with
+    # that variant.
+    path = tmp_path / "lacking.toml"
+    path.write_text(scenario_text(tune_extra='conditions = ["posture_a", "pid_slots"]')
+                    + ROBUST_VARIANTS + """
+[compare.pid_slots]
+instances.ctrl1 = { fmu = "pid", parameters = { kp = 100.0 } }
+""")
+    with pytest.raises(ScenarioError) as info:
+        load_for_tuning(path, fmu_cache)
+    text = str(info.value)
+    assert "tune.parameters" in text and "pid_slots" in text and "ctrl1.wo" in text

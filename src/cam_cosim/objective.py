@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -60,8 +60,9 @@ from .metrics import restrict_to_window
 from .resolve import ResolvedSystem
 from .system import Metrics, TuneSpec
 
-__all__ = ["Evaluation", "TuningObjective", "ObjectiveMonitor", "objective_value",
-           "aggregate_values", "cutoffs_apply", "BLOCK", "STATUS_OK", "STATUS_STOPPED"]
+__all__ = ["Evaluation", "Condition", "TuningObjective", "ObjectiveMonitor",
+           "objective_value", "aggregate_values", "cutoffs_apply", "BLOCK", "STATUS_OK",
+           "STATUS_STOPPED"]
 
 #: Intervals per block of the objective's sum, and rows between two online checks.
 BLOCK = 64
@@ -102,6 +103,25 @@ class Evaluation:
     def penalised(self) -> bool:
         """Whether the candidate failed and got the penalty."""
         return not (self.status == STATUS_OK or self.stopped)
+
+
+class Condition(NamedTuple):
+    """One condition a robust candidate is scored on.
+
+    Attributes
+    ----------
+    label : str
+        The ``[sweep]`` point's name, or the variant's name.
+    values : Mapping[str, object]
+        ``{"instance.parameter": value}`` applied with the candidate's values (a sweep
+        point's); empty for a variant.
+    system : ResolvedSystem or None
+        The system run (a ``[compare]`` variant's); None: the tuned system.
+    """
+
+    label: str
+    values: Mapping[str, object]
+    system: ResolvedSystem | None = None
 
 
 def _integrand(kind: str, t: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -253,10 +273,11 @@ class TuningObjective:
     The :class:`~cam_cosim.execution.Execution` is created on first use in each process and
     kept, so FMUs are instantiated once per worker and only reset between evaluations.
 
-    Robust tuning (``[tune] conditions = "sweep"``): a candidate is run once per condition,
-    each a set of parameter values applied with the candidate's (a ``[sweep]`` point), and
-    its score is the conditions' objectives aggregated (``aggregate``: mean, worst case or
-    a percentile). The conditions run one after the other on the same instances, and the
+    Robust tuning (``[tune] conditions``): a candidate is run once per condition -- a set
+    of parameter values applied with the candidate's (a ``[sweep]`` point), or another
+    system (a ``[compare]`` variant) -- and its score is the conditions' objectives
+    aggregated (``aggregate``: mean, worst case or a percentile). The conditions run one
+    after the other (the points on the same instances, each variant on its own), and the
     cutoff stays exact: under ``mean`` a condition is stopped once the values so far
     already put the mean above the cutoff (every objective is >= 0); under ``max`` once
     one condition passes it; a percentile runs every condition to the end.
@@ -266,24 +287,28 @@ class TuningObjective:
     resolved : ResolvedSystem
         The system to tune, resolved for tuning (its ``tuned`` variables name the vector).
     spec : TuneSpec
-    conditions : sequence of (str, mapping), optional
-        ``(label, {"instance.parameter": value})`` per condition; default one nominal
-        condition ``("nominal", {})``.
+    conditions : sequence of Condition or (label, values) pairs, optional
+        Default one nominal condition ``("nominal", {})``.
     """
 
     def __init__(self, resolved: ResolvedSystem, spec: TuneSpec,
-                 conditions: Sequence[tuple[str, Mapping[str, object]]] | None = None):
+                 conditions: Sequence[Condition | tuple] | None = None):
         self.resolved = resolved
         self.spec = spec
-        self.conditions = tuple((str(label), dict(values))
-                                for label, values in (conditions or (("nominal", {}),)))
+        self.conditions = tuple(Condition(str(c[0]), dict(c[1]),
+                                          c[2] if len(c) > 2 else None)
+                                for c in (conditions or (("nominal", {}),)))
+        self._executions: dict[int, Execution] = {}
+
+    def _system(self, condition: Condition) -> ResolvedSystem:
+        return condition.system if condition.system is not None else self.resolved
+
+    def _first_row(self, resolved: ResolvedSystem) -> int:
+        """The first recorded row inside the tuning window (blocks count from there)."""
         sim = resolved.system.simulation
-        self._cutoffs_exact = cutoffs_apply(spec, sim.start)
-        # The first recorded row inside the tuning window (blocks are counted from there).
         row_step = sim.step * resolved.record_every
-        t0 = spec.window[0] if spec.window is not None else sim.start
-        self._first_row = max(0, math.ceil((t0 - sim.start) / row_step - 1e-9))
-        self._execution = None
+        t0 = self.spec.window[0] if self.spec.window is not None else sim.start
+        return max(0, math.ceil((t0 - sim.start) / row_step - 1e-9))
 
     def __getstate__(self):
         return {"resolved": self.resolved, "spec": self.spec, "conditions": self.conditions}
@@ -291,15 +316,18 @@ class TuningObjective:
     def __setstate__(self, state):
         self.__init__(state["resolved"], state["spec"], state.get("conditions"))
 
-    def _get_execution(self) -> Execution:
-        if self._execution is None:
+    def _get_execution(self, resolved: ResolvedSystem | None = None) -> Execution:
+        resolved = self.resolved if resolved is None else resolved
+        execution = self._executions.get(id(resolved))
+        if execution is None:
             try:
-                self._execution = Execution(self.resolved)
+                execution = Execution(resolved)
             except CamCosimError as exc:
                 # Not the candidate's fault: every candidate would fail the same way.
-                raise TuningSetupError(f"cannot set up '{self.resolved.system.name}' for "
+                raise TuningSetupError(f"cannot set up '{resolved.system.name}' for "
                                        f"tuning: {exc}") from None
-        return self._execution
+            self._executions[id(resolved)] = execution
+        return execution
 
     def evaluate(self, x: Sequence[float], cutoff: float = math.inf) -> Evaluation:
         """Run one candidate; never raises for a failing candidate (see module docstring).
@@ -320,19 +348,19 @@ class TuningObjective:
         tuned = {name: float(v) for name, v in zip(self.spec.names, x)}
         cutoff = float(cutoff)
         if len(self.conditions) == 1:
-            label, values = self.conditions[0]
-            return self._run_one({**values, **tuned}, cutoff)
+            label, values, system = self.conditions[0]
+            return self._run_one({**values, **tuned}, cutoff, system)
         how, n = self.spec.aggregate, len(self.conditions)
         done: list[float] = []
         wall = simulated = 0.0
-        for label, values in self.conditions:
+        for label, values, system in self.conditions:
             if how == "mean":
                 own_cut = n * cutoff - sum(done)
             elif how == "max":
                 own_cut = cutoff
             else:
                 own_cut = math.inf
-            ev = self._run_one({**values, **tuned}, own_cut)
+            ev = self._run_one({**values, **tuned}, own_cut, system)
             wall += ev.wall_time
             simulated += ev.simulated / n
             if ev.penalised:
@@ -345,16 +373,20 @@ class TuningObjective:
             done.append(ev.value)
         return Evaluation(aggregate_values(done, how), STATUS_OK, wall, simulated)
 
-    def _run_one(self, parameters: Mapping[str, object], cutoff: float) -> Evaluation:
-        """One run with ``parameters``, stopped once its own objective passes ``cutoff``."""
-        execution = self._get_execution()
+    def _run_one(self, parameters: Mapping[str, object], cutoff: float,
+                 system: ResolvedSystem | None = None) -> Evaluation:
+        """One run of ``system`` (default the tuned one) with ``parameters``, stopped once
+        its own objective passes ``cutoff``."""
+        resolved = self.resolved if system is None else system
+        execution = self._get_execution(resolved)
         start = time.perf_counter()
         spec = self.spec
         monitor = None
-        if math.isfinite(cutoff) and self._cutoffs_exact:
+        metrics = resolved.system.metrics
+        if math.isfinite(cutoff) and cutoffs_apply(spec, resolved.system.simulation.start):
             names = ["time"] + [v.qualified for v in execution.resolved.recorded]
-            monitor = ObjectiveMonitor(names, self.resolved.system.metrics, spec, cutoff,
-                                       self._first_row)
+            monitor = ObjectiveMonitor(names, metrics, spec, cutoff,
+                                       self._first_row(resolved))
         try:
             result = execution.run(parameters=parameters, time_limit=spec.time_limit,
                                    monitor=monitor)
@@ -372,7 +404,7 @@ class TuningObjective:
         if not result.complete:
             return Evaluation(spec.penalty, f"failed: {_one_line(result.error)}", wall,
                               simulated)
-        value = objective_value(result.data, self.resolved.system.metrics, spec)
+        value = objective_value(result.data, metrics, spec)
         if not math.isfinite(value):
             return Evaluation(spec.penalty, "non-finite objective", wall, simulated)
         if value >= spec.penalty:
@@ -385,6 +417,6 @@ class TuningObjective:
 
     def close(self) -> None:
         """Free this process's FMU instances (a later evaluation creates them again)."""
-        if self._execution is not None:
-            self._execution.close()
-            self._execution = None
+        executions, self._executions = self._executions, {}
+        for execution in executions.values():
+            execution.close()

@@ -169,8 +169,12 @@ class Scenario:
     labels : Mapping[str, str]
         Per variant, its label.
     tuning : ResolvedSystem or None
-        The system ``[tune]`` tunes (its ``variant``, or the base), when resolved for tuning.
+        The system ``[tune]`` tunes (its ``variant``, or the base; the first listed variant
+        when ``conditions`` lists variants), when resolved for tuning.
     warnings : tuple of Problem
+    tuning_variants : Mapping[str, ResolvedSystem]
+        When ``[tune] conditions`` lists variants: each of them, resolved for tuning, in the
+        order listed (robust tuning over variants); else empty.
     """
 
     system: System
@@ -178,6 +182,7 @@ class Scenario:
     labels: Mapping[str, str]
     tuning: ResolvedSystem | None = None
     warnings: tuple[Problem, ...] = ()
+    tuning_variants: Mapping[str, ResolvedSystem] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -900,7 +905,14 @@ def resolve_scenario(system: System, *, select: Sequence[str] | None = None,
         for variant in system.runnable(select):
             sub = system.with_variant(variant) if system.variants else system
             jobs.append((variant.name, variant.label or variant.name, sub, False))
-    if tuning and system.tune is not None and system.tune.variant in system.variants:
+    robust_variants = (system.tune.conditions if system.tune is not None
+                       and isinstance(system.tune.conditions, tuple) else ())
+    if tuning and robust_variants:
+        # Robust tuning over variants: each listed system is resolved and checked for tuning.
+        for name in robust_variants:
+            if name in system.variants:
+                jobs.append((name, name, system.with_variant(name), True))
+    elif tuning and system.tune is not None and system.tune.variant in system.variants:
         name = system.tune.variant
         jobs.append((name, name, system.with_variant(name), True))
     elif tuning:
@@ -910,6 +922,7 @@ def resolve_scenario(system: System, *, select: Sequence[str] | None = None,
     resolved: dict[str, ResolvedSystem] = {}
     labels: dict[str, str] = {}
     tune_target = None
+    tuning_variants: dict[str, ResolvedSystem] = {}
     n_checked = len({name for name, _, _, _ in jobs}) or 1
     for name, label, sub, for_tuning in jobs:
         where = None if not system.variants else name
@@ -931,7 +944,9 @@ def resolve_scenario(system: System, *, select: Sequence[str] | None = None,
         for prob in rs.warnings:
             found[1].setdefault((prob.file, prob.key, prob.message), []).append(where)
         if for_tuning:
-            tune_target = rs
+            tune_target = tune_target or rs
+            if robust_variants:
+                tuning_variants[name] = rs
         else:
             resolved[name if system.variants else "base"] = rs
             labels[name if system.variants else "base"] = label
@@ -943,4 +958,4 @@ def resolve_scenario(system: System, *, select: Sequence[str] | None = None,
         error.warnings = warnings
         raise error
     return Scenario(system=system, variants=resolved, labels=labels, tuning=tune_target,
-                    warnings=tuple(warnings))
+                    warnings=tuple(warnings), tuning_variants=tuning_variants)

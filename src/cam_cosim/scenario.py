@@ -135,7 +135,8 @@ _TUNE_KEYS = {
     "penalty": "a positive number",
     "time_limit": "a positive number of seconds",
     "variant": "the name of a [compare.NAME] variant to tune instead of the base system",
-    "conditions": "\"nominal\" or \"sweep\" (score each candidate on every [sweep] point)",
+    "conditions": "\"nominal\", \"sweep\" (score each candidate on every [sweep] point) or "
+                  "a list of [compare] variant names (score it on each of those systems)",
     "aggregate": "\"mean\", \"max\" or \"pNN\" (a percentile, NN in 1..99)",
 }
 
@@ -911,8 +912,7 @@ def _tune(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str]
         "runs": lambda: _integer(p, tbl, "runs", "tune", _TUNE_KEYS["runs"], 1),
         "seed": lambda: _integer(p, tbl, "seed", "tune", _TUNE_KEYS["seed"], 0),
         "window": lambda: _window(p, tbl, "window", "tune"),
-        "conditions": lambda: _string(p, tbl, "conditions", "tune",
-                                      _TUNE_KEYS["conditions"], choices=TUNE_CONDITIONS),
+        "conditions": lambda: _conditions(p, tbl, tuple(variant_names)),
         "aggregate": lambda: _aggregate(p, tbl),
     }
     for name, check in checks.items():
@@ -932,6 +932,34 @@ def _tune(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str]
         out.incomplete.add("tune")
     return TuneSpec(names=tuple(names_), bounds=tuple(bounds), scales=tuple(scales),
                     **values)
+
+
+def _conditions(p: _Problems, tbl: Mapping[str, Any], variant_names: tuple[str, ...]
+                ) -> str | tuple[str, ...] | None:
+    """``[tune] conditions``: "nominal", "sweep" or a list of distinct variant names."""
+    value = tbl["conditions"]
+    if isinstance(value, str) and value in TUNE_CONDITIONS:
+        return value
+    if not isinstance(value, list) or not value:
+        p.add("tune.conditions", f"expected {_TUNE_KEYS['conditions']}, got "
+                                 f"{_describe(value)}")
+        return None
+    ok = True
+    for i, name in enumerate(value):
+        if not isinstance(name, str) or name not in variant_names:
+            p.add(f"tune.conditions[{i}]",
+                  f"expected the name of a [compare] variant (one of "
+                  f"{', '.join(variant_names) or 'none: the scenario has no [compare]'}), "
+                  f"got {_describe(name)}")
+            ok = False
+        elif name in value[:i]:
+            p.add(f"tune.conditions[{i}]", f"variant {name!r} is listed twice")
+            ok = False
+    if ok and "variant" in tbl:
+        p.add("tune.variant", "a [tune] with a list of variant conditions tunes those "
+                              "systems; drop `variant` (or the list)")
+        ok = False
+    return tuple(value) if ok else None
 
 
 def _aggregate(p: _Problems, tbl: Mapping[str, Any]) -> str | None:

@@ -40,7 +40,8 @@ ALGORITHMS = ("jacobi", "gauss-seidel")
 # How t_k is computed from k: "float", t_k = start + k h; "nanoseconds", libcosim's clock:
 # integer nanoseconds, t_k = (start_ns + k h_ns) / 1e9 (see Simulation.time_grid).
 TIME_GRIDS = ("float", "nanoseconds")
-# What a robust tuning scores a candidate on ([tune] conditions), and how it aggregates.
+# What a robust tuning scores a candidate on ([tune] conditions): one of these, or a list of
+# [compare] variant names.
 TUNE_CONDITIONS = ("nominal", "sweep")
 #: Tuning objectives (``[tune] objective``).
 OBJECTIVES = ("itae", "itse", "iae")
@@ -409,10 +410,11 @@ class TuneSpec:
         Base seed.
     variant : str or None
         Tune the system of this ``[compare.NAME]`` variant instead of the base system.
-    conditions : str
+    conditions : str or tuple of str
         ``"nominal"``: score a candidate on the system as it is; ``"sweep"``: on every
         point of ``[sweep]`` (robust tuning), the point's parameters applied with the
-        candidate's.
+        candidate's; a tuple of ``[compare]`` variant names: on each of those systems
+        (robust tuning over variants: other postures, plants or FMUs in the other slots).
     aggregate : str
         How the conditions' objectives make the score: ``"mean"``, ``"max"`` (the worst
         case) or ``"pNN"``, the NN-th percentile (linear interpolation, NN in 1..99).
@@ -432,7 +434,7 @@ class TuneSpec:
     runs: int = 10
     seed: int = 0
     variant: str | None = None
-    conditions: str = "nominal"
+    conditions: str | tuple[str, ...] = "nominal"
     aggregate: str = "mean"
 
     def _log_mask(self) -> np.ndarray:

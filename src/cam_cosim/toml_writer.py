@@ -233,7 +233,8 @@ def dump_scenario(system: System) -> str:
         if t.variant is not None:
             tune["variant"] = t.variant
         if t.conditions != "nominal":
-            tune["conditions"] = t.conditions
+            tune["conditions"] = (list(t.conditions) if isinstance(t.conditions, tuple)
+                                  else t.conditions)
         if t.aggregate != "mean":
             tune["aggregate"] = t.aggregate
         doc["tune"] = tune

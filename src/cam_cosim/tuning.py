@@ -30,14 +30,14 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from tqdm import tqdm
 
 from .errors import Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
-from .objective import Evaluation, TuningObjective
+from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
 from .plots import new_figure
 from .resolve import ResolvedSystem, Scenario
@@ -98,23 +98,48 @@ def tuning_spec(scenario: Scenario, population: int | None = None,
     return replace(spec, **changes)
 
 
-def tuning_conditions(resolved: ResolvedSystem, spec: TuneSpec) -> list[tuple[str, dict]]:
-    """What a candidate is scored on: the nominal system, or every ``[sweep]`` point.
+def tuning_conditions(resolved: ResolvedSystem, spec: TuneSpec,
+                      variants: Mapping[str, ResolvedSystem] | None = None
+                      ) -> list[Condition]:
+    """What a candidate is scored on: the nominal system, every ``[sweep]`` point, or each
+    listed variant.
+
+    Parameters
+    ----------
+    resolved : ResolvedSystem
+        The tuned system.
+    spec : TuneSpec
+    variants : Mapping[str, ResolvedSystem], optional
+        The listed variants resolved for tuning (``Scenario.tuning_variants``), needed when
+        ``spec.conditions`` lists variants.
 
     Returns
     -------
-    list of (label, {"instance.parameter": value})
-        One ``("nominal", {})`` unless ``spec.conditions == "sweep"``; then per point its
-        label and the values it sets (typed as the FMU's variables; a parameter an explicit
-        point leaves out keeps the scenario's value).
+    list of Condition
+        One ``("nominal", {})`` unless ``spec.conditions`` is ``"sweep"`` (per point its
+        label and the values it sets, typed as the FMU's variables; a parameter an explicit
+        point leaves out keeps the scenario's value) or a list of variants (per variant its
+        name, no values, its system).
     """
+    if isinstance(spec.conditions, tuple):
+        missing = [n for n in spec.conditions if n not in (variants or {})]
+        if missing:
+            raise UsageError.single("tune.conditions", f"variant(s) {', '.join(missing)} "
+                                    "were not resolved for tuning")
+        return [Condition(name, {}, variants[name]) for name in spec.conditions]
     sweep = resolved.system.sweep
     if spec.conditions != "sweep" or sweep is None:
-        return [("nominal", {})]
+        return [Condition("nominal", {})]
     names, labels, values = sweep_points(sweep)
-    return [(label, {n: typed_value(resolved.index.variable(n), v)
-                     for n, v in zip(names, row) if not math.isnan(v)})
+    return [Condition(label, {n: typed_value(resolved.index.variable(n), v)
+                              for n, v in zip(names, row) if not math.isnan(v)})
             for label, row in zip(labels, values)]
+
+
+def _conditions_text(spec: TuneSpec, conditions: Sequence[Condition] = ()) -> str:
+    if isinstance(spec.conditions, tuple):
+        return "the variants " + ", ".join(spec.conditions)
+    return (f"{len(conditions)} [sweep] points" if conditions else "every [sweep] point")
 
 
 def _check_arguments(algorithms, population, iterations, runs, seed, workers) -> list[str]:
@@ -199,9 +224,9 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     for w in resolved.warnings:
         echo(f"warning: {w}")
 
-    conditions = tuning_conditions(resolved, spec)
+    conditions = tuning_conditions(resolved, spec, scenario.tuning_variants)
     if len(conditions) > 1:
-        echo(f"robust tuning: each candidate scored on {len(conditions)} [sweep] points, "
+        echo(f"robust tuning: each candidate scored on {_conditions_text(spec, conditions)}, "
              f"aggregated as {spec.aggregate}")
     objective = TuningObjective(resolved, spec, conditions)
     evaluator = make_evaluator(objective, workers, scheduler)   # connects: may refuse
@@ -331,8 +356,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo) -> None:
                "runs": spec.runs, "seed": spec.seed, "parameters": list(spec.names),
                "conditions": spec.conditions, "aggregate": spec.aggregate,
                "algorithms": {}}
-    robust = (f" Robust: each candidate scored on every [sweep] point, aggregated as "
-              f"{spec.aggregate}." if spec.conditions == "sweep" else "")
+    robust = (f" Robust: each candidate scored on {_conditions_text(spec)}, aggregated as "
+              f"{spec.aggregate}." if spec.conditions != "nominal" else "")
     lines = [f"# Tuning report: {system.name}", "",
              f"Objective: {spec.objective} over window {spec.window or 'whole run'};{robust} "
              f"N = {spec.population}, T = {spec.iterations}, {spec.runs} runs, "

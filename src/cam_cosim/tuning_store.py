@@ -169,7 +169,11 @@ def fingerprint(resolved: ResolvedSystem, spec: TuneSpec,
         if settings.get(key) == default:
             del settings[key]
     if conditions is not None and spec.conditions != "nominal":
-        settings["condition_points"] = [[label, dict(values)] for label, values in conditions]
+        # A variant condition is its own system: its digest, as the tuned system's.
+        settings["condition_points"] = [
+            [c[0], dict(c[1])] + ([system_digest(c[2])] if len(c) > 2 and c[2] is not None
+                                  else [])
+            for c in conditions]
     return json.loads(json.dumps({"settings": settings,
                                   "system_sha256": system_digest(resolved)}))
 
