@@ -14,7 +14,9 @@ hand-tuned FNTSMC-LESO and PID, ``--stop`` seconds) is swept, in one run:
 Prints the throughput (runs per second) of each, the parallel efficiency
 ``throughput(2) / (2 * throughput(1))`` (target >= 0.9), the overhead per run of the 1-worker
 sweep over the bare evaluations, and whether the 2-worker and Dask sweeps wrote exactly the
-1-worker sweep's ``points.csv`` (wall times aside).
+1-worker sweep's ``points.csv`` (wall times aside). The efficiency is split into the runs'
+own slowdown when two run at once and the scheduling and idle time, and a pure-Python loop
+is timed alone and two at once, the machine's own limit on a 2-worker speedup.
 """
 
 from __future__ import annotations
@@ -72,6 +74,27 @@ def _busy(out: Path) -> float:
         return sum(float(r["wall_s"]) for r in csv.DictReader(fh))
 
 
+def _spin(n: int) -> float:
+    """A pure-Python loop, no memory traffic to speak of; its wall time (s)."""
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x = (x + i * i) % 1000003
+    return time.perf_counter() - t0
+
+
+def _concurrency_slowdown(n: int = 4_000_000, repeat: int = 3) -> float:
+    """How much slower the same CPU-bound loop runs in each of 2 processes at once than in
+    one process alone: the machine's own limit on a 2-worker speedup (best of ``repeat``)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_spin, [1000, 1000]))                      # both started
+        alone = min(pool.submit(_spin, n).result() for _ in range(repeat))
+        together = min(max(pool.map(_spin, [n, n])) for _ in range(repeat))
+    return together / alone
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=20)
@@ -120,6 +143,8 @@ def main(argv=None) -> int:
                 for name in ("workers_2", "dask_2")}
         overhead = {name: (workers[name] * wall - _busy(out)) / n
                     for name, (wall, out) in best.items()}
+        busy = {name: _busy(out) for name, (_, out) in best.items()}
+    slowdown = _concurrency_slowdown()
     print(f"{n} runs ({args.points} points x {len(variants)} variants, {args.stop} s each), "
           f"best of {args.repeat} interleaved")
     figures["runs"] = n
@@ -135,7 +160,19 @@ def main(argv=None) -> int:
     figures["setup_s"] = setup
     figures["same_result.workers_2"] = same["workers_2"]
     figures["same_result.dask"] = same["dask_2"]
+    # The efficiency splits into the runs' own slowdown with two at once (their summed wall
+    # times, 1 worker over 2) and the scheduling and idle time.
+    runs_ratio = busy["workers_1"] / busy["workers_2"]
+    figures["runs_slowdown_2_workers"] = 1.0 / runs_ratio
+    figures["efficiency_if_scheduling_were_free"] = runs_ratio * (
+        best["workers_1"][0] / busy["workers_1"])
+    figures["cpu_loop_slowdown_2_processes"] = slowdown
     print(f"  parallel efficiency (2 workers): {efficiency:.3f}   (target >= 0.9)")
+    print(f"    the runs themselves take {1.0 / runs_ratio:.3f}x as long two at once; "
+          f"with free scheduling the efficiency would be "
+          f"{figures['efficiency_if_scheduling_were_free']:.3f}")
+    print(f"    a pure-Python loop takes {slowdown:.3f}x as long in each of 2 processes at "
+          "once as alone (the machine's own limit)")
     print(f"  setting up the instances of {len(variants)} variants: {setup:.2f} s (once per "
           "process)")
     print(f"  same points.csv as 1 worker: 2 workers {same['workers_2']}, Dask LocalCluster "
