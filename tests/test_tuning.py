@@ -673,6 +673,10 @@ def test_robust_tuning_with_cutoffs_equals_without(robust_cases, tmp_path):
     assert (ra.x, ra.fun) == (rb.x, rb.fun) and ra.n_stopped > 0 == rb.n_stopped
     assert [h["food_source"] for h in ra.history] == [h["food_source"] for h in rb.history]
     assert "aggregated as mean" in (tmp_path / "cut" / "report.md").read_text()
+    parts = json.loads((tmp_path / "cut" / "summary.json").read_text())[
+        "algorithms"]["issa"]["per_condition"]
+    assert list(parts) == ["nominal", "heavy", "calm"]
+    assert sum(p["value"] for p in parts.values()) / 3 == pytest.approx(ra.fun, rel=1e-15)
     fp = json.loads((tmp_path / "cut" / "fingerprint.json").read_text())
     assert [p[0] for p in fp["settings"]["condition_points"]] == ["nominal", "heavy", "calm"]
 
@@ -766,6 +770,13 @@ def test_robust_tuning_over_variants_runs_and_records_its_conditions(variant_cas
     assert (ra.x, ra.fun) == (rb.x, rb.fun)
     report = (tmp_path / "cut" / "report.md").read_text()
     assert "the variants posture_a, posture_b, aggregated as mean" in report
+    # the report breaks the best score into its conditions, which aggregate to it
+    parts = json.loads((tmp_path / "cut" / "summary.json").read_text())[
+        "algorithms"]["issa"]["per_condition"]
+    assert list(parts) == ["posture_a", "posture_b"]
+    assert all(p["status"] == "ok" for p in parts.values())
+    assert sum(p["value"] for p in parts.values()) / 2 == pytest.approx(ra.fun, rel=1e-15)
+    assert "| posture_b |" in report and "Best candidate on each condition alone" in report
     fp = json.loads((tmp_path / "cut" / "fingerprint.json").read_text())
     points = fp["settings"]["condition_points"]
     assert [p[0] for p in points] == ["posture_a", "posture_b"]

@@ -237,8 +237,30 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
         report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs, progress)
     finally:
         evaluator.close()
-    _write_outputs(report, resolved, echo)
+    per_condition = _per_condition(resolved, spec, conditions, report) \
+        if len(conditions) > 1 else {}
+    _write_outputs(report, resolved, echo, per_condition)
     return report
+
+
+def _per_condition(resolved: ResolvedSystem, spec: TuneSpec,
+                   conditions: Sequence[Condition], report: TuneReport
+                   ) -> dict[str, dict[str, tuple[float, str]]]:
+    """Each algorithm's best candidate run on each condition alone, to the end (no cutoff),
+    in this process: ``{algorithm: {label: (objective, status)}}``."""
+    out: dict[str, dict[str, tuple[float, str]]] = {}
+    objectives = [TuningObjective(resolved, spec, [c]) for c in conditions]
+    try:
+        for alg in report.runs:
+            x = report.best(alg).x
+            out[alg] = {}
+            for c, objective in zip(conditions, objectives):
+                ev = objective.evaluate(x)
+                out[alg][c.label] = (ev.value, ev.status)
+    finally:
+        for objective in objectives:
+            objective.close()
+    return out
 
 
 def _run_all(resolved: ResolvedSystem, spec: TuneSpec, out_dir: Path,
@@ -349,7 +371,9 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     return outcome
 
 
-def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo) -> None:
+def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
+                   per_condition: Mapping[str, Mapping[str, tuple[float, str]]] | None = None
+                   ) -> None:
     spec, out, system = report.spec, report.out_dir, resolved.system
     summary = {"scenario": system.name, "objective": spec.objective, "window": spec.window,
                "population": spec.population, "iterations": spec.iterations,
@@ -401,6 +425,20 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo) -> None:
     for i, name in enumerate(spec.names):
         cells = [f"{report.best(a).x[i]:.5g}" for a in report.runs]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if per_condition:
+        # The robust score's parts: the best candidate on each condition alone.
+        labels = list(next(iter(per_condition.values())))
+        lines += ["", f"Best candidate on each condition alone ({spec.objective}; the score "
+                      f"is their {spec.aggregate}):", "",
+                  "| condition | " + " | ".join(per_condition) + " |",
+                  "|---|" + "---|" * len(per_condition)]
+        for label in labels:
+            cells = [f"{v:.6g}" + ("" if status == "ok" else f" ({status[:60]})")
+                     for v, status in (per_condition[a][label] for a in per_condition)]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        for alg, values in per_condition.items():
+            summary["algorithms"][alg]["per_condition"] = {
+                label: {"value": v, "status": status} for label, (v, status) in values.items()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _plot_convergence(report, out / "convergence.png")
