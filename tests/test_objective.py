@@ -83,3 +83,42 @@ def test_evaluation_statuses():
     stopped = Evaluation(2.0, "stopped at t=0.5 s: objective > 2.0 > cutoff 1.0", 0.1)
     assert stopped.stopped and not stopped.penalised
     assert Evaluation(1e6, "failed: boom", 0.1).penalised
+
+
+def test_the_saturation_term_is_the_time_at_the_limit():
+    # A torque at +-5 N.m on the 301 samples from 0.2 s to 0.5 s, 0 elsewhere: the trapezoid
+    # of the indicator counts the 300 intervals inside and half of the one at each end,
+    # 301 samples x 1 ms = 0.301 s.
+    d = _data(1001)
+    t = d["time"]
+    d["c.u"] = np.where((t >= 0.2 - 1e-12) & (t <= 0.5 + 1e-12), 5.0, 0.0)
+    d["c.u"][(t > 0.35)] *= -1.0                     # the sign does not matter
+    plain = TuneSpec(objective="iae")
+    spec = TuneSpec(objective="iae", saturation_weight=2.0, saturation_level=4.9)
+    extra = objective_value(d, METRICS, spec) - objective_value(d, METRICS, plain)
+    assert extra == pytest.approx(2.0 * 0.301, rel=1e-9)
+    # only the window's part counts (from its edge at 0.4 s: 100 intervals and a half);
+    # a level above the torque counts nothing
+    windowed = TuneSpec(objective="iae", window=(0.4, 1.0), saturation_weight=1.0,
+                        saturation_level=4.9)
+    assert (objective_value(d, METRICS, windowed)
+            - objective_value(d, METRICS, TuneSpec(objective="iae", window=(0.4, 1.0)))
+            ) == pytest.approx(0.1005, rel=1e-9)
+    high = TuneSpec(objective="iae", saturation_weight=1.0, saturation_level=5.1)
+    assert objective_value(d, METRICS, high) == objective_value(d, METRICS, plain)
+
+
+def test_the_running_value_with_the_saturation_term_is_a_lower_bound():
+    spec = TuneSpec(objective="itae", saturation_weight=0.1, saturation_level=0.02)
+    names = ["time"] + list(_data(1).dtype.names[1:])
+    for seed in range(10):
+        d = _data(1001, seed)
+        final = objective_value(d, METRICS, spec)
+        assert final > objective_value(d, METRICS, TuneSpec(objective="itae"))
+        rows = d.view(np.float64).reshape(len(d), len(names))
+        monitor = ObjectiveMonitor(names, METRICS, spec, cutoff=math.inf)
+        previous = 0.0
+        for n in range(2, len(d) + 1, 7):
+            monitor.check(rows, n)
+            assert previous <= monitor.value <= final
+            previous = monitor.value

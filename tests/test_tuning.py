@@ -813,3 +813,34 @@ instances.ctrl1 = { fmu = "pid", parameters = { kp = 100.0 } }
         load_for_tuning(path, fmu_cache)
     text = str(info.value)
     assert "tune.parameters" in text and "pid_slots" in text and "ctrl1.wo" in text
+
+
+def test_the_saturation_term_is_checked_and_adds_the_time_at_the_limit(case, tmp_path,
+                                                                        fmu_cache):
+    bad = {"saturation_weight = 1.0": ("tune.saturation_level", "needs the level"),
+           "saturation_weight = 1.0\nsaturation_level = 0.0": ("tune.saturation_level",
+                                                               "a positive number"),
+           "saturation_weight = -1.0\nsaturation_level = 4.0": ("tune.saturation_weight",
+                                                                "a number >= 0")}
+    for i, (extra, (key, message)) in enumerate(bad.items()):
+        path = tmp_path / f"bad_{i}.toml"
+        path.write_text(scenario_text(tune_extra=extra))
+        with pytest.raises(ScenarioError) as info:
+            load_for_tuning(path, fmu_cache)
+        assert key in str(info.value) and message in str(info.value), extra
+    # On the short Case A the term adds the seconds each torque spends at |tau| >= 4.99 N.m
+    # (both controllers saturate at 5 N.m in the first step), as counted from the run's own
+    # recorded torques.
+    from cam_cosim.execution import Execution
+    system, spec = case[1].tuning, spec_of(case)
+    x = [60.0, 0.02, 30.0, 60.0, 5.0]
+    weighted = replace(spec, saturation_weight=1.0, saturation_level=4.99)
+    plain_value = TuningObjective(system, spec).evaluate(x).value
+    value = TuningObjective(system, weighted).evaluate(x).value
+    with Execution(system) as ex:
+        d = ex.run(parameters=dict(zip(spec.names, x))).data
+    seconds = sum(float(np.sum(0.5 * (g[1:] + g[:-1]) * np.diff(d["time"])))
+                  for g in ((np.abs(d[n]) >= 4.99).astype(float)
+                            for n in ("ctrl1.tau", "ctrl2.tau")))
+    assert seconds > 0.0
+    assert value - plain_value == pytest.approx(seconds, rel=1e-9)

@@ -14,7 +14,12 @@ tracking error ``reference - measured`` in the signals' own unit (rad for joint 
 * ``"iae"``: ∫ |e| dt;
 
 plus, when ``effort_weight`` w > 0, ``w · Σ ∫ τ² dt`` over the ``[metrics]`` torque signals
-(N²·m²·s).
+(N²·m²·s), and, when ``saturation_weight`` w_s > 0, ``w_s · Σ ∫ 1[|τ| >= τ_sat] dt``: the
+time (s) each torque spends at or above ``saturation_level`` τ_sat, the trapezoid of the
+indicator on the recorded samples (a torque pinned at its limit for 2 s of the window adds
+2 w_s). It penalises sustained saturation -- bang-bang chatter and a limit cycle at the
+torque limit count as time saturated -- and its integrand is >= 0, so early stopping stays
+exact with it.
 
 Quadrature. The trapezoidal rule on the recorded grid, with linearly interpolated samples at
 window edges between samples (as :mod:`cam_cosim.metrics`). The interval terms are summed in
@@ -124,7 +129,9 @@ class Condition(NamedTuple):
     system: ResolvedSystem | None = None
 
 
-def _integrand(kind: str, t: np.ndarray, e: np.ndarray) -> np.ndarray:
+def _integrand(kind: str, t: np.ndarray, e: np.ndarray, level: float = 0.0) -> np.ndarray:
+    if kind == "saturated":
+        return (np.abs(e) >= level).astype(float)
     if kind == "itae":
         return t * np.abs(e)
     if kind == "itse":
@@ -136,8 +143,8 @@ def _integrand(kind: str, t: np.ndarray, e: np.ndarray) -> np.ndarray:
     raise ValueError(f"unknown integrand {kind!r}")
 
 
-def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bool
-                      ) -> float:
+def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bool,
+                      level: float = 0.0) -> float:
     """Trapezoid of ``integrand(kind)`` over the window, summed block by block.
 
     ``whole``: the final value (every interval, the last block partial); else only the
@@ -146,7 +153,7 @@ def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bo
     tw, fw = restrict_to_window(t, f, window)
     if tw.size < 2:
         return 0.0
-    g = _integrand(kind, tw, fw)
+    g = _integrand(kind, tw, fw, level)
     terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
     n = terms.size if whole else (terms.size // BLOCK) * BLOCK
     total = 0.0
@@ -155,15 +162,19 @@ def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bo
     return total
 
 
-def _total(columns, kind: str, window, weight: float, whole: bool) -> float:
+def _total(columns, spec: TuneSpec, whole: bool) -> float:
     """Objective from ``(t, [(reference, measured)], [torque])`` columns, in fixed order."""
     t, pairs, torques = columns
     total = 0.0
     for ref, meas in pairs:
-        total += _blocked_integral(t, ref - meas, kind, window, whole)
-    if weight > 0.0:
+        total += _blocked_integral(t, ref - meas, spec.objective, spec.window, whole)
+    if spec.effort_weight > 0.0:
         for tau in torques:
-            total += weight * _blocked_integral(t, tau, "ise", window, whole)
+            total += spec.effort_weight * _blocked_integral(t, tau, "ise", spec.window, whole)
+    if spec.saturation_weight > 0.0:
+        for tau in torques:
+            total += spec.saturation_weight * _blocked_integral(
+                t, tau, "saturated", spec.window, whole, float(spec.saturation_level))
     return total
 
 
@@ -195,7 +206,7 @@ def objective_value(data: np.ndarray, metrics: Metrics, spec: TuneSpec) -> float
     columns = (data["time"],
                [(data[s.reference], data[s.measured]) for s in metrics.errors],
                [data[name] for name in metrics.torques])
-    return _total(columns, spec.objective, spec.window, spec.effort_weight, whole=True)
+    return _total(columns, spec, whole=True)
 
 
 class ObjectiveMonitor:
@@ -241,8 +252,7 @@ class ObjectiveMonitor:
         columns = (block[:, self._t],
                    [(block[:, a], block[:, b]) for a, b in self._pairs],
                    [block[:, c] for c in self._torques])
-        self.value = _total(columns, self._spec.objective, self._spec.window,
-                            self._spec.effort_weight, whole=False)
+        self.value = _total(columns, self._spec, whole=False)
         return self.value > self.cutoff
 
 

@@ -126,6 +126,9 @@ _TUNE_KEYS = {
     "parameters": "a table of \"instance.parameter\" = [lo, hi] or [lo, hi, \"log\"]",
     "objective": "one of " + ", ".join(repr(o) for o in OBJECTIVES),
     "effort_weight": "a number >= 0",
+    "saturation_weight": "a number >= 0 (weight of the time the [metrics] torques spend "
+                         "saturated)",
+    "saturation_level": "a positive number: |torque| at or above it counts as saturated",
     "window": "[t0, t1] in seconds, start <= t0 < t1 <= stop",
     "algorithm": "one of " + ", ".join(repr(a) for a in OPTIMIZERS),
     "population": "an integer >= 2",
@@ -921,13 +924,18 @@ def _tune(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str]
             if value is not None:
                 values[name] = value
     for name, minimum, strict in (("effort_weight", 0.0, False), ("penalty", 0.0, True),
-                                  ("time_limit", 0.0, True)):
+                                  ("time_limit", 0.0, True), ("saturation_weight", 0.0, False),
+                                  ("saturation_level", 0.0, True)):
         if name in tbl:
             value = _number(p, tbl, name, "tune", _TUNE_KEYS[name])
             if value is not None and (value <= minimum if strict else value < minimum):
                 p.add(f"tune.{name}", f"expected {_TUNE_KEYS[name]}, got {value!r}")
             elif value is not None:
                 values[name] = value
+    if values.get("saturation_weight", 0.0) > 0.0 and "saturation_level" not in values \
+            and "saturation_level" not in tbl:
+        p.add("tune.saturation_level", f"expected {_TUNE_KEYS['saturation_level']}: "
+                                       "saturation_weight > 0 needs the level")
     if p.count() > before:
         out.incomplete.add("tune")
     return TuneSpec(names=tuple(names_), bounds=tuple(bounds), scales=tuple(scales),

@@ -394,6 +394,12 @@ class TuneSpec:
         One of :data:`OBJECTIVES`.
     effort_weight : float
         Weight of the control-effort term (1/(N²·m²·s) times the objective's unit).
+    saturation_weight : float
+        Weight of the saturated-time term (1/s times the objective's unit): the time each
+        ``[metrics]`` torque spends at ``|τ| >= saturation_level``, summed.
+    saturation_level : float or None
+        The level (N·m, the torques' unit) at and above which a torque counts as saturated;
+        needed when ``saturation_weight > 0``.
     window : (float, float) or None
         Integration window (s); None means the whole run.
     penalty : float
@@ -425,6 +431,8 @@ class TuneSpec:
     scales: tuple[str, ...] | None = None
     objective: str = "itae"
     effort_weight: float = 0.0
+    saturation_weight: float = 0.0
+    saturation_level: float | None = None
     window: tuple[float, float] | None = None
     penalty: float = DEFAULT_PENALTY
     time_limit: float | None = None

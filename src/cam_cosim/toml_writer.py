@@ -237,6 +237,10 @@ def dump_scenario(system: System) -> str:
                                   else t.conditions)
         if t.aggregate != "mean":
             tune["aggregate"] = t.aggregate
+        if t.saturation_weight > 0.0:
+            tune["saturation_weight"] = t.saturation_weight
+        if t.saturation_level is not None:
+            tune["saturation_level"] = t.saturation_level
         doc["tune"] = tune
     if system.sweep is not None:
         doc["sweep"] = _sweep_doc(system.sweep)

@@ -165,7 +165,8 @@ def fingerprint(resolved: ResolvedSystem, spec: TuneSpec,
     settings at their defaults are left out, so a tuning saved before they existed resumes.
     """
     settings = {k: v for k, v in spec.__dict__.items() if k not in ("runs", "algorithm")}
-    for key, default in (("conditions", "nominal"), ("aggregate", "mean")):
+    for key, default in (("conditions", "nominal"), ("aggregate", "mean"),
+                         ("saturation_weight", 0.0), ("saturation_level", None)):
         if settings.get(key) == default:
             del settings[key]
     if conditions is not None and spec.conditions != "nominal":
