@@ -310,9 +310,6 @@ class TuningObjective:
                                 for c in (conditions or (("nominal", {}),)))
         self._executions: dict[int, Execution] = {}
 
-    def _system(self, condition: Condition) -> ResolvedSystem:
-        return condition.system if condition.system is not None else self.resolved
-
     def _first_row(self, resolved: ResolvedSystem) -> int:
         """The first recorded row inside the tuning window (blocks count from there)."""
         sim = resolved.system.simulation

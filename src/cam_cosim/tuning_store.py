@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from .errors import Problem, ScenarioError, UsageError
-from .objective import Evaluation
+from .objective import Condition, Evaluation
 from .resolve import ResolvedSystem
 from .system import TuneSpec
 
@@ -156,12 +156,13 @@ def system_digest(resolved: ResolvedSystem) -> str:
 
 
 def fingerprint(resolved: ResolvedSystem, spec: TuneSpec,
-                conditions: Sequence[tuple[str, Mapping]] | None = None) -> dict:
+                conditions: Sequence[Condition] | None = None) -> dict:
     """What the evaluations of a tuning depend on, as JSON data.
 
     The runs count and the algorithms are left out (adding runs or algorithms to a tuning
     is fine), and so are file locations (the FMU files' contents are hashed instead). A
-    robust tuning adds its conditions (the ``[sweep]`` points it scores on); the robust
+    robust tuning adds its conditions (:class:`~cam_cosim.objective.Condition`: the
+    ``[sweep]`` points it scores on, or its variants with their systems' digests); the robust
     settings at their defaults are left out, so a tuning saved before they existed resumes.
     """
     settings = {k: v for k, v in spec.__dict__.items() if k not in ("runs", "algorithm")}
@@ -172,8 +173,7 @@ def fingerprint(resolved: ResolvedSystem, spec: TuneSpec,
     if conditions is not None and spec.conditions != "nominal":
         # A variant condition is its own system: its digest, as the tuned system's.
         settings["condition_points"] = [
-            [c[0], dict(c[1])] + ([system_digest(c[2])] if len(c) > 2 and c[2] is not None
-                                  else [])
+            [c.label, dict(c.values)] + ([] if c.system is None else [system_digest(c.system)])
             for c in conditions]
     return json.loads(json.dumps({"settings": settings,
                                   "system_sha256": system_digest(resolved)}))
