@@ -1,0 +1,35 @@
+/* The C side of fmu_base.JointControllerFmu: the coefficient cache of the joint controllers.
+ *
+ * A controller's coefficients are a pure function of some of its parameters and the sample
+ * time h (pid_coefficients, ladrc_coefficients, fntsmc_coefficients). As in Python, they are
+ * recomputed only when one of those parameters changes or h moves by more than
+ * STEP_RTOL relative to the step they were computed for (a master on an integer-nanosecond
+ * grid passes steps an ulp apart).
+ */
+#ifndef CAM_JOINT_CONTROLLER_H
+#define CAM_JOINT_CONTROLLER_H
+
+#include "cam_fmu.h"
+#include "pymath.h"
+
+#define JC_MAX_PARAMETERS 16
+
+/* The cache key: the step and the parameters the coefficients were computed from. */
+typedef struct {
+    int valid;
+    double h;
+    size_t n;
+    double parameters[JC_MAX_PARAMETERS];
+} JointControllerKey;
+
+/* Fills coefficients from parameters[0..n) and h, or an error message (then nonzero). */
+typedef int (*CoefficientFunction)(const double *parameters, double h, void *coefficients,
+                                   char error[CAM_ERROR_SIZE]);
+
+/* JointControllerFmu.coefficients(h, t): has_time = 0 is "at initialization". */
+fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key,
+                                         const double *parameters, size_t n, double h,
+                                         int has_time, double t, CoefficientFunction make,
+                                         void *coefficients);
+
+#endif

@@ -1,0 +1,256 @@
+"""Build the native (C) twins of the built-in FMUs, and cache them by source content.
+
+Each built-in FMU ``NAME`` has a C twin: ``fmus/native/NAME.c`` (the adapter, mirroring
+``fmus/NAME.py``), linked with the shared FMI layer ``fmus/native/common/`` and the pure
+model functions ``fmus/native/models/`` (each mirroring its module of
+:mod:`cam_cosim.models`). The variables are generated from the pythonfmu adapter's
+declarations (:mod:`cam_cosim.native_interface`). The result is a plain FMI 2.0
+co-simulation FMU: a shared library and its model description, with no Python at run time.
+
+Compiler: ``$CC`` if set, else ``cc``, else ``gcc``; flags ``-std=c99 -O2 -ffp-contract=off``
+(no contraction into fused multiply-adds, no fast-math), so that every operation rounds as
+CPython's does and the twin follows its Python model bit for bit.
+
+The cache is ``$CAM_COSIM_CACHE/native/<key>/`` (see :func:`cam_cosim.fmu_build.cache_dir`),
+the key hashing every C source, every Python source the interface is generated from, the
+compiler's identity and the flags.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import fmpy
+
+from . import native_interface
+from .errors import BuildError, UsageError
+from .fmu_build import BUILTIN_FMUS, cache_dir, fmu_sources_dir
+
+__all__ = ["NoCompilerError", "CFLAGS", "find_compiler", "native_sources_dir",
+           "native_available", "build_native", "ensure_native", "build_all_native"]
+
+#: Compiler flags of every native FMU: C99, optimised, no fused multiply-add contraction.
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
+          "-Wall", "-Wextra", "-Wno-unused-parameter", "-Wno-unused-function")
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+class NoCompilerError(UsageError):
+    """No C compiler was found for building the native FMUs (the command line exits 2)."""
+
+
+def native_sources_dir() -> Path:
+    """Folder of the C sources (``fmus/native``)."""
+    return fmu_sources_dir() / "native"
+
+
+def find_compiler() -> list[str]:
+    """The C compiler command: ``$CC`` (split like a shell word list), else cc, else gcc.
+
+    Raises
+    ------
+    NoCompilerError
+        If none is found.
+    """
+    env = os.environ.get("CC", "").strip()
+    if env:
+        words = shlex.split(env)
+        if shutil.which(words[0]):
+            return words
+        raise NoCompilerError.single(
+            "CC", f"$CC is {env!r}, which is not an executable; install a C compiler "
+            "(e.g. 'apt-get install gcc') or set CC to one", file="environment")
+    for name in ("cc", "gcc"):
+        path = shutil.which(name)
+        if path:
+            return [path]
+    raise NoCompilerError.single(
+        "CC", "no C compiler found for the native FMUs (looked for $CC, cc and gcc); "
+        "install one (e.g. 'apt-get install gcc') or set CC", file="environment")
+
+
+def native_available() -> bool:
+    """Whether a C compiler is there to build the native FMUs."""
+    try:
+        find_compiler()
+    except NoCompilerError:
+        return False
+    return True
+
+
+def _compiler_identity(cc: list[str]) -> str:
+    try:
+        out = subprocess.run(cc + ["--version"], capture_output=True, text=True, timeout=30)
+        return f"{shlex.join(cc)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
+    except (OSError, subprocess.SubprocessError):
+        return shlex.join(cc)
+
+
+def _c_sources(name: str) -> list[Path]:
+    root = native_sources_dir()
+    adapter = root / f"{name}.c"
+    if not adapter.is_file():
+        raise BuildError(f"no native source {adapter} for the built-in FMU {name!r}")
+    shared = sorted((root / "common").glob("*.c")) + sorted((root / "models").glob("*.c"))
+    return [adapter] + shared
+
+
+def _headers() -> list[Path]:
+    root = native_sources_dir()
+    return sorted((root / "common").glob("*.h")) + sorted((root / "models").glob("*.h"))
+
+
+def _python_sources(name: str) -> list[Path]:
+    script = fmu_sources_dir() / BUILTIN_FMUS[name].script
+    return ([script, _PACKAGE_DIR / "fmu_base.py", _PACKAGE_DIR / "native_interface.py"]
+            + sorted((_PACKAGE_DIR / "models").glob("*.py")))
+
+
+def _content_key(name: str, cc: list[str]) -> str:
+    h = hashlib.sha256()
+    h.update(f"native {name}\n{_compiler_identity(cc)}\n{' '.join(CFLAGS)}\n".encode())
+    h.update(f"{fmpy.platform}\n".encode())
+    root = fmu_sources_dir()
+    for path in _c_sources(name) + _headers() + _python_sources(name):
+        try:
+            rel = str(path.relative_to(root))
+        except ValueError:
+            rel = path.name
+        h.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def _shared_library_suffix() -> str:
+    if sys.platform == "win32":
+        return ".dll"
+    if sys.platform == "darwin":
+        return ".dylib"
+    return ".so"
+
+
+def build_native(name: str, out_dir: str | os.PathLike) -> Path:
+    """Build the native twin of the built-in FMU ``name`` into ``out_dir``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`cam_cosim.fmu_build.BUILTIN_FMUS`.
+    out_dir : path-like
+        Destination folder; the FMU is ``<ClassName>Native.fmu``.
+
+    Returns
+    -------
+    Path
+        The written ``.fmu``.
+
+    Raises
+    ------
+    NoCompilerError
+        No C compiler.
+    BuildError
+        The sources do not compile (the compiler's message is in the error), or the
+        interface cannot be generated.
+    """
+    if name not in BUILTIN_FMUS:
+        raise BuildError(f"{name!r} is not a built-in FMU")
+    cc = find_compiler()
+    key = _content_key(name, cc)
+    module = "cam_cosim_fmus." + Path(BUILTIN_FMUS[name].script).stem
+    interface = native_interface.interface_of(native_interface.adapter_class(module))
+    guid = native_interface.guid_for(key)
+    identifier = interface.model_identifier
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    root = native_sources_dir()
+    with tempfile.TemporaryDirectory(prefix="cam_cosim_native_") as tmp:
+        stage = Path(tmp)
+        generated = stage / "generated"
+        generated.mkdir()
+        (generated / "cam_variables.h").write_text(
+            native_interface.generate_header(interface, guid))
+        (generated / "cam_constants.h").write_text(
+            native_interface.generate_constants_header())
+        library = stage / f"{identifier}{_shared_library_suffix()}"
+        fmi_headers = Path(fmpy.__file__).parent / "c-code"
+        command = (cc + list(CFLAGS)
+                   + [f"-I{generated}", f"-I{root / 'common'}", f"-I{root / 'models'}",
+                      f"-I{fmi_headers}"]
+                   + [str(p) for p in _c_sources(name)] + ["-lm", "-o", str(library)])
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise BuildError(f"compiling the native {name} FMU failed: {exc}") from exc
+        if done.returncode != 0:
+            raise BuildError(f"compiling the native {name} FMU failed:\n"
+                             + (done.stderr or done.stdout).strip()[-4000:])
+        archive = stage / f"{identifier}.fmu"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml",
+                       native_interface.generate_model_description(interface, guid))
+            z.write(library, f"binaries/{fmpy.platform}/{library.name}")
+            # The sources, so that a tool on another platform can rebuild the library.
+            for path in _c_sources(name) + _headers():
+                z.write(path, f"sources/{path.relative_to(root)}")
+            for header in ("cam_variables.h", "cam_constants.h"):
+                z.write(generated / header, f"sources/generated/{header}")
+        target = out_dir / archive.name
+        partial = out_dir / f".{archive.name}.{os.getpid()}.tmp"
+        shutil.copy2(archive, partial)
+        os.replace(partial, target)  # atomic: readers never see a half-written FMU
+    return target
+
+
+def ensure_native(name: str, cache: Path | None = None) -> Path:
+    """The cached native twin of the built-in FMU ``name``, built if missing or stale.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`cam_cosim.fmu_build.BUILTIN_FMUS`.
+    cache : Path, optional
+        Cache root; default :func:`cam_cosim.fmu_build.cache_dir`.
+    """
+    if name not in BUILTIN_FMUS:
+        raise BuildError(f"{name!r} is not a built-in FMU")
+    key = _content_key(name, find_compiler())
+    folder = (cache or cache_dir()) / "native" / key
+    existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
+    if existing:
+        return existing[0]
+    return build_native(name, folder)
+
+
+def build_all_native(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
+    """Build (or fetch from the cache) every native twin.
+
+    Parameters
+    ----------
+    out_dir : path-like, optional
+        If given, copy the FMUs there (``CamPidNative.fmu``, ...).
+
+    Returns
+    -------
+    dict
+        Built-in name -> path of its native FMU.
+    """
+    result = {}
+    for name in BUILTIN_FMUS:
+        path = ensure_native(name)
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            dest = out / path.name
+            shutil.copy2(path, dest)
+            path = dest
+        result[name] = path
+    return result
+
