@@ -13,6 +13,7 @@ every step, and the two records must be equal (NaN equal to NaN).
 from __future__ import annotations
 
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from typing import Callable
@@ -21,6 +22,7 @@ import numpy as np
 
 from cam_cosim.errors import FmuCallError
 from cam_cosim.fmu_build import ensure_built
+from cam_cosim.models.quadrotor import DEFAULT_QUADROTOR
 from cam_cosim.native_build import ensure_native
 from cam_cosim.slave import FmuSlave
 
@@ -54,6 +56,7 @@ class Profile:
     input_offset: dict = field(default_factory=dict)
     steps: int = 300
     step_sizes: tuple = (1e-3, 1e-4, 5e-4)
+    start_times: tuple = (0.0,)  # TwinCase.start, drawn (last) only if there are several
 
 
 def _scaled(rng, declared, low=0.5, high=1.5, skip=()):
@@ -72,9 +75,168 @@ def _pid_parameters(rng, declared):
     return p
 
 
+def _sometimes_refused(rng, p, refusals, rate=0.15):
+    # With probability rate, overwrite with one parameter set the FMU must refuse (by
+    # check_range or by the model), so that both twins' error paths and messages compare.
+    if rng.uniform() < rate:
+        p.update(refusals[int(rng.integers(0, len(refusals)))])
+    return p
+
+
+def _instant(rng, low, high):
+    # A switching time: random, or one that a communication point t + h hits exactly, or an
+    # ulp early (0.34 and 0.45 from start 0.3 s: the TIME_TOLERANCE branch).
+    return float(rng.choice([rng.uniform(low, high), 0.0, 0.3, 0.34, 0.45, 0.5]))
+
+
+def _joint_reference_parameters(rng, declared):
+    p = {"mode": int(rng.integers(0, 2)), "q0": float(rng.uniform(-1.5, 1.5)),
+         "qf": float(rng.uniform(-1.5, 1.5)), "t_step": _instant(rng, -0.05, 0.8),
+         "t0": _instant(rng, -0.3, 0.6), "duration": float(rng.uniform(0.02, 0.5))}
+    return _sometimes_refused(rng, p, [
+        {"mode": 2}, {"mode": -1}, {"mode": 1, "duration": 0.0}, {"duration": -0.5},
+        {"q0": math.nan}, {"mode": 0, "duration": 0.0}])  # the last one is accepted
+
+
+def _disturbance_parameters(rng, declared):
+    sigma = float(rng.choice([0.0, rng.uniform(0.0, 3.0), 1.0]))
+    p = {"mode": int(rng.integers(0, 3)), "amplitude": float(rng.uniform(-3.0, 3.0)),
+         "omega": float(rng.uniform(0.0, 60.0)), "phase": float(rng.uniform(-4.0, 4.0)),
+         "offset": float(rng.choice([0.0, rng.uniform(-1.0, 1.0)])), "sigma": sigma,
+         "seed": int(rng.choice([0, 1, -1, 42, 2**31 - 1, -2**31,
+                                 int(rng.integers(-2**31, 2**31))])),
+         "clip": float(rng.choice([0.0, rng.uniform(0.1, 1.5) * max(sigma, 0.1)])),
+         "t_on": _instant(rng, -0.05, 0.8)}
+    return _sometimes_refused(rng, p, [
+        {"mode": 3}, {"mode": -1}, {"sigma": -1.0}, {"clip": -0.1},
+        {"amplitude": math.inf}])
+
+
+def _flight_reference_parameters(rng, declared):
+    p = {"x_hold": float(rng.uniform(-3.0, 3.0)), "y_hold": float(rng.uniform(-3.0, 3.0)),
+         "psi_hold": float(rng.uniform(-3.0, 3.0)),
+         "z_hover": float(rng.choice([0.0, rng.uniform(0.0, 5.0)])),
+         "t_takeoff": _instant(rng, -0.2, 0.6), "T_climb": float(rng.uniform(0.02, 0.5))}
+    return _sometimes_refused(rng, p, [
+        {"T_climb": 0.0}, {"T_climb": -1.0}, {"z_hover": -1.0}, {"x_hold": math.nan}])
+
+
+def _log_scaled(rng, start, low, high):
+    return float(start) * float(math.exp(rng.uniform(math.log(low), math.log(high))))
+
+
+def _torque_limit(rng):
+    # Mostly a limit the random errors cross both ways (clamped above, below, and not);
+    # sometimes 0 (every torque clamped, -0.0 on the negative side) or -0.0.
+    return float(rng.choice([0.0, -0.0, _log_scaled(rng, 1.0, 0.05, 50.0),
+                             _log_scaled(rng, 1.0, 0.05, 50.0), _log_scaled(rng, 1.0, 0.5, 50.0),
+                             _log_scaled(rng, 1.0, 0.5, 50.0), 1e3]))
+
+
+def _ladrc_parameters(rng, declared):
+    p = {"b0": _log_scaled(rng, declared["b0"], 0.3, 3.0),
+         "wc": _log_scaled(rng, declared["wc"], 0.25, 4.0),
+         "wo": _log_scaled(rng, declared["wo"], 0.3, 20.0), "tau_max": _torque_limit(rng)}
+    # Refused by the coefficient function (LADRC b0, wc; LESO wo), or by check_range.
+    return _sometimes_refused(rng, p, [
+        {"b0": 0.0}, {"wc": 0.0}, {"wo": 0.0}, {"tau_max": -1.0}, {"wo": math.inf},
+        {"b0": -0.0}],
+        rate=0.2)
+
+
+def _fntsmc_parameters(rng, declared):
+    p = {"mbar": _log_scaled(rng, declared["mbar"], 0.3, 3.0),
+         "wo": _log_scaled(rng, declared["wo"], 0.2, 4.0),
+         "beta": _log_scaled(rng, declared["beta"], 0.2, 5.0),
+         "gamma": float(rng.choice([1.0, rng.uniform(1.0, 2.0), rng.uniform(1.0, 2.0)])),
+         "k1": float(rng.choice([0.0, _log_scaled(rng, declared["k1"], 0.1, 10.0),
+                                 _log_scaled(rng, declared["k1"], 0.1, 10.0)])),
+         "k2": float(rng.choice([0.0, _log_scaled(rng, declared["k2"], 0.01, 3.0),
+                                 _log_scaled(rng, declared["k2"], 0.01, 3.0)])),
+         "p": float(rng.choice([1.0, rng.uniform(0.02, 1.0), rng.uniform(0.02, 1.0)])),
+         "tau_max": _torque_limit(rng),
+         "literal_eq22": int(rng.integers(0, 2)), "sig_tanh": int(rng.integers(0, 2)),
+         "use_dq": int(rng.integers(0, 2))}
+    # Refused by the coefficient function (FNTSMC ranges, LESO wo, b0 = 1/mbar = inf), or
+    # by check_range (below a declared minimum, an integer switch above its maximum).
+    return _sometimes_refused(rng, p, [
+        {"gamma": 2.0}, {"p": 0.0}, {"mbar": 0.0}, {"beta": 0.0}, {"wo": 0.0},
+        {"mbar": 1e-310}, {"k1": -1.0}, {"use_dq": 2}, {"gamma": 0.5}], rate=0.2)
+
+
+#: Hover rotor speed of the default quadrotor (rad/s): m g = 4 k_t w^2.
+_Q = DEFAULT_QUADROTOR
+_W_HOVER = math.sqrt(_Q.m * _Q.g / (4.0 * _Q.k_t))
+
+
+def _quadrotor_parameters(rng, declared):
+    # Rotor commands walk around the hover speed (input_offset below): the vehicle lifts
+    # off or stays on the ground depending on m, k_t and the fz walk, and lands again.
+    p = _scaled(rng, declared, 0.9, 1.1, skip=("w_min", "w_max", "tau_rotor", "h_max"))
+    p["w_min"] = float(rng.choice([0.0, rng.uniform(0.9, 0.98) * _W_HOVER]))
+    p["w_max"] = float(rng.uniform(1.02, 1.1) * _W_HOVER)
+    p["tau_rotor"] = float(rng.choice([0.0, rng.uniform(0.005, 0.04)]))
+    p["h_max"] = float(rng.choice([3e-4, 1e-3, 2e-3, 4e-3, 1e-2]))  # below and above h
+    p["z0"] = float(rng.choice([0.0, rng.uniform(0.0, 3.0)]))
+    p["x0"], p["y0"] = (float(v) for v in rng.uniform(-5.0, 5.0, 2))
+    p["psi0"] = float(rng.uniform(-4.0, 4.0))
+    # The last two fail in the first steps: 1/m overflows (state non-finite), and RK4 is
+    # unstable on the rotor lag until an angle is infinite (math.sin: math domain error).
+    return _sometimes_refused(rng, p, [
+        {"m": 0.0}, {"g": -1.0}, {"h_max": 0.0}, {"w_min": 2000.0},
+        {"m": 5e-324, "z0": 1.0}, {"tau_rotor": 1e-5, "h_max": 1e-2}], rate=0.2)
+
+
+def _manipulator_parameters(rng, declared):
+    # Physical parameters around the defaults, flexible or rigid joints, planar or coupled
+    # to a moving base, random start angles and mount point; h_max below h (several RK4
+    # substeps; 1e-3/3 is h/3 up to an ulp, the substep slack) or above it (one substep).
+    p = _scaled(rng, declared, 0.8, 1.25)
+    p.update(rigid=int(rng.integers(0, 2)), coupled=int(rng.integers(0, 2)),
+             q1_0=float(rng.uniform(-1.5, 1.5)), q2_0=float(rng.uniform(-1.5, 1.5)),
+             mount_x=float(rng.uniform(-0.05, 0.05)), mount_y=float(rng.uniform(-0.05, 0.05)),
+             h_max=float(rng.choice([declared["h_max"] * rng.uniform(0.8, 1.25), 1e-4,
+                                     1e-3 / 3.0, 2e-3])))
+    if rng.uniform() < 0.1:
+        # A cable far too stiff for RK4 at h_max: the state blows up (flexible joints), the
+        # error path of a non-finite state or of math.sin(inf).
+        p["Ks1"] *= 1e4
+    return _sometimes_refused(rng, p, [
+        {"m1": 0.0}, {"h_max": 0.0}, {"J2": 0.0}, {"lc1": 0.3}, {"lc2": 0.25},
+        {"lc2": 0.0, "I2": 0.0}, {"Kd1": -0.1}, {"rigid": 2}, {"g": math.nan}], rate=0.2)
+
+
 #: Per-FMU ways of drawing cases; an FMU without an entry gets the defaults.
 PROFILES: dict[str, Profile] = {
     "pid": Profile(parameters=_pid_parameters, input_scale={"ddq_ref": 1.0}),
+    # u beyond u_max (5 N.m) within ~100 steps; attitudes up to ~0.3 rad
+    "manipulator": Profile(parameters=_manipulator_parameters, input_scale={
+        "u1": 0.5, "u2": 0.5, "base_ax": 0.5, "base_ay": 0.5, "base_az": 0.5,
+        "base_phi": 0.015, "base_theta": 0.015, "base_psi": 0.015, "base_dwx": 1.0,
+        "base_dwy": 1.0, "base_dwz": 1.0}),
+    "quadrotor": Profile(parameters=_quadrotor_parameters, steps=400,
+                         step_sizes=(1e-3, 2e-3, 5e-3),
+                         input_scale={"w1": 1.5, "w2": 1.5, "w3": 1.5, "w4": 1.5,
+                                      "fx": 0.1, "fy": 0.1, "fz": 0.3,
+                                      "mx": 0.002, "my": 0.002, "mz": 0.002},
+                         input_offset={f"w{i}": 0.985 * _W_HOVER for i in range(1, 5)}),
+    # horizons 0.3 s and 0.6 s from start 0 or 0.3 s: the switching times above fall inside
+    "joint_reference": Profile(parameters=_joint_reference_parameters, steps=300,
+                               step_sizes=(1e-3, 2e-3), start_times=(0.0, 0.3)),
+    "disturbance": Profile(parameters=_disturbance_parameters, steps=300,
+                           step_sizes=(1e-3, 2e-3), start_times=(0.0, 0.3)),
+    "flight_reference": Profile(parameters=_flight_reference_parameters, steps=300,
+                                step_sizes=(1e-3, 2e-3), start_times=(0.0, 0.3)),
+    # Joint-sized random walks: per step 0.02 rad of q and q_ref, 0.2 rad/s of rates, 2
+    # rad/s2 of ddq_ref; wo*h from 0.003 to 10 over the step sizes.
+    "ladrc": Profile(parameters=_ladrc_parameters,
+                     step_sizes=(1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 5e-3),
+                     input_scale={"q_ref": 0.02, "q": 0.02, "dq_ref": 0.2, "dq": 0.2,
+                                  "ddq_ref": 2.0}),
+    "fntsmc_leso": Profile(parameters=_fntsmc_parameters,
+                           step_sizes=(1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 5e-3),
+                           input_scale={"q_ref": 0.02, "q": 0.02, "dq_ref": 0.2, "dq": 0.2,
+                                        "ddq_ref": 2.0}),
 }
 
 
@@ -104,7 +266,10 @@ def random_case(name: str, seed: int) -> TwinCase:
     offsets = np.array([profile.input_offset.get(i, 0.0) for i in inputs])
     walk = np.cumsum(rng.normal(size=(steps + 1, len(inputs))) * scales, axis=0) + offsets
     table = {k: dict(zip(inputs, map(float, walk[k]))) for k in range(steps + 1)}
-    return TwinCase(params, h, steps, table.__getitem__, description=f"{name} seed {seed}")
+    starts = profile.start_times
+    start = float(rng.choice(starts)) if len(starts) > 1 else float(starts[0])
+    return TwinCase(params, h, steps, table.__getitem__, start=start,
+                    description=f"{name} seed {seed}")
 
 
 def run_twin(path, case: TwinCase, *, name="twin", state_check: int | None = None):
@@ -199,8 +364,10 @@ def compare(name: str, case: TwinCase, state_check: int | None = None) -> str | 
 
 
 def _same_message(py: str, c: str) -> bool:
-    # pythonfmu wraps the exception text; the native message must be contained in it.
-    return c.split(" | ")[-1].strip() in py
+    # pythonfmu wraps the exception text; the native message must be contained in it. The
+    # importer's "[Error] " label is dropped: a check_range error is raised, not logged, by
+    # the Python FMU, so its text appears only inside pythonfmu's "FmuModelError('...')".
+    return re.sub(r"^\[\w+\] ", "", c.split(" | ")[-1].strip()) in py
 
 
 if __name__ == "__main__":  # pragma: no cover - a developer's tool

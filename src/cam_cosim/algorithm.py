@@ -73,6 +73,7 @@ from typing import Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from .errors import InitializationError, NonFiniteOutputError
+from .lane import JacobiLane
 from .slave import RealBuffer
 
 __all__ = [
@@ -382,6 +383,9 @@ class FixedStepAlgorithm(ABC):
     """
 
     name = "fixed-step"
+    #: Whether :meth:`simulate` may hand plain steps to the compiled lane
+    #: (:mod:`cam_cosim.lane`; it applies only when every slave is a native FMU).
+    use_lane = True
 
     def __init__(self, slaves: Sequence[Slave], links: Sequence[Link],
                  rates: Sequence[int] | None = None,
@@ -480,6 +484,9 @@ class FixedStepAlgorithm(ABC):
             self._due_table = [self._entry(p) for p in range(self._period)]
         else:
             self._due_table = None
+
+    def _lane(self, start: float, step: float, n: int, grid: TimeGrid):
+        return None
 
     # -- hooks for subclasses ---------------------------------------------------------------
 
@@ -685,6 +692,9 @@ class JacobiAlgorithm(FixedStepAlgorithm):
 
     name = "jacobi"
 
+    def _lane(self, start: float, step: float, n: int, grid: TimeGrid):
+        return JacobiLane.for_algorithm(self, start, step, n, grid)
+
     def simulate(self, start: float, step: float, n_steps: int,
                  observer: Observer | None = None,
                  events: EventSchedule | None = None,
@@ -702,6 +712,9 @@ class JacobiAlgorithm(FixedStepAlgorithm):
             # record (or read only for the recorder) are ever sampled.
             sampling = any(any(u.flags) for u in self._units)
         next_event = events.next_k if events is not None else n + 1
+        lane = self._lane(start, step, n, grid) if self.use_lane else None
+        if lane is not None:
+            return self._simulate_on_lane(lane, n, grid, observer, events, sampling)
         outputs, zeros, inputs = self.outputs, self._zeros, self.inputs
         take, src_index, identity = self._take, self._src_index, self._identity
         table, period = self._due_table, self._period
@@ -749,6 +762,61 @@ class JacobiAlgorithm(FixedStepAlgorithm):
                     return k
             for do_step, hh in steps:
                 do_step(t, hh)
+        self._finish(tk(n), n, observer, already_read=False)
+        return None
+
+
+    def _simulate_on_lane(self, lane, n: int, grid: TimeGrid, observer, events,
+                          sampling: bool) -> int | None:
+        """:meth:`simulate` with the plain steps on the compiled lane.
+
+        The steps where Python has something to do -- an event, the observer's samples or a
+        row -- go as in the Python loop: the event first, then the lane reads, checks,
+        transfers and sets (its "pre" part), then the observer, then the steps go on in
+        the lane up to the next such step. Same calls, same order, same values.
+        """
+        tk = grid.t
+        next_event = events.next_k if events is not None else n + 1
+        if observer is not None:
+            sample, commit, row_flags = observer.sample, observer.commit, observer.row_flags
+            sample_any = None
+            if sampling:
+                sample_any = np.zeros(n + 1, dtype=bool)
+                for u in self._units:
+                    sample_any |= np.frombuffer(bytes(u.flags), dtype=np.uint8).astype(bool)
+            points = lane.control_points(row_flags, sample_any, n)
+        else:
+            points = np.zeros(0, dtype=np.intp)
+        points = points.tolist() + [n]
+        p = 0  # points[p] is the next observer point >= k
+        k = 0
+        pre_done = False
+        while k < n:
+            if k == next_event:
+                next_event = events.apply(k)
+            while points[p] < k:
+                p += 1
+            if points[p] == k:
+                t = tk(k)
+                if not pre_done:
+                    lane.run(k, k, False, True, tk)
+                if sampling:
+                    for u in self._units:
+                        if k % u.rate == 0 and u.flags[k]:
+                            if u.lazy:
+                                self._read_unit(u, t)
+                            sample(u.index, t)
+                if row_flags[k] and commit(t):
+                    return k
+                pre_done = True
+                p += 1
+            k_next = min(points[p], next_event, n)
+            # The pre part of the next observer point can go with this run, unless an
+            # event comes first at that step.
+            last_pre = k_next < n and k_next == points[p] and k_next != next_event
+            lane.run(k, k_next, pre_done, last_pre, tk)
+            pre_done = last_pre
+            k = k_next
         self._finish(tk(n), n, observer, already_read=False)
         return None
 

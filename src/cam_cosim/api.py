@@ -117,16 +117,19 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
 
 
-def build_fmus(out_dir: str | Path | None = None, validate: bool = False
-               ) -> tuple[dict[str, Path], dict[str, list[str]]]:
-    """Build (or take from the cache) every built-in FMU.
+def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
+               fmus: str = "pythonfmu") -> tuple[dict[str, Path], dict[str, list[str]]]:
+    """Build (or take from the cache) every built-in FMU of a set.
 
     Parameters
     ----------
     out_dir : path-like, optional
-        Also copy them there, named by model identifier (``CamPid.fmu``, ...).
+        Also copy them there, named by model identifier (``CamPid.fmu``,
+        ``CamPidNative.fmu``, ...).
     validate : bool
         Run :func:`fmpy.validation.validate_fmu` on each.
+    fmus : str
+        ``"pythonfmu"`` (default) or ``"native"`` (the C twins; needs a C compiler).
 
     Returns
     -------
@@ -138,7 +141,7 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False
     """
     if out_dir is not None:
         prepare_out_dir(out_dir)
-    built = build_all(out_dir)
+    built = build_all(out_dir, fmus)
     problems = {name: list(validate_fmu(str(path))) for name, path in built.items()} \
         if validate else {}
     return built, problems

@@ -20,7 +20,9 @@ from typing import Sequence
 from . import api
 from .errors import CamCosimError, InputError, Problem, UsageError
 from .fmu_build import BUILTIN_FMUS, ensure_built
+from .fmu_catalog import FMU_SETS, in_set, parse_builtin
 from .fmu_files import model_description
+from .native_interface import fmu_set_of
 from .hosting import host_environment
 from .results import default_out_dir
 from .system import OPTIMIZERS
@@ -39,14 +41,14 @@ def _warn(problems) -> None:
 
 def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
-                             variants=args.variant, strict=args.strict)
+                             variants=args.variant, strict=args.strict, fmus=args.fmus)
     _warn(scenario.warnings)
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
 def _cmd_check(args) -> int:
-    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None)
+    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None, fmus=args.fmus)
     _warn(scenario.warnings)
     system = scenario.system
     tune = ", [tune] table" if scenario.tuning is not None else ""
@@ -56,7 +58,8 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    built, problems = api.build_fmus(args.out, validate=args.validate)
+    built, problems = api.build_fmus(args.out, validate=args.validate,
+                                     fmus="native" if args.native else "pythonfmu")
     for name, path in built.items():
         print(f"{name:18s} {path}")
     if args.validate:
@@ -70,15 +73,18 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    if args.fmu in BUILTIN_FMUS:
-        path = ensure_built(args.fmu)
+    builtin = parse_builtin(args.fmu)
+    if builtin is not None:
+        path = ensure_built(in_set(builtin[1], args.fmus or builtin[0]))
     else:
         path = Path(args.fmu)
         if not path.is_file():
             raise UsageError.single("FMU", f"{args.fmu!r} is no file and not a built-in FMU "
-                                           f"(built-ins: {', '.join(BUILTIN_FMUS)})")
+                                           f"(built-ins: {', '.join(BUILTIN_FMUS)}, also as "
+                                           f"native:NAME)")
     md = model_description(path)
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {path})")
+    print(f"  set: {fmu_set_of(md)}")
     if md.description:
         print(f"  {md.description}")
     if md.defaultExperiment is not None:
@@ -121,7 +127,7 @@ def _cmd_tune(args) -> int:
     if scenario_path is None:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [tune] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, run=False, tuning=True)
+    scenario = load_scenario(scenario_path, run=False, tuning=True, fmus=args.fmus)
     out = args.resume or args.out or default_out_dir(scenario.name, prefix="tune_")
     if args.resume is None and args.out is not None and (Path(out) / SETTINGS_FILE).exists():
         saved = read_settings(Path(out))
@@ -148,7 +154,7 @@ def _cmd_sweep(args) -> int:
     if scenario_path is None:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [sweep] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path)
+    scenario = load_scenario(scenario_path, fmus=args.fmus)
     _warn(scenario.warnings)
     if scenario.system.sweep is None:
         raise UsageError.single("SCENARIO", f"{scenario_path} has no [sweep] table")
@@ -168,7 +174,7 @@ def _cmd_animate(args) -> int:
 def _cmd_export(args) -> int:
     scenario = load_scenario(args.scenario, overrides=args.set or (),
                              variants=[args.variant] if args.variant else None,
-                             strict=args.strict, tuning=False)
+                             strict=args.strict, tuning=False, fmus=args.fmus)
     _warn(scenario.warnings)
     if args.variant is None and len(scenario.variants) > 1:
         raise UsageError.single("--variant", "the scenario has several variants ("
@@ -184,6 +190,13 @@ def _cmd_host_env(args) -> int:
     for key, value in host_environment().items():
         print(f"export {key}={shlex.quote(value)}" if args.shell else f"{key}={value}")
     return EXIT_OK
+
+
+def _fmus_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmus", choices=FMU_SETS, default=None,
+                   help="the set the built-in FMU names mean: pythonfmu (the default) or "
+                        "native (their C twins: same results, no Python, much faster); "
+                        "replaces the scenario's [simulation] fmus")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -204,6 +217,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=float, metavar="T", help="override the stop time (s)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario without running it",
@@ -212,18 +226,24 @@ def _parser() -> argparse.ArgumentParser:
                                    "variant and the [tune] table.")
     p.add_argument("scenario")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("build", help="build every built-in FMU",
-                       description="Build (or take from the cache) every built-in FMU.")
+                       description="Build (or take from the cache) every built-in FMU: the "
+                                   "pythonfmu set, or with --native their C twins (needs a "
+                                   "C compiler: $CC, cc or gcc).")
     p.add_argument("--out", help="also copy the FMUs into this folder")
+    p.add_argument("--native", action="store_true",
+                   help="build the native (C) twins instead of the pythonfmu FMUs")
     p.add_argument("--validate", action="store_true",
                    help="run fmpy.validation.validate_fmu on each")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("info", help="list an FMU's variables, units and causality",
                        description="Print the variables of an FMU file or built-in FMU name.")
-    p.add_argument("fmu", help="a .fmu path or a built-in name (e.g. pid)")
+    p.add_argument("fmu", help="a .fmu path or a built-in name (e.g. pid, native:pid)")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("tune", help="tune FMU parameters with ISSA, SSA or ABC",
@@ -249,6 +269,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cutoff", action="store_true",
                    help="run every candidate to the end (same result, slower)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser("sweep", help="run every variant at every point of [sweep]",
@@ -265,6 +286,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="run on this Dask distributed scheduler (tcp://HOST:PORT)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("animate", help="animate a run: the vehicle flying, its arm moving",
@@ -294,6 +316,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a parameter (repeatable)")
     p.add_argument("-o", "--out", required=True, metavar="OUT.ssp", help="the package")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    _fmus_option(p)
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("host-env", help="the environment a C host needs to load our FMUs",

@@ -25,61 +25,23 @@ import shutil
 import sys
 import tempfile
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
+from . import native_build
 from .errors import BuildError
+from .fmu_catalog import (BUILTIN_FMUS, DEFAULT_FMU_SET, FmuSpec, cache_dir, fmu_sources_dir,
+                          in_set, parse_builtin)
 
 __all__ = ["BUILTIN_FMUS", "FmuSpec", "build_fmu", "ensure_built", "build_all", "cache_dir",
            "fmu_sources_dir", "locate_fmu"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
-
-@dataclass(frozen=True)
-class FmuSpec:
-    """A built-in FMU: its adapter script (in ``fmus/``) and what it is."""
-
-    script: str
-    summary: str
-
-
-#: Built-in FMUs by the name scenarios use.
-BUILTIN_FMUS: dict[str, FmuSpec] = {
-    "manipulator": FmuSpec("manipulator.py", "cable-driven 2-link arm plant, eq. (11)-(12)"),
-    "quadrotor": FmuSpec("quadrotor.py", "6-DOF quadrotor plant with X mixer, eq. (1)-(10)"),
-    "autopilot": FmuSpec("autopilot.py", "cascaded PID position/attitude autopilot"),
-    "pid": FmuSpec("pid.py", "joint PID with derivative filter and anti-windup"),
-    "ladrc": FmuSpec("ladrc.py", "joint LADRC (Gao's bandwidth parameterisation)"),
-    "fntsmc_leso": FmuSpec("fntsmc_leso.py", "joint FNTSMC with LESO, eq. (18)-(26)"),
-    "joint_reference": FmuSpec("joint_reference.py", "joint step / cycloidal reference"),
-    "flight_reference": FmuSpec("flight_reference.py", "take-off to hover reference"),
-    "disturbance": FmuSpec("disturbance.py", "cosine / seeded Gaussian / zero torque"),
-}
-
 _BUNDLED_IMPORT = re.compile(r"\bcam_cosim\.(models|fmu_base)\b")
-
-
-def fmu_sources_dir() -> Path:
-    """Directory holding the FMU adapter scripts (the repository's ``fmus/``)."""
-    try:
-        import cam_cosim_fmus  # installed mapping of fmus/ (see pyproject.toml)
-        return Path(cam_cosim_fmus.__file__).resolve().parent
-    except ImportError:
-        candidate = _PACKAGE_DIR.parents[1] / "fmus"
-        if candidate.is_dir():
-            return candidate
-        raise BuildError("cannot find the FMU sources (fmus/); is cam-cosim installed?")
-
-
-def cache_dir() -> Path:
-    """Root of the build cache (``$CAM_COSIM_CACHE`` or ``~/.cache/cam-cosim``)."""
-    root = os.environ.get("CAM_COSIM_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "cam-cosim"
 
 
 def _bundled_files() -> list[tuple[str, Path]]:
@@ -177,7 +139,9 @@ def ensure_built(name_or_script: str | os.PathLike, cache: Path | None = None) -
     Parameters
     ----------
     name_or_script : str or path-like
-        A key of :data:`BUILTIN_FMUS` or the path of an adapter script.
+        A built-in name (a key of :data:`BUILTIN_FMUS`, or ``SET:NAME`` such as
+        ``"native:pid"``, :func:`cam_cosim.fmu_catalog.parse_builtin`) or the path of an
+        adapter script.
     cache : Path, optional
         Cache root; default :func:`cache_dir`.
 
@@ -186,8 +150,11 @@ def ensure_built(name_or_script: str | os.PathLike, cache: Path | None = None) -
     Path
         The cached ``.fmu``, keyed by the content of every source that goes into it.
     """
-    if isinstance(name_or_script, str) and name_or_script in BUILTIN_FMUS:
-        script = fmu_sources_dir() / BUILTIN_FMUS[name_or_script].script
+    builtin = parse_builtin(name_or_script) if isinstance(name_or_script, str) else None
+    if builtin is not None and builtin[0] == "native":
+        return native_build.ensure_native(builtin[1], cache)
+    if builtin is not None:
+        script = fmu_sources_dir() / BUILTIN_FMUS[builtin[1]].script
     else:
         script = Path(name_or_script)
     if not script.is_file():
@@ -200,13 +167,17 @@ def ensure_built(name_or_script: str | os.PathLike, cache: Path | None = None) -
     return build_fmu(script, folder)
 
 
-def build_all(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
-    """Build (or fetch from the cache) every built-in FMU.
+def build_all(out_dir: str | os.PathLike | None = None,
+              fmu_set: str = DEFAULT_FMU_SET) -> dict[str, Path]:
+    """Build (or fetch from the cache) every built-in FMU of a set.
 
     Parameters
     ----------
     out_dir : path-like, optional
-        If given, copy the FMUs there, named by their model identifiers (``CamPid.fmu``, ...).
+        If given, copy the FMUs there, named by their model identifiers (``CamPid.fmu``,
+        ``CamPidNative.fmu``, ...).
+    fmu_set : str
+        ``"pythonfmu"`` (default) or ``"native"`` (:data:`cam_cosim.fmu_catalog.FMU_SETS`).
 
     Returns
     -------
@@ -215,7 +186,7 @@ def build_all(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
     """
     result = {}
     for name in BUILTIN_FMUS:
-        path = ensure_built(name)
+        path = ensure_built(in_set(name, fmu_set))
         if out_dir is not None:
             out = Path(out_dir)
             out.mkdir(parents=True, exist_ok=True)
@@ -230,8 +201,8 @@ def locate_fmu(fmu: str, base_dir: str | os.PathLike | None = None,
                build: Callable[[str], Path] = ensure_built) -> tuple[Path | None, bool, str]:
     """Where the FMU named in a scenario is: the one rule for ``fmu = "..."``.
 
-    A built-in name (a key of :data:`BUILTIN_FMUS`) wins over a file of the same name and
-    is built on demand; anything else is a path, relative to ``base_dir`` (the scenario's
+    A built-in name (a key of :data:`BUILTIN_FMUS`, or ``SET:NAME``) wins over a file of
+    the same name and is built on demand; anything else is a path, relative to ``base_dir`` (the scenario's
     folder).
 
     Parameters
@@ -259,7 +230,7 @@ def locate_fmu(fmu: str, base_dir: str | os.PathLike | None = None,
     BuildError
         If building a built-in FMU fails.
     """
-    if fmu in BUILTIN_FMUS:
+    if parse_builtin(fmu) is not None:
         return (None if build is None else Path(build(fmu))), True, fmu
     try:
         path = (Path(base_dir or ".") / fmu).resolve()

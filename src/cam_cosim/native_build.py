@@ -32,10 +32,10 @@ import fmpy
 
 from . import native_interface
 from .errors import BuildError, UsageError
-from .fmu_build import BUILTIN_FMUS, cache_dir, fmu_sources_dir
+from .fmu_catalog import BUILTIN_FMUS, cache_dir, fmu_sources_dir
 
 __all__ = ["NoCompilerError", "CFLAGS", "find_compiler", "native_sources_dir",
-           "native_available", "build_native", "ensure_native", "build_all_native"]
+           "native_available", "build_native", "ensure_native"]
 
 #: Compiler flags of every native FMU: C99, optimised, no fused multiply-add contraction.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
@@ -227,30 +227,4 @@ def ensure_native(name: str, cache: Path | None = None) -> Path:
     if existing:
         return existing[0]
     return build_native(name, folder)
-
-
-def build_all_native(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
-    """Build (or fetch from the cache) every native twin.
-
-    Parameters
-    ----------
-    out_dir : path-like, optional
-        If given, copy the FMUs there (``CamPidNative.fmu``, ...).
-
-    Returns
-    -------
-    dict
-        Built-in name -> path of its native FMU.
-    """
-    result = {}
-    for name in BUILTIN_FMUS:
-        path = ensure_native(name)
-        if out_dir is not None:
-            out = Path(out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            dest = out / path.name
-            shutil.copy2(path, dest)
-            path = dest
-        result[name] = path
-    return result
 

@@ -42,7 +42,7 @@ from .fmu_base import CamFmu
 
 __all__ = ["NativeVariable", "NativeInterface", "adapter_class", "interface_of",
            "python_constants", "generate_header", "generate_constants_header", "generate_model_description",
-           "GENERATION_TOOL"]
+           "GENERATION_TOOL", "fmu_set_of", "guid_for"]
 
 #: ``generationTool`` of every native FMU's model description (``cam-cosim info`` reads it).
 GENERATION_TOOL = "cam-cosim native (C99)"
@@ -304,6 +304,20 @@ def generate_model_description(interface: NativeInterface, guid: str) -> bytes:
     cosim.set("canNotUseMemoryManagementFunctions", "true")
     text = tostring(root, encoding="unicode")
     return ('<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n").encode("utf-8")
+
+
+def fmu_set_of(model_description) -> str:
+    """Which set an FMU belongs to, from its model description (fmpy's).
+
+    ``"native"`` for cam-cosim's C twins, ``"pythonfmu"`` for an FMU pythonfmu generated
+    (ours or another's), else ``"foreign (<generationTool>)"``.
+    """
+    tool = model_description.generationTool or ""
+    if tool == GENERATION_TOOL:
+        return "native"
+    if tool.startswith("PythonFMU"):
+        return "pythonfmu"
+    return f"foreign ({tool or 'no generationTool'})"
 
 
 def guid_for(content_key: str) -> str:

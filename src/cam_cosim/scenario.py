@@ -29,6 +29,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
+from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
 from .resolve import Scenario, resolve_scenario
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
 from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
@@ -71,9 +72,11 @@ _SIMULATION_KEYS = {
     "step": "a positive number of seconds dividing stop - start",
     "algorithm": "one of " + ", ".join(repr(a) for a in ALGORITHMS),
     "time_grid": "one of " + ", ".join(repr(g) for g in TIME_GRIDS),
+    "fmus": "the set of built-in FMUs, one of " + ", ".join(repr(s) for s in FMU_SETS),
 }
 _INSTANCE_KEYS = {
-    "fmu": "a built-in FMU name or a path to a .fmu file relative to the scenario",
+    "fmu": ("a built-in FMU name (optionally SET:NAME, SET one of "
+            + ", ".join(FMU_SETS) + ") or a path to a .fmu file relative to the scenario"),
     "parameters": "an inline table of name = number, boolean or string",
     "parameters_file": "a path (relative to the scenario) to a TOML file of [INSTANCE] tables",
     "rate": "a positive integer (step every `rate` base steps)",
@@ -381,7 +384,8 @@ def _read_toml(p: _Problems, path: Path, key: str) -> dict | None:
 # --------------------------------------------------------------------------- sections
 
 
-def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario):
+def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario,
+                fmus_override: str | None = None):
     """Return ``(Simulation, name | None)``; an unreadable part marks it incomplete."""
     if "simulation" not in doc:
         p.add("simulation", "missing required table [simulation] (start, stop, step)")
@@ -406,6 +410,13 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                         default="jacobi", choices=ALGORITHMS)
     time_grid = _string(p, tbl, "time_grid", key, _SIMULATION_KEYS["time_grid"],
                         default="float", choices=TIME_GRIDS)
+    fmus = _string(p, tbl, "fmus", key, _SIMULATION_KEYS["fmus"], default=DEFAULT_FMU_SET,
+                   choices=FMU_SETS)
+    if fmus_override is not None:
+        if fmus_override not in FMU_SETS:
+            p.add("--fmus", f"expected {_SIMULATION_KEYS['fmus']}, got {fmus_override!r}")
+        else:
+            fmus = fmus_override
     stop_key = "simulation.stop"
     if stop_override is not None:
         stop_key = "--stop"
@@ -421,7 +432,7 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                       stop=stop if stop is not None else 1.0,
                       step=step if step is not None else 1e-3,
                       algorithm=algorithm or "jacobi", stop_key=stop_key,
-                      time_grid=time_grid or "float"), name
+                      time_grid=time_grid or "float", fmus=fmus or DEFAULT_FMU_SET), name
 
 
 class _Slot:
@@ -444,9 +455,14 @@ class _Slot:
                         origins=dict(self.origins))
 
 
-def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path
+def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path, fmu_set: str
                  ) -> tuple[str, Path | None, bool] | None:
-    """``(fmu, fmu_path, is_builtin)``; built-in names win over files of the same name."""
+    """``(fmu, fmu_path, is_builtin)``; built-in names win over files of the same name.
+
+    A bare built-in name means the scenario's set of built-in FMUs (``fmu_set``): it is
+    stored as ``SET:NAME`` for a set other than the default.
+    """
+    value = in_set(value, fmu_set)
     path, builtin, looked_for = locate_fmu(value, base_dir, build=None)
     if builtin:
         return value, None, True
@@ -502,7 +518,7 @@ def _parameters_from_file(p: _Problems, tbl: dict, key: str, slot_name: str,
 
 
 def _slot(p: _Problems, value: Any, key: str, name: str, base_dir: Path,
-          require_fmu: bool) -> _Slot | None:
+          require_fmu: bool, fmu_set: str) -> _Slot | None:
     """Parse ``{fmu, parameters, parameters_file, rate}`` of an instance or variant slot."""
     tbl = _table(p, value, key, _INSTANCE_KEYS, ("fmu",) if require_fmu else ())
     if tbl is None:
@@ -514,7 +530,7 @@ def _slot(p: _Problems, value: Any, key: str, name: str, base_dir: Path,
         text = _string(p, tbl, "fmu", key, _INSTANCE_KEYS["fmu"])
         resolved = None
         if text is not None:
-            resolved = _resolve_fmu(p, text, _key(key, "fmu"), base_dir)
+            resolved = _resolve_fmu(p, text, _key(key, "fmu"), base_dir, fmu_set)
         if resolved is None:
             ok = False
         else:
@@ -552,7 +568,7 @@ def _slot(p: _Problems, value: Any, key: str, name: str, base_dir: Path,
     return _Slot(fmu, fmu_path, builtin, parameters, origins, rate, key)
 
 
-def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario):
+def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario, fmu_set: str):
     """Return ``(slots: name -> _Slot, names: every declared name)``."""
     if "instances" not in doc:
         p.add("instances", "missing required tables [instances.NAME] (at least one)")
@@ -572,7 +588,7 @@ def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario):
                        f"not starting with a digit (it is used in 'instance.variable')")
             continue
         names.add(name)
-        slot = _slot(p, value, key, name, base_dir, require_fmu=True)
+        slot = _slot(p, value, key, name, base_dir, require_fmu=True, fmu_set=fmu_set)
         if slot is None:
             out.failed.setdefault(None, set()).add(name)
         else:
@@ -813,7 +829,7 @@ def _check_figure_names(p: _Problems, metrics: Metrics, plots: Plots) -> None:
 
 
 def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
-              base_dir: Path, out: ParsedScenario):
+              base_dir: Path, out: ParsedScenario, fmu_set: str):
     """Return ``{variant: (label, {slot: _Slot})}`` with slots merged over the base."""
     if "compare" not in doc:
         return {}
@@ -840,7 +856,8 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
                 p.add(skey, f"unknown slot '{sname}': a variant can only replace an "
                             f"instance of the base system ({', '.join(sorted(names))})")
                 continue
-            new = _slot(p, svalue, skey, sname, base_dir, require_fmu=False)
+            new = _slot(p, svalue, skey, sname, base_dir, require_fmu=False,
+                        fmu_set=fmu_set)
             base = slots.get(sname)
             if new is None:
                 out.failed.setdefault(vname, set()).add(sname)
@@ -1197,7 +1214,8 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
 
 def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                    stop: float | None = None,
-                   build: Callable[[str], Path] | None = None) -> ParsedScenario:
+                   build: Callable[[str], Path] | None = None,
+                   fmus: str | None = None) -> ParsedScenario:
     """Read a scenario file into a System, collecting every problem found on the way.
 
     Parameters
@@ -1217,6 +1235,9 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     build : callable, optional
         ``build(name) -> Path`` sets ``fmu_path`` of every built-in FMU used (base and
         variants); None leaves them None (the resolver builds them when it needs them).
+    fmus : str, optional
+        Command-line ``--fmus``: the set of built-in FMUs (``"pythonfmu"`` or
+        ``"native"``), replacing ``[simulation] fmus``.
 
     Returns
     -------
@@ -1253,15 +1274,15 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             p.add(_key("", name), f"unknown top-level key{hint}; allowed: "
                                   f"{', '.join(_TOP_KEYS)}")
-    sim, name = _simulation(p, doc, stop, out)
-    slots, names = _instances(p, doc, base_dir, out)
+    sim, name = _simulation(p, doc, stop, out, fmus)
+    slots, names = _instances(p, doc, base_dir, out, sim.fmus)
     connections = _connections(p, doc, names, out)
     record = _record(p, doc, out)
     events = _events(p, doc, names, out)
     metrics = _metrics(p, doc, names, out)
     plots = _plots(p, doc, names, out)
     _check_figure_names(p, metrics, plots)
-    variants = _variants(p, doc, slots, names, base_dir, out)
+    variants = _variants(p, doc, slots, names, base_dir, out, sim.fmus)
     tune = _tune(p, doc, names, variants, out)
     sweep = _sweep(p, doc, names, variants, out)
 
@@ -1327,7 +1348,8 @@ def _clip(p: _Problems, window, sim: Simulation, key: str):
 
 def read_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                   stop: float | None = None,
-                  build: Callable[[str], Path] | None = None) -> System:
+                  build: Callable[[str], Path] | None = None,
+                  fmus: str | None = None) -> System:
     """Read a scenario file into a :class:`~cam_cosim.system.System`, without the FMUs.
 
     Only what the file itself says is checked (see :func:`parse_scenario`);
@@ -1338,7 +1360,7 @@ def read_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     ScenarioError
         With every problem of the file, its parameters files and the overrides.
     """
-    parsed = parse_scenario(path, overrides, stop, build)
+    parsed = parse_scenario(path, overrides, stop, build, fmus)
     if parsed.problems:
         raise ScenarioError(parsed.problems)
     return parsed.system
@@ -1347,7 +1369,8 @@ def read_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
 def load_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                   stop: float | None = None, *, variants: Sequence[str] | None = None,
                   strict: bool = False, run: bool = True, tuning: bool | None = False,
-                  build: Callable[[str], Path] | None = ensure_built) -> Scenario:
+                  build: Callable[[str], Path] | None = ensure_built,
+                  fmus: str | None = None) -> Scenario:
     """Read a scenario and resolve it against its FMUs: the one validation pass.
 
     Parameters
@@ -1365,6 +1388,9 @@ def load_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
         has a ``[tune]`` table, as ``cam-cosim check`` does).
     build : callable, optional
         Builds built-in FMUs (default :func:`cam_cosim.fmu_build.ensure_built`).
+    fmus : str, optional
+        The set of built-in FMUs, ``"pythonfmu"`` or ``"native"``, replacing the
+        scenario's ``[simulation] fmus`` (as ``--fmus`` does).
 
     Returns
     -------
@@ -1378,7 +1404,7 @@ def load_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     UsageError
         If a variant named in ``variants`` does not exist.
     """
-    parsed = parse_scenario(path, overrides, stop, build=None)
+    parsed = parse_scenario(path, overrides, stop, build=None, fmus=fmus)
     try:
         return resolve_scenario(parsed.system, select=variants, run=run, tuning=tuning,
                                 strict=strict, problems=parsed.problems,

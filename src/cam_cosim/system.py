@@ -116,6 +116,9 @@ class Simulation:
 
     ``stop_key`` names where the stop time came from (``simulation.stop`` or ``--stop``).
 
+    ``fmus`` is the set of built-in FMUs that bare built-in names mean (``"pythonfmu"`` or
+    ``"native"``, :mod:`cam_cosim.fmu_catalog`); the instances already hold what it gave.
+
     ``time_grid`` says how the communication point of step ``k`` is computed, always from
     the integer ``k`` (never accumulated): ``"float"`` (default), ``t_k = start + k*step``
     and step sizes ``r*step``; ``"nanoseconds"``, libcosim's integer-nanosecond clock,
@@ -129,6 +132,7 @@ class Simulation:
     algorithm: str = "jacobi"
     stop_key: str = field(default="simulation.stop", compare=False)
     time_grid: str = "float"
+    fmus: str = "pythonfmu"
 
     @property
     def n_steps(self) -> int:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from .errors import Problem, ScenarioError
-from .fmu_build import BUILTIN_FMUS
+from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
 from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
@@ -113,7 +113,7 @@ def dump_document(doc: Mapping[str, Any], comment: str = "") -> str:
 
 def _instance_doc(inst: Instance) -> dict:
     fmu = inst.fmu
-    if fmu not in BUILTIN_FMUS and inst.fmu_path is not None:
+    if parse_builtin(fmu) is None and inst.fmu_path is not None:
         fmu = str(inst.fmu_path)
     return {"fmu": fmu, "rate": inst.rate, "parameters": dict(inst.parameters)}
 
@@ -174,7 +174,8 @@ def dump_scenario(system: System) -> str:
     doc: dict[str, Any] = {
         "simulation": {"name": system.name, "start": sim.start, "stop": sim.stop,
                        "step": sim.step, "algorithm": sim.algorithm,
-                       **({} if sim.time_grid == "float" else {"time_grid": sim.time_grid})},
+                       **({} if sim.time_grid == "float" else {"time_grid": sim.time_grid}),
+                       **({} if sim.fmus == DEFAULT_FMU_SET else {"fmus": sim.fmus})},
         "instances": {n: _instance_doc(i) for n, i in system.instances.items()},
         "connections": [{"from": c.source, "to": c.target, "gain": c.gain,
                          "offset": c.offset} for c in system.connections],

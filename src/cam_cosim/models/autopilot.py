@@ -223,13 +223,15 @@ def autopilot_step(state: AutopilotState, ref, meas, h: float,
     cpsi, spsi = math.cos(psi), math.sin(psi)
     axb = cpsi * ax + spsi * ay
     ayb = -spsi * ax + cpsi * ay
-    ah = math.hypot(axb, ayb)
+    # sqrt(a*a + b*b), not math.hypot: CPython's hypot is its own algorithm (not libm's), which
+    # the native twin could not reproduce bit for bit.
+    ah = math.sqrt(axb * axb + ayb * ayb)
     ah_max = gz * math.tan(p.tilt_max)
     if ah > ah_max:
         axb *= ah_max / ah
         ayb *= ah_max / ah
     theta_d = math.atan2(axb, gz)
-    phi_d = math.atan2(-ayb, math.hypot(axb, gz))
+    phi_d = math.atan2(-ayb, math.sqrt(axb * axb + gz * gz))
 
     tilt = math.cos(phi) * math.cos(theta)
     tilt_floor = math.cos(p.tilt_max) ** 2

@@ -1,0 +1,275 @@
+"""The compiled stepping lane: the Jacobi master's plain steps, run in C.
+
+With native FMUs a macro step costs the FMUs about a microsecond, and the Python loop of
+:meth:`cam_cosim.algorithm.JacobiAlgorithm.simulate` -- a ctypes call per FMI function,
+numpy transfers, the bookkeeping -- becomes most of the step (docs/performance.md). The
+lane is that loop in C (``lane_src/jacobi_lane.c``): it calls the FMUs' ``fmi2GetReal``,
+``fmi2SetReal`` and ``fmi2DoStep`` through the pointers the slaves already hold, on the
+algorithm's own ``outputs`` and ``inputs`` arrays, with the same order of calls and the same
+arithmetic (transfers, gains and offsets, rates, step shortening, the time grid), so the
+results are the same bit for bit.
+
+It is a fast path, not a second master: Python keeps the steps where something of Python's
+happens -- scenario events, the observer's samples and rows (the recorder, the tuning
+objective and its cutoffs), the final point -- and hands the steps in between to the lane.
+It is used when every slave is an :class:`~cam_cosim.slave.FmuSlave` of a native FMU (a
+pythonfmu FMU gains nothing from it: its cost is inside the FMU); ``CAM_COSIM_LANE=0`` turns
+it off, and it is off, saying nothing, where no C compiler is there to build it.
+
+The library is compiled on demand (:func:`cam_cosim.native_build.find_compiler`, the native
+FMUs' flags) into ``$CAM_COSIM_CACHE/lane/<key>/``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .errors import BuildError
+from .fmu_catalog import cache_dir
+from .native_build import CFLAGS, NoCompilerError, find_compiler
+from .native_interface import GENERATION_TOOL
+
+__all__ = ["LANE_OK", "LANE_FMI_ERROR", "LANE_NON_FINITE", "FUNCTION_NAMES", "lane_enabled",
+           "lane_library", "JacobiLane"]
+
+LANE_OK, LANE_FMI_ERROR, LANE_NON_FINITE = 0, 1, 2
+#: FMI function names by the lane's function codes.
+FUNCTION_NAMES = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
+
+_SOURCE = Path(__file__).resolve().parent / "lane_src" / "jacobi_lane.c"
+_LOCK = threading.Lock()
+_LIBRARY: list = []       # [ctypes.CDLL] once loaded, [None] once found impossible
+
+_I64P = POINTER(c_int64)
+_U32P = POINTER(c_uint)
+_F64P = POINTER(c_double)
+_VPP = POINTER(c_void_p)
+
+
+class _LanePlan(ctypes.Structure):
+    """``LanePlan`` of jacobi_lane.c, field for field."""
+
+    _fields_ = [
+        ("n_units", c_int64), ("components", _VPP), ("get_real", _VPP),
+        ("set_real", _VPP), ("do_step", _VPP), ("rate", _I64P), ("read", _I64P),
+        ("out_offset", _I64P), ("out_count", _I64P), ("out_vrs", _U32P),
+        ("in_offset", _I64P), ("in_count", _I64P), ("in_vrs", _U32P),
+        ("outputs", _F64P), ("n_outputs", c_int64), ("inputs", _F64P), ("n_inputs", c_int64),
+        ("src_index", _I64P), ("gain", _F64P), ("offset", _F64P), ("identity", c_int64),
+        ("nanoseconds", c_int64), ("start", c_double), ("step", c_double),
+        ("start_ns", c_int64), ("step_ns", c_int64), ("n", c_int64),
+        ("fail_k", c_int64), ("fail_unit", c_int64), ("fail_function", c_int64),
+        ("fail_status", c_int64),
+    ]
+
+
+def lane_enabled() -> bool:
+    """Whether the lane may be used (``CAM_COSIM_LANE`` is not ``0``)."""
+    return os.environ.get("CAM_COSIM_LANE", "1").strip() not in ("0", "off", "no", "false")
+
+
+def _suffix() -> str:
+    return {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+
+
+def _build(folder: Path, cc: list[str]) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / f"cam_cosim_lane{_suffix()}"
+    with tempfile.TemporaryDirectory(prefix="cam_cosim_lane_") as tmp:
+        out = Path(tmp) / target.name
+        done = subprocess.run(cc + list(CFLAGS) + [str(_SOURCE), "-lm", "-o", str(out)],
+                              capture_output=True, text=True, timeout=300)
+        if done.returncode != 0:
+            raise BuildError("compiling the stepping lane failed:\n"
+                             + (done.stderr or done.stdout).strip()[-4000:])
+        partial = folder / f".{target.name}.{os.getpid()}.tmp"
+        shutil.copy2(out, partial)
+        os.replace(partial, target)
+    return target
+
+
+def lane_library():
+    """The loaded lane library, built on first use; None where no C compiler is there."""
+    with _LOCK:
+        if _LIBRARY:
+            return _LIBRARY[0]
+        try:
+            cc = find_compiler()
+        except NoCompilerError:
+            _LIBRARY.append(None)
+            return None
+        h = hashlib.sha256(_SOURCE.read_bytes())
+        h.update(" ".join(cc + list(CFLAGS)).encode())
+        folder = cache_dir() / "lane" / h.hexdigest()[:12]
+        path = folder / f"cam_cosim_lane{_suffix()}"
+        if not path.is_file():
+            path = _build(folder, cc)
+        lib = ctypes.CDLL(str(path))
+        lib.lane_run.restype = c_int
+        lib.lane_run.argtypes = (POINTER(_LanePlan), c_int64, c_int64, c_int, c_int)
+        lib.lane_plan_size.restype = c_size_t
+        if lib.lane_plan_size() != ctypes.sizeof(_LanePlan):
+            raise BuildError("the stepping lane's plan layout differs from lane.py's")
+        _LIBRARY.append(lib)
+        return lib
+
+
+def _address(fn) -> int:
+    return ctypes.cast(fn, c_void_p).value
+
+
+def _all_native(slaves) -> bool:
+    for s in slaves:
+        md = getattr(s, "model_description", None)
+        if md is None or getattr(md, "generationTool", None) != GENERATION_TOOL:
+            return False
+        if not hasattr(s, "_component") or not hasattr(s, "_get_real_fn"):
+            return False
+    return True
+
+
+class JacobiLane:
+    """A Jacobi algorithm's step plan, bound to the lane library.
+
+    Built by :meth:`for_algorithm` (None when the lane does not apply). The arrays it hands
+    to C are the algorithm's own ``outputs`` and ``inputs`` and copies of the value
+    references and links; re-bind it when the algorithm lays out its buffers again.
+    """
+
+    def __init__(self, lib, algorithm, start: float, step: float, n: int, grid) -> None:
+        units = algorithm._units
+        self._lib = lib
+        self._algorithm = algorithm
+        self._keep = []   # every array C points into, alive as long as the plan
+
+        def arr(values, dtype):
+            a = np.ascontiguousarray(np.asarray(values, dtype=dtype))
+            self._keep.append(a)
+            return a
+
+        def ptr(a, ctype):
+            return a.ctypes.data_as(POINTER(ctype))
+
+        out_vrs, out_offset, out_count, read = [], [], [], []
+        in_vrs, in_offset, in_count = [], [], []
+        for u in units:
+            if u.out_buf is not None:
+                out_offset.append(u.out_slice.start)
+                out_count.append(len(u.out_buf))
+                out_vrs_u = u.out_buf.vrs
+            else:
+                out_offset.append(0)
+                out_count.append(0)
+                out_vrs_u = ()
+            read.append(1 if u.read_buf is not None else 0)
+            out_vrs.extend(out_vrs_u)
+            if u.in_buf is not None:
+                in_offset.append(u.in_slice.start)
+                in_count.append(len(u.in_buf))
+            else:
+                in_offset.append(0)
+                in_count.append(0)
+        # vrs laid out like outputs[] / inputs[] (each unit's slice at its offset)
+        flat_out = np.zeros(len(algorithm.outputs), dtype=np.uint32)
+        flat_in = np.zeros(len(algorithm.inputs), dtype=np.uint32)
+        for u in units:
+            if u.out_buf is not None:
+                flat_out[u.out_slice] = u.out_buf.vrs
+            if u.in_buf is not None:
+                flat_in[u.in_slice] = u.in_buf.vrs
+        n_units = len(units)
+        components = (c_void_p * n_units)(*[u.slave._component.value for u in units])
+        gets = (c_void_p * n_units)(*[_address(u.slave._get_real_fn) for u in units])
+        sets = (c_void_p * n_units)(*[_address(u.slave._set_real_fn) for u in units])
+        steps = (c_void_p * n_units)(*[_address(u.slave._do_step_fn) for u in units])
+        self._keep += [components, gets, sets, steps]
+        flat_out, flat_in = arr(flat_out, np.uint32), arr(flat_in, np.uint32)
+        plan = _LanePlan()
+        plan.n_units = n_units
+        plan.components = ctypes.cast(components, _VPP)
+        plan.get_real = ctypes.cast(gets, _VPP)
+        plan.set_real = ctypes.cast(sets, _VPP)
+        plan.do_step = ctypes.cast(steps, _VPP)
+        plan.rate = ptr(arr([u.rate for u in units], np.int64), c_int64)
+        plan.read = ptr(arr(read, np.int64), c_int64)
+        plan.out_offset = ptr(arr(out_offset, np.int64), c_int64)
+        plan.out_count = ptr(arr(out_count, np.int64), c_int64)
+        plan.out_vrs = ptr(flat_out, c_uint)
+        plan.in_offset = ptr(arr(in_offset, np.int64), c_int64)
+        plan.in_count = ptr(arr(in_count, np.int64), c_int64)
+        plan.in_vrs = ptr(flat_in, c_uint)
+        self._keep += [algorithm.outputs, algorithm.inputs]
+        plan.outputs = ptr(algorithm.outputs, c_double)
+        plan.n_outputs = len(algorithm.outputs)
+        plan.inputs = ptr(algorithm.inputs, c_double)
+        plan.n_inputs = len(algorithm.inputs)
+        plan.src_index = ptr(arr(algorithm._src_index, np.int64), c_int64)
+        plan.gain = ptr(arr(algorithm._gain, np.float64), c_double)
+        plan.offset = ptr(arr(algorithm._offset, np.float64), c_double)
+        plan.identity = int(algorithm._identity)
+        plan.nanoseconds = int(not grid.uniform)
+        plan.start = float(start)
+        plan.step = float(step)
+        if not grid.uniform:
+            plan.start_ns = int(grid._start_ns)
+            plan.step_ns = int(grid._step_ns)
+        plan.n = int(n)
+        self._plan = plan
+        self._plan_ref = ctypes.byref(plan)
+        self._run = lib.lane_run
+
+    @classmethod
+    def for_algorithm(cls, algorithm, start: float, step: float, n: int,
+                      grid) -> "JacobiLane | None":
+        """The lane for this run of ``algorithm``, or None where it does not apply."""
+        if not lane_enabled() or not _all_native(algorithm.slaves):
+            return None
+        lib = lane_library()
+        if lib is None:
+            return None
+        return cls(lib, algorithm, start, step, n, grid)
+
+    def run(self, k_begin: int, k_end: int, first_pre_done: bool, last_pre_only: bool,
+            time) -> None:
+        """Run steps ``k_begin .. k_end - 1`` (see jacobi_lane.c's ``lane_run``).
+
+        ``time(k)`` gives ``t_k`` for messages. Raises what the Python loop would raise at
+        the same call: :class:`~cam_cosim.errors.FmuCallError` through the slave's own
+        chokepoint, or :class:`~cam_cosim.errors.NonFiniteOutputError`.
+        """
+        status = self._run(self._plan_ref, k_begin, k_end, int(first_pre_done),
+                           int(last_pre_only))
+        alg = self._algorithm
+        if status == LANE_OK:
+            t = time(k_end)
+            for s in alg.slaves:
+                s.time = t
+            return
+        p = self._plan
+        t = time(p.fail_k)
+        if status == LANE_NON_FINITE:
+            alg._check_all(t)
+            raise AssertionError("the lane saw a non-finite output that Python did not")
+        slave = alg.slaves[p.fail_unit]
+        slave.time = t
+        slave._fail(FUNCTION_NAMES[p.fail_function], int(p.fail_status))
+
+    def control_points(self, row_flags: Sequence, sample_any: np.ndarray | None,
+                       n: int) -> np.ndarray:
+        """Sorted step indices in ``0..n-1`` where the observer must be called."""
+        flags = np.frombuffer(bytes(row_flags[:n]), dtype=np.uint8).astype(bool)
+        if sample_any is not None:
+            flags = flags | sample_any[:n]
+        return np.flatnonzero(flags)

@@ -1,0 +1,159 @@
+/* The compiled stepping lane of cam-cosim's Jacobi master (see src/cam_cosim/lane.py).
+ *
+ * It runs the macro steps of cam_cosim.algorithm.JacobiAlgorithm.simulate that need no
+ * Python: no scenario event and no observer call at that step. For each step k it does
+ * what the Python loop does, in the same order and with the same arithmetic:
+ *
+ *   t_k   = start + k*step                      (time_grid "float")
+ *         = (start_ns + k*step_ns) / 1e9        (time_grid "nanoseconds")
+ *   for each instance due at k (k % rate == 0), in declaration order, that has connected
+ *   outputs: fmi2GetReal of its outputs into outputs[];
+ *   every outputs[] finite, else stop (the Python side raises NonFiniteOutputError);
+ *   inputs[j] = outputs[src[j]], then, unless every link is the identity,
+ *   inputs[j] = inputs[j]*gain[j], inputs[j] = inputs[j] + offset[j]  (two roundings);
+ *   for each due instance with connected inputs: fmi2SetReal;
+ *   for each due instance: fmi2DoStep(t_k, h), h = rate*step, shortened to end at t_n.
+ *
+ * The lane calls the FMUs' own fmi2GetReal, fmi2SetReal and fmi2DoStep through the pointers
+ * the Python side resolved; it allocates nothing. A status worse than fmi2Warning stops it
+ * and is reported (step, instance, function, status) for the Python side to raise the same
+ * error as the Python loop would.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef int (*GetReal)(void *, const unsigned int *, size_t, double *);
+typedef int (*SetReal)(void *, const unsigned int *, size_t, const double *);
+typedef int (*DoStep)(void *, double, double, int);
+
+enum { LANE_OK = 0, LANE_FMI_ERROR = 1, LANE_NON_FINITE = 2 };
+enum { FN_GET_REAL = 0, FN_SET_REAL = 1, FN_DO_STEP = 2 };
+
+/* Mirrors the ctypes Structure _LanePlan in lane.py, field for field. */
+typedef struct {
+    int64_t n_units;
+    void **components;
+    void **get_real;
+    void **set_real;
+    void **do_step;
+    int64_t *rate;
+    int64_t *read;          /* 1: outputs read whenever the instance is due */
+    int64_t *out_offset;    /* into outputs[] and out_vrs[] */
+    int64_t *out_count;
+    unsigned int *out_vrs;
+    int64_t *in_offset;     /* into inputs[] and in_vrs[] */
+    int64_t *in_count;
+    unsigned int *in_vrs;
+    double *outputs;
+    int64_t n_outputs;
+    double *inputs;
+    int64_t n_inputs;
+    int64_t *src_index;
+    double *gain;
+    double *offset;
+    int64_t identity;
+    int64_t nanoseconds;
+    double start;
+    double step;
+    int64_t start_ns;
+    int64_t step_ns;
+    int64_t n;
+    /* filled on a failure */
+    int64_t fail_k;
+    int64_t fail_unit;
+    int64_t fail_function;
+    int64_t fail_status;
+} LanePlan;
+
+static double time_at(const LanePlan *p, int64_t k) {
+    if (p->nanoseconds)
+        return (double)(p->start_ns + k * p->step_ns) / 1e9;
+    return p->start + (double)k * p->step;
+}
+
+/* The step passed to fmi2DoStep from t_k over r base steps (TimeGrid.h). */
+static double step_length(const LanePlan *p, int64_t k, int64_t r) {
+    if (p->nanoseconds)
+        return time_at(p, k + r) - time_at(p, k);
+    return (double)r * p->step;
+}
+
+static int fail(LanePlan *p, int64_t k, int64_t unit, int64_t function, int status) {
+    p->fail_k = k;
+    p->fail_unit = unit;
+    p->fail_function = function;
+    p->fail_status = status;
+    return LANE_FMI_ERROR;
+}
+
+/* Before the steps of k: read, check, transfer, set. */
+static int lane_pre(LanePlan *p, int64_t k) {
+    for (int64_t u = 0; u < p->n_units; u++) {
+        if (k % p->rate[u] != 0 || !p->read[u])
+            continue;
+        int64_t o = p->out_offset[u];
+        int s = ((GetReal)p->get_real[u])(p->components[u], p->out_vrs + o,
+                                          (size_t)p->out_count[u], p->outputs + o);
+        if (s > 1)
+            return fail(p, k, u, FN_GET_REAL, s);
+    }
+    for (int64_t i = 0; i < p->n_outputs; i++) {
+        if (!isfinite(p->outputs[i])) {
+            p->fail_k = k;
+            return LANE_NON_FINITE;
+        }
+    }
+    for (int64_t j = 0; j < p->n_inputs; j++)
+        p->inputs[j] = p->outputs[p->src_index[j]];
+    if (!p->identity) {
+        for (int64_t j = 0; j < p->n_inputs; j++)
+            p->inputs[j] = p->inputs[j] * p->gain[j];
+        for (int64_t j = 0; j < p->n_inputs; j++)
+            p->inputs[j] = p->inputs[j] + p->offset[j];
+    }
+    for (int64_t u = 0; u < p->n_units; u++) {
+        if (k % p->rate[u] != 0 || p->in_count[u] == 0)
+            continue;
+        int64_t o = p->in_offset[u];
+        int s = ((SetReal)p->set_real[u])(p->components[u], p->in_vrs + o,
+                                          (size_t)p->in_count[u], p->inputs + o);
+        if (s > 1)
+            return fail(p, k, u, FN_SET_REAL, s);
+    }
+    return LANE_OK;
+}
+
+/* The steps of k. */
+static int lane_steps(LanePlan *p, int64_t k) {
+    double t = time_at(p, k);
+    for (int64_t u = 0; u < p->n_units; u++) {
+        int64_t r = p->rate[u];
+        if (k % r != 0)
+            continue;
+        double h = k + r <= p->n ? step_length(p, k, r) : step_length(p, k, p->n - k);
+        int s = ((DoStep)p->do_step[u])(p->components[u], t, h, 1);
+        if (s > 1)
+            return fail(p, k, u, FN_DO_STEP, s);
+    }
+    return LANE_OK;
+}
+
+/* Run steps k_begin .. k_end-1 whole; with first_pre_done, the pre part of k_begin has
+ * been done already; with last_pre_only, k_end itself gets its pre part and no step. */
+int lane_run(LanePlan *p, int64_t k_begin, int64_t k_end, int first_pre_done,
+             int last_pre_only) {
+    int s;
+    for (int64_t k = k_begin; k < k_end; k++) {
+        if (!(first_pre_done && k == k_begin) && (s = lane_pre(p, k)) != LANE_OK)
+            return s;
+        if ((s = lane_steps(p, k)) != LANE_OK)
+            return s;
+    }
+    if (last_pre_only && (s = lane_pre(p, k_end)) != LANE_OK)
+        return s;
+    return LANE_OK;
+}
+
+/* For the Python side: the size of the plan it fills, to check the two layouts agree. */
+size_t lane_plan_size(void) { return sizeof(LanePlan); }
