@@ -19,6 +19,10 @@ from favouring one):
   every step), timed over ``simulate_until`` (the FMUs are loaded before the clock starts);
 * **libcosim threads**: the same without ``numWorkerThreads``: libcosim's default pool.
 
+With ``--fmus both`` (the default) all of it is done for the pythonfmu FMUs and then for
+their native twins (figures prefixed ``pythonfmu.`` and ``native.``); on native FMUs our
+master runs its compiled lane.
+
 Prints the median of the per-pair ratios ours / libcosim for each configuration (target:
 at most 1.0 against serial) and the largest difference of the joint angles at the stop time
 (libcosim against ours).
@@ -72,23 +76,10 @@ def _libcosim_run(ssp: Path, stop: float, refs: list[int]):
     return wall, q
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pairs", type=int, default=5)
-    parser.add_argument("--stop", type=float, default=5.0, help="stop time (s)")
-    parser.add_argument("--variant", default="fntsmc_leso_hand")
-    add_json_argument(parser)
-    args = parser.parse_args(argv)
-    try:
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    except ImportError as exc:
-        print(f"libcosimpy is not installed ({exc}): pip install -e '.[test]' on CPython "
-              "3.11, x86-64 Linux", file=sys.stderr)
-        return 2
-    log_output_level(CosimLogLevel.ERROR)
-    figures = Figures("bench_libcosim")
+def _measure(args, fmus: str, figures: Figures, prefix: str) -> None:
+    """Time ours and libcosim's on the exported variant with the ``fmus`` set."""
     scenario = cam_cosim.load_scenario(ROOT / "scenarios" / "case_b.toml",
-                                       variants=[args.variant])
+                                       variants=[args.variant], fmus=fmus)
     with tempfile.TemporaryDirectory() as tmp:
         serial = cam_cosim.export_ssp(scenario.variant(), Path(tmp) / "serial.ssp")
         threads = _threaded_copy(serial, Path(tmp) / "threads.ssp")
@@ -115,21 +106,44 @@ def main(argv=None) -> int:
                     walls[name].append(wall)
                     diff = max(diff, *(abs(a - b) for a, b in zip(q, ours_q)))
     steps = int(round(args.stop / resolved.system.simulation.step))
-    print(f"Case B {args.variant}, {args.stop} s, {steps} steps, {args.pairs} interleaved "
-          "pairs (median)")
+    print(f"Case B {args.variant} on the {fmus} FMUs, {args.stop} s, {steps} steps, "
+          f"{args.pairs} interleaved pairs (median)")
     for name in walls:
         med = statistics.median(walls[name])
-        figures[f"{name}.median_s"] = med
+        figures[f"{prefix}{name}.median_s"] = med
         print(f"  {name:13s} {med:8.3f} s   {1e6 * med / steps:7.1f} us/step")
     for mine in ("ours", "ours_scenario"):
         for name in ("serial", "threads"):
             ratio = statistics.median(o / t for o, t in zip(walls[mine], walls[name]))
-            figures[f"ratio.{mine}_over_{name}"] = ratio
+            figures[f"{prefix}ratio.{mine}_over_{name}"] = ratio
             print(f"  {mine} / libcosim {name:8s} {ratio:6.2f}x" +
                   ("   (target <= 1.0x)" if name == "serial" else ""))
-    figures["target_met"] = figures["ratio.ours_over_serial"] <= 1.0
-    figures["max_abs_q_difference_rad"] = diff
+    figures[f"{prefix}target_met"] = figures[f"{prefix}ratio.ours_over_serial"] <= 1.0
+    figures[f"{prefix}max_abs_q_difference_rad"] = diff
     print(f"  joint angles at {args.stop} s: libcosim - ours, max |.| = {diff:.3g} rad")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=5)
+    parser.add_argument("--stop", type=float, default=5.0, help="stop time (s)")
+    parser.add_argument("--variant", default="fntsmc_leso_hand")
+    parser.add_argument("--fmus", choices=("pythonfmu", "native", "both"), default="both",
+                        help="which set of built-in FMUs to export (default both, one after "
+                             "the other)")
+    add_json_argument(parser)
+    args = parser.parse_args(argv)
+    try:
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    except ImportError as exc:
+        print(f"libcosimpy is not installed ({exc}): pip install -e '.[test]' on CPython "
+              "3.11, x86-64 Linux", file=sys.stderr)
+        return 2
+    log_output_level(CosimLogLevel.ERROR)
+    figures = Figures("bench_libcosim")
+    sets = ("pythonfmu", "native") if args.fmus == "both" else (args.fmus,)
+    for fmus in sets:
+        _measure(args, fmus, figures, prefix="" if len(sets) == 1 else f"{fmus}.")
     figures.write(args.json)
     return 0
 

@@ -197,18 +197,46 @@ def _manipulator_parameters(rng, declared):
              mount_x=float(rng.uniform(-0.05, 0.05)), mount_y=float(rng.uniform(-0.05, 0.05)),
              h_max=float(rng.choice([declared["h_max"] * rng.uniform(0.8, 1.25), 1e-4,
                                      1e-3 / 3.0, 2e-3])))
-    if rng.uniform() < 0.1:
-        # A cable far too stiff for RK4 at h_max: the state blows up (flexible joints), the
-        # error path of a non-finite state or of math.sin(inf).
-        p["Ks1"] *= 1e4
+    if rng.uniform() < 0.25:
+        # A cable far too stiff for RK4 at h_max: the state of the flexible arm blows up,
+        # the error path of a non-finite state or of math.sin(inf) ("math domain error").
+        p["Ks1"] *= 1e5
+        p["rigid"] = 0
     return _sometimes_refused(rng, p, [
-        {"m1": 0.0}, {"h_max": 0.0}, {"J2": 0.0}, {"lc1": 0.3}, {"lc2": 0.25},
-        {"lc2": 0.0, "I2": 0.0}, {"Kd1": -0.1}, {"rigid": 2}, {"g": math.nan}], rate=0.2)
+        {"m1": 0.0}, {"h_max": 0.0}, {"lc1": 0.3}, {"lc2": 0.0, "I2": 0.0}, {"Kd1": -0.1},
+        {"rigid": 2}, {"g": math.nan}], rate=0.3)
+
+
+def _autopilot_parameters(rng, declared):
+    # Integrator limits from 0 (clamped at once) up, some integral gains 0 (no clamp),
+    # tilt limits from small to near pi/2, rotor limits that saturate the inverse mixer, and
+    # landed thresholds crossed by the z walk (input_offset below).
+    p = _scaled(rng, declared, 0.7, 1.4)
+    for name in ("ki_x", "ki_y", "ki_z", "ki_phi", "ki_theta", "ki_psi"):
+        if rng.uniform() < 0.2:
+            p[name] = 0.0
+    p["a_int_max"] = float(rng.choice([0.0, rng.uniform(0.1, 3.0)]))
+    p["alpha_int_max"] = float(rng.choice([0.0, rng.uniform(1.0, 20.0)]))
+    p["tilt_max"] = float(rng.uniform(0.1, 1.5))
+    p["w_min"] = float(rng.choice([0.0, rng.uniform(300.0, 800.0)]))
+    p["w_max"] = float(rng.uniform(1000.0, 1300.0))
+    p["z_landed"] = float(rng.choice([0.0, 0.02, rng.uniform(0.0, 0.5)]))
+    if rng.uniform() < 0.15:  # landed throughout, no yaw terms: U4 = 0, the mixer's y == 0
+        p.update(kd_psi=0.0, ki_psi=0.0, Iyy_est=p["Ixx_est"], z_landed=5.0)
+    return _sometimes_refused(rng, p, [
+        {"m_est": 0.0}, {"tilt_max": 0.0}, {"w_min": 2000.0}, {"kp_x": -1.0}])
 
 
 #: Per-FMU ways of drawing cases; an FMU without an entry gets the defaults.
 PROFILES: dict[str, Profile] = {
     "pid": Profile(parameters=_pid_parameters, input_scale={"ddq_ref": 1.0}),
+    # z walks from 0.3 m through z_landed; psi_ref - psi passes +-pi; x, y errors exceed the
+    # tilt limit; phi, theta reach the tilt floor of the thrust
+    "autopilot": Profile(parameters=_autopilot_parameters, steps=300,
+                         step_sizes=(1e-3, 5e-3, 1e-2), default_scale=0.05,
+                         input_scale={"z_ref": 0.03, "z": 0.03, "psi_ref": 0.15, "psi": 0.15,
+                                      "az_ref": 0.2, "phi": 0.02, "theta": 0.02},
+                         input_offset={"z_ref": 0.3, "z": 0.3}),
     # u beyond u_max (5 N.m) within ~100 steps; attitudes up to ~0.3 rad
     "manipulator": Profile(parameters=_manipulator_parameters, input_scale={
         "u1": 0.5, "u2": 0.5, "base_ax": 0.5, "base_ay": 0.5, "base_az": 0.5,
