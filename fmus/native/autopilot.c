@@ -87,13 +87,14 @@ fmi2Status model_exit_initialization(CamInstance *c) {
     return fmi2OK;
 }
 
-void model_state_restored(CamInstance *c) {
-    /* Python rebuilds _p from the restored parameters; they are the ones the saved _p was
-     * built from, so a failure (which Python would report) cannot happen on a state saved
-     * after initialization. On failure the restored _p is kept. */
+fmi2Status model_state_restored(CamInstance *c) {
+    /* on_state_restored: self._p = self._parameters(), failing as Python does when the
+     * restored parameters are refused. */
     char error[CAM_ERROR_SIZE];
     AutopilotParameters p;
-    if (parameters(c, &p, error) == 0) S->p = p;
+    if (parameters(c, &p, error) != 0) return cam_fail(c, "%s", error);
+    S->p = p;
+    return fmi2OK;
 }
 
 fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) {

@@ -47,4 +47,7 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
     return evaluate(c, current_time + step_size);
 }
 
-void model_state_restored(CamInstance *c) { (void)c; }
+fmi2Status model_state_restored(CamInstance *c) {
+    (void)c;
+    return fmi2OK;
+}

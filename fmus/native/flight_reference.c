@@ -60,11 +60,11 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
     return fmi2OK;
 }
 
-/* on_state_restored: self._p = self._parameters(). Python's failure there fails
- * fmi2SetFMUstate; model_state_restored cannot return a status, so the error is logged and
- * S->p is left as it was (as the Python assignment leaves self._p). Only reachable if a
- * fixed parameter was set to a bad value after initialization. */
-void model_state_restored(CamInstance *c) {
+/* on_state_restored: self._p = self._parameters(); a refusal fails fmi2SetFMUstate, as
+ * Python's does, and S->p is left as it was (as the Python assignment leaves self._p). */
+fmi2Status model_state_restored(CamInstance *c) {
     FlightReferenceParameters p;
-    if (parameters(c, &p) == fmi2OK) S->p = p;
+    fmi2Status status = parameters(c, &p);
+    if (status == fmi2OK) S->p = p;
+    return status;
 }

@@ -156,7 +156,9 @@ fmi2Status model_exit_initialization(CamInstance *c) {
     int domain_error = 0;
     fmi2Status status = cam_check_range(c);
     if (status != fmi2OK) return status;
-    if (parameters(c, &S->p, error) != 0) return cam_fail(c, "%s", error);
+    ArmParameters p;
+    if (parameters(c, &p, error) != 0) return cam_fail(c, "%s", error);
+    S->p = p;
     double x[ARM_STATE_SIZE];
     arm_equilibrium_state(c->v.q1_0, c->v.q2_0, &S->p, x, &domain_error);
     if (domain_error) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
@@ -183,13 +185,14 @@ fmi2Status model_exit_initialization(CamInstance *c) {
     return fmi2OK;
 }
 
-void model_state_restored(CamInstance *c) {
-    /* self._p = self._parameters(). The restored state already holds the _p built from
-     * these parameters; if they are refused (Python would fail in set_state, which cannot
-     * be reported from here) the restored _p is kept. */
+fmi2Status model_state_restored(CamInstance *c) {
+    /* on_state_restored: self._p = self._parameters(), failing as Python does when the
+     * restored parameters are refused. */
     char error[CAM_ERROR_SIZE];
     ArmParameters p;
-    if (parameters(c, &p, error) == 0) S->p = p;
+    if (parameters(c, &p, error) != 0) return cam_fail(c, "%s", error);
+    S->p = p;
+    return fmi2OK;
 }
 
 /* x - x is 0 only for finite values (a NaN compares false with everything). */

@@ -771,32 +771,58 @@ class JacobiAlgorithm(FixedStepAlgorithm):
         """:meth:`simulate` with the plain steps on the compiled lane.
 
         The steps where Python has something to do -- an event, the observer's samples or a
-        row -- go as in the Python loop: the event first, then the lane reads, checks,
-        transfers and sets (its "pre" part), then the observer, then the steps go on in
-        the lane up to the next such step. Same calls, same order, same values.
+        row the observer must write itself -- go as in the Python loop: the event first,
+        then the lane reads, checks, transfers and sets (its "pre" part), then the
+        observer, then the steps go on in the lane up to the next such step. When the
+        observer's rows are plain copies of the outputs read (``direct_rows``), the lane
+        writes them itself, all but the rows where the observer's monitor must look. Same
+        calls, same order, same values.
         """
         tk = grid.t
         next_event = events.next_k if events is not None else n + 1
+        direct = None
+        row_ks = None
         if observer is not None:
             sample, commit, row_flags = observer.sample, observer.commit, observer.row_flags
-            sample_any = None
-            if sampling:
-                sample_any = np.zeros(n + 1, dtype=bool)
-                for u in self._units:
-                    sample_any |= np.frombuffer(bytes(u.flags), dtype=np.uint8).astype(bool)
-            points = lane.control_points(row_flags, sample_any, n)
+            if not sampling:
+                rows_of = getattr(observer, "direct_rows", None)
+                direct = rows_of() if rows_of is not None else None
+            if direct is not None:
+                lane.record_into(direct[0], direct[1], row_flags, direct[2])
+                row_ks = np.flatnonzero(np.frombuffer(bytes(row_flags), dtype=np.uint8)[:n])
+                base = direct[2]
+                points = []
+            else:
+                sample_any = None
+                if sampling:
+                    sample_any = np.zeros(n + 1, dtype=bool)
+                    for u in self._units:
+                        sample_any |= np.frombuffer(bytes(u.flags), dtype=np.uint8).astype(bool)
+                points = lane.control_points(row_flags, sample_any, n).tolist()
         else:
-            points = np.zeros(0, dtype=np.intp)
-        points = points.tolist() + [n]
+            points = []
+        points.append(n)
         p = 0  # points[p] is the next observer point >= k
+
+        def monitor_point() -> int:
+            # The step of the row at which the monitor looks next: the observer writes it.
+            next_check = observer.direct_rows()[4]
+            j = next_check - 1 - base
+            return int(row_ks[j]) if next_check > 0 and 0 <= j < len(row_ks) else n
+
+        obs_point = monitor_point() if direct is not None else None
         k = 0
         pre_done = False
         while k < n:
             if k == next_event:
                 next_event = events.apply(k)
-            while points[p] < k:
-                p += 1
-            if points[p] == k:
+            if direct is not None:
+                point = obs_point
+            else:
+                while points[p] < k:
+                    p += 1
+                point = points[p]
+            if point == k:
                 t = tk(k)
                 if not pre_done:
                     lane.run(k, k, False, True, tk)
@@ -809,12 +835,23 @@ class JacobiAlgorithm(FixedStepAlgorithm):
                 if row_flags[k] and commit(t):
                     return k
                 pre_done = True
-                p += 1
-            k_next = min(points[p], next_event, n)
+                if direct is not None:
+                    lane.set_row(observer.rows)
+                    obs_point = monitor_point()
+                    point = obs_point
+                else:
+                    p += 1
+                    point = points[p]
+            k_next = min(point, next_event, n)
             # The pre part of the next observer point can go with this run, unless an
             # event comes first at that step.
-            last_pre = k_next < n and k_next == points[p] and k_next != next_event
-            lane.run(k, k_next, pre_done, last_pre, tk)
+            last_pre = k_next < n and k_next == point and k_next != next_event
+            written = lane.row if direct is not None else 0
+            try:
+                lane.run(k, k_next, pre_done, last_pre, tk)
+            finally:
+                if direct is not None:
+                    observer.rows_written(lane.row - written)
             pre_done = last_pre
             k = k_next
         self._finish(tk(n), n, observer, already_read=False)

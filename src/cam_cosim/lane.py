@@ -70,6 +70,8 @@ class _LanePlan(ctypes.Structure):
         ("src_index", _I64P), ("gain", _F64P), ("offset", _F64P), ("identity", c_int64),
         ("nanoseconds", c_int64), ("start", c_double), ("step", c_double),
         ("start_ns", c_int64), ("step_ns", c_int64), ("n", c_int64),
+        ("record", c_int64), ("rows", _F64P), ("row_stride", c_int64), ("row_pos", _I64P),
+        ("n_row_pos", c_int64), ("row_flags", POINTER(ctypes.c_ubyte)), ("row", c_int64),
         ("fail_k", c_int64), ("fail_unit", c_int64), ("fail_function", c_int64),
         ("fail_status", c_int64),
     ]
@@ -265,6 +267,33 @@ class JacobiLane:
         slave = alg.slaves[p.fail_unit]
         slave.time = t
         slave._fail(FUNCTION_NAMES[p.fail_function], int(p.fail_status))
+
+    def record_into(self, rows: np.ndarray, positions: np.ndarray, row_flags: bytes,
+                    row: int) -> None:
+        """Write the rows of the steps the lane runs into ``rows`` from row index ``row``
+        (what :meth:`cam_cosim.observer.Recorder.direct_rows` gives)."""
+        if rows.dtype != np.float64 or rows.ndim != 2 or not rows.flags.c_contiguous:
+            raise ValueError("rows must be a C-contiguous 2-D float64 array")
+        pos = np.ascontiguousarray(np.asarray(positions, dtype=np.int64))
+        flags = np.frombuffer(bytes(row_flags), dtype=np.uint8).copy()
+        self._keep += [rows, pos, flags]
+        p = self._plan
+        p.rows = rows.ctypes.data_as(POINTER(c_double))
+        p.row_stride = rows.shape[1]
+        p.row_pos = pos.ctypes.data_as(POINTER(c_int64))
+        p.n_row_pos = len(pos)
+        p.row_flags = flags.ctypes.data_as(POINTER(ctypes.c_ubyte))
+        p.row = int(row)
+        p.record = 1
+
+    @property
+    def row(self) -> int:
+        """The next row index the lane writes (with :meth:`record_into`)."""
+        return int(self._plan.row)
+
+    def set_row(self, row: int) -> None:
+        """The row index the next row written by the lane gets."""
+        self._plan.row = int(row)
 
     def control_points(self, row_flags: Sequence, sample_any: np.ndarray | None,
                        n: int) -> np.ndarray:

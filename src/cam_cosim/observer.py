@@ -326,6 +326,32 @@ class Recorder:
             return bool(self._monitor.check(self._flat, self._row))
         return False
 
+    def direct_rows(self):
+        """What a compiled stepping lane needs to write rows in :meth:`commit`'s place.
+
+        Only when every recorded column is a Real output copied at commit (``_direct``:
+        a row is the time and ``values[positions]``, nothing else).
+
+        Returns
+        -------
+        tuple or None
+            ``(flat, positions, row, n_rows, next_check)``: the rows as a 2-D float64 array
+            (time first), the positions in the bound values array, the next row index, the
+            number of rows, and the row count at which the monitor must look next (-1:
+            never), whose row :meth:`commit` must write itself. None when rows are not plain
+            copies.
+        """
+        if not (self._bound and self._direct):
+            return None
+        return self._flat, self._commit_pos, self._row, self.n_rows, self._next_check
+
+    def rows_written(self, count: int) -> None:
+        """``count`` rows were written past :attr:`rows` by a lane (see :meth:`direct_rows`)."""
+        row = self._row + int(count)
+        if row > self.n_rows or (self._next_check > 0 and row >= self._next_check):
+            raise RuntimeError("the lane wrote past the rows it was given")
+        self._row = row
+
     def result(self) -> np.ndarray:
         """The rows written so far (a view of the preallocated array)."""
         return self.data[:self._row]

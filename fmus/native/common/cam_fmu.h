@@ -61,7 +61,7 @@ void model_init(CamInstance *c);
 void model_setup_experiment(CamInstance *c, double start_time);
 fmi2Status model_exit_initialization(CamInstance *c);
 fmi2Status model_do_step(CamInstance *c, double current_time, double step_size);
-void model_state_restored(CamInstance *c);
+fmi2Status model_state_restored(CamInstance *c);
 
 /* Provided by the skeleton. */
 /* CamFmu.fail: log an error (category logStatusError) and return fmi2Error. */

@@ -435,8 +435,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     c->phase = s->phase;
     c->start_time = s->start_time;
     memcpy(c->state, (const char *)s + sizeof *s, MODEL_STATE_SIZE);
-    model_state_restored(c);
-    return fmi2OK;
+    return model_state_restored(c);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {

@@ -6,7 +6,7 @@
 #include "integrators.h"
 
 int substep_count(double h_comm, double h_max, long *count, char error[CAM_ERROR_SIZE]) {
-    char r[PY_REPR_SIZE];
+    char r[PY_REPR_SIZE], r2[PY_REPR_SIZE];
     if (!(h_max > 0.0)) {
         snprintf(error, CAM_ERROR_SIZE, "h_max must be > 0, got %s", py_repr(h_max, r));
         return -1;
@@ -20,7 +20,7 @@ int substep_count(double h_comm, double h_max, long *count, char error[CAM_ERROR
     if (!(n < 1e15)) {
         /* Python would go on for ever; say what the FMU refuses instead. */
         snprintf(error, CAM_ERROR_SIZE, "communication step %s needs too many internal "
-                 "steps of h_max = %s", py_repr(h_comm, r), py_repr(h_max, r));
+                 "steps of h_max = %s", py_repr(h_comm, r), py_repr(h_max, r2));
         return -1;
     }
     *count = n < 1.0 ? 1 : (long)n;

@@ -12,6 +12,7 @@
  *   inputs[j] = outputs[src[j]], then, unless every link is the identity,
  *   inputs[j] = inputs[j]*gain[j], inputs[j] = inputs[j] + offset[j]  (two roundings);
  *   for each due instance with connected inputs: fmi2SetReal;
+ *   the row of t_k, if one is due and the recorder lets the lane write it;
  *   for each due instance: fmi2DoStep(t_k, h), h = rate*step, shortened to end at t_n.
  *
  * The lane calls the FMUs' own fmi2GetReal, fmi2SetReal and fmi2DoStep through the pointers
@@ -59,6 +60,16 @@ typedef struct {
     int64_t start_ns;
     int64_t step_ns;
     int64_t n;
+    /* rows written here, in Recorder.commit's place (record = 1): at each k with
+     * row_flags[k], rows[row*row_stride] = t_k and rows[row*row_stride + 1 + j] =
+     * outputs[row_pos[j]], then row += 1 */
+    int64_t record;
+    double *rows;
+    int64_t row_stride;
+    int64_t *row_pos;
+    int64_t n_row_pos;
+    const unsigned char *row_flags;
+    int64_t row;
     /* filled on a failure */
     int64_t fail_k;
     int64_t fail_unit;
@@ -139,14 +150,28 @@ static int lane_steps(LanePlan *p, int64_t k) {
     return LANE_OK;
 }
 
-/* Run steps k_begin .. k_end-1 whole; with first_pre_done, the pre part of k_begin has
- * been done already; with last_pre_only, k_end itself gets its pre part and no step. */
+/* Recorder.commit in direct mode: the row of t_k. */
+static void write_row(LanePlan *p, int64_t k) {
+    double *row = p->rows + p->row * p->row_stride;
+    row[0] = time_at(p, k);
+    for (int64_t j = 0; j < p->n_row_pos; j++)
+        row[1 + j] = p->outputs[p->row_pos[j]];
+    p->row += 1;
+}
+
+/* Run steps k_begin .. k_end-1 whole; with first_pre_done, the pre part of k_begin (and
+ * its row) has been done already; with last_pre_only, k_end itself gets its pre part and
+ * no step (and no row: the caller writes it). */
 int lane_run(LanePlan *p, int64_t k_begin, int64_t k_end, int first_pre_done,
              int last_pre_only) {
     int s;
     for (int64_t k = k_begin; k < k_end; k++) {
-        if (!(first_pre_done && k == k_begin) && (s = lane_pre(p, k)) != LANE_OK)
-            return s;
+        if (!(first_pre_done && k == k_begin)) {
+            if ((s = lane_pre(p, k)) != LANE_OK)
+                return s;
+            if (p->record && p->row_flags[k])
+                write_row(p, k);
+        }
         if ((s = lane_steps(p, k)) != LANE_OK)
             return s;
     }
