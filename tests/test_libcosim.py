@@ -29,12 +29,47 @@ def _libcosim():
     return CosimExecution, CosimObserver
 
 
-@pytest.fixture(scope="module")
-def case_b(fmu_cache):
+def _sets():
+    from cam_cosim.native_build import native_available
+    native = pytest.param("native", marks=pytest.mark.skipif(
+        not native_available(), reason="no C compiler: no native FMUs here"))
+    return ["pythonfmu", native]
+
+
+@pytest.fixture(scope="module", params=_sets())
+def case_b(fmu_cache, request):
+    """Case B on the pythonfmu FMUs, and on their native twins (which libcosim loads with
+    no Python in the process's way, and which our master runs on its compiled lane)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CAM_COSIM_CACHE", str(fmu_cache))
         yield cam_cosim.load_scenario(SCENARIOS / "case_b.toml",
-                                      variants=["fntsmc_leso_hand", "table2"])
+                                      variants=["fntsmc_leso_hand", "table2"],
+                                      fmus=request.param)
+
+
+@pytest.mark.skipif(not __import__("cam_cosim.native_build").native_build.native_available(),
+                    reason="no C compiler: no native FMUs here")
+def test_libcosims_default_thread_pool_runs_the_native_export_to_the_same_numbers(
+        fmu_cache, tmp_path, monkeypatch):
+    """Without numWorkerThreads = 0, libcosim steps the FMUs in parallel threads; native
+    FMUs hold no interpreter lock, and give the serial numbers exactly."""
+    _libcosim()
+    from cam_cosim.ssp import SSD_NAME
+    import zipfile
+    monkeypatch.setenv("CAM_COSIM_CACHE", str(fmu_cache))
+    resolved = cam_cosim.load_scenario(SCENARIOS / "case_b.toml", variants=["table2"],
+                                       fmus="native").variant("table2")
+    serial = _export(resolved, tmp_path / "serial.ssp", time_grid="nanoseconds")
+    pooled = tmp_path / "pooled.ssp"
+    with zipfile.ZipFile(serial) as zin, zipfile.ZipFile(pooled, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == SSD_NAME:
+                data = data.replace(b' numWorkerThreads="0"', b"")
+            zout.writestr(info, data)
+    np.testing.assert_array_equal(_libcosim_joint_angles(pooled, resolved),
+                                  _libcosim_joint_angles(serial, resolved))
+    np.testing.assert_array_equal(_libcosim_joint_angles(serial, resolved), _ours(serial))
 
 
 def _export(resolved, path: Path, time_grid: str = "float") -> Path:

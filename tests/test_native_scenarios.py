@@ -89,12 +89,11 @@ def _rows(path: Path, drop=("wall",)) -> list[dict]:
 
 
 def test_a_sweep_gives_the_same_points_on_both_sets(tmp_path, session_cache):
-    path = _trimmed(tmp_path, "case_b_montecarlo.toml",
-                    {"samples = 200": "samples = 2", "stop = 5.0": "stop = 0.3"})
+    path = _trimmed(tmp_path, "case_b_montecarlo.toml", {"samples = 200": "samples = 2"})
     try:
         reports = {}
         for fmus in ("pythonfmu", "native"):
-            scenario = cam_cosim.load_scenario(path, fmus=fmus)
+            scenario = cam_cosim.load_scenario(path, stop=1.2, fmus=fmus)
             out = tmp_path / fmus
             reports[fmus] = cam_cosim.sweep(scenario, out, workers=1, progress=False,
                                             plots=False, echo=lambda s: None)
@@ -109,7 +108,7 @@ def test_a_tuning_gives_the_same_evaluations_on_both_sets(tmp_path, session_cach
     results = {}
     for fmus in ("pythonfmu", "native"):
         scenario = cam_cosim.load_scenario(SCENARIOS / "case_a_1ms.toml", run=False,
-                                           tuning=True, stop=1.0, fmus=fmus)
+                                           tuning=True, stop=1.5, fmus=fmus)
         out = tmp_path / fmus
         cam_cosim.tune(scenario, out, ["issa"], population=4, iterations=2, runs=1, seed=3,
                        workers=1, progress=False, echo=lambda s: None)
@@ -132,5 +131,6 @@ def test_the_export_of_a_native_system_carries_only_native_fmus(tmp_path, sessio
     back = cam_cosim.load_scenario(ssp)
     a = cam_cosim.run(back, stop=0.2)
     b = cam_cosim.run(scenario, "pid", stop=0.2)
-    for name in ("arm.q1", "arm.q2"):
-        np.testing.assert_array_equal(a.data[name], b.data[name])
+    # the imported package records every variable at every step, the scenario every 1 ms
+    for name in ("time", "arm.q1", "arm.q2"):
+        np.testing.assert_array_equal(a.data[name][::10], b.data[name])

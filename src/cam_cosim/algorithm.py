@@ -710,7 +710,7 @@ class JacobiAlgorithm(FixedStepAlgorithm):
             sample, commit, row_flags = observer.sample, observer.commit, observer.row_flags
             # With the outputs copied at commit, only instances with something else to
             # record (or read only for the recorder) are ever sampled.
-            sampling = any(any(u.flags) for u in self._units)
+            sampling = any(1 in u.flags for u in self._units)   # memchr, not a loop
         next_event = events.next_k if events is not None else n + 1
         lane = self._lane(start, step, n, grid) if self.use_lane else None
         if lane is not None:

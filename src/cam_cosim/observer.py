@@ -28,6 +28,7 @@ A :class:`RowMonitor` given to the recorder looks at the rows written so far eve
 
 from __future__ import annotations
 
+import functools
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -79,6 +80,27 @@ def select_variables(index: VariableIndex, patterns: Sequence[str]) -> list[Vari
             matched.update(v.qualified for v in index.match(pattern, types=RECORDABLE_TYPES))
     return [v for inst in index.instances for v in index.of(inst).values()
             if v.qualified in matched]
+
+
+@functools.lru_cache(maxsize=64)
+def _row_flags(n: int, every: int) -> bytes:
+    """Indexed by ``k`` in ``0..n``: a row at ``t_k`` (every ``every`` base steps)."""
+    return (np.arange(n + 1) % every == 0).astype(np.uint8).tobytes()
+
+
+@functools.lru_cache(maxsize=256)
+def _sample_flags(n: int, every: int, rate: int) -> bytes:
+    """Indexed by ``k``: sample an instance of ``rate`` due at ``k``.
+
+    It is read if a row falls before its next communication point (the final point ``n``
+    is handled by the algorithm's finish). A pure function of its arguments, cached: a
+    tuning runs the same layout thousands of times.
+    """
+    ks = np.arange(n + 1)
+    next_row = -(-ks // every) * every   # next row at or after k
+    flags = (ks % rate == 0) & (next_row < np.minimum(ks + rate, n))
+    flags[n] = n % every == 0
+    return flags.astype(np.uint8).tobytes()
 
 
 class _InstanceColumns:
@@ -208,21 +230,10 @@ class Recorder:
                                                        or bool(col.bool_vrs))
                                   for col in self._columns)
 
-        ks = np.arange(n + 1)
-        rows = (ks % every == 0)
-        self.row_flags = rows.astype(np.uint8).tobytes()
-        # Next row at or after k; an instance due at k is read if a row falls before its next
-        # communication point (the final point n is handled by the algorithm's finish).
-        next_row = -(-ks // every) * every
-        self.sample_flags: list[bytes] = []
-        for i, col in enumerate(self._columns):
-            if col is None:
-                self.sample_flags.append(bytes(n + 1))
-                continue
-            r = rates[i]
-            flags = (ks % r == 0) & (next_row < np.minimum(ks + r, n))
-            flags[n] = rows[n]
-            self.sample_flags.append(flags.astype(np.uint8).tobytes())
+        self.row_flags = _row_flags(n, every)
+        self.sample_flags: list[bytes] = [
+            bytes(n + 1) if col is None else _sample_flags(n, every, rates[i])
+            for i, col in enumerate(self._columns)]
 
     @property
     def rows(self) -> int:
