@@ -6,6 +6,12 @@ body +y; ``tau_ext`` on the left-hand side of eq. 11, so it opposes positive mot
 integrates with fixed-step RK4, ``ceil(h / h_max)`` internal steps per communication step
 ``h``; the motor torques are held over the step and saturated at ``u_max``.
 
+The optional inputs ``tau_m1``, ``tau_m2`` are load torques on the motor side of the cables
+(left-hand side of eq. 12, positive opposes positive ``qm``), subtracted from the saturated
+motor torque: eq. (12) reads ``J ddqm + D dqm + Ks (qm - q) + Kd (dqm - dq) = sat(u) - tau_m``;
+with rigid joints ``sat(u) - tau_m`` drives the joint. They are declared after every other
+variable so that the value references of the older variables are unchanged.
+
 The arm starts at rest at ``(q1_0, q2_0)`` with the motors at ``qm0 = q0 + G(q0) / Ks``
 (cables carrying the links' weight). With ``rigid = 1`` the joints are rigid (eq. 13: the
 motor inertia and damping reflected onto the links, ``Ks`` and ``Kd`` unused) and the motor
@@ -135,6 +141,13 @@ class CamManipulator(CamFmu):
             self.add_input(name, 0.0, unit, text, optional=True)
         for name, unit, text in _OUTPUTS:
             self.add_output(name, 0.0, unit, text)
+        # Declared last: the value references of everything above stay what they were.
+        for i in (1, 2):
+            self.add_input(f"tau_m{i}", 0.0, "N.m",
+                           f"external load torque on motor {i}, on the motor side of its "
+                           f"cable, left-hand side of eq. (12): positive opposes positive "
+                           f"qm{i}; added after the u_max saturation (a load on the shaft "
+                           f"is not limited by the actuator)", optional=True)
         self._p = defaults
         self._x = arm.equilibrium_state(0.0, 0.0, defaults)
         self._ddq = (0.0, 0.0)
@@ -161,11 +174,13 @@ class CamManipulator(CamFmu):
         if self.coupled:
             base, r, r_o = self._base()
             self._ddq = arm.accelerations(self._x, (self.u1, self.u2),
-                                          (self.tau_ext1, self.tau_ext2), self._p, base)[:2]
+                                          (self.tau_ext1, self.tau_ext2), self._p, base,
+                                          tau_m=(self.tau_m1, self.tau_m2))[:2]
             self._publish_reaction(base, r, r_o)
         else:
             self._ddq = arm.accelerations(self._x, (self.u1, self.u2),
-                                          (self.tau_ext1, self.tau_ext2), self._p)[:2]
+                                          (self.tau_ext1, self.tau_ext2), self._p,
+                                          tau_m=(self.tau_m1, self.tau_m2))[:2]
         self._publish()
 
     def on_state_restored(self):
@@ -189,7 +204,7 @@ class CamManipulator(CamFmu):
         if self.coupled:
             return self._coupled_step(current_time, step_size)
         x, ddq = arm.step(self._x, self.u1, self.u2, self.tau_ext1, self.tau_ext2,
-                          step_size, self._p)
+                          step_size, self._p, tau_m=(self.tau_m1, self.tau_m2))
         # A NaN compares false with everything; x - x is 0 only for finite values.
         if any((v - v) != 0.0 for v in x):
             self.fail(f"arm state became non-finite in the step from t={current_time:.9g} s")
@@ -201,7 +216,7 @@ class CamManipulator(CamFmu):
     def _coupled_step(self, current_time, step_size):
         base, r, r_o = self._base()
         x, ddq = arm.step(self._x, self.u1, self.u2, self.tau_ext1, self.tau_ext2,
-                          step_size, self._p, base=base)
+                          step_size, self._p, base=base, tau_m=(self.tau_m1, self.tau_m2))
         if any((v - v) != 0.0 for v in x):
             self.fail(f"arm state became non-finite in the step from t={current_time:.9g} s")
         self._x = x

@@ -241,7 +241,9 @@ PROFILES: dict[str, Profile] = {
     "manipulator": Profile(parameters=_manipulator_parameters, input_scale={
         "u1": 0.5, "u2": 0.5, "base_ax": 0.5, "base_ay": 0.5, "base_az": 0.5,
         "base_phi": 0.015, "base_theta": 0.015, "base_psi": 0.015, "base_dwx": 1.0,
-        "base_dwy": 1.0, "base_dwz": 1.0}),
+        "base_dwy": 1.0, "base_dwz": 1.0,
+        # motor-side loads: random walks like tau_ext's (the default 0.1 N.m per step)
+        "tau_m1": 0.1, "tau_m2": 0.1}),
     "quadrotor": Profile(parameters=_quadrotor_parameters, steps=400,
                          step_sizes=(1e-3, 2e-3, 5e-3),
                          input_scale={"w1": 1.5, "w2": 1.5, "w3": 1.5, "w4": 1.5,

@@ -326,3 +326,129 @@ def test_the_flexible_arm_converges_to_the_rigid_one_as_the_cables_stiffen():
     for a, b in zip(errors, errors[1:]):
         assert a / b > 5.0
     assert errors[-1] < 1e-5   # measured 2.6e-3, 2.6e-4, 2.6e-5, 2.6e-6 rad
+
+
+# ------------------------------------------------------------ motor-side load torque tau_m
+def _hold(x, u, steps, tau_ext=(0.0, 0.0), tau_m=(0.0, 0.0), p=P, h=1e-3):
+    """``steps`` steps of ``h`` with constant inputs; the states after each step."""
+    out = []
+    for _ in range(steps):
+        x, _ = cm.step(x, u[0], u[1], tau_ext[0], tau_ext[1], h, p, tau_m=tau_m)
+        out.append(x)
+    return np.array(out)
+
+
+def test_motor_side_torque_settles_like_a_reduced_u_but_acts_through_the_cable():
+    """eq. (12): tau_m is subtracted from u. At equilibrium (links held by u = G(q0)) a
+    constant tau_m deflects the links as much as the same torque on the link side, eq. (11)
+    (statics: G(q) = u - tau_m - tau_ext), but the cable carries u - tau_m instead of u, and
+    the transient differs: a link-side load accelerates the links at once, a motor-side one
+    only the motors, the links following through the cable."""
+    q0 = (0.6, 0.4)
+    g0 = cm.gravity_vector(q0, P)
+    x0 = cm.equilibrium_state(*q0, P)
+    t = (0.05, 0.02)   # G(q) = G(q0) - t has a solution near q0 (|G2| < m2 lc2 g)
+    motor = _hold(x0, g0, 20000, tau_m=t)                      # 20 s: the sag settles
+    # The same torque subtracted from u (inside the limits): the same numbers, bit for bit.
+    assert np.array_equal(motor[:2000], _hold(x0, (g0[0] - t[0], g0[1] - t[1]), 2000))
+    link = _hold(x0, g0, 20000, tau_ext=t)
+    # Both settle at rest where G(q) = G(q0) - t, q away from q0.
+    for end, twist in ((motor[-1], (0.0, 0.0)), (link[-1], t)):
+        q = (end[0], end[1])
+        g = cm.gravity_vector(q, P)
+        assert g == pytest.approx((g0[0] - t[0], g0[1] - t[1]), abs=1e-8)
+        assert max(abs(v) for v in (end[2], end[3], end[6], end[7])) < 1e-7
+        # The cable twist carries G(q) (motor side) or G(q) + tau_ext (link side).
+        assert end[4] - end[0] == pytest.approx((g[0] + twist[0]) / P.Ks1, rel=1e-6)
+        assert end[5] - end[1] == pytest.approx((g[1] + twist[1]) / P.Ks2, rel=1e-6)
+    assert motor[-1][:2] == pytest.approx(link[-1][:2], abs=1e-9)   # measured 5e-12 rad
+    assert min(abs(motor[-1][0] - q0[0]), abs(motor[-1][1] - q0[1])) > 0.1    # a real sag
+    # The transients differ: at the instant the load is applied the motor-side torque
+    # leaves the links' accelerations unchanged and decelerates the motors by t / J.
+    a0 = cm.accelerations(x0, g0, (0.0, 0.0), P)
+    am = cm.accelerations(x0, g0, (0.0, 0.0), P, tau_m=t)
+    al = cm.accelerations(x0, g0, t, P)
+    assert am[:2] == a0[:2] and al[:2] != a0[:2]
+    assert am[2] - a0[2] == pytest.approx(-t[0] / P.J1)
+    assert am[3] - a0[3] == pytest.approx(-t[1] / P.J2)
+    assert al[2:] == a0[2:]
+    # ... and over the first 0.1 s the link angles differ (measured 4.8e-4 rad: the stiff
+    # cable passes the motor-side load on within a few ms of its 81 Hz mode).
+    early = np.max(np.abs(motor[:100, :2] - link[:100, :2]))
+    assert early > 1e-4
+
+
+def test_motor_side_torque_is_applied_after_the_saturation():
+    x0 = cm.equilibrium_state(0.3, -0.2, P)
+    t = (1.0, -0.5)
+    for p in (P, RIGID):
+        loaded = cm.accelerations(x0 if p is P else cm.equilibrium_state(0.3, -0.2, p),
+                                  (50.0, -50.0), (0.0, 0.0), p, tau_m=t)
+        reduced = cm.accelerations(x0 if p is P else cm.equilibrium_state(0.3, -0.2, p),
+                                   (p.u_max - t[0], -p.u_max - t[1]), (0.0, 0.0), p)
+        assert loaded == reduced
+        stepped, _ = cm.step(x0, 50.0, -50.0, 0.0, 0.0, 1e-3, p, tau_m=t)
+        assert stepped == cm.step(x0, p.u_max - t[0], -p.u_max - t[1], 0.0, 0.0, 1e-3, p)[0]
+
+
+def test_rigid_motor_side_and_link_side_torques_are_the_same():
+    """eq. (13): motor and link are one body, so tau_m acts as tau_ext does (up to the
+    rounding of a different order of the same subtractions)."""
+    rng = random.Random(8)
+    for _ in range(200):
+        q = (rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0))
+        dq = (rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0))
+        u = (rng.uniform(-6.0, 6.0), rng.uniform(-6.0, 6.0))
+        t = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+        motor = cm.rigid_accelerations(q, dq, u, (0.0, 0.0), RIGID, tau_m=t)
+        link = cm.rigid_accelerations(q, dq, u, t, RIGID)
+        assert motor == pytest.approx(link, rel=1e-12, abs=1e-12)
+        x = (*q, *dq, *q, *dq)
+        assert cm.accelerations(x, u, (0.0, 0.0), RIGID, tau_m=t) == (*motor, *motor)
+    x = cm.equilibrium_state(0.3, -0.2, RIGID)
+    np.testing.assert_allclose(_hold(x, (0.4, -0.3), 500, tau_m=(0.2, 0.1), p=RIGID),
+                               _hold(x, (0.4, -0.3), 500, tau_ext=(0.2, 0.1), p=RIGID),
+                               rtol=1e-10, atol=1e-12)
+
+
+def test_energy_rate_with_a_motor_side_torque():
+    """dE/dt = (u - tau_m).dqm - tau_ext.dq - dissipation, flexible and rigid."""
+    rng = random.Random(9)
+    eps = 1e-6
+    for p in (P, RIGID):
+        for _ in range(100):
+            q1, q2 = rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0)
+            w1, w2 = rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0)
+            x = ((q1, q2, w1, w2, q1, q2, w1, w2) if p.rigid else
+                 (q1, q2, w1, w2, q1 + rng.uniform(-0.1, 0.1), q2 + rng.uniform(-0.1, 0.1),
+                  rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0)))
+            u = (rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0))
+            tau = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+            tau_m = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+            f = cm.derivatives(x, u, tau, p, tau_m=tau_m)
+            plus = cm.energy(tuple(a + eps * b for a, b in zip(x, f)), p)
+            minus = cm.energy(tuple(a - eps * b for a, b in zip(x, f)), p)
+            assert (plus - minus) / (2 * eps) == pytest.approx(
+                cm.power(x, u, tau, p, tau_m=tau_m), rel=1e-6, abs=1e-6)
+
+
+def test_zero_motor_side_torque_is_bit_identical_to_none():
+    rng = random.Random(10)
+    base = ((0.5, -0.3, -9.7), (1.0, 0.4, -0.6), (0.3, -0.8, 0.2), (2.0, -1.0, 0.5))
+    zero = (0.0, 0.0)
+    for p in (P, RIGID):
+        for x in _random_states(50, seed=11):
+            if p.rigid:
+                x = (*x[:4], *x[:4])
+            u = (rng.uniform(-6.0, 6.0), rng.uniform(-6.0, 6.0))
+            te = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+            assert cm.accelerations(x, u, te, p, tau_m=zero) == cm.accelerations(x, u, te, p)
+            assert (cm.accelerations(x, u, te, p, base, tau_m=zero)
+                    == cm.accelerations(x, u, te, p, base))
+            assert cm.derivatives(x, u, te, p, tau_m=zero) == cm.derivatives(x, u, te, p)
+            assert cm.power(x, u, te, p, tau_m=zero) == cm.power(x, u, te, p)
+            assert (cm.rigid_accelerations(x[:2], x[2:4], u, te, p, tau_m=zero)
+                    == cm.rigid_accelerations(x[:2], x[2:4], u, te, p))
+            for b in (None, base):
+                assert (cm.step(x, *u, *te, 2e-3, p, base=b, tau_m=zero)
+                        == cm.step(x, *u, *te, 2e-3, p, base=b))

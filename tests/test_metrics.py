@@ -289,3 +289,27 @@ def test_dominant_oscillation_of_nothing_is_nan():
                                                                          nan_ok=True), 0.0)
     hz, a = mt.dominant_oscillation(t[:10], t[:10])
     assert math.isnan(hz) and a == 0.0
+
+
+def test_chatter_counts_an_alternating_torque_and_not_a_smooth_one():
+    h = 1e-4
+    t = np.arange(0, 1.0 + h / 2, h)
+    alternating = 4.0 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_reversals(t, alternating) == pytest.approx(1 / h, rel=1e-3)
+    assert mt.torque_chatter_rms(t, alternating) == pytest.approx(8.0)
+    smooth = 3.0 * np.sin(2 * np.pi * 2.0 * t)          # 2 Hz: 4 reversals a second
+    assert mt.torque_reversals(t, smooth) == pytest.approx(4.0, abs=1.01)
+    assert mt.torque_chatter_rms(t, smooth) < 1e-5
+    # the same alternation recorded at every tenth step is hidden: the reason to count on a
+    # recording at the control step
+    assert mt.torque_chatter_rms(t[::10], alternating[::10]) == 0.0
+    assert mt.torque_reversals(t[::10], alternating[::10]) == 0.0
+    constant = np.full(len(t), 2.0) + 1e-13 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_reversals(t, constant) == 0.0       # rounding noise is not chatter
+    assert math.isnan(mt.torque_reversals(t[:2], smooth[:2]))
+    window = (0.5, 1.0)
+    assert mt.torque_reversals(t, smooth, window) == pytest.approx(4.0, abs=2.1)
+    # a controller at 1 ms recorded at 0.1 ms: each value held over ten samples
+    held = np.repeat(4.0 * (-1.0) ** np.arange(len(t) // 10 + 1), 10)[:len(t)]
+    assert mt.torque_reversals(t, held) == pytest.approx(1000.0, rel=1e-2)
+    assert mt.torque_chatter_rms(t, held) == pytest.approx(8.0)

@@ -312,7 +312,8 @@ def test_reset_returns_every_variable_and_the_state_to_instantiation(native_fmu)
 @pytest.mark.integration
 def test_fmpy_simulate_fmu_runs_a_native_twin(native_fmu):
     from fmpy import simulate_fmu
-    result = simulate_fmu(str(native_fmu("joint_reference")), stop_time=2.0, output_interval=0.01)
+    result = simulate_fmu(str(native_fmu("joint_reference")), stop_time=2.0,
+                          output_interval=0.01, start_values={"qf": 0.5, "t_step": 1.0})
     assert len(result) > 100 and np.isfinite(result["q_ref"]).all()
     assert result["q_ref"][-1] != result["q_ref"][0]
 

@@ -342,3 +342,46 @@ def test_the_rigid_arm_is_the_same_fmu_with_the_same_interface(fmus):
     for s in (rigid, flexible):
         s.terminate()
         s.freeInstance()
+
+
+def test_motor_side_torques_are_optional_inputs_declared_last(fmus):
+    """tau_m1, tau_m2 came after everything else: no older value reference moved; they act
+    as cm.step's tau_m (after the saturation), also on ddq at initialization."""
+    from cam_cosim.fmu_files import optional_inputs
+
+    arm = fmus["manipulator"]
+    by_vr = sorted(arm.md.modelVariables, key=lambda v: v.valueReference)
+    assert [v.name for v in by_vr[-2:]] == ["tau_m1", "tau_m2"]
+    assert all(v.causality == "input" and v.unit == "N.m" and float(v.start) == 0.0
+               for v in by_vr[-2:])
+    assert {"tau_m1", "tau_m2"} <= optional_inputs(arm.path)
+
+    def inputs(t):
+        return {**_arm_inputs(t), "u1": 6.0, "tau_m1": 0.3 * math.sin(3.0 * t),
+                "tau_m2": -0.2}
+
+    for rigid in (0, 1):
+        slave = FMU2Slave(guid=arm.md.guid, unzipDirectory=arm.dir,
+                          modelIdentifier=arm.md.coSimulation.modelIdentifier,
+                          instanceName=f"tau_m_{rigid}")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.setInteger([arm.vr["rigid"]], [rigid])
+        arm.set(slave, {"q1_0": 0.4, "q2_0": -0.3})
+        slave.enterInitializationMode()
+        arm.set(slave, inputs(0.0))
+        slave.exitInitializationMode()
+        p = dataclasses.replace(cm.DEFAULT_ARM, rigid=bool(rigid))
+        x = cm.equilibrium_state(0.4, -0.3, p)
+        i = inputs(0.0)
+        ddq0 = cm.accelerations(x, (i["u1"], i["u2"]), (i["tau_ext1"], i["tau_ext2"]), p,
+                                tau_m=(i["tau_m1"], i["tau_m2"]))[:2]
+        assert tuple(arm.get(slave, ["ddq1", "ddq2"]).values()) == ddq0
+        got = arm.run(slave, 0, 200, inputs)
+        slave.terminate()
+        slave.freeInstance()
+        for k, row in enumerate(got):
+            i = inputs(k * H)
+            x, ddq = cm.step(x, i["u1"], i["u2"], i["tau_ext1"], i["tau_ext2"], H, p,
+                             tau_m=(i["tau_m1"], i["tau_m2"]))
+            assert row[:10] == x + ddq

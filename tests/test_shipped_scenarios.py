@@ -47,3 +47,30 @@ def test_wide_twins_differ_from_their_base_only_in_the_widened_bounds(wide):
             assert widened[name] > expected[1]
             expected[1] = widened[name]
         assert list(pb[name]) == expected, name
+
+
+def test_the_paper_setting_study_runs_a_point_and_scores_it_against_the_paper(cli_cache):
+    """scenarios/paper_setting_study.toml: one point of the study, on the native FMUs where
+    there is a compiler (its runs are what the study is), shortened."""
+    import cam_cosim
+    from cam_cosim.metrics import compute_metrics
+    from cam_cosim.native_build import native_available
+    from cam_cosim.sweeps import sweep_points
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "paper_setting_study.toml"
+    scenario = cam_cosim.load_scenario(path, fmus="native" if native_available() else None)
+    spec = scenario.system.sweep
+    assert dict(spec.target) == {"joint1.rmse": 0.492, "joint2.rmse": 0.161}
+    names, labels, values = sweep_points(spec)
+    assert len(labels) == 756 and list(scenario.variants) == ["step_1ms", "step_05ms",
+                                                                "step_01ms"]
+    point = labels.index("cable_ks2_kd2_tanh_m0p3_none")
+    params = {n: v for n, v in zip(names, values[point]) if v == v}
+    params = {n: (int(v) if n.endswith(("rigid", "sig_tanh")) else v) for n, v in params.items()}
+    run = cam_cosim.run(scenario, "step_1ms", parameters=params, stop=1.5)
+    assert run.complete
+    m = compute_metrics(run.data, scenario.variant("step_1ms").system.metrics)
+    assert m["errors"]["joint1"]["rmse"] > 0
+    # the recording is at the finest control step, where the chatter is counted
+    assert run.data["time"][1] - run.data["time"][0] == pytest.approx(1e-4)
+    assert m["torques"]["ctrl1.tau"]["reversals_per_s"] >= 0

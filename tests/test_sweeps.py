@@ -272,3 +272,42 @@ def test_a_monte_carlo_sweep_writes_its_box_plot(tmp_path, cli_cache):
     names = {p.name for p in report.plots}
     assert "boxplot.png" in names
     assert (tmp_path / "out" / "plots" / "boxplot.png").stat().st_size > 1000
+
+
+# --------------------------------------------------------------------------- the target
+
+
+def test_a_target_parses_round_trips_and_names_its_problems(tmp_path):
+    from cam_cosim.toml_writer import dump_scenario
+
+    good = '[sweep]\npoints = [{ name = "a", "arm.Ks1" = 50.0 }]\n' \
+           'target = { "joint1.rmse" = 0.492, "joint2.max_abs_error" = 0.3 }\n'
+    system = read_scenario(_scenario(tmp_path, good))
+    assert system.sweep.target == (("joint1.rmse", 0.492), ("joint2.max_abs_error", 0.3))
+    again = tmp_path / "again.toml"
+    again.write_text(dump_scenario(system))
+    assert read_scenario(again).sweep == system.sweep
+    bad = '[sweep]\npoints = [{ name = "a", "arm.Ks1" = 50.0 }]\n' \
+          'target = { "joint9.rmse" = 1.0, "joint1.speed" = 1.0, "joint2.rmse" = -1.0 }\n'
+    problems = _problems(_scenario(tmp_path, bad))
+    _find(problems, 'sweep.target."joint9.rmse"', "joint1, joint2")
+    _find(problems, 'sweep.target."joint1.speed"', "rmse")
+    _find(problems, 'sweep.target."joint2.rmse"', "positive number")
+
+
+def test_target_distances_are_decades_and_failures_rank_last():
+    header = ["point", "name", "variant", "status", "wall_s", "j1.rmse", "j2.rmse"]
+    rows = [["0", "a", "v", "ok", "1", "0.492", "0.161"],        # on target
+            ["1", "b", "v", "ok", "1", "4.92", "0.0161"],        # one decade each way
+            ["2", "c", "v", "failed: x", "1", "nan", "nan"],
+            ["3", "d", "v", "ok", "1", "0.0", "0.161"]]          # log of 0: no distance
+    d = sw.target_distances(rows, header, (("j1.rmse", 0.492), ("j2.rmse", 0.161)))
+    assert d[0] == 0.0
+    assert d[1] == pytest.approx(1.0)
+    assert math.isinf(d[2]) and math.isinf(d[3])
+
+
+def test_tied_parameters_are_one_axis():
+    values = np.array([[1.0, 10.0, 5.0], [2.0, 20.0, 5.0], [1.0, 10.0, 6.0],
+                       [np.nan, np.nan, 6.0]])
+    assert sw._axes_of(values, ["a", "b", "c"]) == [0, 2]

@@ -165,18 +165,19 @@ fmi2Status model_exit_initialization(CamInstance *c) {
     for (int i = 0; i < ARM_STATE_SIZE; i++) S->x[i] = x[i];
     const double u[2] = {c->v.u1, c->v.u2};
     const double tau_ext[2] = {c->v.tau_ext1, c->v.tau_ext2};
+    const double tau_m[2] = {c->v.tau_m1, c->v.tau_m2};
     double acc[4];
     if (c->v.coupled) {
         ArmBase base;
         double r[3][3], r_o[3];
         if (base_motion(c, &base, r, r_o) != 0) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
-        arm_accelerations(S->x, u, tau_ext, &S->p, &base, acc, &domain_error);
+        arm_accelerations(S->x, u, tau_ext, &S->p, &base, tau_m, acc, &domain_error);
         if (domain_error) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
         S->ddq[0] = acc[0];
         S->ddq[1] = acc[1];
         if (publish_reaction(c, &base, r, r_o) != 0) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
     } else {
-        arm_accelerations(S->x, u, tau_ext, &S->p, NULL, acc, &domain_error);
+        arm_accelerations(S->x, u, tau_ext, &S->p, NULL, tau_m, acc, &domain_error);
         if (domain_error) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
         S->ddq[0] = acc[0];
         S->ddq[1] = acc[1];
@@ -207,9 +208,10 @@ static fmi2Status coupled_step(CamInstance *c, double current_time, double step_
     char error[CAM_ERROR_SIZE];
     ArmBase base;
     double r[3][3], r_o[3], x[ARM_STATE_SIZE], ddq[2];
+    const double tau_m[2] = {c->v.tau_m1, c->v.tau_m2};
     if (base_motion(c, &base, r, r_o) != 0) return cam_fail(c, ARM_MATH_DOMAIN_ERROR);
     if (arm_step(S->x, c->v.u1, c->v.u2, c->v.tau_ext1, c->v.tau_ext2, step_size, &S->p,
-                 &base, x, ddq, error) != 0)
+                 &base, tau_m, x, ddq, error) != 0)
         return cam_fail(c, "%s", error);
     if (non_finite(x))
         return cam_fail(c, "arm state became non-finite in the step from t=%.9g s",
@@ -226,8 +228,9 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
     char error[CAM_ERROR_SIZE];
     double x[ARM_STATE_SIZE], ddq[2];
     if (c->v.coupled) return coupled_step(c, current_time, step_size);
+    const double tau_m[2] = {c->v.tau_m1, c->v.tau_m2};
     if (arm_step(S->x, c->v.u1, c->v.u2, c->v.tau_ext1, c->v.tau_ext2, step_size, &S->p,
-                 NULL, x, ddq, error) != 0)
+                 NULL, tau_m, x, ddq, error) != 0)
         return cam_fail(c, "%s", error);
     if (non_finite(x))
         return cam_fail(c, "arm state became non-finite in the step from t=%.9g s",

@@ -39,7 +39,8 @@ __all__ = [
     "window_mask", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
     "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
-    "format_table", "ERROR_METRICS",
+    "torque_reversals", "torque_chatter_rms", "format_table", "ERROR_METRICS",
+    "TORQUE_METRICS",
 ]
 
 #: Per error signal, the keys :func:`compute_metrics` produces, with table labels.
@@ -405,6 +406,91 @@ def peak_abs(u) -> float:
     return float(np.max(np.abs(u))) if u.size else math.nan
 
 
+#: Per torque signal, the keys :func:`compute_metrics` produces, with table labels.
+TORQUE_METRICS = {
+    "peak_abs": "peak |u|",
+    "reversals_per_s": "reversals [1/s]",
+    "chatter_rms": "chatter (2nd diff. rms)",
+}
+
+
+def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
+    """How often a signal reverses direction, per second: the chatter count of a torque.
+
+    A reversal is where the increment changes sign, counted over the increments larger
+    than ``1e-9 * max(1, max|u|)`` (rounding noise of a constant is not a reversal, and a
+    torque held over several recorded samples -- a controller slower than the recording
+    -- is counted by its changes). A smooth oscillation of ``f`` Hz reverses ``2 f`` times
+    a second; a torque that alternates at every control step reverses once per step
+    (10 000 /s at 0.1 ms).
+
+    Count it on a recording at the control step or finer: a coarser recording samples an
+    alternating torque at every other or tenth step and hides the alternation.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), strictly increasing.
+    u : array_like
+        Samples (N m for a joint torque).
+    window : (float, float), optional
+        Count the reversals at samples inside ``[t0, t1]`` and divide by its length.
+
+    Returns
+    -------
+    float
+        Reversals per second; NaN with fewer than three samples.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    mask = window_mask(t, window)
+    idx = np.flatnonzero(mask)
+    if idx.size < 3:
+        return math.nan
+    seg = u[idx[0]:idx[-1] + 1]
+    du = np.diff(seg)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(seg))))
+    du = du[np.abs(du) > tol]
+    turns = du[:-1] * du[1:] < 0.0
+    span = float(t[idx[-1]] - t[idx[0]])
+    return float(np.count_nonzero(turns)) / span if span > 0 else math.nan
+
+
+def _changes(seg: np.ndarray) -> np.ndarray:
+    """The samples of ``seg`` where it changes (a held value counted once)."""
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(seg)))) if seg.size else 0.0
+    keep = np.ones(seg.size, dtype=bool)
+    keep[1:] = np.abs(np.diff(seg)) > tol
+    return seg[keep]
+
+
+def torque_chatter_rms(t, u, window: tuple[float, float] | None = None) -> float:
+    """Amplitude of the sample-to-sample zig-zag of a signal: RMS of ``u_k - (u_{k-1} +
+    u_{k+1}) / 2`` over the window, in the unit of ``u``.
+
+    A smooth torque gives about ``h**2 |u''| / 2`` (close to 0); one that alternates
+    between ``+a`` and ``-a`` at every control step gives ``2 a``. A value held over several
+    recorded samples counts once (the zig-zag is that of the controller's own samples).
+    Like :func:`torque_reversals`, it means something only on a recording at the control
+    step or finer.
+
+    Returns
+    -------
+    float
+        NaN with fewer than three samples in the window.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    idx = np.flatnonzero(window_mask(t, window))
+    if idx.size < 3:
+        return math.nan
+    seg = _changes(u[idx[0]:idx[-1] + 1])
+    if seg.size < 3:
+        return 0.0
+    z = seg[1:-1] - 0.5 * (seg[:-2] + seg[2:])
+    return float(np.sqrt(np.mean(z * z)))
+
+
 def step_start(reference) -> int | None:
     """Index at which a step reference reaches its final value, or None if not a step.
 
@@ -459,14 +545,16 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     -------
     dict
         ``{"unit": str, "window": [t0, t1] or None, "errors": {name: {key: float}},
-        "torques": {signal: {"peak_abs": float}}}``. An error signal with a window or a
+        "torques": {signal: {key: float}}}`` with the keys of :data:`TORQUE_METRICS`. An error signal with a window or a
         unit of its own is measured over that window and reported in that unit
         (``errors[name]["window"]``, ``errors[name]["unit"]``). Error keys are those of
         :data:`ERROR_METRICS`: RMSE, max/mean absolute error and the integrals over the
         window, in ``unit`` (errors are multiplied by ``unit_scale``); overshoot (%) and
         settling time (s after the step) over the whole record from the step, NaN when
         the reference is not a step; a window without samples (a run stopped early)
-        gives NaN. Peak torque is over the whole record, unscaled (N m for joint torques).
+        gives NaN. Peak torque is over the whole record, unscaled (N m for joint torques);
+        the chatter of a torque (:func:`torque_reversals`, :func:`torque_chatter_rms`) over
+        the window, at the recording interval.
 
     Raises
     ------
@@ -508,7 +596,10 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         errors[sig.name] = values
     torques = {}
     for i, name in enumerate(metrics.torques):
-        torques[name] = {"peak_abs": peak_abs(_column(data, name, f"metrics.torques[{i}]"))}
+        u = _column(data, name, f"metrics.torques[{i}]")
+        torques[name] = {"peak_abs": peak_abs(u),
+                         "reversals_per_s": torque_reversals(t, u, metrics.window),
+                         "chatter_rms": torque_chatter_rms(t, u, metrics.window)}
     return {"unit": metrics.unit_label,
             "window": None if metrics.window is None else list(metrics.window),
             "errors": errors, "torques": torques}
@@ -561,9 +652,10 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
                      for v in variants]
             rows.append([name, label.format(u=own)] + cells)
     for name in union("torques"):
-        cells = [_cell(metrics_by_variant[v].get("torques", {}).get(name, {}).get("peak_abs"))
-                 for v in variants]
-        rows.append([name, "peak |u|"] + cells)
+        for key, label in TORQUE_METRICS.items():
+            cells = [_cell(metrics_by_variant[v].get("torques", {}).get(name, {}).get(key))
+                     for v in variants]
+            rows.append([name, label] + cells)
     header = ["signal", "metric"] + variants
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
 
@@ -574,7 +666,8 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
 
     title = ("metrics over the whole run" if window is None
              else f"metrics over [{window[0]:g}, {window[1]:g}] s")
-    title += " (overshoot and settling from the step; peak |u| over the whole run)"
+    title += (" (overshoot and settling from the step; peak |u| over the whole run; torque "
+              "reversals and chatter at the recording interval)")
     out = [title, line(header), line(["-" * w for w in widths])]
     out += [line(r) for r in rows]
     return "\n".join(out)

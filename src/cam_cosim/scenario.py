@@ -30,6 +30,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
+from .metrics import ERROR_METRICS
 from .resolve import Scenario, resolve_scenario
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
 from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
@@ -75,8 +76,8 @@ _SIMULATION_KEYS = {
     "fmus": "the set of built-in FMUs, one of " + ", ".join(repr(s) for s in FMU_SETS),
 }
 _INSTANCE_KEYS = {
-    "fmu": ("a built-in FMU name (optionally SET:NAME, SET one of "
-            + ", ".join(FMU_SETS) + ") or a path to a .fmu file relative to the scenario"),
+    "fmu": ("a built-in FMU name or a path to a .fmu file relative to the scenario (a "
+            "built-in as SET:NAME picks a set: " + ", ".join(FMU_SETS) + ")"),
     "parameters": "an inline table of name = number, boolean or string",
     "parameters_file": "a path (relative to the scenario) to a TOML file of [INSTANCE] tables",
     "rate": "a positive integer (step every `rate` base steps)",
@@ -157,7 +158,11 @@ _SWEEP_KEYS = {
     "variants": "an array of [compare] variant names to sweep (default: all)",
     "rank_by": "an error metric (rmse, max_abs_error, mean_abs_error, iae, ise, itae, itse) "
                "whose sum over the errors ranks the variants",
+    "target": "a table of \"<error>.<metric>\" = a positive number (e.g. \"joint1.rmse\" = "
+              "0.492): the values every run is scored against",
 }
+#: Error metrics a sweep's target may name.
+ERROR_METRIC_KEYS = tuple(ERROR_METRICS)
 #: Error metrics a sweep can rank by (the keys of cam_cosim.metrics.ERROR_METRICS that are
 #: measured over a window).
 _RANKABLE = ("rmse", "max_abs_error", "mean_abs_error", "iae", "ise", "itae", "itse")
@@ -1030,7 +1035,7 @@ def _distribution(p: _Problems, value: Any, key: str) -> Distribution | None:
 
 
 def _sweep(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str],
-           out: ParsedScenario) -> SweepSpec | None:
+           out: ParsedScenario, metrics=None) -> SweepSpec | None:
     if "sweep" not in doc:
         return None
     before = p.count()
@@ -1141,11 +1146,30 @@ def _sweep(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str
                     variants.append(v)
     rank_by = _string(p, tbl, "rank_by", "sweep", _SWEEP_KEYS["rank_by"], default="rmse",
                       choices=_RANKABLE)
+    target = []
+    if "target" in tbl:
+        value = tbl["target"]
+        errors = {e.name for e in metrics.errors} if metrics is not None else set()
+        if not isinstance(value, dict) or not value:
+            p.add("sweep.target", f"expected {_SWEEP_KEYS['target']}, got {_describe(value)}")
+            value = {}
+        for name, v in value.items():
+            k = _key("sweep.target", name)
+            signal, _, metric = name.rpartition(".")
+            if signal not in errors or metric not in ERROR_METRIC_KEYS:
+                p.add(k, f"expected \"<error>.<metric>\" with an error of [metrics] ("
+                         + (", ".join(sorted(errors)) or "none") + ") and a metric of "
+                         + ", ".join(ERROR_METRIC_KEYS) + f", got {name!r}")
+            elif not _is_number(v) or not (v > 0 and math.isfinite(v)):
+                p.add(k, f"expected a positive number, got {_describe(v)}")
+            else:
+                target.append((name, float(v)))
     if p.count() > before:
         out.incomplete.add("sweep")
     return SweepSpec(grid=tuple(grid), points=tuple(points), samples=samples,
                      seed=seed if seed is not None else 0, distributions=tuple(dists),
-                     variants=tuple(variants), rank_by=rank_by or "rmse")
+                     variants=tuple(variants), rank_by=rank_by or "rmse",
+                     target=tuple(target))
 
 
 # --------------------------------------------------------------------------- overrides
@@ -1284,7 +1308,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     _check_figure_names(p, metrics, plots)
     variants = _variants(p, doc, slots, names, base_dir, out, sim.fmus)
     tune = _tune(p, doc, names, variants, out)
-    sweep = _sweep(p, doc, names, variants, out)
+    sweep = _sweep(p, doc, names, variants, out, metrics)
 
     overridden, problems = _overrides(overrides, names)
     p.items.extend(problems)

@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import CamCosimError, UsageError
 from .execution import Execution
-from .metrics import ERROR_METRICS, compute_metrics
+from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
 from .system import Distribution, Metrics, SweepSpec
@@ -52,6 +52,7 @@ from .variables import typed_value
 
 __all__ = ["sweep_points", "SweepTask", "PointResult", "SweepReport", "run_sweep",
            "metric_columns", "read_points", "read_sweep_settings", "summarize",
+           "target_distances",
            "SETTINGS_FILE", "POINTS_FILE", "FORMAT"]
 
 SETTINGS_FILE = "sweep.json"
@@ -113,9 +114,10 @@ def sweep_points(spec: SweepSpec) -> tuple[list[str], list[str], np.ndarray]:
 
 
 def metric_columns(metrics: Metrics) -> list[str]:
-    """The metric columns of ``points.csv``: ``<error>.<metric>`` and ``<torque>.peak_abs``."""
+    """The metric columns of ``points.csv``: ``<error>.<metric>`` and ``<torque>.<metric>``
+    (peak, reversals per second, chatter; :data:`cam_cosim.metrics.TORQUE_METRICS`)."""
     return ([f"{e.name}.{k}" for e in metrics.errors for k in ERROR_METRICS]
-            + [f"{t}.peak_abs" for t in metrics.torques])
+            + [f"{t}.{k}" for t in metrics.torques for k in TORQUE_METRICS])
 
 
 # --------------------------------------------------------------------------- one run
@@ -194,7 +196,7 @@ class SweepTask:
         values = []
         for column in self.columns:
             signal, _, key = column.rpartition(".")
-            group = m["torques"] if key == "peak_abs" else m["errors"]
+            group = m["torques"] if key in TORQUE_METRICS else m["errors"]
             values.append(float(group[signal][key]))
         return PointResult(STATUS_OK, wall, tuple(values))
 
@@ -304,9 +306,69 @@ def _fmt(v: float) -> str:
     return "-" if not math.isfinite(v) else f"{v:.4g}"
 
 
+def target_distances(rows, header, target: Sequence[tuple[str, float]]) -> np.ndarray:
+    """Per row, how far its metrics are from ``target``: the root mean square, over the
+    targets, of ``log10(ours / target)`` -- in decades (0.3 is a factor of 2 off on
+    average); infinite for a failed run or a missing or non-positive value."""
+    out = np.full(len(rows), np.inf)
+    cols = [header.index(name) for name, _ in target]
+    goals = np.array([v for _, v in target], dtype=float)
+    for i, r in enumerate(rows):
+        if r[3] != STATUS_OK:
+            continue
+        ours = np.array([float(r[c]) for c in cols])
+        if np.all(np.isfinite(ours)) and np.all(ours > 0):
+            out[i] = float(np.sqrt(np.mean(np.log10(ours / goals) ** 2)))
+    return out
+
+
+def _target_section(rows, header, names, values_of_row, target, torques) -> list[str]:
+    d = target_distances(rows, header, target)
+    order = np.argsort(d, kind="stable")
+    torque_cols = [(t, k) for t in torques for k in ("reversals_per_s", "chatter_rms")
+                   if f"{t}.{k}" in header]
+    lines = ["", "## Distance to the target", "",
+             "Target: " + ", ".join(f"`{n}` = {v:g}" for n, v in target)
+             + ". Distance: the root mean square over the targets of log10(ours / target),"
+               " in decades (0 is on target, 0.3 a factor 2 off on average, 1 a factor 10).",
+             "", "| rank | point | variant | distance | "
+             + " | ".join(f"`{n}`" for n, _ in target) + " | "
+             + " | ".join(f"`{t}` {k}" for t, k in torque_cols) + " | "
+             + " | ".join(f"`{n}`" for n in names) + " |",
+             "|---" * (4 + len(target) + len(torque_cols) + len(names)) + "|"]
+    for rank, i in enumerate(order[:25], start=1):
+        r = rows[i]
+        lines.append(f"| {rank} | {r[1]} | {r[2]} | {_fmt(d[i])} | "
+                     + " | ".join(_fmt(float(r[header.index(n)])) for n, _ in target) + " | "
+                     + " | ".join(_fmt(float(r[header.index(f'{t}.{k}')]))
+                                  for t, k in torque_cols) + " | "
+                     + " | ".join(_fmt(v) for v in values_of_row(i)) + " |")
+    # Which parameter moves the distance most: the spread of the best distance per value.
+    lines += ["", "Effect of each parameter: the best distance reached at each of its values "
+                  "(over everything else; a parameter moved together with an earlier one is "
+                  "not repeated).", "", "| parameter | value: best distance |", "|---|---|"]
+    table = np.array([values_of_row(i) for i in range(len(rows))], dtype=float).reshape(
+        len(rows), len(names))
+    for j in _axes_of(table, names):
+        n = names[j]
+        col = table[:, j]
+        cells = []
+        for v in np.unique(col[np.isfinite(col)]):
+            sel = col == v
+            cells.append(f"{v:g}: {_fmt(float(np.min(d[sel])))}")
+        lines.append(f"| `{n}` | " + ", ".join(cells) + " |")
+    by_variant = {}
+    for i, r in enumerate(rows):
+        by_variant[r[2]] = min(by_variant.get(r[2], np.inf), d[i])
+    lines.append("| variant | " + ", ".join(f"{v}: {_fmt(x)}" for v, x in by_variant.items())
+                 + " |")
+    return lines
+
+
 def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Sequence[str],
               labels: Mapping[str, str], names: Sequence[str], metrics: Metrics,
-              rank_by: str, title: str) -> tuple[str, dict]:
+              rank_by: str, title: str,
+              target: Sequence[tuple[str, float]] = ()) -> tuple[str, dict]:
     """``summary.md`` of a sweep's rows, and the per-point scores for the plots.
 
     Returns
@@ -384,12 +446,84 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
                          + " | ".join(_fmt(s) for s in scores[i]) + " |")
         if len(changed) > 200:
             lines.append(f"| ... {len(changed) - 200} more in points.csv |")
+    if target:
+        lines += _target_section(rows, header, names,
+                                 lambda i: values[i // n_var], target, metrics.torques)
     failures = [(r[0], r[1], r[2], r[3]) for r in rows if r[3] != STATUS_OK]
     if failures:
         lines += ["", "## Failed runs", "", "| point | variant | status |", "|---|---|---|"]
         lines += [f"| {name} | {v} | {s} |" for _, name, v, s in failures[:100]]
     return "\n".join(lines) + "\n", {"points": point_labels, "scores": scores,
                                      "values": values}
+
+
+def _axes_of(values: np.ndarray, names: Sequence[str]) -> list[int]:
+    """Columns that are axes of their own: a column that splits the rows exactly as an
+    earlier one does (two parameters moved together, such as both joints' gains) is left
+    out."""
+    seen, keep = set(), []
+    for j in range(len(names)):
+        col = values[:, j]
+        codes = tuple(np.unique(np.where(np.isfinite(col), col, np.inf),
+                                return_inverse=True)[1].ravel().tolist())
+        if codes not in seen:
+            seen.add(codes)
+            keep.append(j)
+    return keep
+
+
+def _distance_map(data: dict, names, variants, labels):
+    """The distance to the target over the two axes that move it most (the best over
+    everything else at each pair of values; the variants are an axis too), or None with
+    fewer than two axes."""
+    from .plots import new_figure
+
+    d = data["distances"].ravel()                  # (point, variant) rows
+    n_points, n_var = data["distances"].shape
+    values = np.repeat(data["values"], n_var, axis=0)
+    axis_names = list(names)
+    if n_var > 1:
+        values = np.column_stack([values, np.tile(np.arange(n_var, dtype=float), n_points)])
+        axis_names.append("variant")
+    spread = {}
+    for j in _axes_of(values, axis_names):
+        col = values[:, j]
+        u = np.unique(col[np.isfinite(col)])
+        best = [np.min(d[col == v]) for v in u]
+        finite = [x for x in best if np.isfinite(x)]
+        if len(u) > 1 and finite:
+            spread[j] = max(finite) - min(finite)
+    top = sorted(spread, key=lambda j: -spread[j])[:2]
+    if len(top) < 2:
+        return None
+    a, b = top
+
+    def ticks(j, u):
+        if axis_names[j] == "variant":
+            return [labels.get(variants[int(x)], variants[int(x)]) for x in u]
+        return [f"{x:.4g}" for x in u]
+
+    ua = np.unique(values[:, a][np.isfinite(values[:, a])])
+    ub = np.unique(values[:, b][np.isfinite(values[:, b])])
+    grid = np.full((len(ua), len(ub)), np.nan)
+    for i, x in enumerate(ua):
+        for k, y in enumerate(ub):
+            sel = (values[:, a] == x) & (values[:, b] == y)
+            if sel.any() and np.isfinite(d[sel]).any():
+                grid[i, k] = np.min(d[sel])
+    fig, ax = new_figure(6.8, 4.8)
+    image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis_r")
+    ax.set_xticks(range(len(ub)), ticks(b, ub), fontsize=8)
+    ax.set_yticks(range(len(ua)), ticks(a, ua), fontsize=8)
+    ax.set_xlabel(axis_names[b])
+    ax.set_ylabel(axis_names[a])
+    for (i, k), s in np.ndenumerate(grid):
+        ax.text(k, i, "-" if not np.isfinite(s) else f"{s:.2f}", ha="center", va="center",
+                fontsize=7, color="w")
+    fig.colorbar(image, ax=ax, label="distance to the target (decades, best over the rest)")
+    ax.set_title("distance to the target over the two axes that move it most", fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: Path):
@@ -459,6 +593,10 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
                    label=labels.get(v, v))
         ax.set_xticks(x, data["points"], rotation=45, ha="right", fontsize=8)
         written.append(("points.png", fig))
+    if "distances" in data:
+        fig = _distance_map(data, names, variants, labels)
+        if fig is not None:
+            written.append(("heatmap_target_distance.png", fig))
     paths = []
     for name, fig in written:
         ax = fig.axes[0]
@@ -585,7 +723,11 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
         evaluator.close()
     header, rows = read_points(out_dir / POINTS_FILE)
     text, data = summarize(header, rows, wanted, scenario.labels, names,
-                           scenario.system.metrics, spec.rank_by, scenario.name)
+                           scenario.system.metrics, spec.rank_by, scenario.name,
+                           spec.target)
+    if spec.target:
+        data["distances"] = target_distances(rows, header, spec.target).reshape(
+            len(data["points"]), len(wanted))
     atomic_write(out_dir / SUMMARY_FILE, text)
     report = SweepReport(out_dir=out_dir, jobs=len(jobs), done_before=done,
                          failed=sum(r[3] != STATUS_OK for r in rows), summary=text)

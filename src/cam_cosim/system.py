@@ -353,7 +353,9 @@ class SweepSpec:
     first parameter varying slowest), ``points`` (explicit points, each a name and its
     ``(parameter, value)`` pairs) or Monte Carlo (``samples`` points drawn with ``seed``
     from ``distributions``). ``variants`` limits the variants swept (empty: all);
-    ``rank_by`` is the error metric whose sum over the error signals ranks the variants.
+    ``rank_by`` is the error metric whose sum over the error signals ranks the variants;
+    ``target`` (``("joint1.rmse", 0.492), ...``) the metric values every run is scored
+    against (the paper's, say): ``summary.md`` ranks the runs by their distance to it.
     """
 
     grid: tuple[tuple[str, tuple], ...] = ()
@@ -363,6 +365,7 @@ class SweepSpec:
     distributions: tuple[tuple[str, Distribution], ...] = ()
     variants: tuple[str, ...] = ()
     rank_by: str = "rmse"
+    target: tuple[tuple[str, float], ...] = ()
 
     @property
     def mode(self) -> str:

@@ -144,6 +144,8 @@ def _sweep_doc(s) -> dict:
     if s.variants:
         doc["variants"] = list(s.variants)
     doc["rank_by"] = s.rank_by
+    if s.target:
+        doc["target"] = dict(s.target)
     return doc
 
 

@@ -170,8 +170,9 @@ static double saturate(double u, double u_max) {
 
 void arm_accelerations(const double x[ARM_STATE_SIZE], const double u[2],
                        const double tau_ext[2], const ArmParameters *p, const ArmBase *base,
-                       double out[4], int *domain_error) {
-    double u1 = saturate(u[0], p->u_max), u2 = saturate(u[1], p->u_max);
+                       const double tau_m[2], double out[4], int *domain_error) {
+    /* The motor-side load tau_m is subtracted after the saturation. */
+    double u1 = saturate(u[0], p->u_max) - tau_m[0], u2 = saturate(u[1], p->u_max) - tau_m[1];
     double te1 = tau_ext[0], te2 = tau_ext[1];
     if (base != NULL) {
         double bf[2];
@@ -365,11 +366,13 @@ static void flexible_step(const double x[ARM_STATE_SIZE], double u1, double u2,
 
 int arm_step(const double x[ARM_STATE_SIZE], double u1, double u2, double tau_ext1,
              double tau_ext2, double h_comm, const ArmParameters *p, const ArmBase *base,
-             double x_new[ARM_STATE_SIZE], double ddq[2], char error[CAM_ERROR_SIZE]) {
+             const double tau_m[2], double x_new[ARM_STATE_SIZE], double ddq[2],
+             char error[CAM_ERROR_SIZE]) {
     const double *c = p->c;
     double u_max = p->u_max;
-    u1 = u1 > u_max ? u_max : (u1 < -u_max ? -u_max : u1);
-    u2 = u2 > u_max ? u_max : (u2 < -u_max ? -u_max : u2);
+    /* Saturated, less the motor-side load tau_m (from here on "u"). */
+    u1 = (u1 > u_max ? u_max : (u1 < -u_max ? -u_max : u1)) - tau_m[0];
+    u2 = (u2 > u_max ? u_max : (u2 < -u_max ? -u_max : u2)) - tau_m[1];
     long n;
     int domain_error = 0;
     if (substep_count(h_comm, p->h_max, &n, error) != 0) return -1;

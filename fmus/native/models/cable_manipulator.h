@@ -9,8 +9,9 @@
  * joint 1; q1 is link 1's angle from the downward vertical, q2 link 2's relative to link 1,
  * both positive about body +y. tau_ext sits on the left-hand side of eq. (11) (a load
  * torque, positive opposes positive motion); u is the motor torque reflected to the joint
- * side (N.m), saturated at +-u_max. State x = (q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2) in
- * rad and rad/s.
+ * side (N.m), saturated at +-u_max; tau_m, a load on the motor side of the cables (left-hand
+ * side of eq. 12, positive opposes positive qm), is subtracted after the saturation.
+ * State x = (q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2) in rad and rad/s.
  */
 #ifndef CAM_MODELS_CABLE_MANIPULATOR_H
 #define CAM_MODELS_CABLE_MANIPULATOR_H
@@ -44,18 +45,22 @@ void arm_default(ArmParameters *p);
 /* gravity_vector(q, p): out = (G1, G2) (N.m). */
 void arm_gravity_vector(const double q[2], const ArmParameters *p, double out[2],
                         int *domain_error);
-/* accelerations(x, u, tau_ext, p, base): out = (ddq1, ddq2, ddqm1, ddqm2) (rad/s^2);
- * base NULL is Python's base=None (at rest and level). */
+/* accelerations(x, u, tau_ext, p, base, tau_m): out = (ddq1, ddq2, ddqm1, ddqm2)
+ * (rad/s^2); base NULL is Python's base=None (at rest and level). tau_m (N.m, joint side)
+ * is the load on the motor side of the cables, left-hand side of eq. (12), subtracted from
+ * the saturated u (Python's default tau_m=(0.0, 0.0) is {0.0, 0.0}). */
 void arm_accelerations(const double x[ARM_STATE_SIZE], const double u[2],
                        const double tau_ext[2], const ArmParameters *p, const ArmBase *base,
-                       double out[4], int *domain_error);
-/* step(x, u1, u2, tau_ext1, tau_ext2, h_comm, p, base): x_new (state at the end of the
- * step) and ddq (link accelerations at its end). Nonzero with the message where Python
- * raises ValueError: substep_count refusing h_comm, or math.sin of an infinite angle
- * (ARM_MATH_DOMAIN_ERROR; x_new and ddq are then meaningless). x_new may alias x. */
+                       const double tau_m[2], double out[4], int *domain_error);
+/* step(x, u1, u2, tau_ext1, tau_ext2, h_comm, p, base, tau_m): x_new (state at the end of
+ * the step) and ddq (link accelerations at its end); tau_m as in arm_accelerations.
+ * Nonzero with the message where Python raises ValueError: substep_count refusing h_comm,
+ * or math.sin of an infinite angle (ARM_MATH_DOMAIN_ERROR; x_new and ddq are then
+ * meaningless). x_new may alias x. */
 int arm_step(const double x[ARM_STATE_SIZE], double u1, double u2, double tau_ext1,
              double tau_ext2, double h_comm, const ArmParameters *p, const ArmBase *base,
-             double x_new[ARM_STATE_SIZE], double ddq[2], char error[CAM_ERROR_SIZE]);
+             const double tau_m[2], double x_new[ARM_STATE_SIZE], double ddq[2],
+             char error[CAM_ERROR_SIZE]);
 /* equilibrium_state(q1_0, q2_0, p): rest state with the cables pre-deflected. */
 void arm_equilibrium_state(double q1_0, double q2_0, const ArmParameters *p,
                            double x[ARM_STATE_SIZE], int *domain_error);

@@ -27,6 +27,12 @@ Conventions
 * ``tau_ext`` sits on the left-hand side of eq. (11) as in the paper: a positive
   ``tau_ext`` opposes positive link motion (it is a load torque, not an applied torque).
 * ``u`` is the motor torque reflected to the joint side (N.m), saturated at ``+-u_max``.
+* ``tau_m`` (optional, default 0) is a load torque on the motor side of each cable,
+  reflected to the joint side (N.m), on the left-hand side of eq. (12) like ``tau_ext`` on
+  eq. (11): positive opposes positive ``qm``. It is subtracted after the saturation (a load
+  on the shaft is not limited by the actuator): eq. (12) reads
+  ``J ddqm + D dqm + Ks (qm - q) + Kd (dqm - dq) = sat(u) - tau_m``. With rigid joints
+  (eq. 13) motor and link are one body and ``sat(u) - tau_m`` replaces ``sat(u)``.
 * The joint-2 cable is modelled like the joint-1 cable (diagonal ``Ks``): the coupling of
   ``q1`` into the joint-2 cable's length, which depends on the routing over joint 1's idler,
   is neglected as in the paper.
@@ -40,6 +46,8 @@ motor and the link turn together (``qm = q``), and eq. (11) + (12) become one eq
 motion of the links carrying the reflected motor inertia and damping::
 
     (M(q) + J) ddq + C(q, dq) dq + G(q) + D dq + tau_ext = u                     (13)
+
+(with a motor-side load ``tau_m`` the right-hand side is ``sat(u) - tau_m``)
 
 This is the plant the paper's controllers are designed on (eq. 14 lumps everything but
 ``M_bar ddq`` into ``N``), and most likely the one its Simscape model simulates; the state
@@ -326,7 +334,8 @@ def gravity_vector(q: Tuple[float, float], p: ArmParameters = DEFAULT_ARM):
 
 
 def _accel(q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2, c, u1, u2, te1, te2):
-    """Link and motor accelerations (rad/s^2) for saturated torques ``u``; hot path."""
+    """Link and motor accelerations (rad/s^2) for motor torques ``u`` (saturated, less
+    ``tau_m``); hot path."""
     a1, a2, a3, g1, g2, ij1, ij2, d1, d2, ks1, ks2, kd1, kd2 = c
     c2 = math.cos(q2)
     s2 = math.sin(q2)
@@ -347,7 +356,8 @@ def _accel(q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2, c, u1, u2, te1, te2):
 
 
 def _accel_rigid(q1, q2, dq1, dq2, c, u1, u2, te1, te2):
-    """Link accelerations (rad/s^2) of eq. (13) for saturated torques ``u``; hot path."""
+    """Link accelerations (rad/s^2) of eq. (13) for joint torques ``u`` (saturated, less
+    ``tau_m``); hot path."""
     a1, a2, a3, g1, g2, ij1, ij2, d1, d2 = c[:9]
     c2 = math.cos(q2)
     s2 = math.sin(q2)
@@ -365,7 +375,8 @@ def _accel_rigid(q1, q2, dq1, dq2, c, u1, u2, te1, te2):
 
 def rigid_accelerations(q: Tuple[float, float], dq: Tuple[float, float],
                         u: Tuple[float, float], tau_ext: Tuple[float, float],
-                        p: ArmParameters = DEFAULT_ARM):
+                        p: ArmParameters = DEFAULT_ARM,
+                        tau_m: Tuple[float, float] = (0.0, 0.0)):
     """Link accelerations ``(ddq1, ddq2)`` (rad/s^2) of the rigid arm, eq. (13).
 
     Parameters
@@ -378,13 +389,16 @@ def rigid_accelerations(q: Tuple[float, float], dq: Tuple[float, float],
         External load torques on the links (N.m), left-hand side of eq. (13).
     p : ArmParameters
         Parameters (``J`` and ``D`` are added to the links'; ``Ks``, ``Kd`` unused).
+    tau_m : (float, float)
+        Load torques on the motors (N.m, joint side), subtracted from the saturated ``u``
+        (motor and link are one body: the same as a link-side ``tau_ext``).
 
     Returns
     -------
     (float, float)
     """
-    return _accel_rigid(q[0], q[1], dq[0], dq[1], p._c, _saturate(u[0], p.u_max),
-                        _saturate(u[1], p.u_max), tau_ext[0], tau_ext[1])
+    return _accel_rigid(q[0], q[1], dq[0], dq[1], p._c, _saturate(u[0], p.u_max) - tau_m[0],
+                        _saturate(u[1], p.u_max) - tau_m[1], tau_ext[0], tau_ext[1])
 
 
 def _saturate(u: float, u_max: float) -> float:
@@ -392,7 +406,8 @@ def _saturate(u: float, u_max: float) -> float:
 
 
 def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
-                  p: ArmParameters = DEFAULT_ARM, base=None):
+                  p: ArmParameters = DEFAULT_ARM, base=None,
+                  tau_m: Tuple[float, float] = (0.0, 0.0)):
     """Accelerations ``(ddq1, ddq2, ddqm1, ddqm2)`` (rad/s^2) of eq. (11)-(12).
 
     Parameters
@@ -407,13 +422,16 @@ def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float]
         Parameters.
     base : tuple, optional
         The base's motion (see :func:`step`); default at rest and level.
+    tau_m : (float, float)
+        Load torques on the motor side of the cables (N.m, joint side), left-hand side of
+        eq. (12), subtracted from the saturated ``u``.
 
     Returns
     -------
     tuple of 4 float
         With rigid joints the motor accelerations equal the links'.
     """
-    u1, u2 = _saturate(u[0], p.u_max), _saturate(u[1], p.u_max)
+    u1, u2 = _saturate(u[0], p.u_max) - tau_m[0], _saturate(u[1], p.u_max) - tau_m[1]
     if base is not None:
         bf = base_forces((x[0], x[1]), (x[2], x[3]), p, base)
         tau_ext = (tau_ext[0] - bf[0], tau_ext[1] - bf[1])
@@ -425,7 +443,8 @@ def accelerations(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float]
 
 
 def derivatives(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
-                p: ArmParameters = DEFAULT_ARM) -> State:
+                p: ArmParameters = DEFAULT_ARM,
+                tau_m: Tuple[float, float] = (0.0, 0.0)) -> State:
     """State derivative ``dx/dt`` (first-order form of eq. 11-12).
 
     Parameters
@@ -438,18 +457,20 @@ def derivatives(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
         External load torques on the links (N.m).
     p : ArmParameters
         Parameters.
+    tau_m : (float, float)
+        Load torques on the motors (N.m, joint side), left-hand side of eq. (12).
 
     Returns
     -------
     tuple of 8 float
         ``(dq1, dq2, ddq1, ddq2, dqm1, dqm2, ddqm1, ddqm2)``.
     """
-    a = accelerations(x, u, tau_ext, p)
+    a = accelerations(x, u, tau_ext, p, tau_m=tau_m)
     return (x[2], x[3], a[0], a[1], x[6], x[7], a[2], a[3])
 
 
 def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_comm: float,
-         p: ArmParameters = DEFAULT_ARM, base=None):
+         p: ArmParameters = DEFAULT_ARM, base=None, tau_m: Tuple[float, float] = (0.0, 0.0)):
     """Advance the arm over one communication step with inputs held (fixed-step RK4).
 
     The step is split into ``n = ceil(h_comm / p.h_max)`` equal RK4 steps. With rigid
@@ -474,6 +495,10 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     base : tuple, optional
         ``(g_b, a_O, w, dw)``: gravity, the mount's inertial acceleration, the body's angular
         velocity and acceleration, in body coordinates (:data:`arm_base.Base`).
+    tau_m : (float, float)
+        Load torques on the motor side of the cables (N.m, joint side), left-hand side of
+        eq. (12): subtracted from the saturated ``u`` (with rigid joints, eq. 13, from the
+        joint torque; on a moving base the base forces still act on the links only).
 
     Returns
     -------
@@ -484,8 +509,8 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
     """
     c = p._c
     u_max = p.u_max
-    u1 = u_max if u1 > u_max else (-u_max if u1 < -u_max else u1)
-    u2 = u_max if u2 > u_max else (-u_max if u2 < -u_max else u2)
+    u1 = (u_max if u1 > u_max else (-u_max if u1 < -u_max else u1)) - tau_m[0]
+    u2 = (u_max if u2 > u_max else (-u_max if u2 < -u_max else u2)) - tau_m[1]
     n = substep_count(h_comm, p.h_max)
     if base is not None:
         return _moving_base_step(x, u1, u2, tau_ext1, tau_ext2, h_comm / n, n, p, base)
@@ -534,7 +559,7 @@ def step(x: State, u1: float, u2: float, tau_ext1: float, tau_ext2: float, h_com
 
 
 def _rigid_step(x, u1, u2, te1, te2, h, n, c):
-    """``n`` RK4 steps of ``h`` (s) of eq. (13); ``u`` already saturated."""
+    """``n`` RK4 steps of ``h`` (s) of eq. (13); ``u`` already saturated (less ``tau_m``)."""
     hh = 0.5 * h
     h6 = h / 6.0
     q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
@@ -636,12 +661,12 @@ def energy(x: State, p: ArmParameters = DEFAULT_ARM) -> float:
 
 
 def power(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
-          p: ArmParameters = DEFAULT_ARM) -> float:
+          p: ArmParameters = DEFAULT_ARM, tau_m: Tuple[float, float] = (0.0, 0.0)) -> float:
     """Rate of change of :func:`energy` (W) implied by eq. (11)-(12).
 
-    ``dE/dt = u . dqm - tau_ext . dq - D dqm^2 - Kd (dqm - dq)^2`` (sums over both joints),
-    with ``u`` saturated at ``p.u_max``; with rigid joints ``dqm = dq`` and the cable term
-    is absent.
+    ``dE/dt = (u - tau_m) . dqm - tau_ext . dq - D dqm^2 - Kd (dqm - dq)^2`` (sums over
+    both joints), with ``u`` saturated at ``p.u_max``; with rigid joints ``dqm = dq`` and the
+    cable term is absent.
 
     Parameters
     ----------
@@ -653,13 +678,15 @@ def power(x: State, u: Tuple[float, float], tau_ext: Tuple[float, float],
         External load torques (N.m).
     p : ArmParameters
         Parameters.
+    tau_m : (float, float)
+        Load torques on the motors (N.m, joint side), subtracted from the saturated ``u``.
 
     Returns
     -------
     float
     """
     _, _, dq1, dq2, _, _, dqm1, dqm2 = x
-    u1, u2 = _saturate(u[0], p.u_max), _saturate(u[1], p.u_max)
+    u1, u2 = _saturate(u[0], p.u_max) - tau_m[0], _saturate(u[1], p.u_max) - tau_m[1]
     if p.rigid:
         dqm1, dqm2 = dq1, dq2
     return (u1 * dqm1 + u2 * dqm2 - tau_ext[0] * dq1 - tau_ext[1] * dq2
