@@ -12,6 +12,9 @@ evaluation (case_a_1ms's tuning system, 5 s at 1 ms), measured in the same run, 
 * ``native, python master``: the native FMUs on the Python master (``use_lane = False``);
 * ``native, lane``: the native FMUs on the compiled stepping lane (the default).
 
+The targets are checked on the native lane over each case's full horizon (5 s, 35 s), since
+the native FMUs' cost per simulated second depends on the phase of the case.
+
 It prints us per base step, the real-time factor (simulated seconds per wall second), the
 speed-up over pythonfmu, and the master's share of a step on native FMUs,
 ``1 - lane / python master``: the part of a Python-master step that is the master's work
@@ -129,6 +132,19 @@ def main(argv=None) -> int:
             for execution, _ in arms.values():
                 execution.close()
 
+    # The native lane over each case's full horizon: the cost per simulated second of the
+    # native FMUs depends on the phase (take-off, hover, the arm's motion), so the target is
+    # measured over the whole case, not the first seconds.
+    full = {}
+    for name, file, tuning in CASES:
+        if tuning:
+            continue
+        resolved = _resolved(SCENARIOS / file, False, "native")
+        stop = resolved.system.simulation.stop
+        with Execution(resolved) as execution:
+            _timed(execution, 0.01, True)
+            full[name] = (stop, min(_timed(execution, stop, True) for _ in range(args.repeat)))
+
     print(f"B and C: {args.stop:g} s simulated per run; the Case A evaluation: its 5 s; best "
           f"of {args.repeat}, interleaved")
     header = (f"{'case':<18} {'FMUs':<22} {'us/step':>9} {'RTF':>9} {'speed-up':>9}")
@@ -154,11 +170,15 @@ def main(argv=None) -> int:
               f"{master * 100:.0f} %")
         figures[f"{name}.master_share_of_python_master_step"] = master
         if name in TARGETS:
-            rtf = stop / min(times[(name, "native, lane")])
+            horizon, wall = full[name]
+            rtf = horizon / wall
             ok = rtf >= TARGETS[name]
             ok_all &= ok
-            print(f"{'':<18} target {TARGETS[name]:g}x real time: {rtf:.1f}x "
-                  f"{'PASS' if ok else 'MISS'}")
+            print(f"{'':<18} native, lane, full {horizon:g} s: {wall:.3f} s, {rtf:.1f}x real "
+                  f"time; target {TARGETS[name]:g}x: {'PASS' if ok else 'MISS'}")
+            figures[f"{name}.native_lane_full_horizon_s"] = horizon
+            figures[f"{name}.native_lane_full_horizon_wall_s"] = wall
+            figures[f"{name}.native_lane_full_horizon_rtf"] = rtf
             figures[f"{name}.target_rtf"] = TARGETS[name]
             figures[f"{name}.target_met"] = bool(ok)
     if args.cli:

@@ -784,13 +784,14 @@ class JacobiAlgorithm(FixedStepAlgorithm):
         row_ks = None
         if observer is not None:
             sample, commit, row_flags = observer.sample, observer.commit, observer.row_flags
-            if not sampling:
-                rows_of = getattr(observer, "direct_rows", None)
-                direct = rows_of() if rows_of is not None else None
+            # Rows the lane can sample and write itself: Real columns (the recorder says).
+            rows_of = getattr(observer, "direct_rows", None)
+            direct = rows_of() if rows_of is not None else None
             if direct is not None:
-                lane.record_into(direct[0], direct[1], row_flags, direct[2])
+                lane.record_into(direct, row_flags, [u.flags for u in self._units],
+                                 [u.lazy for u in self._units])
                 row_ks = np.flatnonzero(np.frombuffer(bytes(row_flags), dtype=np.uint8)[:n])
-                base = direct[2]
+                base = direct.row
                 points = []
             else:
                 sample_any = None
@@ -806,7 +807,7 @@ class JacobiAlgorithm(FixedStepAlgorithm):
 
         def monitor_point() -> int:
             # The step of the row at which the monitor looks next: the observer writes it.
-            next_check = observer.direct_rows()[4]
+            next_check = observer.direct_rows().next_check
             j = next_check - 1 - base
             return int(row_ks[j]) if next_check > 0 and 0 <= j < len(row_ks) else n
 

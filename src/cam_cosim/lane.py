@@ -72,6 +72,9 @@ class _LanePlan(ctypes.Structure):
         ("start_ns", c_int64), ("step_ns", c_int64), ("n", c_int64),
         ("record", c_int64), ("rows", _F64P), ("row_stride", c_int64), ("row_pos", _I64P),
         ("n_row_pos", c_int64), ("row_flags", POINTER(ctypes.c_ubyte)), ("row", c_int64),
+        ("sample_flags", POINTER(POINTER(ctypes.c_ubyte))), ("lazy", _I64P),
+        ("stage", _F64P), ("out_col", _I64P), ("other_count", _I64P),
+        ("other_offset", _I64P), ("other_col", _I64P), ("other_vrs", _U32P),
         ("fail_k", c_int64), ("fail_unit", c_int64), ("fail_function", c_int64),
         ("fail_status", c_int64),
     ]
@@ -228,6 +231,9 @@ class JacobiLane:
             plan.start_ns = int(grid._start_ns)
             plan.step_ns = int(grid._step_ns)
         plan.n = int(n)
+        empty = (POINTER(ctypes.c_ubyte) * n_units)()
+        self._keep.append(empty)
+        plan.sample_flags = empty
         self._plan = plan
         self._plan_ref = ctypes.byref(plan)
         self._run = lib.lane_run
@@ -262,28 +268,75 @@ class JacobiLane:
         p = self._plan
         t = time(p.fail_k)
         if status == LANE_NON_FINITE:
+            if p.fail_unit >= 0:
+                alg._check_unit(alg._units[p.fail_unit], t)
             alg._check_all(t)
             raise AssertionError("the lane saw a non-finite output that Python did not")
         slave = alg.slaves[p.fail_unit]
         slave.time = t
         slave._fail(FUNCTION_NAMES[p.fail_function], int(p.fail_status))
 
-    def record_into(self, rows: np.ndarray, positions: np.ndarray, row_flags: bytes,
-                    row: int) -> None:
-        """Write the rows of the steps the lane runs into ``rows`` from row index ``row``
-        (what :meth:`cam_cosim.observer.Recorder.direct_rows` gives)."""
-        if rows.dtype != np.float64 or rows.ndim != 2 or not rows.flags.c_contiguous:
+    def record_into(self, rows, row_flags: bytes, sample_flags: Sequence[bytes | None],
+                    lazy: Sequence[bool]) -> None:
+        """Sample and write the rows of the steps the lane runs, in the recorder's place.
+
+        Parameters
+        ----------
+        rows : cam_cosim.observer.LaneRows
+            What :meth:`cam_cosim.observer.Recorder.direct_rows` gives.
+        row_flags : bytes
+            Indexed by ``k``: a row at ``t_k``.
+        sample_flags : sequence
+            Per instance, None or the steps at which it is sampled.
+        lazy : sequence of bool
+            Per instance: its outputs are read only for the recorder (when sampled).
+        """
+        flat = rows.flat
+        if flat.dtype != np.float64 or flat.ndim != 2 or not flat.flags.c_contiguous:
             raise ValueError("rows must be a C-contiguous 2-D float64 array")
-        pos = np.ascontiguousarray(np.asarray(positions, dtype=np.int64))
+        pos = np.ascontiguousarray(np.asarray(rows.positions, dtype=np.int64))
+        cols = np.ascontiguousarray(np.asarray(rows.out_columns, dtype=np.int64))
         flags = np.frombuffer(bytes(row_flags), dtype=np.uint8).copy()
-        self._keep += [rows, pos, flags]
+        self._keep += [flat, pos, cols, flags]
         p = self._plan
-        p.rows = rows.ctypes.data_as(POINTER(c_double))
-        p.row_stride = rows.shape[1]
+        n_units = p.n_units
+        p.rows = flat.ctypes.data_as(POINTER(c_double))
+        p.row_stride = flat.shape[1]
         p.row_pos = pos.ctypes.data_as(POINTER(c_int64))
         p.n_row_pos = len(pos)
+        p.out_col = cols.ctypes.data_as(POINTER(c_int64))
         p.row_flags = flags.ctypes.data_as(POINTER(ctypes.c_ubyte))
-        p.row = int(row)
+        p.row = int(rows.row)
+        if rows.stage is not None:
+            self._keep.append(rows.stage)
+            p.stage = rows.stage.ctypes.data_as(POINTER(c_double))
+        table = (POINTER(ctypes.c_ubyte) * n_units)()
+        for i, f in enumerate(sample_flags):
+            if f is not None and 1 in f:
+                a = np.frombuffer(bytes(f), dtype=np.uint8).copy()
+                self._keep.append(a)
+                table[i] = a.ctypes.data_as(POINTER(ctypes.c_ubyte))
+        counts, offsets, columns, vrs = [], [], [], []
+        for other in rows.others:
+            if other is None:
+                counts.append(0)
+                offsets.append(len(vrs))
+                columns.append(0)
+            else:
+                counts.append(len(other[0]))
+                offsets.append(len(vrs))
+                columns.append(int(other[1]))
+                vrs.extend(int(v) for v in other[0])
+        arrays = [np.array(counts, dtype=np.int64), np.array(offsets, dtype=np.int64),
+                  np.array(columns, dtype=np.int64), np.array(vrs or [0], dtype=np.uint32),
+                  np.array([int(bool(x)) for x in lazy], dtype=np.int64)]
+        self._keep += arrays + [table]
+        p.sample_flags = table
+        p.other_count = arrays[0].ctypes.data_as(POINTER(c_int64))
+        p.other_offset = arrays[1].ctypes.data_as(POINTER(c_int64))
+        p.other_col = arrays[2].ctypes.data_as(POINTER(c_int64))
+        p.other_vrs = arrays[3].ctypes.data_as(POINTER(c_uint))
+        p.lazy = arrays[4].ctypes.data_as(POINTER(c_int64))
         p.record = 1
 
     @property

@@ -29,14 +29,14 @@ A :class:`RowMonitor` given to the recorder looks at the rows written so far eve
 from __future__ import annotations
 
 import functools
-from typing import Protocol, Sequence
+from typing import NamedTuple, Protocol, Sequence
 
 import numpy as np
 
 from .slave import RealBuffer
 from .variables import RECORDABLE_TYPES, Variable, VariableIndex
 
-__all__ = ["Recorder", "RowMonitor", "select_variables"]
+__all__ = ["Recorder", "RowMonitor", "LaneRows", "select_variables"]
 
 
 class RowMonitor(Protocol):
@@ -101,6 +101,41 @@ def _sample_flags(n: int, every: int, rate: int) -> bytes:
     flags = (ks % rate == 0) & (next_row < np.minimum(ks + rate, n))
     flags[n] = n % every == 0
     return flags.astype(np.uint8).tobytes()
+
+
+class LaneRows(NamedTuple):
+    """The recorder's rows as a compiled lane writes them (:meth:`Recorder.direct_rows`).
+
+    Attributes
+    ----------
+    flat : numpy.ndarray
+        The rows, 2-D float64, time first.
+    stage : numpy.ndarray or None
+        The staging row, when a row is more than the outputs (None: the outputs go
+        straight into columns ``1..m``).
+    positions, out_columns : numpy.ndarray
+        ``row[out_columns[j]] = values[positions[j]]`` at each row.
+    row, n_rows, next_check : int
+        The next row index, the rows there are, the row count at which the monitor must
+        look (-1: never; :meth:`Recorder.commit` writes that row itself).
+    others : tuple
+        Per instance, None or ``(value references, column)``: its other recorded Reals,
+        read at its samples into ``stage[column:]``.
+    """
+
+    flat: np.ndarray
+    stage: np.ndarray | None
+    positions: np.ndarray
+    out_columns: np.ndarray
+    row: int
+    n_rows: int
+    next_check: int
+    others: tuple
+
+
+def _offset_in(base: np.ndarray, view: np.ndarray) -> int:
+    """Index in ``base`` where the 1-D view ``view`` starts."""
+    return (view.ctypes.data - base.ctypes.data) // base.itemsize
 
 
 class _InstanceColumns:
@@ -337,24 +372,26 @@ class Recorder:
             return bool(self._monitor.check(self._flat, self._row))
         return False
 
-    def direct_rows(self):
-        """What a compiled stepping lane needs to write rows in :meth:`commit`'s place.
+    def direct_rows(self) -> "LaneRows | None":
+        """What a compiled stepping lane needs to sample and write rows in the place of
+        :meth:`sample` and :meth:`commit`.
 
-        Only when every recorded column is a Real output copied at commit (``_direct``:
-        a row is the time and ``values[positions]``, nothing else).
-
-        Returns
-        -------
-        tuple or None
-            ``(flat, positions, row, n_rows, next_check)``: the rows as a 2-D float64 array
-            (time first), the positions in the bound values array, the next row index, the
-            number of rows, and the row count at which the monitor must look next (-1:
-            never), whose row :meth:`commit` must write itself. None when rows are not plain
-            copies.
+        Only for Real columns with the outputs copied at commit (``bind(...,
+        at_commit=True)``): a row is the time, ``values[positions]`` in ``out_columns`` and
+        the other recorded Reals (parameters, inputs) as last sampled. None when an Integer
+        or Boolean variable is recorded, or the outputs are copied at sampling.
         """
-        if not (self._bound and self._direct):
+        if not self._bound or (self.real_outputs and self._commit_pos is None):
             return None
-        return self._flat, self._commit_pos, self._row, self.n_rows, self._next_check
+        if any(col is not None and (col.int_vrs or col.bool_vrs) for col in self._columns):
+            return None
+        others = tuple(None if col is None or col.other is None
+                       else (col.other.vrs, _offset_in(self._stage, col.other.values))
+                       for col in self._columns)
+        positions = (self._commit_pos if self._commit_pos is not None
+                     else np.zeros(0, dtype=np.intp))
+        return LaneRows(self._flat, None if self._direct else self._stage, positions,
+                        self._out_columns, self._row, self.n_rows, self._next_check, others)
 
     def rows_written(self, count: int) -> None:
         """``count`` rows were written past :attr:`rows` by a lane (see :meth:`direct_rows`)."""

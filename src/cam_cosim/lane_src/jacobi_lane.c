@@ -70,6 +70,19 @@ typedef struct {
     int64_t n_row_pos;
     const unsigned char *row_flags;
     int64_t row;
+    /* per instance, NULL or its sample flags (Recorder.sample_flags): at those steps its
+     * outputs are read if they are connected to nothing (lazy[u], the Python loop's read
+     * before sampling) and its other recorded Reals into stage (other_*) */
+    const unsigned char **sample_flags;
+    int64_t *lazy;
+    /* staged rows (stage != NULL): row = stage with stage[0] = t_k and
+     * stage[out_col[j]] = outputs[row_pos[j]]; else row[1 + j] = outputs[row_pos[j]] */
+    double *stage;
+    int64_t *out_col;
+    int64_t *other_count;
+    int64_t *other_offset;   /* into other_vrs */
+    int64_t *other_col;      /* where in stage */
+    unsigned int *other_vrs;
     /* filled on a failure */
     int64_t fail_k;
     int64_t fail_unit;
@@ -112,6 +125,7 @@ static int lane_pre(LanePlan *p, int64_t k) {
     for (int64_t i = 0; i < p->n_outputs; i++) {
         if (!isfinite(p->outputs[i])) {
             p->fail_k = k;
+            p->fail_unit = -1;
             return LANE_NON_FINITE;
         }
     }
@@ -150,12 +164,53 @@ static int lane_steps(LanePlan *p, int64_t k) {
     return LANE_OK;
 }
 
+/* Recorder.sample for the instances due at k: the lazy read of outputs only the recorder
+ * wants, and the other recorded Reals into the staging row. */
+static int samples(LanePlan *p, int64_t k) {
+    for (int64_t u = 0; u < p->n_units; u++) {
+        const unsigned char *f = p->sample_flags[u];
+        if (!f || !f[k] || k % p->rate[u] != 0)
+            continue;
+        if (p->other_count[u] > 0) {
+            int s = ((GetReal)p->get_real[u])(p->components[u],
+                                              p->other_vrs + p->other_offset[u],
+                                              (size_t)p->other_count[u],
+                                              p->stage + p->other_col[u]);
+            if (s > 1)
+                return fail(p, k, u, FN_GET_REAL, s);
+        }
+        if (!p->lazy[u])
+            continue;
+        int64_t o = p->out_offset[u];
+        int s = ((GetReal)p->get_real[u])(p->components[u], p->out_vrs + o,
+                                          (size_t)p->out_count[u], p->outputs + o);
+        if (s > 1)
+            return fail(p, k, u, FN_GET_REAL, s);
+        for (int64_t i = o; i < o + p->out_count[u]; i++) {
+            if (!isfinite(p->outputs[i])) {
+                p->fail_k = k;
+                p->fail_unit = u;
+                return LANE_NON_FINITE;
+            }
+        }
+    }
+    return LANE_OK;
+}
+
 /* Recorder.commit in direct mode: the row of t_k. */
 static void write_row(LanePlan *p, int64_t k) {
     double *row = p->rows + p->row * p->row_stride;
-    row[0] = time_at(p, k);
-    for (int64_t j = 0; j < p->n_row_pos; j++)
-        row[1 + j] = p->outputs[p->row_pos[j]];
+    if (p->stage) {
+        for (int64_t j = 0; j < p->n_row_pos; j++)
+            p->stage[p->out_col[j]] = p->outputs[p->row_pos[j]];
+        p->stage[0] = time_at(p, k);
+        for (int64_t c = 0; c < p->row_stride; c++)
+            row[c] = p->stage[c];
+    } else {
+        row[0] = time_at(p, k);
+        for (int64_t j = 0; j < p->n_row_pos; j++)
+            row[1 + j] = p->outputs[p->row_pos[j]];
+    }
     p->row += 1;
 }
 
@@ -168,6 +223,8 @@ int lane_run(LanePlan *p, int64_t k_begin, int64_t k_end, int first_pre_done,
     for (int64_t k = k_begin; k < k_end; k++) {
         if (!(first_pre_done && k == k_begin)) {
             if ((s = lane_pre(p, k)) != LANE_OK)
+                return s;
+            if (p->record && (s = samples(p, k)) != LANE_OK)
                 return s;
             if (p->record && p->row_flags[k])
                 write_row(p, k);
