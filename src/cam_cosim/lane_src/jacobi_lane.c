@@ -111,16 +111,20 @@ static int fail(LanePlan *p, int64_t k, int64_t unit, int64_t function, int stat
     return LANE_FMI_ERROR;
 }
 
+/* fmi2GetReal of instance u's outputs into outputs[]. */
+static int read_outputs(LanePlan *p, int64_t k, int64_t u) {
+    int64_t o = p->out_offset[u];
+    int s = ((GetReal)p->get_real[u])(p->components[u], p->out_vrs + o,
+                                      (size_t)p->out_count[u], p->outputs + o);
+    return s > 1 ? fail(p, k, u, FN_GET_REAL, s) : LANE_OK;
+}
+
 /* Before the steps of k: read, check, transfer, set. */
 static int lane_pre(LanePlan *p, int64_t k) {
+    int s;
     for (int64_t u = 0; u < p->n_units; u++) {
-        if (k % p->rate[u] != 0 || !p->read[u])
-            continue;
-        int64_t o = p->out_offset[u];
-        int s = ((GetReal)p->get_real[u])(p->components[u], p->out_vrs + o,
-                                          (size_t)p->out_count[u], p->outputs + o);
-        if (s > 1)
-            return fail(p, k, u, FN_GET_REAL, s);
+        if (k % p->rate[u] == 0 && p->read[u] && (s = read_outputs(p, k, u)) != LANE_OK)
+            return s;
     }
     for (int64_t i = 0; i < p->n_outputs; i++) {
         if (!isfinite(p->outputs[i])) {
@@ -141,8 +145,8 @@ static int lane_pre(LanePlan *p, int64_t k) {
         if (k % p->rate[u] != 0 || p->in_count[u] == 0)
             continue;
         int64_t o = p->in_offset[u];
-        int s = ((SetReal)p->set_real[u])(p->components[u], p->in_vrs + o,
-                                          (size_t)p->in_count[u], p->inputs + o);
+        s = ((SetReal)p->set_real[u])(p->components[u], p->in_vrs + o,
+                                      (size_t)p->in_count[u], p->inputs + o);
         if (s > 1)
             return fail(p, k, u, FN_SET_REAL, s);
     }
@@ -181,11 +185,10 @@ static int samples(LanePlan *p, int64_t k) {
         }
         if (!p->lazy[u])
             continue;
+        int s = read_outputs(p, k, u);
+        if (s != LANE_OK)
+            return s;
         int64_t o = p->out_offset[u];
-        int s = ((GetReal)p->get_real[u])(p->components[u], p->out_vrs + o,
-                                          (size_t)p->out_count[u], p->outputs + o);
-        if (s > 1)
-            return fail(p, k, u, FN_GET_REAL, s);
         for (int64_t i = o; i < o + p->out_count[u]; i++) {
             if (!isfinite(p->outputs[i])) {
                 p->fail_k = k;
