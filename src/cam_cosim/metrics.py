@@ -36,7 +36,7 @@ from .errors import Problem, ScenarioError
 from .system import Metrics
 
 __all__ = [
-    "window_mask", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
+    "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
     "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
     "torque_reversals", "torque_chatter_rms", "format_table", "ERROR_METRICS",
@@ -64,6 +64,12 @@ def _tolerance(*times: float) -> float:
     # Recorded times are start + k*h, so a window edge meant to be on the grid may miss it
     # by a few ulps.
     return 1e-9 * max(1.0, *(abs(x) for x in times))
+
+
+def window_tolerance(window: tuple[float, float]) -> float:
+    """How far (s) a time may miss a window edge and still be on it (a few ulps of the
+    grid ``start + k*h``): what :func:`window_mask` and :func:`restrict_to_window` use."""
+    return _tolerance(*window)
 
 
 def window_mask(t, window: tuple[float, float] | None) -> np.ndarray:

@@ -61,7 +61,7 @@ import numpy as np
 
 from .errors import CamCosimError, ScenarioError, TuningSetupError
 from .execution import Execution
-from .metrics import restrict_to_window
+from .metrics import restrict_to_window, window_mask, window_tolerance
 from .resolve import ResolvedSystem
 from .system import Metrics, TuneSpec
 
@@ -242,18 +242,104 @@ class ObjectiveMonitor:
         self._spec = spec
         self.cutoff = float(cutoff)
         self.value = 0.0
+        self._running: list[_RunningIntegral] = []
         # Blocks count intervals from the window's first sample (row ``first_row``): check
         # when a block has just been completed.
         self.first = first_row + BLOCK + 1
 
     def check(self, rows: np.ndarray, n: int) -> bool:
-        """True once the running objective of ``rows[:n]`` exceeds the cutoff."""
-        block = rows[:n]
-        columns = (block[:, self._t],
-                   [(block[:, a], block[:, b]) for a, b in self._pairs],
-                   [block[:, c] for c in self._torques])
-        self.value = _total(columns, self._spec, whole=False)
+        """True once the running objective of ``rows[:n]`` exceeds the cutoff.
+
+        The value is :func:`_total` of ``rows[:n]`` with whole blocks only, bit for bit,
+        but computed incrementally: a block's sum never changes once it is whole, so each
+        check adds the blocks completed since the last one (O(BLOCK) per check instead of
+        O(n), which with native FMUs was most of an evaluation's time).
+        """
+        if not self._running:
+            spec = self._spec
+            self._running = (
+                [_RunningIntegral(spec.objective, spec.window, 1.0, (a, b), False)
+                 for a, b in self._pairs]
+                + ([_RunningIntegral("ise", spec.window, spec.effort_weight, (c,), True)
+                    for c in self._torques] if spec.effort_weight > 0.0 else [])
+                + ([_RunningIntegral("saturated", spec.window, spec.saturation_weight, (c,),
+                                     True, float(spec.saturation_level))
+                    for c in self._torques] if spec.saturation_weight > 0.0 else []))
+        total = 0.0
+        for r in self._running:
+            part = r.advance(rows, n, self._t)
+            total += part * r.weight if r.weighted else part
+        self.value = total
         return self.value > self.cutoff
+
+
+class _RunningIntegral:
+    """One term of :func:`_total` over growing rows, whole blocks only, incrementally.
+
+    ``columns``: ``(reference, measured)`` (the signal is their difference) or
+    ``(torque,)``. The block sums are those of :func:`_blocked_integral` on the rows so
+    far, to the bit: a new block's terms are computed from the same samples with the same
+    element-wise operations; where the window's edges make the restricted samples differ
+    from the raw rows (an interpolated sample at ``t0``, rows near or past ``t1``), the
+    full computation is done instead.
+    """
+
+    __slots__ = ("kind", "window", "weight", "weighted", "columns", "level", "blocks",
+                 "sum", "first", "lead")
+
+    def __init__(self, kind: str, window, weight: float, columns, weighted: bool,
+                 level: float = 0.0):
+        self.kind, self.window, self.weight, self.weighted = kind, window, weight, weighted
+        self.columns, self.level = columns, level
+        self.blocks = 0          # whole blocks summed so far
+        self.sum = 0.0
+        self.first = None        # index of the first row inside the window
+        self.lead = 0            # 1: the restricted samples start with an interpolated t0
+
+    def _signal(self, rows, lo, hi):
+        c = self.columns
+        return rows[lo:hi, c[0]] - rows[lo:hi, c[1]] if len(c) == 2 else rows[lo:hi, c[0]]
+
+    def advance(self, rows: np.ndarray, n: int, tcol: int) -> float:
+        t = rows[:n, tcol]
+        end = self.window[1] if self.window is not None else math.inf
+        tol = window_tolerance(self.window) if self.window is not None else 0.0
+        if self.first is None or not t[n - 1] < end - tol:
+            return self._full(rows, n, t)
+        m = n - self.first + self.lead          # restricted samples
+        whole = (m - 1) // BLOCK
+        for j in range(self.blocks, whole):
+            a = j * BLOCK
+            lo = self.first - self.lead + a     # row of restricted sample a
+            if lo < self.first:
+                return self._full(rows, n, t)
+            tw = rows[lo:lo + BLOCK + 1, tcol]
+            g = _integrand(self.kind, tw, self._signal(rows, lo, lo + BLOCK + 1), self.level)
+            terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+            self.sum += float(terms.sum())
+            self.blocks = j + 1
+        return self.sum
+
+    def _full(self, rows, n, t) -> float:
+        f = self._signal(rows, 0, n)
+        tw, fw = restrict_to_window(t, f, self.window)
+        if tw.size < 2:
+            return 0.0
+        if self.first is None and self.window is not None:
+            inside = np.flatnonzero(window_mask(t, self.window))
+            if inside.size:
+                self.first = int(inside[0])
+                self.lead = int(tw[0] != t[self.first])
+        elif self.first is None:
+            self.first, self.lead = 0, 0
+        g = _integrand(self.kind, tw, fw, self.level)
+        terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+        whole = terms.size // BLOCK
+        for j in range(self.blocks, whole):
+            a = j * BLOCK
+            self.sum += float(terms[a:a + BLOCK].sum())
+            self.blocks = j + 1
+        return self.sum
 
 
 def _one_line(exc) -> str:
