@@ -628,3 +628,24 @@ def test_the_literal_issa_uses_every_printed_form():
     with pytest.raises(OptimizerError, match="weight_rule"):
         minimize(sphere, BOX8, population=4, iterations=1, algorithm="issa",
                  weight_rule="whatever")
+
+
+def test_the_cloud_generator_gives_its_drops_and_their_degrees():
+    rng = np.random.default_rng(4)
+    x, mu = normal_cloud(rng, np.full(20000, 0.5), 0.1, 0.03, membership=True)
+    again = normal_cloud(np.random.default_rng(4), np.full(20000, 0.5), 0.1, 0.03)
+    np.testing.assert_array_equal(x, again)                 # the same drops either way
+    assert np.all((mu > 0) & (mu <= 1))
+    assert abs(x.mean() - 0.5) < 0.005
+    assert abs(x.std() - np.sqrt(0.1 ** 2 + 0.03 ** 2)) < 0.005
+    # the degree is highest at Ex, low in the tails
+    assert np.median(mu[np.abs(x - 0.5) < 0.01]) > 0.95
+    assert np.median(mu[np.abs(x - 0.5) > 0.25]) < 0.1
+
+
+def test_fig2_has_one_panel_per_entropy_pair():
+    from cam_cosim.plots import cloud_model_figure
+
+    fig = cloud_model_figure(drops=50)
+    assert len(fig.axes) == 4
+    assert [a.get_title() for a in fig.axes][0] == "Ex = 0.5, En = 0.1, He = 0.03"

@@ -264,7 +264,7 @@ def adaptive_weight(iteration: int, iterations: int, w_min: float, w_max: float,
 
 
 def normal_cloud(rng: np.random.Generator, ex: np.ndarray, en: np.ndarray,
-                 he: np.ndarray) -> np.ndarray:
+                 he: np.ndarray, membership: bool = False):
     """Forward one-dimensional normal cloud generator ``C(Ex, En, He)``, one drop per element.
 
     For each element: ``En' ~ N(En, He^2)``, then the drop ``x ~ N(Ex, En'^2)``. (The
@@ -277,16 +277,24 @@ def normal_cloud(rng: np.random.Generator, ex: np.ndarray, en: np.ndarray,
         Source of randomness (two normal draws per drop: ``En'`` first, then ``x``).
     ex, en, he : ndarray
         Expectation, entropy and hyper-entropy, broadcast together; ``en, he >= 0``.
+    membership : bool
+        Also return each drop's certainty degree ``exp(-(x - Ex)^2 / (2 En'^2))`` (what
+        the paper's Fig. 2 plots against the drop); the drops are the same either way.
 
     Returns
     -------
-    ndarray
-        The cloud drops, in the units of ``ex``.
+    ndarray, or (ndarray, ndarray)
+        The cloud drops, in the units of ``ex`` (and their degrees, in (0, 1]).
     """
     ex, en, he = np.broadcast_arrays(np.asarray(ex, float), np.asarray(en, float),
                                      np.asarray(he, float))
     en_prime = en + he * rng.standard_normal(ex.shape)
-    return ex + np.abs(en_prime) * rng.standard_normal(ex.shape)
+    drops = ex + np.abs(en_prime) * rng.standard_normal(ex.shape)
+    if not membership:
+        return drops
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = np.exp(-(drops - ex) ** 2 / (2.0 * en_prime ** 2))
+    return drops, np.where(en_prime == 0.0, 1.0, mu)
 
 
 # --------------------------------------------------------------------------- options

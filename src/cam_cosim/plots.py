@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
-__all__ = ["plot_results", "result_figures", "new_figure"]
+__all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure"]
 
 
 def new_figure(width: float = 7.0, height: float = 3.6):
@@ -42,6 +42,40 @@ def new_figure(width: float = 7.0, height: float = 3.6):
     """
     fig = Figure(figsize=(width, height), dpi=110)
     return fig, fig.add_subplot()
+
+
+def cloud_model_figure(ex: float = 0.5, entropies=(0.1, 0.3), hyper=(0.03, 0.1),
+                       drops: int = 500, seed: int = 0) -> Figure:
+    """The paper's Fig. 2: clouds of the one-dimensional normal cloud generator.
+
+    One panel per (entropy ``En``, hyper-entropy ``He``) pair, ``drops`` drops each, the
+    certainty degree of each drop against its value (:func:`cam_cosim.optimize.normal_cloud`,
+    the generator ISSA's leaders use). The defaults are the paper's: ``Ex = 0.5``, ``En``
+    0.1 and 0.3, ``He`` 0.03 and 0.1, 500 drops.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from .optimize import normal_cloud
+
+    rng = np.random.default_rng(seed)
+    fig = Figure(figsize=(8.0, 6.0))
+    axes = fig.subplots(len(entropies), len(hyper), sharex=True, sharey=True)
+    for i, en in enumerate(entropies):
+        for j, he in enumerate(hyper):
+            ax = np.atleast_2d(axes)[i, j]
+            x, mu = normal_cloud(rng, np.full(drops, ex), en, he, membership=True)
+            ax.scatter(x, mu, s=4, alpha=0.6)
+            ax.set_title(f"Ex = {ex:g}, En = {en:g}, He = {he:g}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+    for ax in np.atleast_2d(axes)[-1]:
+        ax.set_xlabel("drop x")
+    for ax in np.atleast_2d(axes)[:, 0]:
+        ax.set_ylabel("certainty degree")
+    fig.suptitle(f"Fig. 2: clouds of the normal cloud generator ({drops} drops each)")
+    fig.tight_layout()
+    return fig
 
 
 def _column(data: np.ndarray, name: str) -> np.ndarray | None:
