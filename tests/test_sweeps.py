@@ -311,3 +311,32 @@ def test_tied_parameters_are_one_axis():
     values = np.array([[1.0, 10.0, 5.0], [2.0, 20.0, 5.0], [1.0, 10.0, 6.0],
                        [np.nan, np.nan, 6.0]])
     assert sw._axes_of(values, ["a", "b", "c"]) == [0, 2]
+
+
+@pytest.mark.integration
+def test_cli_sweep_tried_small_stop_variant_samples_and_points(tmp_path, cli_cache, capsys):
+    mc = _scenario(tmp_path, '[sweep]\nsamples = 50\nseed = 1\n'
+                             'distributions = { "arm.m1" = ["uniform", 0.07, 0.13] }\n',
+                   stop=0.2)
+    out = tmp_path / "mc"
+    assert main(["sweep", str(mc), "--out", str(out), "--workers", "1", "--no-progress",
+                 "--no-plots", "--samples", "2", "--variant", "pid_hand",
+                 "--stop", "0.1"]) == 0
+    header, rows = sw.read_points(out / "points.csv")
+    assert [(r[1], r[2]) for r in rows] == [("mc0000", "pid_hand"), ("mc0001", "pid_hand")]
+    # the first two draws of the 50-sample study, at the shorter stop
+    full = sw.sweep_points(read_scenario(mc).sweep)[2][:2]
+    assert [float(r[5]) for r in rows] == list(full[:, 0])
+    assert main(["sweep", str(mc), "--out", str(tmp_path / "bad"), "--points", "2",
+                 "--no-progress"]) == 2
+    assert "--samples" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+    grid = _scenario(tmp_path, '[sweep]\ngrid = { "arm.D1" = [0.03, 0.06, 0.09], '
+                               '"arm.D2" = [0.02, 0.05] }\nvariants = ["pid_hand"]\n',
+                     stop=0.1)
+    out = tmp_path / "grid"
+    assert main(["sweep", str(grid), "--out", str(out), "--workers", "1", "--no-progress",
+                 "--points", "3"]) == 0
+    header, rows = sw.read_points(out / "points.csv")
+    assert [r[1] for r in rows] == ["g0000", "g0001", "g0002"]
+    assert (out / "plots" / "points.png").is_file()     # the first points are no grid

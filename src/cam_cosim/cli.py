@@ -154,14 +154,16 @@ def _cmd_sweep(args) -> int:
     if scenario_path is None:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [sweep] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, fmus=args.fmus)
+    scenario = load_scenario(scenario_path, stop=args.stop, variants=args.variant,
+                             fmus=args.fmus)
     _warn(scenario.warnings)
     if scenario.system.sweep is None:
         raise UsageError.single("SCENARIO", f"{scenario_path} has no [sweep] table")
     out = args.resume or args.out or default_out_dir(scenario.name, prefix="sweep_")
     report = api.sweep(scenario, out, workers=args.workers, scheduler=args.scheduler,
                        resume=args.resume is not None, progress=not args.no_progress,
-                       plots=not args.no_plots)
+                       plots=not args.no_plots, variants=args.variant,
+                       samples=args.samples, points=args.points)
     return EXIT_FAILED if report.failed == report.jobs else EXIT_OK
 
 
@@ -286,6 +288,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="run on this Dask distributed scheduler (tcp://HOST:PORT)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--stop", type=float, metavar="T",
+                   help="override the stop time (s) of every run (windows are clipped)")
+    p.add_argument("--variant", action="append", metavar="NAME",
+                   help="sweep only this [compare] variant (repeatable)")
+    p.add_argument("--samples", type=int, metavar="N",
+                   help="a Monte Carlo study: draw N points instead of [sweep] samples")
+    p.add_argument("--points", type=int, metavar="N",
+                   help="a grid or explicit points: run only the first N points")
     _fmus_option(p)
     p.set_defaults(func=_cmd_sweep)
 

@@ -35,7 +35,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -617,7 +617,9 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
 
 def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | None = None,
               scheduler=None, resume: bool = False, progress: bool = True,
-              plots: bool = True, echo: Callable[[str], None] = print) -> SweepReport:
+              plots: bool = True, echo: Callable[[str], None] = print,
+              variants: Sequence[str] | None = None, samples: int | None = None,
+              points: int | None = None) -> SweepReport:
     """Run every swept variant at every point of the scenario's ``[sweep]``.
 
     Parameters
@@ -637,6 +639,14 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     plots : bool
         Write the PNG plots.
     echo : callable
+    variants : sequence of str, optional
+        Sweep these variants instead of ``[sweep] variants`` (``--variant``).
+    samples : int, optional
+        A Monte Carlo sweep draws this many points instead of ``samples`` (``--samples``;
+        the first draws are the same: one generator, column by column, so a smaller study
+        is not a prefix of a larger one unless it has one parameter).
+    points : int, optional
+        A grid or explicit points: run only the first ``points`` points (``--points``).
 
     Returns
     -------
@@ -654,13 +664,32 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     spec = scenario.system.sweep
     if spec is None:
         raise UsageError.single("sweep", f"{scenario.system.file} has no [sweep] table")
-    wanted = list(spec.variants) or list(scenario.variants)
+    if samples is not None:
+        if spec.mode != "montecarlo":
+            raise UsageError.single("--samples", "the sweep is not a Monte Carlo study "
+                                                 "(use --points for a grid or points)")
+        if not 1 <= int(samples):
+            raise UsageError.single("--samples", f"expected an integer >= 1, got {samples}")
+        spec = replace(spec, samples=int(samples))
+    if points is not None:
+        if spec.mode == "montecarlo":
+            raise UsageError.single("--points", "a Monte Carlo study takes --samples")
+        if not 1 <= int(points):
+            raise UsageError.single("--points", f"expected an integer >= 1, got {points}")
+    wanted = list(variants or ()) or list(spec.variants) or list(scenario.variants)
     missing = [v for v in wanted if v not in scenario.variants]
     if missing:
         raise UsageError.single("sweep.variants", f"variant(s) {', '.join(missing)} not "
                                                   "loaded")
     variants = {v: scenario.variants[v] for v in wanted}
     names, labels, values = sweep_points(spec)
+    if points is not None and int(points) < len(labels):
+        # The first points of a grid are no grid: from here on they are explicit points
+        # (summarized and plotted as such), named as in the grid.
+        labels, values = labels[:int(points)], values[:int(points)]
+        spec = replace(spec, grid=(), points=tuple(
+            (label, tuple((n, v) for n, v in zip(names, row) if not math.isnan(v)))
+            for label, row in zip(labels, values)))
     out_dir = Path(out_dir)
     source = scenario.system.file
     fp = _fingerprint(source, variants, names, labels, values, spec.rank_by)
