@@ -121,9 +121,11 @@ def test_a_c_twin_using_an_undeclared_variable_fails_to_build_naming_it(tmp_path
     shutil.copytree(native_build.native_sources_dir().parent, sources,
                     ignore=shutil.ignore_patterns("__pycache__"))
     pid_c = sources / "native" / "pid.c"
-    pid_c.write_text(pid_c.read_text().replace("p[0] = c->v.kp;", "p[0] = c->v.kp_renamed;"))
+    text = pid_c.read_text()
+    assert "c->v.q_ref" in text
+    pid_c.write_text(text.replace("c->v.q_ref", "c->v.q_ref_renamed"))
     monkeypatch.setattr(native_build, "fmu_sources_dir", lambda: sources)
-    with pytest.raises(BuildError, match="kp_renamed"):
+    with pytest.raises(BuildError, match="q_ref_renamed"):
         native_build.build_native("pid", tmp_path / "out")
 
 
@@ -349,3 +351,13 @@ def test_a_c_host_runs_a_native_twin_with_no_environment(native_fmu, tmp_path):
         expected.append(tau)
     # %.17g in the host's output reads back exactly
     np.testing.assert_array_equal(rows[:, 1], expected)
+
+
+def test_a_controllers_coefficient_parameters_reach_the_header_in_order():
+    from cam_cosim_fmus.pid import CamPid
+
+    header = native_interface.generate_header(native_interface.interface_of(CamPid), "{0}")
+    assert "#define JC_N_PARAMETERS 7" in header
+    lines = [line.strip() for line in header.splitlines() if "(cam_p_)[" in line]
+    assert lines[0].startswith("(cam_p_)[0] = (double)(cam_c_)->v.kp;")
+    assert lines[-1].startswith("(cam_p_)[6] = (double)(cam_c_)->v.use_dq;")

@@ -90,6 +90,10 @@ __all__ = [
     "gauss_seidel_order",
 ]
 
+# Steps the compiled lane runs in one call at most (a few tens of ms with native FMUs), so
+# that Python handles a pending signal soon.
+_LANE_CHUNK = 20_000
+
 # Beyond this period (lcm of the rates, in base steps) the instances due at a step are
 # computed on the fly instead of from a table.
 _MAX_DUE_TABLE = 4096
@@ -843,7 +847,8 @@ class JacobiAlgorithm(FixedStepAlgorithm):
                 else:
                     p += 1
                     point = points[p]
-            k_next = min(point, next_event, n)
+            # At most _LANE_CHUNK steps per call: a signal (Ctrl-C) is seen between calls.
+            k_next = min(point, next_event, n, k + _LANE_CHUNK)
             # The pre part of the next observer point can go with this run, unless an
             # event comes first at that step.
             last_pre = k_next < n and k_next == point and k_next != next_event

@@ -26,8 +26,6 @@ import ctypes
 import hashlib
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
 import threading
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
@@ -38,7 +36,8 @@ import numpy as np
 
 from .errors import BuildError
 from .fmu_catalog import cache_dir
-from .native_build import CFLAGS, NoCompilerError, find_compiler
+from .native_build import (CFLAGS, NoCompilerError, compile_shared_library, find_compiler,
+                           shared_library_suffix)
 from .native_interface import GENERATION_TOOL
 
 __all__ = ["LANE_OK", "LANE_FMI_ERROR", "LANE_NON_FINITE", "FUNCTION_NAMES", "lane_enabled",
@@ -85,20 +84,12 @@ def lane_enabled() -> bool:
     return os.environ.get("CAM_COSIM_LANE", "1").strip() not in ("0", "off", "no", "false")
 
 
-def _suffix() -> str:
-    return {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
-
-
 def _build(folder: Path, cc: list[str]) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    target = folder / f"cam_cosim_lane{_suffix()}"
+    target = folder / f"cam_cosim_lane{shared_library_suffix()}"
     with tempfile.TemporaryDirectory(prefix="cam_cosim_lane_") as tmp:
-        out = Path(tmp) / target.name
-        done = subprocess.run(cc + list(CFLAGS) + [str(_SOURCE), "-lm", "-o", str(out)],
-                              capture_output=True, text=True, timeout=300)
-        if done.returncode != 0:
-            raise BuildError("compiling the stepping lane failed:\n"
-                             + (done.stderr or done.stdout).strip()[-4000:])
+        out = compile_shared_library(cc, [_SOURCE], [], Path(tmp) / target.name,
+                                     "the stepping lane")
         partial = folder / f".{target.name}.{os.getpid()}.tmp"
         shutil.copy2(out, partial)
         os.replace(partial, target)
@@ -118,7 +109,7 @@ def lane_library():
         h = hashlib.sha256(_SOURCE.read_bytes())
         h.update(" ".join(cc + list(CFLAGS)).encode())
         folder = cache_dir() / "lane" / h.hexdigest()[:12]
-        path = folder / f"cam_cosim_lane{_suffix()}"
+        path = folder / f"cam_cosim_lane{shared_library_suffix()}"
         if not path.is_file():
             path = _build(folder, cc)
         lib = ctypes.CDLL(str(path))
@@ -167,25 +158,11 @@ class JacobiLane:
         def ptr(a, ctype):
             return a.ctypes.data_as(POINTER(ctype))
 
-        out_vrs, out_offset, out_count, read = [], [], [], []
-        in_vrs, in_offset, in_count = [], [], []
-        for u in units:
-            if u.out_buf is not None:
-                out_offset.append(u.out_slice.start)
-                out_count.append(len(u.out_buf))
-                out_vrs_u = u.out_buf.vrs
-            else:
-                out_offset.append(0)
-                out_count.append(0)
-                out_vrs_u = ()
-            read.append(1 if u.read_buf is not None else 0)
-            out_vrs.extend(out_vrs_u)
-            if u.in_buf is not None:
-                in_offset.append(u.in_slice.start)
-                in_count.append(len(u.in_buf))
-            else:
-                in_offset.append(0)
-                in_count.append(0)
+        out_offset = [u.out_slice.start if u.out_buf is not None else 0 for u in units]
+        out_count = [len(u.out_buf) if u.out_buf is not None else 0 for u in units]
+        read = [1 if u.read_buf is not None else 0 for u in units]
+        in_offset = [u.in_slice.start if u.in_buf is not None else 0 for u in units]
+        in_count = [len(u.in_buf) if u.in_buf is not None else 0 for u in units]
         # vrs laid out like outputs[] / inputs[] (each unit's slice at its offset)
         flat_out = np.zeros(len(algorithm.outputs), dtype=np.uint32)
         flat_in = np.zeros(len(algorithm.inputs), dtype=np.uint32)

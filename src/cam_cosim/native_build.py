@@ -35,7 +35,8 @@ from .errors import BuildError, UsageError
 from .fmu_catalog import BUILTIN_FMUS, cache_dir, fmu_sources_dir
 
 __all__ = ["NoCompilerError", "CFLAGS", "find_compiler", "native_sources_dir",
-           "native_available", "build_native", "ensure_native"]
+           "native_available", "shared_library_suffix", "compile_shared_library",
+           "build_native", "ensure_native"]
 
 #: Compiler flags of every native FMU: C99, optimised, no fused multiply-add contraction.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
@@ -129,12 +130,30 @@ def _content_key(name: str, cc: list[str]) -> str:
     return h.hexdigest()[:12]
 
 
-def _shared_library_suffix() -> str:
-    if sys.platform == "win32":
-        return ".dll"
-    if sys.platform == "darwin":
-        return ".dylib"
-    return ".so"
+def shared_library_suffix() -> str:
+    """The file ending of a shared library on this platform."""
+    return {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+
+
+def compile_shared_library(cc: list[str], sources, include_dirs, target: Path,
+                           what: str) -> Path:
+    """Compile C sources into the shared library ``target`` with :data:`CFLAGS`.
+
+    Raises
+    ------
+    BuildError
+        Naming ``what`` and carrying the compiler's message, if it fails.
+    """
+    command = (cc + list(CFLAGS) + [f"-I{d}" for d in include_dirs]
+               + [str(p) for p in sources] + ["-lm", "-o", str(target)])
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise BuildError(f"compiling {what} failed: {exc}") from exc
+    if done.returncode != 0:
+        raise BuildError(f"compiling {what} failed:\n"
+                         + (done.stderr or done.stdout).strip()[-4000:])
+    return target
 
 
 def build_native(name: str, out_dir: str | os.PathLike) -> Path:
@@ -179,19 +198,11 @@ def build_native(name: str, out_dir: str | os.PathLike) -> Path:
             native_interface.generate_header(interface, guid))
         (generated / "cam_constants.h").write_text(
             native_interface.generate_constants_header())
-        library = stage / f"{identifier}{_shared_library_suffix()}"
+        library = stage / f"{identifier}{shared_library_suffix()}"
         fmi_headers = Path(fmpy.__file__).parent / "c-code"
-        command = (cc + list(CFLAGS)
-                   + [f"-I{generated}", f"-I{root / 'common'}", f"-I{root / 'models'}",
-                      f"-I{fmi_headers}"]
-                   + [str(p) for p in _c_sources(name)] + ["-lm", "-o", str(library)])
-        try:
-            done = subprocess.run(command, capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.SubprocessError) as exc:
-            raise BuildError(f"compiling the native {name} FMU failed: {exc}") from exc
-        if done.returncode != 0:
-            raise BuildError(f"compiling the native {name} FMU failed:\n"
-                             + (done.stderr or done.stdout).strip()[-4000:])
+        compile_shared_library(cc, _c_sources(name),
+                               [generated, root / "common", root / "models", fmi_headers],
+                               library, f"the native {name} FMU")
         archive = stage / f"{identifier}.fmu"
         with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml",

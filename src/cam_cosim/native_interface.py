@@ -263,7 +263,24 @@ def generate_header(interface: NativeInterface, guid: str) -> str:
         lines.append(f'    {{"{v.name}", {kind}, {causality[v.causality]}, '
                      f"offsetof(CamVariables, {v.name}), {start}, {lo[0]}, {lo[1]}, "
                      f"{hi[0]}, {hi[1]}}},")
-    lines += ["};", "", '#include "cam_constants.h"', "", "#endif", ""]
+    lines += ["};", ""]
+    # A joint controller's coefficient_parameters (fmu_base.JointControllerFmu): the
+    # parameters its coefficients are a function of, in order.
+    coefficient = tuple(getattr(type(interface.instance), "coefficient_parameters", ()))
+    if coefficient:
+        known = {v.name for v in interface.variables}
+        unknown = [n for n in coefficient if n not in known]
+        if unknown:
+            raise BuildError(f"{interface.class_name}.coefficient_parameters names "
+                             f"{unknown}, which it does not declare")
+        lines += ["/* CamFmu subclass coefficient_parameters, in order */",
+                  f"#define JC_N_PARAMETERS {len(coefficient)}",
+                  # argument names no FMU variable can have (a field may be called p)
+                  "#define JC_PARAMETERS(cam_c_, cam_p_) do { \\"]
+        lines += [f"        (cam_p_)[{i}] = (double)(cam_c_)->v.{n}; \\"
+                  for i, n in enumerate(coefficient)]
+        lines += ["    } while (0)", ""]
+    lines += ['#include "cam_constants.h"', "", "#endif", ""]
     return "\n".join(lines)
 
 

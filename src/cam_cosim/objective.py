@@ -143,6 +143,12 @@ def _integrand(kind: str, t: np.ndarray, e: np.ndarray, level: float = 0.0) -> n
     raise ValueError(f"unknown integrand {kind!r}")
 
 
+def _terms(kind: str, t: np.ndarray, f: np.ndarray, level: float) -> np.ndarray:
+    """The trapezoid's terms of ``integrand(kind)`` on consecutive samples."""
+    g = _integrand(kind, t, f, level)
+    return 0.5 * (g[1:] + g[:-1]) * np.diff(t)
+
+
 def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bool,
                       level: float = 0.0) -> float:
     """Trapezoid of ``integrand(kind)`` over the window, summed block by block.
@@ -153,8 +159,7 @@ def _blocked_integral(t: np.ndarray, f: np.ndarray, kind: str, window, whole: bo
     tw, fw = restrict_to_window(t, f, window)
     if tw.size < 2:
         return 0.0
-    g = _integrand(kind, tw, fw, level)
-    terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+    terms = _terms(kind, tw, fw, level)
     n = terms.size if whole else (terms.size // BLOCK) * BLOCK
     total = 0.0
     for a in range(0, n, BLOCK):
@@ -313,9 +318,8 @@ class _RunningIntegral:
             lo = self.first - self.lead + a     # row of restricted sample a
             if lo < self.first:
                 return self._full(rows, n, t)
-            tw = rows[lo:lo + BLOCK + 1, tcol]
-            g = _integrand(self.kind, tw, self._signal(rows, lo, lo + BLOCK + 1), self.level)
-            terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+            terms = _terms(self.kind, rows[lo:lo + BLOCK + 1, tcol],
+                           self._signal(rows, lo, lo + BLOCK + 1), self.level)
             self.sum += float(terms.sum())
             self.blocks = j + 1
         return self.sum
@@ -332,8 +336,7 @@ class _RunningIntegral:
                 self.lead = int(tw[0] != t[self.first])
         elif self.first is None:
             self.first, self.lead = 0, 0
-        g = _integrand(self.kind, tw, fw, self.level)
-        terms = 0.5 * (g[1:] + g[:-1]) * np.diff(tw)
+        terms = _terms(self.kind, tw, fw, self.level)
         whole = terms.size // BLOCK
         for j in range(self.blocks, whole):
             a = j * BLOCK

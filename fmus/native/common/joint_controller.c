@@ -3,11 +3,20 @@
 
 #include "joint_controller.h"
 
-fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key,
-                                         const double *parameters, size_t n, double h,
+/* Compiled into every native FMU; only a joint controller has coefficient parameters. */
+#ifdef JC_N_PARAMETERS
+
+#if JC_N_PARAMETERS > JC_MAX_PARAMETERS
+#error "coefficient_parameters longer than JC_MAX_PARAMETERS"
+#endif
+
+fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key, double h,
                                          int has_time, double t, CoefficientFunction make,
                                          void *coefficients) {
-    int same = key->valid && key->n == n;
+    double parameters[JC_N_PARAMETERS];
+    const size_t n = JC_N_PARAMETERS;
+    JC_PARAMETERS(c, parameters);
+    int same = key->valid;
     for (size_t i = 0; same && i < n; i++)
         same = !(parameters[i] != key->parameters[i]);
     if (!same || fabs(h - key->h) > PY_fmu_base_STEP_RTOL * key->h) {
@@ -19,9 +28,19 @@ fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key
         }
         key->valid = 1;
         key->h = h;
-        key->n = n;
         for (size_t i = 0; i < n; i++)
             key->parameters[i] = parameters[i];
     }
     return fmi2OK;
 }
+
+fmi2Status joint_controller_exit_initialization(CamInstance *c, JointControllerKey *key,
+                                                CoefficientFunction make,
+                                                void *coefficients) {
+    fmi2Status status = cam_check_range(c);
+    if (status != fmi2OK) return status;
+    return joint_controller_coefficients(c, key, MODEL_DEFAULT_STEP, 0, 0.0, make,
+                                         coefficients);
+}
+
+#endif

@@ -18,7 +18,6 @@
 typedef struct {
     int valid;
     double h;
-    size_t n;
     double parameters[JC_MAX_PARAMETERS];
 } JointControllerKey;
 
@@ -26,10 +25,17 @@ typedef struct {
 typedef int (*CoefficientFunction)(const double *parameters, double h, void *coefficients,
                                    char error[CAM_ERROR_SIZE]);
 
-/* JointControllerFmu.coefficients(h, t): has_time = 0 is "at initialization". */
-fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key,
-                                         const double *parameters, size_t n, double h,
+/* JointControllerFmu.coefficients(h, t) of the controller being built: its
+ * coefficient_parameters (JC_PARAMETERS, generated from the adapter) and h;
+ * has_time = 0 is "at initialization". */
+fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key, double h,
                                          int has_time, double t, CoefficientFunction make,
                                          void *coefficients);
+
+/* JointControllerFmu.exit_initialization_mode: the range check, then the coefficients at
+ * the default step (the gains are validated now rather than at the first step). */
+fmi2Status joint_controller_exit_initialization(CamInstance *c, JointControllerKey *key,
+                                                CoefficientFunction make,
+                                                void *coefficients);
 
 #endif
