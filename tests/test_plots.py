@@ -99,4 +99,36 @@ def test_a_variant_without_the_signals_is_left_out():
     other = np.zeros(3, dtype=[("time", "f8"), ("x.y", "f8")])
     figures = dict(result_figures({"a": RESULTS["a"], "z": other}, METRICS, LABELS))
     legend = [t.get_text() for t in figures["joint1_angle.png"].axes[0].get_legend().get_texts()]
-    assert legend == ["reference", "FNTSMC-LESO"]
+    assert legend == ["reference", "FNTSMC-LESO", "metrics window"]
+
+
+def test_a_tiny_trace_beside_a_large_one_gets_a_panel_of_its_own_and_is_seen():
+    t = np.linspace(0.0, 2.0, 401)
+    runs = {}
+    for name, size in (("small", 1e-3), ("large", 1.0)):
+        d = np.zeros(len(t), dtype=[("time", "f8"), ("ref.q", "f8"), ("arm.q", "f8"),
+                                    ("c.tau", "f8"), ("c.x[1]/y", "f8")])
+        d["time"] = t
+        d["arm.q"] = -size * np.sin(6 * t)       # e = size * sin(6 t)
+        d["c.tau"] = size * np.cos(6 * t)
+        runs[name] = d
+    figures = dict(result_figures(runs, METRICS, {"small": "tiny", "large": "big"},
+                                  captions={"joint1_error.png": "Fig. 9: errors"}))
+    colors = {}
+    for name in ("joint1_error.png", "joint1_error_window.png", "torque_c_tau.png"):
+        axes = figures[name].axes
+        assert len(axes) == 2, name                  # one panel per variant
+        assert axes[0].get_shared_x_axes().joined(axes[0], axes[1])
+        for ax in axes:
+            line = ax.get_lines()[0]
+            y = np.asarray(line.get_ydata())
+            lo, hi = ax.get_ylim()
+            # Each trace fills most of its own panel: the tiny one is not a flat line.
+            assert (y.max() - y.min()) > 0.5 * (hi - lo), (name, line.get_label())
+            colors.setdefault(line.get_label(), line.get_color())
+            assert colors[line.get_label()] == line.get_color()   # one colour per variant
+    assert figures["joint1_error.png"].axes[0].get_title().startswith("Fig. 9: errors")
+    # Traces of one size share one panel; the metrics window is shaded.
+    same = dict(result_figures(RESULTS, METRICS, LABELS))["joint1_error.png"]
+    assert len(same.axes) == 1
+    assert any(p.get_label() == "metrics window" for p in same.axes[0].patches)

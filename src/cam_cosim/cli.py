@@ -1,7 +1,7 @@
 """The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
 Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep``, ``animate``,
-``export`` and ``host-env``;
+``export``, ``report`` and ``host-env``;
 ``--help`` on each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
@@ -24,6 +24,7 @@ from .fmu_catalog import FMU_SETS, in_set, parse_builtin
 from .fmu_files import model_description
 from .native_interface import fmu_set_of
 from .hosting import host_environment
+from .report import write_report
 from .results import default_out_dir
 from .system import OPTIMIZERS
 from .scenario import load_scenario
@@ -188,6 +189,12 @@ def _cmd_export(args) -> int:
     return EXIT_OK
 
 
+def _cmd_report(args) -> int:
+    path = write_report(args.results)
+    print(path)
+    return EXIT_OK
+
+
 def _cmd_host_env(args) -> int:
     for key, value in host_environment().items():
         print(f"export {key}={shlex.quote(value)}" if args.shell else f"{key}={value}")
@@ -328,6 +335,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
     p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("report", help="rebuild report.html of a results folder",
+                       description="Write report.html of a folder written by run, sweep or "
+                                   "tune again, from its files (nothing is run): one "
+                                   "self-contained page with the metrics beside the paper's, "
+                                   "the figures and the files.")
+    p.add_argument("results", metavar="DIR", help="a results folder of run, sweep or tune")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("host-env", help="the environment a C host needs to load our FMUs",
                        description="Print the LD_PRELOAD and PYTHONHOME lines a host that is "

@@ -25,7 +25,8 @@ from matplotlib.figure import Figure
 
 from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
-__all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure"]
+__all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure",
+           "variant_colors", "run_figure_names", "spread", "SPREAD_FOR_PANELS"]
 
 
 def new_figure(width: float = 7.0, height: float = 3.6):
@@ -82,20 +83,120 @@ def _column(data: np.ndarray, name: str) -> np.ndarray | None:
     return data[name] if name in (data.dtype.names or ()) else None
 
 
+#: Traces whose sizes differ by more than this factor are drawn one panel per variant.
+SPREAD_FOR_PANELS = 10.0
+
+
+def variant_colors(names) -> dict[str, str]:
+    """One colour per variant, the same in every figure of a run (matplotlib's ``tab10``
+    cycle, then ``tab20`` past ten variants).
+
+    Parameters
+    ----------
+    names : iterable of str
+        The variants in the run's order.
+
+    Returns
+    -------
+    dict
+        Variant name -> colour (a matplotlib colour string).
+    """
+    from matplotlib import colormaps
+
+    names = list(names)
+    cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
+    return {n: cmap(i % cmap.N) for i, n in enumerate(names)}
+
+
+def _legend_outside(ax) -> None:
+    """The legend to the right of the axes, never over the data."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0, frameon=False)
+
+
 def _finish(fig, ax, title: str, ylabel: str) -> Figure:
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+    _legend_outside(ax)
     fig.tight_layout()
     return fig
 
 
+def _shade(ax, window) -> None:
+    if window is not None:
+        ax.axvspan(window[0], window[1], color="0.85", alpha=0.45, lw=0, zorder=0,
+                   label="metrics window")
+
+
+def _size(y: np.ndarray) -> float:
+    """The size of a trace: its largest finite magnitude (0 for none)."""
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    return float(np.max(np.abs(y))) if len(y) else 0.0
+
+
+def spread(traces) -> float:
+    """How many times larger the largest trace is than the smallest (sizes by
+    :func:`_size`; traces that are all zero are left out). 1.0 for fewer than two."""
+    sizes = [s for s in (_size(y) for _, _, y, _ in traces) if s > 0.0]
+    return max(sizes) / min(sizes) if len(sizes) > 1 else 1.0
+
+
+def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.2) -> Figure:
+    """Variants' traces of one quantity: overlaid, or one panel each on a shared time axis
+    when their sizes differ by more than :data:`SPREAD_FOR_PANELS` (so that the smallest
+    is still seen). ``traces`` are ``(label, t, y, colour)``."""
+    if len(traces) > 1 and spread(traces) > SPREAD_FOR_PANELS:
+        n = len(traces)
+        fig = Figure(figsize=(8.2, 0.9 + 1.45 * n), dpi=110)
+        axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+        for ax, (label, t, y, color) in zip(axes, traces):
+            ax.plot(t, y, lw=lw, color=color, label=label)
+            _shade(ax, window)
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=8)
+            ax.set_ylabel(ylabel, fontsize=8)
+            _legend_outside(ax)
+        axes[0].set_title(title + " (one panel per variant: their sizes differ more than "
+                          f"{SPREAD_FOR_PANELS:g}x)", fontsize=9)
+        axes[-1].set_xlabel("time (s)")
+        fig.tight_layout()
+        return fig
+    fig, ax = new_figure(8.2, 3.6)
+    for label, t, y, color in traces:
+        ax.plot(t, y, lw=lw, color=color, label=label)
+    _shade(ax, window)
+    return _finish(fig, ax, title, ylabel)
+
+
+def run_figure_names(metrics: Metrics, plots: Plots | None = None) -> list[str]:
+    """The file names :func:`result_figures` can write for these ``[metrics]`` and
+    ``[plots]`` (the error figures whatever their unit, the window figure when any)."""
+    names = []
+    for sig in metrics.errors:
+        names += [f"{sig.name}_angle.png", f"{sig.name}_value.png", f"{sig.name}_error.png",
+                  f"{sig.name}_error_window.png"]
+    names += [f"torque_{_safe(t)}.png" for t in metrics.torques]
+    if plots is not None:
+        names += [f"{g.name}.png" for g in plots.groups]
+        if plots.trajectory:
+            names.append(TRAJECTORY_FIGURE)
+    return names
+
+
+def _safe(name: str) -> str:
+    # A variable name may hold any character; the file name keeps the safe ones.
+    return re.sub(r"[^A-Za-z0-9_-]", "_", name)
+
+
 def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                    labels: Mapping[str, str] | None = None,
-                   plots: Plots | None = None) -> list[tuple[str, Figure]]:
+                   plots: Plots | None = None,
+                   captions: Mapping[str, str] | None = None,
+                   colors: Mapping[str, object] | None = None) -> list[tuple[str, Figure]]:
     """The figures of a run, by file name.
 
     Parameters
@@ -108,6 +209,11 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
         Variant name -> legend label.
     plots : Plots, optional
         ``[plots]``: signal groups and a 3D trajectory.
+    captions : mapping, optional
+        File name -> title (the paper's caption, ``[paper] figures``); else a plain title.
+    colors : mapping, optional
+        Variant name -> colour; default :func:`variant_colors` of ``results``' order, so
+        that a variant has the same colour in every figure.
 
     Returns
     -------
@@ -115,73 +221,80 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
         ``(file name, figure)``: ``<error>_angle.png`` (``<error>_value.png`` for an error
         that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (with a
         window), ``torque_<signal>.png``; then ``<group>.png`` per ``[plots]`` group and
-        ``trajectory_3d.png``.
+        ``trajectory_3d.png``. Errors and torques whose sizes differ by more than
+        :data:`SPREAD_FOR_PANELS` times are drawn one panel per variant; the metrics
+        window is shaded; legends are outside the axes.
     """
     labels = dict(labels or {})
+    captions = dict(captions or {})
+    colors = dict(colors) if colors is not None else variant_colors(results)
     out: list[tuple[str, Figure]] = []
+
+    def title(name: str, default: str) -> str:
+        return captions.get(name, default)
 
     def pairs(sig):
         for variant, data in results.items():
             ref, meas = _column(data, sig.reference), _column(data, sig.measured)
             if ref is not None and meas is not None:
-                yield labels.get(variant, variant), data["time"], ref, meas
+                yield labels.get(variant, variant), data["time"], ref, meas, colors.get(variant)
 
     for sig in metrics.errors:
         scale, unit = metrics.unit_of(sig)
         what = "angle" if unit in ANGLE_UNITS else "value"
-        fig, ax = new_figure()
+        window = metrics.window_of(sig)
+        name = f"{sig.name}_{what}.png"
+        fig, ax = new_figure(8.2, 3.6)
         ref_drawn = False
-        for label, t, ref, meas in pairs(sig):
+        for label, t, ref, meas, color in pairs(sig):
             if not ref_drawn:
                 ax.plot(t, ref * scale, "k--", lw=1.2, label="reference")
                 ref_drawn = True
-            ax.plot(t, meas * scale, lw=1.2, label=label)
-        out.append((f"{sig.name}_{what}.png",
-                    _finish(fig, ax, f"{sig.name}: {what}", f"{what} ({unit})")))
+            ax.plot(t, meas * scale, lw=1.2, label=label, color=color)
+        _shade(ax, window)
+        out.append((name, _finish(fig, ax, title(name, f"{sig.name}: {what}"),
+                                  f"{what} ({unit})")))
 
-        window = metrics.window_of(sig)
-        fig, ax = new_figure()
-        for label, t, ref, meas in pairs(sig):
-            ax.plot(t, (ref - meas) * scale, lw=1.2, label=label)
-        if window is not None:
-            for edge in window:
-                ax.axvline(edge, color="0.6", lw=0.8, ls=":")
-        out.append((f"{sig.name}_error.png",
-                    _finish(fig, ax, f"{sig.name}: tracking error", f"error ({unit})")))
+        name = f"{sig.name}_error.png"
+        traces = [(label, t, (ref - meas) * scale, color)
+                  for label, t, ref, meas, color in pairs(sig)]
+        out.append((name, _traces_figure(traces, title(name, f"{sig.name}: tracking error"),
+                                         f"error ({unit})", window)))
 
         if window is not None:
             # The metrics window on its own: the start transient would hide its scale.
-            fig, ax = new_figure()
             lo, hi = window
-            for label, t, ref, meas in pairs(sig):
-                inside = (t >= lo) & (t <= hi)
-                ax.plot(t[inside], (ref - meas)[inside] * scale, lw=1.2, label=label)
-            out.append((f"{sig.name}_error_window.png",
-                        _finish(fig, ax, f"{sig.name}: tracking error in the metrics window",
-                                f"error ({unit})")))
+            inside = []
+            for label, t, ref, meas, color in pairs(sig):
+                keep = (t >= lo) & (t <= hi)
+                inside.append((label, t[keep], (ref - meas)[keep] * scale, color))
+            name = f"{sig.name}_error_window.png"
+            out.append((name, _traces_figure(
+                inside, title(name, f"{sig.name}: tracking error in the metrics window"),
+                f"error ({unit})")))
 
     for torque in metrics.torques:
-        fig, ax = new_figure()
-        for variant, data in results.items():
-            col = _column(data, torque)
-            if col is not None:
-                ax.plot(data["time"], col, lw=1.0, label=labels.get(variant, variant))
-        # A variable name may hold any character; the file name keeps the safe ones.
-        safe = re.sub(r"[^A-Za-z0-9_-]", "_", torque)
-        out.append((f"torque_{safe}.png",
-                    _finish(fig, ax, f"control torque {torque}", "torque (N·m)")))
+        traces = [(labels.get(v, v), data["time"], col, colors.get(v))
+                  for v, data in results.items()
+                  if (col := _column(data, torque)) is not None]
+        name = f"torque_{_safe(torque)}.png"
+        out.append((name, _traces_figure(traces, title(name, f"control torque {torque}"),
+                                         "torque (N·m)", metrics.window, lw=1.0)))
     if plots is not None:
         for group in plots.groups:
-            out.append((f"{group.name}.png", _group_figure(results, group, labels)))
+            name = f"{group.name}.png"
+            out.append((name, _group_figure(results, group, labels, colors,
+                                            title(name, group.name))))
         if plots.trajectory:
-            out.append((TRAJECTORY_FIGURE, _trajectory_figure(results, plots, labels)))
+            out.append((TRAJECTORY_FIGURE, _trajectory_figure(
+                results, plots, labels, colors, title(TRAJECTORY_FIGURE, "3D trajectory"))))
     return out
 
 
-def _group_figure(results, group: PlotGroup, labels) -> Figure:
+def _group_figure(results, group: PlotGroup, labels, colors, title: str) -> Figure:
     """One panel per signal, the variants overlaid on the reference (dashed)."""
     n = len(group.signals)
-    fig = Figure(figsize=(7.0, 1.2 + 1.9 * n), dpi=110)
+    fig = Figure(figsize=(8.2, 1.2 + 1.9 * n), dpi=110)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     scale = UNITS[group.unit] if group.unit is not None else 1.0
     unit = f" ({group.unit})" if group.unit is not None else ""
@@ -196,20 +309,20 @@ def _group_figure(results, group: PlotGroup, labels) -> Figure:
                 ax.plot(data["time"], ref * scale, "k--", lw=1.1,
                         label=f"reference ({group.references[i]})")
                 ref_drawn = True
-            ax.plot(data["time"], col * scale, lw=1.1, label=labels.get(variant, variant))
+            ax.plot(data["time"], col * scale, lw=1.1, label=labels.get(variant, variant),
+                    color=colors.get(variant))
         ax.set_ylabel(f"{signal}{unit}", fontsize=8)
         ax.grid(True, alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-    axes[0].set_title(group.name)
+    _legend_outside(axes[0])
+    axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
     return fig
 
 
-def _trajectory_figure(results, plots: Plots, labels) -> Figure:
+def _trajectory_figure(results, plots: Plots, labels, colors, title: str) -> Figure:
     """The 3D path (m) of every variant, with its reference (dashed)."""
-    fig = Figure(figsize=(6.0, 5.5), dpi=110)
+    fig = Figure(figsize=(7.6, 5.5), dpi=110)
     ax = fig.add_subplot(projection="3d")
     ref_drawn = False
     spans = []
@@ -221,7 +334,7 @@ def _trajectory_figure(results, plots: Plots, labels) -> Figure:
         if ref and all(c is not None for c in ref) and not ref_drawn:
             ax.plot(*ref, "k--", lw=1.1, label="reference")
             ref_drawn = True
-        ax.plot(*path, lw=1.2, label=labels.get(variant, variant))
+        ax.plot(*path, lw=1.2, label=labels.get(variant, variant), color=colors.get(variant))
         spans.append([(float(np.nanmin(c)), float(np.nanmax(c))) for c in path])
     if spans:
         # Equal scales on the three axes: a path is a shape, not three signals.
@@ -234,17 +347,19 @@ def _trajectory_figure(results, plots: Plots, labels) -> Figure:
     ax.set_xlabel(f"{plots.trajectory[0]} (m)", fontsize=8)
     ax.set_ylabel(f"{plots.trajectory[1]} (m)", fontsize=8)
     ax.set_zlabel(f"{plots.trajectory[2]} (m)", fontsize=8)
-    ax.set_title("3D trajectory")
+    ax.set_title(title, fontsize=10)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.05, 1.0), frameon=False)
     fig.tight_layout()
     return fig
 
 
 def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: Path,
                  labels: Mapping[str, str] | None = None,
-                 plots: Plots | None = None) -> list[Path]:
-    """Write the figures of :func:`result_figures` as PNG files into ``out_dir``.
+                 plots: Plots | None = None,
+                 captions: Mapping[str, str] | None = None) -> list[Path]:
+    """Write the figures of :func:`result_figures` as PNG files into ``out_dir`` (cropped
+    to what is drawn, the legends outside the axes included).
 
     Returns
     -------
@@ -254,7 +369,7 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fig in result_figures(results, metrics, labels, plots):
-        fig.savefig(out_dir / name)
+    for name, fig in result_figures(results, metrics, labels, plots, captions):
+        fig.savefig(out_dir / name, bbox_inches="tight")
         written.append(out_dir / name)
     return written

@@ -12,7 +12,8 @@ A run writes, to ``results/<scenario>/<timestamp>/`` or to a chosen folder:
   applied to ``[instances]``, no ``[compare]``, ``[tune]`` or ``[sweep]``), to rebuild or
   export one variant;
 * ``plots/*.png``: angles against the reference, tracking errors and torques; a failed
-  variant is marked in the legends.
+  variant is marked in the legends;
+* ``report.html``: all of it on one self-contained page (:mod:`cam_cosim.report`).
 
 CSV files (:func:`write_csv`) have a header line of field names and one line per row, values
 written with Python's shortest round-trip ``repr``. An incomplete result is marked by a first
@@ -42,6 +43,7 @@ import numpy as np
 from .errors import SimulationError, UsageError
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
+from .report import write_report
 from .system import System
 from .toml_writer import dump_scenario
 
@@ -98,6 +100,7 @@ class RunReport:
     out_dir: Path | None
     outcomes: list[VariantOutcome] = field(default_factory=list)
     plots: list[Path] = field(default_factory=list)
+    html: Path | None = None
 
     @property
     def failed(self) -> bool:
@@ -285,8 +288,10 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
                                     system.metrics, out_dir / "plots",
                                     labels={o.name: o.display_label for o in report.outcomes},
-                                    plots=system.plots)
-    echo(f"results in {out_dir}")
+                                    plots=system.plots,
+                                    captions=system.paper.captions() if system.paper else None)
+    report.html = write_report(out_dir)
+    echo(f"results in {out_dir} (open {report.html.name})")
     return report
 
 

@@ -30,7 +30,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
-from .metrics import ERROR_METRICS
+from .metrics import ERROR_METRICS, TORQUE_METRICS
+from .paper import Paper, parse_paper
 from .resolve import Scenario, resolve_scenario
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
 from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
@@ -65,6 +66,7 @@ _TOP_KEYS = {
     "compare": "tables [compare.NAME]",
     "tune": "a table [tune]",
     "sweep": "a table [sweep]",
+    "paper": "a table [paper] (the paper's values and captions, cam_cosim.paper)",
 }
 _SIMULATION_KEYS = {
     "name": "a name of letters, digits, '_', '-' and '.' (it names the results folder)",
@@ -887,6 +889,21 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
     return result
 
 
+def _paper(p: _Problems, doc: dict, metrics: Metrics, variants: Mapping,
+           out: ParsedScenario) -> Paper | None:
+    """``[paper]``: checked by :func:`cam_cosim.paper.parse_paper`."""
+    if "paper" not in doc:
+        return None
+    before = p.count()
+    paper = parse_paper(doc["paper"], p.add, errors=[e.name for e in metrics.errors],
+                        torques=metrics.torques, variants=list(variants) or ["base"],
+                        algorithms=OPTIMIZERS, error_keys=ERROR_METRICS,
+                        torque_keys=TORQUE_METRICS)
+    if p.count() > before:
+        out.incomplete.add("paper")
+    return paper
+
+
 def _tune(p: _Problems, doc: dict, names: set[str], variant_names: Iterable[str],
           out: ParsedScenario) -> TuneSpec | None:
     if "tune" not in doc:
@@ -1309,6 +1326,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     variants = _variants(p, doc, slots, names, base_dir, out, sim.fmus)
     tune = _tune(p, doc, names, variants, out)
     sweep = _sweep(p, doc, names, variants, out, metrics)
+    paper = _paper(p, doc, metrics, variants, out)
 
     overridden, problems = _overrides(overrides, names)
     p.items.extend(problems)
@@ -1353,6 +1371,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                   for v, (label, replaced) in variants.items()},
         tune=tune,
         sweep=sweep,
+        paper=paper,
         source=source,
         name=name if name is not None else path.stem,
     )

@@ -16,7 +16,8 @@ output folder:
 * ``summary.md`` -- per variant, the mean, percentiles and worst of each metric, the
   failures, and where the ranking of the variants changes; ``plots/`` -- a heat map per
   variant for a two-parameter grid, a line per variant for a one-parameter grid, grouped
-  bars for explicit points, box plots for Monte Carlo.
+  bars for explicit points, box plots for Monte Carlo; ``report.html`` -- the summary and
+  the figures on one self-contained page (:mod:`cam_cosim.report`).
 
 The ranking score of a run is the sum of ``rank_by`` (RMSE by default) over the error
 signals reported in the ``[metrics]`` unit (errors with a unit of their own, such as a
@@ -45,6 +46,7 @@ from .errors import CamCosimError, UsageError
 from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
+from .report import sweep_report
 from .results import prepare_out_dir
 from .system import Distribution, Metrics, SweepSpec
 from .tuning_store import atomic_write, system_digest
@@ -763,6 +765,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     if plots:
         report.plots = _plots(spec, data, wanted, scenario.labels, names,
                               scenario.system.metrics.unit_label, out_dir / "plots")
+    sweep_report(out_dir)
     echo(f"{len(jobs)} runs ({done} done before), {report.failed} failed; results in "
-         f"{out_dir}")
+         f"{out_dir} (open report.html)")
     return report

@@ -27,6 +27,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .paper import Paper
+
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
@@ -493,6 +495,8 @@ class System:
         ``[tune]``.
     sweep : SweepSpec or None
         ``[sweep]``.
+    paper : Paper or None
+        ``[paper]``: the paper's values and captions (:mod:`cam_cosim.paper`); data only.
     source : Path or None
         The scenario file, for messages and for resolving relative paths.
     name : str
@@ -511,6 +515,7 @@ class System:
     variants: Mapping[str, Variant] = field(default_factory=dict)
     tune: TuneSpec | None = None
     sweep: SweepSpec | None = None
+    paper: Paper | None = None
     source: Path | None = None
     name: str = "scenario"
     variant_name: str | None = None

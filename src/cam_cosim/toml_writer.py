@@ -20,10 +20,11 @@ from typing import Any, Mapping, Sequence
 
 from .errors import Problem, ScenarioError
 from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
+from .paper import paper_document
 from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
-           "write_parameter_file"]
+           "write_parameter_file", "leading_comment", "RESOLVED_HEADER"]
 
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -247,8 +248,51 @@ def dump_scenario(system: System) -> str:
         doc["tune"] = tune
     if system.sweep is not None:
         doc["sweep"] = _sweep_doc(system.sweep)
+    if system.paper is not None:
+        doc["paper"] = paper_document(system.paper)
     source = system.source if system.source is not None else "(no file)"
-    return dump_document(doc, comment=f"Resolved scenario written by cam-cosim from {source}.")
+    comment = f"{RESOLVED_HEADER} {source}."
+    description = leading_comment(system.source) if system.source is not None else ""
+    if description:
+        # The scenario's own description, so that the results folder says what it ran.
+        comment += "\n\n" + description
+    return dump_document(doc, comment=comment)
+
+
+#: The first comment line of a resolved scenario (:func:`dump_scenario`).
+RESOLVED_HEADER = "Resolved scenario written by cam-cosim from"
+
+
+def leading_comment(path: str | Path, limit: int = 1 << 20) -> str:
+    """The comment block a TOML file opens with (its description), without the ``#``.
+
+    The first line of a resolved scenario (:data:`RESOLVED_HEADER`) is left out. An
+    unreadable file, or one that is not TOML text (an SSP), has none: ``""``.
+
+    Parameters
+    ----------
+    path : path-like
+    limit : int
+        Bytes read at most.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".toml" or not path.is_file():
+        return ""
+    try:
+        with open(path, "rb") as f:
+            text = f.read(limit).decode("utf-8", errors="replace")
+    except OSError:
+        return ""
+    lines = []
+    for line in text.splitlines():
+        stripped = line.strip()
+        if not stripped.startswith("#"):
+            break
+        body = stripped[1:]
+        lines.append(body[1:] if body.startswith(" ") else body)
+    if lines and lines[0].startswith(RESOLVED_HEADER):
+        lines = lines[1:]
+    return "\n".join(lines).strip("\n")
 
 
 def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[float],

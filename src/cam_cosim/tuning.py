@@ -19,8 +19,9 @@ interrupted iteration are taken from the log rather than recomputed, so the fina
 equals that of an uninterrupted run with the same seed.
 
 Files in the output folder (besides those of :mod:`cam_cosim.tuning_store`): ``summary.json``,
-``report.md`` (like the paper's Table 2), ``convergence.png`` (like its Fig. 4) and
-``tuned_<alg>.toml`` (the best parameters, usable as a scenario's ``parameters_file``).
+``report.md`` (like the paper's Table 2), ``convergence.png`` (like its Fig. 4),
+``tuned_<alg>.toml`` (the best parameters, usable as a scenario's ``parameters_file``) and
+``report.html`` (all of it on one self-contained page, :mod:`cam_cosim.report`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
 from .plots import new_figure
+from .report import tune_report
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
 from .sweeps import sweep_points
@@ -441,12 +443,15 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                 label: {"value": v, "status": status} for label, (v, status) in values.items()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "report.md").write_text("\n".join(lines) + "\n")
-    _plot_convergence(report, out / "convergence.png")
+    paper = system.paper
+    _plot_convergence(report, out / "convergence.png",
+                      title=paper.caption("convergence.png") if paper is not None else None)
+    tune_report(out)
     echo("\n".join(lines))
-    echo(f"tuning results in {out}")
+    echo(f"tuning results in {out} (open report.html)")
 
 
-def _plot_convergence(report: TuneReport, path: Path) -> None:
+def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) -> None:
     """Best objective against evaluations (like the paper's Fig. 4), one colour per algorithm.
 
     The x axis counts evaluations, not iterations: with the same budget an ABC cycle spends
@@ -478,6 +483,8 @@ def _plot_convergence(report: TuneReport, path: Path) -> None:
     ax.set_xlabel("objective evaluations")
     ax.set_ylabel(f"best objective ({report.spec.objective})")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, bbox_inches="tight")
