@@ -129,7 +129,7 @@ def test_write_results_writes_every_file_and_marks_failures(tmp_path):
     assert report.failed
     assert {p.name for p in tmp_path.iterdir()} == {"ok.csv", "bad.csv", "metrics.json",
                                                    "scenario.resolved.toml", "plots",
-                                                   "resolved"}
+                                                   "resolved", "report.html"}
     assert {p.name for p in (tmp_path / "resolved").iterdir()} == {"ok.toml", "bad.toml"}
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert doc["variants"]["bad"]["status"] == "failed"

@@ -78,26 +78,42 @@ def test_fmpys_reader_reads_the_export(exported):
     assert len(ssd.system.connections) == 14
 
 
-def test_an_exported_variant_runs_back_to_the_same_numbers(case_b, exported):
+def test_an_exported_variant_runs_back_to_the_same_numbers_and_metrics(case_b, exported):
     toml_run = cam_cosim.run(case_b, "fntsmc_leso_hand", stop=STOP)
     ssp = cam_cosim.load_scenario(exported)
     assert list(ssp.variants) == ["base"]
     ssp_run = cam_cosim.run(ssp, stop=STOP)
     assert toml_run.complete and ssp_run.complete
-    # SSP has no recording settings: the SSP run records every variable at every step.
-    every = case_b.variant("fntsmc_leso_hand").record_every
-    names = toml_run.data.dtype.names
-    assert set(names) <= set(ssp_run.data.dtype.names)
-    for name in names:
-        assert np.array_equal(toml_run.data[name], ssp_run.data[name][::every]), name
+    # Our annotation carries [record], [metrics], [plots] and [paper]: the SSP run records
+    # what the TOML run records, and measures it the same, number for number.
+    assert toml_run.data.dtype.names == ssp_run.data.dtype.names
+    for name in toml_run.data.dtype.names:
+        assert np.array_equal(toml_run.data[name], ssp_run.data[name]), name
     assert np.max(np.abs(toml_run.data["arm.q1"])) > 0   # the arm moved
+    assert toml_run.metrics["errors"] and toml_run.metrics["torques"]
+    np.testing.assert_equal(ssp_run.metrics, toml_run.metrics)
+    system = case_b.variant("fntsmc_leso_hand").system
+    assert ssp.system.metrics == system.metrics and ssp.system.plots == system.plots
+    assert ssp.system.record == system.record
+    # The paper's values of the exported variant, now beside the SSP's only one.
+    mine = [(v.metric, v.value) for v in case_b.system.paper.values
+            if "fntsmc_leso_hand" in v.variants]
+    assert mine and [(v.metric, v.value, v.variants) for v in ssp.system.paper.values] == \
+        [(m, x, ("base",)) for m, x in mine]
+    assert ssp.system.paper.figures == system.paper.figures
+
+
+def test_the_package_has_the_mode_the_umask_gives(exported):
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert exported.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 def test_check_and_run_accept_an_ssp_and_export_wants_a_variant(exported, cli_cache,
                                                                   tmp_path, capsys):
     assert main(["check", str(exported)]) == 0
     assert "7 instances, 14 connections" in capsys.readouterr().out
-    assert main(["run", str(exported), "--stop", "0.002", "--no-plots",
+    assert main(["run", str(exported), "--stop", "1.01", "--no-plots",
                  "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "base.csv").is_file()
     assert (tmp_path / "r" / "resolved" / "base.toml").is_file()

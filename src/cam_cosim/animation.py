@@ -29,6 +29,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import Problem, UsageError
+from .file_modes import as_umask_allows
+from .progress import progress_bar
 from .models.aerial_manipulator import rotation
 from .models.cable_manipulator import DEFAULT_ARM
 from .models.quadrotor import DEFAULT_QUADROTOR
@@ -174,7 +176,7 @@ def _out_path(results_dir: Path, out: str | os.PathLike | None, variant: str) ->
 def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None, *,
             variant: str | None = None, fps: float = 20.0, speed: float = 1.0,
             quad: str | None = None, arm: str | None = None,
-            echo: Callable[[str], None] = print) -> Path:
+            echo: Callable[[str], None] = print, progress: bool = True) -> Path:
     """Write the animation of one variant of a run.
 
     Parameters
@@ -194,6 +196,8 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
         The instances to draw, when the run has several quadrotors or manipulators.
     echo : callable
         Where the summary line goes.
+    progress : bool
+        A bar over the frames on a terminal (:mod:`cam_cosim.progress`; none elsewhere).
 
     Returns
     -------
@@ -242,12 +246,13 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
     q = np.column_stack([data[w] for w in wanted[:2]])
     frames = np.searchsorted(t, np.arange(t[0], t[-1] + 1e-12, speed / fps))
     frames = np.minimum(frames, len(t) - 1)
-    _write(path, t, pose, q, frames, geometry, fps, label=name)
+    _write(path, t, pose, q, frames, geometry, fps, label=name, progress=progress)
     echo(f"{len(frames)} frames ({t[-1] - t[0]:.3g} s at {speed:g}x, {fps:g} fps) in {path}")
     return path
 
 
-def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label: str):
+def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label: str,
+           progress: bool = True):
     from matplotlib import animation
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -293,9 +298,19 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
     # Written beside the target and renamed: a failure leaves no partial file.
     fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
     os.close(fd)
+    bar = progress_bar(len(frames), f"animate {label}", "frame", enabled=progress,
+                       lines=False)
+    last = [0]
+
+    def advance(current: int, total: int) -> None:
+        bar.update(current + 1 - last[0])
+        last[0] = current + 1
+
     try:
-        anim.save(tmp, writer=writer)
+        anim.save(tmp, writer=writer, progress_callback=advance)
+        as_umask_allows(tmp)   # mkstemp made it 0600
         os.replace(tmp, path)
     finally:
+        bar.close()
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -34,6 +34,7 @@ from .animation import animate
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
+from .runner import run_variants
 from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_dir,
                       run_outcome, write_results)
 from .scenario import load_scenario
@@ -85,7 +86,8 @@ def run(scenario: Scenario, variant: str | None = None, *,
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
-                 plots: bool = True, echo: Callable[[str], None] = print) -> RunReport:
+                 plots: bool = True, echo: Callable[[str], None] = print,
+                 workers: int | None = 1, progress: bool = False) -> RunReport:
     """Run every variant the scenario was loaded with and write the results folder.
 
     Parameters
@@ -98,6 +100,12 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         Write PNG plots.
     echo : callable
         Progress lines, the metrics table and the folder name.
+    workers : int or None
+        Variants run at once on worker processes (None: one per core, at most one per
+        variant; 1, the default here: one after the other in this process). The files and
+        numbers are the same whatever the number (only wall times differ).
+    progress : bool
+        Progress bars on a terminal (:mod:`cam_cosim.runner`).
 
     Returns
     -------
@@ -105,15 +113,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
-    outcomes = []
-    for name, resolved in scenario.variants.items():
-        with Execution(resolved) as execution:
-            result = execution.run()
-        outcome = run_outcome(name, scenario.labels.get(name, name), result,
-                              resolved.system.metrics)
-        outcomes.append(outcome)
-        status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
-        echo(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
+    outcomes = run_variants(scenario.variants, scenario.labels, workers=workers,
+                            progress=progress, echo=echo)
     return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
 
 

@@ -41,10 +41,13 @@ def _warn(problems) -> None:
 
 
 def _cmd_run(args) -> int:
+    if args.workers is not None and args.workers < 1:
+        raise UsageError.single("--workers", f"expected an integer >= 1, got {args.workers}")
     scenario = load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
                              variants=args.variant, strict=args.strict, fmus=args.fmus)
     _warn(scenario.warnings)
-    report = api.run_scenario(scenario, args.out, plots=not args.no_plots)
+    report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
+                              workers=args.workers, progress=not args.no_progress)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
@@ -170,7 +173,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_animate(args) -> int:
     api.animate(args.results, args.out, variant=args.variant, fps=args.fps, speed=args.speed,
-                quad=args.quad, arm=args.arm)
+                quad=args.quad, arm=args.arm, progress=not args.no_progress)
     return EXIT_OK
 
 
@@ -226,6 +229,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=float, metavar="T", help="override the stop time (s)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="run N variants at once on worker processes (default: one per "
+                        "core, at most one per variant; 1: one after the other); same "
+                        "files and numbers whatever N")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bars (without a terminal there are none anyway: a "
+                        "line per finished variant)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_run)
 
@@ -319,6 +329,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="simulated seconds per video second (default 1: real time)")
     p.add_argument("--quad", metavar="INSTANCE", help="the quadrotor instance, if several")
     p.add_argument("--arm", metavar="INSTANCE", help="the manipulator instance, if several")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the frames (there is none without a terminal)")
     p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("export", help="write one variant as an SSP 1.0 package",

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
 
 __all__ = ["PaperValue", "PaperFigure", "Paper", "parse_paper", "paper_document",
+           "paper_for_variant",
            "FIGURE_FILE"]
 
 #: A figure's file name: letters, digits, ``_``, ``-``, ``.``, ending in ``.png``.
@@ -310,6 +311,20 @@ def parse_paper(value: Any, add: Callable[[str, str], None], *,
             seen.add(file)
             out_figures.append(PaperFigure(file, caption))
     return Paper(values=tuple(out_values), figures=tuple(out_figures), unit=unit)
+
+
+def paper_for_variant(paper: Paper, variant: str | None, as_name: str = "base") -> Paper:
+    """The table for a system of one variant (an SSP export): the values set beside
+    ``variant`` are set beside ``as_name``, those of other variants left out (objectives,
+    which are of an algorithm, are kept)."""
+    values = []
+    for v in paper.values:
+        if not v.variants:
+            values.append(v)
+        elif variant in v.variants or as_name in v.variants:
+            values.append(PaperValue(v.metric, v.value, v.source, (as_name,), v.algorithm,
+                                     v.controller, v.unit, v.key))
+    return Paper(values=tuple(values), figures=paper.figures, unit=paper.unit)
 
 
 def paper_document(paper: Paper) -> dict:

@@ -12,15 +12,18 @@ the Open Simulation Platform's ``osp:FixedStepAlgorithm`` (``baseStepSize``,
 ``numWorkerThreads="0"``: libcosim's serial configuration) with ``osp:StepSizeHint`` on each
 component that steps slower than the base step; and ``org.cam-cosim``'s ``cam:Algorithm``
 (``jacobi`` or ``gauss-seidel``, and the time grid when it is not the default), which
-other tools ignore. Recording, events, metrics,
-variants and ``[tune]`` are not part of SSP and are left out.
+other tools ignore. An ``org.cam-cosim.scenario`` annotation holds, as TOML text in a
+``cam:Scenario`` element, the tables SSP has no place for -- ``[record]``, ``[metrics]``,
+``[plots]`` and ``[paper]`` -- so that ``run`` of our own export records, measures and
+reports as the TOML did. Events, variants, ``[tune]`` and ``[sweep]`` are left out.
 
 **Import** (``cam-cosim run FILE.ssp``, :func:`read_ssp_document`) reads an SSP 1.0 subset --
 FMU components, connectors, connections with linear transformations, parameter bindings
 inline or in ``.ssv`` files, the default experiment and those two annotations -- into the
 same document a TOML scenario parses to, so an SSP gets the same checks, overrides and
-errors as a scenario. It records, every step, each component's output connectors (every
-variable if the SSD lists none). Anything outside the subset is an error naming the element. The
+errors as a scenario. The tables of our ``cam:Scenario`` annotation are read into it as a
+TOML file's would be; without them it records, every step, each component's output
+connectors (every variable if the SSD lists none). Anything outside the subset is an error naming the element. The
 archive is checked like an FMU (no absolute, ``..``, backslash or symlinked member) and
 extracted once per process; XML with a document type declaration (entities) is refused.
 
@@ -32,7 +35,9 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 import tempfile
+import tomllib
 import zipfile
 import xml.etree.ElementTree as ET
 from pathlib import Path, PurePosixPath
@@ -41,7 +46,10 @@ from typing import Any
 from typing import TYPE_CHECKING
 
 from .errors import FmuFileError, Problem, UsageError
+from .file_modes import as_umask_allows
 from .fmu_files import extract_fmu, fmu_digest, model_description
+from .paper import paper_for_variant
+from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
     from .resolve import ResolvedSystem
@@ -61,6 +69,13 @@ NAMESPACES = {
 }
 OSP_TYPE = "com.opensimulationplatform"
 CAM_TYPE = "org.cam-cosim"
+#: Our annotation of the scenario tables SSP has no place for (one element per annotation).
+CAM_SCENARIO_TYPE = "org.cam-cosim.scenario"
+
+#: The scenario tables our ``cam:Scenario`` annotation carries (SSP has no place for them).
+CARRIED_TABLES = ("record", "metrics", "plots", "paper")
+#: Characters of that annotation read at most.
+MAX_CARRIED_CHARS = 1 << 20
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 _PSET_TYPE = "application/x-ssp-parameter-set"
 _TYPES = ("Real", "Integer", "Boolean", "String")
@@ -181,6 +196,14 @@ def system_structure(resolved: ResolvedSystem, fmu_names: dict[str, str]) -> ET.
         "name": sim.algorithm, "step": _num(sim.step),
         **({} if sim.time_grid == "float" else {"timeGrid": sim.time_grid})})
     ET.indent(root)
+    # After indenting: the TOML text is kept as written, its newlines included.
+    if system.paper is not None:
+        # One variant is exported: it is the SSP's only one, "base".
+        system = replace(system, paper=paper_for_variant(system.paper, system.variant_name))
+    carried = {k: v for k, v in scenario_document(system).items() if k in CARRIED_TABLES}
+    holder = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": CAM_SCENARIO_TYPE})
+    ET.SubElement(holder, _q("cam", "Scenario"), {"format": "toml"}).text = \
+        "\n" + dump_document(carried)
     return root
 
 
@@ -231,6 +254,7 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
             zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
             for file_name, path in files.items():
                 zf.write(path, f"resources/{file_name}")
+        as_umask_allows(tmp)   # mkstemp made it 0600
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
@@ -353,6 +377,31 @@ def _inside(root: Path, base: Path, source: str) -> Path | None:
     return path if path == root or root in path.parents else None
 
 
+def _carried_tables(r: _Reader, el: ET.Element, doc: dict, keys: dict | None) -> None:
+    """Our ``cam:Scenario`` annotation: the tables SSP has no place for, as TOML text."""
+    key = "DefaultExperiment/cam:Scenario"
+    if el.get("format", "toml") != "toml":
+        r.add(f"{key}@format", f"expected 'toml', got {el.get('format')!r}")
+        return
+    text = el.text or ""
+    if len(text) > MAX_CARRIED_CHARS:
+        r.add(key, f"holds {len(text)} characters; at most {MAX_CARRIED_CHARS} are read")
+        return
+    try:
+        tables = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        r.add(key, f"not TOML: {exc}")
+        return
+    for name, value in tables.items():
+        if name not in CARRIED_TABLES:
+            r.add(f"{key}: {name}", f"not a table this annotation carries; expected "
+                                    f"{', '.join(CARRIED_TABLES)}")
+            continue
+        doc[name] = value
+        if keys is not None:
+            keys[name] = key
+
+
 def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = None
                       ) -> tuple[dict | None, list[Problem]]:
     """Read an SSP package (or a bare ``.ssd``) into a scenario document.
@@ -420,6 +469,9 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
                 for fixed in note.iter(_q("osp", "FixedStepAlgorithm")):
                     step = _float_attr(r, fixed, "baseStepSize",
                                        f"{key}/osp:FixedStepAlgorithm")
+            elif kind == CAM_SCENARIO_TYPE:
+                for carried in note.iter(_q("cam", "Scenario")):
+                    _carried_tables(r, carried, doc, keys)
             elif kind == CAM_TYPE:
                 for alg in note.iter(_q("cam", "Algorithm")):
                     algorithm = alg.get("name")
@@ -545,7 +597,7 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
         doc["connections"].append(entry)
     if not doc["connections"]:
         del doc["connections"]
-    if recorded:
+    if recorded and "record" not in doc:
         doc["record"] = {"variables": recorded}
     return doc, r.problems
 
@@ -586,6 +638,8 @@ def ssp_problems(problems, file: str, keys: dict[str, str]) -> list[Problem]:
         head, dot, rest = key.partition(".")
         if key in _SIMULATION_KEYS:
             key = _SIMULATION_KEYS[key]
+        elif head in CARRIED_TABLES and head in keys:
+            key = keys[head]
         elif head.startswith("connections[") and head in keys:
             key = keys[head] + _CONNECTION_ENDS.get(rest, "")
         elif head == "instances" and dot:

@@ -27,7 +27,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .paper import Paper
+from .paper import Paper, paper_for_variant
 
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
@@ -544,7 +544,10 @@ class System:
             variant = self.variants[variant]
         instances = dict(self.instances)
         instances.update(variant.instances)
-        return replace(self, instances=instances, variants={}, variant_name=variant.name)
+        # The paper's values of this variant are now those of the system's only one.
+        paper = None if self.paper is None else paper_for_variant(self.paper, variant.name)
+        return replace(self, instances=instances, variants={}, variant_name=variant.name,
+                       paper=paper)
 
     def runnable(self, names: Sequence[str] | None = None) -> list[Variant]:
         """The variants a run runs: those named, else every ``[compare]`` variant, else the

@@ -24,6 +24,7 @@ from .paper import paper_document
 from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
+           "scenario_document",
            "write_parameter_file", "leading_comment", "RESOLVED_HEADER"]
 
 
@@ -150,28 +151,13 @@ def _sweep_doc(s) -> dict:
     return doc
 
 
-def dump_scenario(system: System) -> str:
-    """Write a system as a scenario that loads back to an equal system.
-
-    Every value is written explicitly (parameters merged from files, inline tables and
-    overrides; defaults; variant slots in full), and file FMUs as absolute paths, so that
-    the text reproduces the run from any folder. Loading it gives a :class:`System` equal
-    to ``system`` except for ``source`` (the file it was read from).
-
-    Parameters
-    ----------
-    system : System
-
-    Returns
-    -------
-    str
-        TOML text.
+def scenario_document(system: System) -> dict[str, Any]:
+    """The TOML data of :func:`dump_scenario`: a dict per table, in the scenario's order.
 
     Raises
     ------
     ScenarioError
-        If the system holds something the format cannot express (a non-finite number, a
-        unit other than rad/deg).
+        As :func:`dump_scenario`.
     """
     sim = system.simulation
     doc: dict[str, Any] = {
@@ -250,6 +236,33 @@ def dump_scenario(system: System) -> str:
         doc["sweep"] = _sweep_doc(system.sweep)
     if system.paper is not None:
         doc["paper"] = paper_document(system.paper)
+    return doc
+
+
+def dump_scenario(system: System) -> str:
+    """Write a system as a scenario that loads back to an equal system.
+
+    Every value is written explicitly (parameters merged from files, inline tables and
+    overrides; defaults; variant slots in full), and file FMUs as absolute paths, so that
+    the text reproduces the run from any folder. Loading it gives a :class:`System` equal
+    to ``system`` except for ``source`` (the file it was read from).
+
+    Parameters
+    ----------
+    system : System
+
+    Returns
+    -------
+    str
+        TOML text.
+
+    Raises
+    ------
+    ScenarioError
+        If the system holds something the format cannot express (a non-finite number, a
+        unit other than rad/deg).
+    """
+    doc = scenario_document(system)
     source = system.source if system.source is not None else "(no file)"
     comment = f"{RESOLVED_HEADER} {source}."
     description = leading_comment(system.source) if system.source is not None else ""
