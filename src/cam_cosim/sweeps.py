@@ -46,6 +46,7 @@ from .errors import CamCosimError, UsageError
 from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
+from .progress import progress_bar
 from .report import sweep_report
 from .results import prepare_out_dir
 from .system import Distribution, Metrics, SweepSpec
@@ -637,7 +638,8 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     resume : bool
         Continue the sweep in ``out_dir``; its runs already done are kept.
     progress : bool
-        Show a progress bar (tqdm).
+        A progress bar on a terminal, a line per finished run elsewhere
+        (:mod:`cam_cosim.progress`).
     plots : bool
         Write the PNG plots.
     echo : callable
@@ -737,14 +739,12 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
         if remaining:
             X = np.array([[j] + list(values[i]) for i, j in remaining], dtype=float)
             results = evaluator.imap(X, [math.inf] * len(X))
-            if progress:
-                from tqdm import tqdm
-
-                results = tqdm(results, total=len(X), initial=0, unit="run",
-                               desc=f"sweep {scenario.name}")
-            with open(path, "a", newline="", encoding="utf-8") as f:
+            bar = progress_bar(len(X), f"sweep {scenario.name}", "run", enabled=progress)
+            with bar, open(path, "a", newline="", encoding="utf-8") as f:
                 w = csv.writer(f, lineterminator="\n")
                 for (i, j), res in zip(remaining, results):
+                    bar.set_postfix_str(f"{labels[i]} {wanted[j]}: {res.status}")
+                    bar.update(1)
                     w.writerow([i, labels[i], wanted[j], res.status, repr(res.wall)]
                                + [repr(float(v)) for v in values[i]]
                                + [repr(float(v)) for v in res.values])

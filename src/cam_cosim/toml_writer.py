@@ -1,9 +1,11 @@
 """The one TOML writer of cam-cosim: resolved scenarios and parameters files.
 
-Python's standard library reads TOML but does not write it. This module writes the subset the
-project needs -- tables, arrays of tables, strings, booleans, integers, finite floats and
-arrays of those -- so that what it writes reads back (with :mod:`tomllib`) to the same values,
-floats bit for bit (``repr`` is the shortest round-trip form).
+Python's standard library reads TOML but does not write it; :mod:`tomli_w` does, so that
+what is written reads back (with :mod:`tomllib`) to the same values, floats bit for bit
+(``repr``, the shortest round-trip form). This module adds what tomli-w has no notion of:
+the scenario's layout (:func:`scenario_document`: tables in the order a scenario reads),
+the comment a file opens with, and the check that every number is finite (TOML can hold
+``inf`` and ``nan``; a scenario cannot).
 
 * :func:`dump_scenario` writes a resolved :class:`~cam_cosim.system.System` as a scenario;
 * :func:`write_parameter_file` writes ``[instance] parameter = value`` tables, which
@@ -14,103 +16,67 @@ from __future__ import annotations
 
 import math
 import numbers
-import re
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+
+import tomli_w
 
 from .errors import Problem, ScenarioError
 from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
 from .paper import paper_document
 from .system import UNITS, Instance, Metrics, System
 
-__all__ = ["toml_string", "toml_key", "toml_value", "dump_document", "dump_scenario",
+__all__ = ["toml_key", "dump_document", "dump_scenario",
            "scenario_document",
            "write_parameter_file", "leading_comment", "RESOLVED_HEADER"]
 
 
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def toml_string(text: str) -> str:
-    """A TOML basic string holding ``text`` (quotes, backslashes, controls escaped)."""
-    out = ['"']
-    for ch in text:
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif ch in "\b\t\n\f\r":
-            out.append({"\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    out.append('"')
-    return "".join(out)
-
-
 def toml_key(name: str) -> str:
-    """A key as written: bare when it can be, else quoted."""
-    return name if _BARE_KEY.match(name) else toml_string(name)
+    """A key as written: bare when it can be, else quoted (as :mod:`tomli_w` writes it)."""
+    return tomli_w.dumps({name: 0})[: -len(" = 0\n")]
 
 
-def toml_value(value: Any, where: str = "") -> str:
-    """A TOML value.
+def _plain(value: Any, where: str) -> Any:
+    """``value`` as the types :mod:`tomli_w` writes (numpy scalars to Python numbers,
+    tuples to lists), checked to be what a scenario can hold.
 
     Raises
     ------
     ScenarioError
-        For a non-finite number or a type TOML cannot hold (``where`` names the key).
+        For a non-finite number (TOML has ``inf``/``nan``, our scenarios do not) or a type
+        TOML cannot hold; ``where`` names the key.
     """
-    if isinstance(value, bool):
-        return "true" if value else "false"
+    if isinstance(value, (bool, str)):
+        return value
     if isinstance(value, numbers.Integral):
-        return str(int(value))
+        return int(value)
     if isinstance(value, numbers.Real):
-        value = float(value)  # numpy scalars repr as "np.float64(...)"
+        value = float(value)
         if not math.isfinite(value):
             raise ScenarioError([Problem("<dump>", where, f"cannot write {value!r}: "
                                                           "TOML files hold finite numbers")])
-        return repr(value)
-    if isinstance(value, str):
-        return toml_string(value)
+        return value
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_value(v, where) for v in value) + "]"
+        return [_plain(v, where) for v in value]
     if isinstance(value, Mapping):
-        return "{ " + ", ".join(f"{toml_key(str(k))} = {toml_value(v, where)}"
-                                for k, v in value.items()) + " }"
+        return {str(k): _plain(v, f"{where}.{k}" if where else str(k))
+                for k, v in value.items()}
     raise ScenarioError([Problem("<dump>", where,
                                  f"cannot write a {type(value).__name__} to TOML")])
 
 
-def _is_table_array(value: Any) -> bool:
-    return (isinstance(value, (list, tuple)) and len(value) > 0
-            and all(isinstance(v, dict) for v in value))
-
-
-def _emit(lines: list[str], path: list[str], table: Mapping, array: bool = False) -> None:
-    scalars = [(k, v) for k, v in table.items()
-               if not isinstance(v, dict) and not _is_table_array(v)]
-    header = ".".join(toml_key(k) for k in path)
-    if array:
-        lines += ["", f"[[{header}]]"]
-    elif path and (scalars or not table):
-        lines += ["", f"[{header}]"]
-    for k, v in scalars:
-        lines.append(f"{toml_key(k)} = {toml_value(v, header + '.' + k)}")
-    # Tables and arrays of tables in the order given, so the text reads like a scenario.
-    for k, v in table.items():
-        if isinstance(v, dict):
-            _emit(lines, path + [k], v)
-        elif _is_table_array(v):
-            for item in v:
-                _emit(lines, path + [k], item, array=True)
-
-
 def dump_document(doc: Mapping[str, Any], comment: str = "") -> str:
-    """TOML text of a document of nested dicts (dicts become tables, lists of dicts arrays
-    of tables); ``comment`` lines go first, as ``#`` lines."""
+    """TOML text of a document of nested dicts, written by :mod:`tomli_w` (floats with
+    their shortest round-trip ``repr``); ``comment`` lines go first, as ``#`` lines.
+
+    Raises
+    ------
+    ScenarioError
+        For a non-finite number or a type TOML cannot hold.
+    """
     lines = [f"# {line}" if line else "#" for line in comment.splitlines()]
-    _emit(lines, [], doc)
-    return "\n".join(lines).lstrip("\n") + "\n"
+    head = "\n".join(lines) + "\n\n" if lines else ""
+    return head + tomli_w.dumps(_plain(doc, ""))
 
 
 def _instance_doc(inst: Instance) -> dict:

@@ -34,13 +34,13 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from tqdm import tqdm
 
 from .errors import Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
 from .plots import new_figure
+from .progress import progress_bar
 from .report import tune_report
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
@@ -188,7 +188,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
         Stop candidates that can no longer win (same result, less time). False runs every
         candidate to the end.
     progress : bool
-        Show a progress bar.
+        A progress bar on a terminal, a line per iteration elsewhere
+        (:mod:`cam_cosim.progress`).
     echo : callable
         Receives the report text and warnings (default :func:`print`).
 
@@ -274,8 +275,7 @@ def _run_all(resolved: ResolvedSystem, spec: TuneSpec, out_dir: Path,
     bar = None
     try:
         if progress:
-            bar = tqdm(total=len(algorithms) * spec.runs * spec.iterations, unit="it",
-                       dynamic_ncols=True)
+            bar = progress_bar(len(algorithms) * spec.runs * spec.iterations, "tune", "it")
         horizon = resolved.n_steps * resolved.system.simulation.step
         for algorithm in algorithms:
             report.runs[algorithm] = [
@@ -342,12 +342,12 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
         counters["iteration"] += 1
         hist = opt_state.get("history") or []
         if bar is not None and len(hist) > 1:
-            bar.update(1)
             elapsed = max(time.perf_counter() - started, 1e-9)
             best = hist[-1].get("best")
             best_text = "none finite" if best is None else f"{best:.4g}"
             bar.set_postfix_str(f"{algorithm} run {run}: best {best_text}, "
                                 f"{counters['evals'] / elapsed:.1f} eval/s")
+            bar.update(1)
 
     # The evaluator above does the evaluating; minimize's objective is not called.
     # abc_cycles: ABC for T full cycles, uncapped (the paper's Table 1), not on the budget.
