@@ -222,6 +222,11 @@ def test_example_scenario_loads_and_documents_every_key(built):
     assert set(doc["sweep"]) == set(sc._SWEEP_KEYS) - {"points", "samples", "distributions"}
     for key in ("points", "samples", "distributions"):
         assert f"# {key} = " in path.read_text()
+    from cam_cosim import paper as pp
+
+    assert set(doc["paper"]) == set(pp._TABLE_KEYS)
+    assert set().union(*map(set, doc["paper"]["values"])) == set(pp._VALUE_KEYS)
+    assert set().union(*map(set, doc["paper"]["figures"])) == set(pp._FIGURE_KEYS)
 
 
 def test_docs_list_every_key():

@@ -231,8 +231,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run N variants at once on worker processes (default: one per "
-                        "core, at most one per variant; 1: one after the other); same "
-                        "files and numbers whatever N")
+                        "core, at most one per variant; with native FMUs only, 1, since "
+                        "they run faster than a worker starts; 1: one after the other); "
+                        "same files and numbers whatever N")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bars (without a terminal there are none anyway: a "
                         "line per finished variant)")
@@ -337,7 +338,10 @@ def _parser() -> argparse.ArgumentParser:
                        description="Write the system of one variant (FMUs, connections, "
                                    "parameters, step and stop time) as an SSP 1.0 package "
                                    "for other co-simulation tools (libcosim, OMSimulator, "
-                                   "fmpy). Recording, metrics and events are not part of SSP.")
+                                   "fmpy). [record], [metrics], [plots] and [paper] go in our "
+                                   "own annotation (other tools ignore it), so that `run` of "
+                                   "the package measures as the scenario does; events are "
+                                   "left out.")
     p.add_argument("scenario", help="scenario TOML file (or an .ssp)")
     p.add_argument("--variant", metavar="NAME",
                    help="the [compare] variant to export (needed when there are several)")

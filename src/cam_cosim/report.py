@@ -263,6 +263,15 @@ def _markdown(text: str) -> list[str]:
     return out
 
 
+def _window(window) -> str:
+    """``1-5 s``, or ``the whole run``."""
+    try:
+        lo, hi = (float(w) for w in window)
+    except (TypeError, ValueError):
+        return "the whole run"
+    return f"{lo:g}-{hi:g} s"
+
+
 def _description(text: str) -> list[str]:
     return [f"<pre class=\"description\">{_e(text)}</pre>"] if text.strip() else []
 
@@ -388,7 +397,7 @@ def _profile(system: System) -> list[str]:
     sim = system.simulation
     out = [f"<p>Simulated {sim.start:g} to {sim.stop:g} s, base step {sim.step:g} s, "
            f"{_e(sim.algorithm)} master, FMU set {_e(sim.fmus)}; metrics window "
-           f"{_e(system.metrics.window or 'whole run')} s, errors in "
+           f"{_window(system.metrics.window)}, errors in "
            f"{_e(system.metrics.unit_label)}.</p>",
            "<table><tr><th>role</th><th>instance</th><th>FMU</th><th>step (s)</th>"
            "<th>parameters</th></tr>"]
@@ -547,7 +556,7 @@ def run_report(out_dir: str | os.PathLike) -> Path:
         body += _paper_rows(paper, summary)
     body.append("<h2>Metrics</h2>")
     window = doc.get("window_s")
-    body.append(f"<p class=\"meta\">Over the window {_e(window or 'whole run')} s "
+    body.append(f"<p class=\"meta\">Over the window {_window(window)} "
                 "(an error with its own window says so in the scenario); as in "
                 "metrics.json.</p>")
     body += _metrics_tables(summary, paper)

@@ -30,10 +30,23 @@ from .results import VariantOutcome, run_outcome
 __all__ = ["run_variants", "VariantTask", "TimeProgress", "default_workers"]
 
 
-def default_workers(n_variants: int, workers: int | None = None) -> int:
-    """``workers``, or one per core; never more than there are variants (>= 1)."""
-    n = workers if workers is not None else (os.cpu_count() or 1)
-    return max(1, min(int(n), int(n_variants)))
+def default_workers(n_variants: int, workers: int | None = None,
+                    native_only: bool = False) -> int:
+    """``workers``, or one per core; never more than there are variants (>= 1).
+
+    By default a scenario of native FMUs only runs here, one variant after the other: a
+    C-twin variant runs in well under the seconds a worker process takes to start (Case B,
+    measured: 12 s serial against 20 s on two workers, plots included), while a pythonfmu
+    variant takes longer than that (Case B: 151 s serial, 81 s on two workers).
+    """
+    if workers is None:
+        workers = 1 if native_only else (os.cpu_count() or 1)
+    return max(1, min(int(workers), int(n_variants)))
+
+
+def _native_only(variants: Mapping[str, ResolvedSystem]) -> bool:
+    return all(inst.fmu.startswith("native:") for resolved in variants.values()
+               for inst in resolved.system.instances.values())
 
 
 class TimeProgress:
@@ -106,7 +119,8 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
     labels : mapping
         Variant name -> label.
     workers : int, optional
-        Worker processes (default: one per core, at most one per variant; 1: this process).
+        Worker processes (default: one per core, at most one per variant, and this process
+        alone for native FMUs only, :func:`default_workers`; 1: this process).
     progress : bool
         Progress bars on a terminal (lines elsewhere are written through ``echo``).
     echo : callable
@@ -117,7 +131,7 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
     list of VariantOutcome
     """
     names = list(variants)
-    n = default_workers(len(names), workers)
+    n = default_workers(len(names), workers, _native_only(variants))
     bar = progress_bar(len(names), "variants", "variant", enabled=progress, lines=False)
     terminal = progress and is_terminal()
     say = bar.write if terminal else echo

@@ -607,10 +607,11 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
             ax.set_ylabel(what)
             ax.grid(True, alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=8)
+                ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                          frameon=False)   # outside the data
             ax.set_title(f"sweep: {what}")
             fig.tight_layout()
-        fig.savefig(out_dir / name)
+        fig.savefig(out_dir / name, bbox_inches="tight")
         paths.append(out_dir / name)
     return paths
 
