@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+
 import math
+import os
 
 import numpy as np
 import pytest
@@ -76,6 +78,31 @@ def test_animate_writes_a_gif_with_a_frame_per_interval(tmp_path, quad):
         assert im.n_frames == 11   # 0, 0.1, ..., 1.0 s
     assert "11 frames" in lines[0]
     assert not list(folder.glob(".animation-*"))
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask   # not mkstemp's 0600
+
+
+def test_a_terminal_sees_a_bar_over_the_frames(tmp_path, monkeypatch, capsys):
+    folder = _run_dir(tmp_path, quad=True)
+    monkeypatch.setattr(an, "progress_bar", lambda total, *a, **k: Counting(total))
+    an.animate(folder, fps=10, speed=1.0, echo=lambda s: None)
+    assert Counting.seen == [(11, 11)]
+
+
+class Counting:
+    """A stand-in bar: how far it got out of how many."""
+
+    seen: list = []
+
+    def __init__(self, total):
+        self.total, self.n = total, 0
+
+    def update(self, n=1):
+        self.n += n
+
+    def close(self):
+        Counting.seen.append((self.n, self.total))
 
 
 def test_the_geometry_is_the_runs_own():

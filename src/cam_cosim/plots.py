@@ -125,10 +125,10 @@ def _finish(fig, ax, title: str, ylabel: str) -> Figure:
     return fig
 
 
-def _shade(ax, window) -> None:
+def _shade(ax, window, label: bool = True) -> None:
     if window is not None:
         ax.axvspan(window[0], window[1], color="0.85", alpha=0.45, lw=0, zorder=0,
-                   label="metrics window")
+                   label="metrics window" if label else "_nolegend_")
 
 
 def _size(y: np.ndarray) -> float:
@@ -153,9 +153,9 @@ def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.2
         n = len(traces)
         fig = Figure(figsize=(8.2, 0.9 + 1.45 * n), dpi=110)
         axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
-        for ax, (label, t, y, color) in zip(axes, traces):
+        for i, (ax, (label, t, y, color)) in enumerate(zip(axes, traces)):
             ax.plot(t, y, lw=lw, color=color, label=label)
-            _shade(ax, window)
+            _shade(ax, window, label=i == 0)   # said once, in the first legend
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)
             ax.set_ylabel(ylabel, fontsize=8)

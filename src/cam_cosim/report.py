@@ -35,6 +35,7 @@ import json
 import math
 import os
 import re
+import urllib.parse
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -120,6 +121,11 @@ def _data_value(value) -> str:
         return "nan"
 
 
+def _href(rel: str) -> str:
+    """A relative link to a file of the folder (quoted: any name is a safe link)."""
+    return _e(urllib.parse.quote(rel))
+
+
 def _read_json(path: Path) -> dict | None:
     if not path.is_file() or path.stat().st_size > 64 << 20:
         return None
@@ -174,13 +180,13 @@ def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
         caption = captions.get(name, name[:-4].replace("_", " "))
         data = _png_data(path)
         if data is None:
-            img = f"<p>(too large to embed: <a href=\"{_e(rel)}\">{_e(rel)}</a>)</p>"
+            img = f"<p>(too large to embed: <a href=\"{_href(rel)}\">{_e(rel)}</a>)</p>"
         else:
             img = (f"<input type=\"checkbox\" class=\"zoom\" id=\"fig{i}\">"
                    f"<label for=\"fig{i}\"><img src=\"data:image/png;base64,{data}\" "
                    f"alt=\"{_e(caption)}\" data-file=\"{_e(rel)}\"></label>")
         out.append(f"<figure>{img}<figcaption>{_e(caption)} "
-                   f"<a href=\"{_e(rel)}\">{_e(rel)}</a></figcaption></figure>")
+                   f"<a href=\"{_href(rel)}\">{_e(rel)}</a></figcaption></figure>")
     out.append("</div>")
     return out
 
@@ -198,7 +204,7 @@ def _files(out_dir: Path) -> list[str]:
                 size = path.stat().st_size
             except OSError:
                 continue
-            items.append(f"<li><a href=\"{_e(rel)}\">{_e(rel)}</a> "
+            items.append(f"<li><a href=\"{_href(rel)}\">{_e(rel)}</a> "
                          f"<span class=\"meta\">({_size(size)})</span></li>")
             if len(items) >= _MAX_FILES:
                 items.append("<li>... (more files not listed)</li>")
