@@ -10,8 +10,9 @@ interleaved, ``--pairs`` times each (the machine is shared; interleaving keeps a
 from favouring one):
 
 * **ours**: :class:`cam_cosim.execution.Execution` on the imported SSP, reused (``fmi2Reset``,
-  parameters, initialization, the steps, recording every variable at every step, as the SSP
-  has no recording settings);
+  parameters, initialization, the steps, recording every variable at every step: the
+  package without our ``cam:Scenario`` annotation, which would carry the scenario's
+  ``[record]``);
 * **ours, scenario recording**: the same system loaded from the TOML scenario, which records
   its chosen signals every 1 ms (how the product is used);
 * **libcosim serial**: ``libcosimpy`` on the same package with the OSP annotation
@@ -31,6 +32,7 @@ at most 1.0 against serial) and the largest difference of the joint angles at th
 from __future__ import annotations
 
 import argparse
+import re
 import statistics
 import sys
 import tempfile
@@ -61,6 +63,19 @@ def _threaded_copy(src: Path, dst: Path) -> Path:
     return dst
 
 
+def _unannotated_copy(src: Path, dst: Path) -> Path:
+    """The package without our ``cam:Scenario`` annotation: imported, it records every
+    output connector at every step, as libcosim's last-value observer reads them."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == SSD_NAME:
+                data = re.sub(rb'<ssc:Annotation type="org\.cam-cosim\.scenario">.*?'
+                              rb'</ssc:Annotation>', b"", data, flags=re.S)
+            zout.writestr(info, data)
+    return dst
+
+
 def _libcosim_run(ssp: Path, stop: float, refs: list[int]):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
@@ -83,7 +98,8 @@ def _measure(args, fmus: str, figures: Figures, prefix: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         serial = cam_cosim.export_ssp(scenario.variant(), Path(tmp) / "serial.ssp")
         threads = _threaded_copy(serial, Path(tmp) / "threads.ssp")
-        ours_scenario = cam_cosim.load_scenario(serial, stop=args.stop)
+        every_step = _unannotated_copy(serial, Path(tmp) / "every_step.ssp")
+        ours_scenario = cam_cosim.load_scenario(every_step, stop=args.stop)
         resolved = ours_scenario.variant()
         refs = [resolved.index.variable(f"arm.{v}").value_reference for v in ("q1", "q2")]
         toml = scenario.variant()

@@ -69,7 +69,7 @@ def test_libcosims_default_thread_pool_runs_the_native_export_to_the_same_number
             zout.writestr(info, data)
     np.testing.assert_array_equal(_libcosim_joint_angles(pooled, resolved),
                                   _libcosim_joint_angles(serial, resolved))
-    np.testing.assert_array_equal(_libcosim_joint_angles(serial, resolved), _ours(serial))
+    np.testing.assert_array_equal(*_ours(serial, _libcosim_joint_angles(serial, resolved)))
 
 
 def _export(resolved, path: Path, time_grid: str = "float") -> Path:
@@ -94,18 +94,21 @@ def _libcosim_joint_angles(ssp: Path, resolved) -> np.ndarray:
     return theirs
 
 
-def _ours(ssp: Path) -> np.ndarray:
-    run = cam_cosim.run(cam_cosim.load_scenario(ssp), stop=N_STEPS * 1e-4)
+def _ours(ssp: Path, theirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Our run of the package, and libcosim's values (one row per step) at the points we
+    record: the package carries [record] (every 1 ms, every tenth step)."""
+    scenario = cam_cosim.load_scenario(ssp)
+    run = cam_cosim.run(scenario, stop=N_STEPS * 1e-4)
     assert run.complete
-    return np.c_[run.data["arm.q1"], run.data["arm.q2"]][1:]
+    every = scenario.variant("base").record_every
+    return np.c_[run.data["arm.q1"], run.data["arm.q2"]][1:], theirs[every - 1::every]
 
 
 def test_libcosim_runs_our_export_to_the_same_joint_angles(case_b, tmp_path):
     _libcosim()
     resolved = case_b.variant("fntsmc_leso_hand")
     ssp = _export(resolved, tmp_path / "case_b.ssp")
-    theirs = _libcosim_joint_angles(ssp, resolved)
-    ours_q = _ours(ssp)
+    ours_q, theirs = _ours(ssp, _libcosim_joint_angles(ssp, resolved))
     assert ours_q.shape == theirs.shape
     assert np.max(np.abs(ours_q[-1])) > 0.5          # the arm followed the 45 deg step
     # Agreement to rounding: libcosim's integer-nanosecond clock gives t_k and h_k that
@@ -121,9 +124,9 @@ def test_on_libcosims_time_grid_our_master_gives_libcosims_numbers_exactly(case_
     resolved = case_b.variant("table2")
     ssp = _export(resolved, tmp_path / "table2_ns.ssp", time_grid="nanoseconds")
     assert cam_cosim.load_scenario(ssp).system.simulation.time_grid == "nanoseconds"
-    theirs = _libcosim_joint_angles(ssp, resolved)
-    np.testing.assert_array_equal(_ours(ssp), theirs)
+    ours_q, theirs = _ours(ssp, _libcosim_joint_angles(ssp, resolved))
+    np.testing.assert_array_equal(ours_q, theirs)
     # On our default grid the same system differs from libcosim's by rounding only, which
     # the discontinuous control law amplifies (1.2e-5 rad at 1.5 s when measured).
-    default = _ours(_export(resolved, tmp_path / "table2.ssp"))
+    default, _ = _ours(_export(resolved, tmp_path / "table2.ssp"), theirs)
     assert 0 < np.max(np.abs(default - theirs)) < 1e-3

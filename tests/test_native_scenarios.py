@@ -131,6 +131,6 @@ def test_the_export_of_a_native_system_carries_only_native_fmus(tmp_path, sessio
     back = cam_cosim.load_scenario(ssp)
     a = cam_cosim.run(back, stop=0.2)
     b = cam_cosim.run(scenario, "pid", stop=0.2)
-    # the imported package records every variable at every step, the scenario every 1 ms
+    # the package carries [record] in our annotation: it records what the scenario does
     for name in ("time", "arm.q1", "arm.q2"):
-        np.testing.assert_array_equal(a.data[name][::10], b.data[name])
+        np.testing.assert_array_equal(a.data[name], b.data[name])

@@ -132,3 +132,15 @@ def test_a_tiny_trace_beside_a_large_one_gets_a_panel_of_its_own_and_is_seen():
     same = dict(result_figures(RESULTS, METRICS, LABELS))["joint1_error.png"]
     assert len(same.axes) == 1
     assert any(p.get_label() == "metrics window" for p in same.axes[0].patches)
+
+
+def test_overlaid_the_larger_trace_goes_behind_the_smaller():
+    small, big = _run(201, 0.0), _run(201, 0.0)
+    big["c.tau"] = 3.0 * big["c.tau"]    # three times larger: overlaid, not in panels
+    figures = dict(result_figures({"small": small, "big": big}, METRICS,
+                                  {"small": "small", "big": "big"}))
+    (ax,) = figures["torque_c_tau.png"].axes
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert lines["big"].get_zorder() < lines["small"].get_zorder()
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend[:2] == ["small", "big"]    # the legend keeps the variants' order

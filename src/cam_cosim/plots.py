@@ -166,8 +166,11 @@ def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.2
         fig.tight_layout()
         return fig
     fig, ax = new_figure(8.2, 3.6)
-    for label, t, y, color in traces:
-        ax.plot(t, y, lw=lw, color=color, label=label)
+    # Overlaid, the larger traces go behind the smaller ones (the legend keeps the order).
+    order = np.argsort([-_size(y) for _, _, y, _ in traces], kind="stable")
+    depth = {int(i): 2.0 + k * 0.01 for k, i in enumerate(order)}
+    for i, (label, t, y, color) in enumerate(traces):
+        ax.plot(t, y, lw=lw, color=color, label=label, zorder=depth[i])
     _shade(ax, window)
     return _finish(fig, ax, title, ylabel)
 

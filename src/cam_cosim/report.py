@@ -380,7 +380,7 @@ _ROLES = (
 
 
 def _role(fmu: str) -> str:
-    name = fmu.rpartition(":")[2] if ":" in fmu and not os.sep in fmu else fmu
+    name = fmu.rpartition(":")[2] if ":" in fmu and os.sep not in fmu else fmu
     for role, names in _ROLES:
         if name in names:
             return role

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import os
 import pickle
+from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Mapping
 
 import numpy as np
 
-from .errors import SimulationError
+from .errors import CamCosimError, SimulationError
 from .execution import Execution, RunResult
 from .evaluators import ProcessPoolEvaluator
 from .progress import is_terminal, progress_bar
@@ -80,7 +81,7 @@ def _picklable(result: RunResult) -> RunResult:
     if result.error is None:
         return result
     try:
-        pickle.dumps(result.error)
+        pickle.loads(pickle.dumps(result.error))   # some errors pickle but do not unpickle
         return result
     except Exception:
         error = SimulationError(str(result.error), time=getattr(result.error, "time", None))
@@ -170,6 +171,10 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
                 X = np.arange(len(names), dtype=float).reshape(-1, 1)
                 for name, result in evaluator.imap(X, [float("inf")] * len(names)):
                     finished(name, result)
+            except BrokenProcessPool as exc:
+                raise CamCosimError(f"a worker process died while running the variants "
+                                    f"({exc}); --workers 1 runs them in this process") \
+                    from None
             finally:
                 evaluator.close()
     finally:
