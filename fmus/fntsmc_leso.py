@@ -8,8 +8,9 @@ discretisation. Diagnostic outputs: the sliding variable and the LESO estimate u
 that ``tau``. All outputs are 0 before the first step.
 
 Defaults: ``wo``, ``beta``, ``k1``, ``k2`` are joint 1 of the paper's Table 2; ``gamma`` = 1.5
-and ``p`` = 0.5 are mid-range in the paper's 1 < gamma < 2, 0 < p < 1; ``mbar`` is about the
-joint-side inertia of joint 1 of the project's arm; ``tau_max`` its motor limit.
+and ``p`` = 0.5 as the paper's section 4.1 gives them (r1 = r2 = 1.5, p1 = p2 = 0.5);
+``sig_tanh`` = 1, the printed sig of eq. (20); ``mbar`` is about the joint-side inertia of
+joint 1 of the project's arm; ``tau_max`` its motor limit.
 """
 
 from pythonfmu import DefaultExperiment
@@ -52,8 +53,9 @@ class CamFntsmcLeso(JointControllerFmu):
                            "equivalent-control coefficient: 0 correct 1/(beta*gamma), "
                            "1 beta*gamma as printed in the paper's eq. (22)",
                            vmin=0, vmax=1, integer=True)
-        self.add_parameter("sig_tanh", 0, "1",
-                           "sig(x)^a: 0 |x|^a*sign(x), 1 the paper's printed |x|^a*tanh(x)",
+        self.add_parameter("sig_tanh", 1, "1",
+                           "sig(x)^a: 1 the paper's printed |x|^a*tanh(x) (eq. 20, the "
+                           "default), 0 the exact |x|^a*sign(x)",
                            vmin=0, vmax=1, integer=True)
         self.add_parameter("use_dq", 0, "1",
                            "rate error from: 0 the LESO estimate z2, 1 the dq input",

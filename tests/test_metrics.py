@@ -313,3 +313,24 @@ def test_chatter_counts_an_alternating_torque_and_not_a_smooth_one():
     held = np.repeat(4.0 * (-1.0) ** np.arange(len(t) // 10 + 1), 10)[:len(t)]
     assert mt.torque_reversals(t, held) == pytest.approx(1000.0, rel=1e-2)
     assert mt.torque_chatter_rms(t, held) == pytest.approx(8.0)
+
+
+def test_ripple_sees_a_limit_cycle_that_the_chatter_counts_pass():
+    h = 1e-4
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    # a 41 Hz oscillation between the limits: smooth from sample to sample
+    cycle = 0.3 + 4.5 * np.sin(2 * np.pi * 41.0 * t)
+    assert mt.torque_chatter_rms(t, cycle, window) < 0.05
+    assert mt.torque_ripple(t, cycle, window) == pytest.approx(4.5 / math.sqrt(2), rel=1e-3)
+    # the paper's disturbance, followed, on a drift: no ripple
+    follow = -2.0 * np.cos(np.pi * t) + 0.2 * t
+    assert mt.torque_ripple(t, follow, window) < 1e-4
+    # alternation at every step: about its amplitude
+    alternating = 4.0 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_ripple(t, alternating, window) == pytest.approx(4.0, rel=1e-3)
+    # below the cutoff nothing counts, above it all of it
+    assert mt.torque_ripple(t, np.sin(2 * np.pi * 3.0 * t), window) < 0.015   # ~1 % leaks
+    assert mt.torque_ripple(t, np.sin(2 * np.pi * 3.0 * t), window, cutoff=2.0) == \
+        pytest.approx(1 / math.sqrt(2), rel=0.01)
+    assert math.isnan(mt.torque_ripple(t[:3], cycle[:3]))

@@ -24,11 +24,13 @@ def test_shipped_scenario_checks_clean(path, cli_cache):
 
 # Each "*_wide" twin differs from its base only in its name and in the upper bounds it
 # widens (docs/cases.md, "Wider bounds"); anything else would make the comparison unfair.
-WIDE = {"case_a_1ms_wide": ("case_a_1ms", {"ctrl1.wo": 10000.0, "ctrl2.wo": 10000.0}),
-        "case_a_ladrc_1ms_wide": ("case_a_ladrc_1ms", {"ctrl1.wo": 10000.0,
-                                                       "ctrl2.wo": 10000.0}),
-        "case_a_pid_1ms_wide": ("case_a_pid_1ms", {"ctrl1.ki": 1e5, "ctrl2.ki": 1e5,
-                                                   "ctrl1.kd": 100.0, "ctrl2.kd": 100.0})}
+WIDE = {"case_a_1ms_wide_rigid": ("case_a_1ms_rigid", {"ctrl1.wo": 10000.0,
+                                                        "ctrl2.wo": 10000.0}),
+        "case_a_ladrc_1ms_wide_rigid": ("case_a_ladrc_1ms_rigid", {"ctrl1.wo": 10000.0,
+                                                                   "ctrl2.wo": 10000.0}),
+        "case_a_pid_1ms_wide_rigid": ("case_a_pid_1ms_rigid", {"ctrl1.ki": 1e5, "ctrl2.ki": 1e5,
+                                                               "ctrl1.kd": 100.0,
+                                                               "ctrl2.kd": 100.0})}
 
 
 @pytest.mark.parametrize("wide", sorted(WIDE))
@@ -74,3 +76,45 @@ def test_the_paper_setting_study_runs_a_point_and_scores_it_against_the_paper(cl
     # the recording is at the finest control step, where the chatter is counted
     assert run.data["time"][1] - run.data["time"][0] == pytest.approx(1e-4)
     assert m["torques"]["ctrl1.tau"]["reversals_per_s"] >= 0
+
+
+def _value(resolved, qualified):
+    """A parameter as the run sees it: the scenario's value, else the FMU's start value."""
+    instance, name = qualified.split(".", 1)
+    given = resolved.system.instances[instance].parameters
+    return given[name] if name in given else resolved.index.variable(qualified).start
+
+
+# The paper profile (docs/cases.md, "The paper's setting, measured"): the printed equations,
+# the cable arm of eq. (11)-(12) at the estimates of docs/models.md, the printed tanh of
+# eq. (20), M_bar the joint-side inertia, a 0.1 ms control step. A change is deliberate.
+@pytest.mark.parametrize("case", ["case_a", "case_b", "case_c"])
+def test_the_shipped_cases_run_the_paper_profile(case, cli_cache):
+    from cam_cosim.models.cable_manipulator import ArmParameters
+
+    folder = SCENARIOS[0].parent
+    scenario = load_scenario(folder / f"{case}.toml", tuning=None)
+    estimates = ArmParameters()
+    for name, resolved in scenario.variants.items():
+        assert _value(resolved, "arm.rigid") in (0, False), (case, name)
+        for p in ("Ks1", "Ks2", "Kd1", "Kd2"):
+            assert _value(resolved, f"arm.{p}") == pytest.approx(getattr(estimates, p))
+        step = resolved.system.simulation.step
+        for inst in ("arm", "ctrl1", "ctrl2"):
+            assert resolved.system.instances[inst].rate * step == pytest.approx(1e-4)
+        if resolved.system.instances["ctrl1"].fmu.endswith("fntsmc_leso"):
+            for j, mbar in ((1, 0.029), (2, 0.021)):
+                assert _value(resolved, f"ctrl{j}.sig_tanh") == 1, (case, name)
+                assert _value(resolved, f"ctrl{j}.mbar") == pytest.approx(mbar)
+        dist = resolved.system.instances["dist1"].parameters
+        if case == "case_b" and name != "table2_disturbed":
+            assert dist["mode"] == 0, name            # "the other conditions all set as zeros"
+        elif case == "case_c":
+            assert dist["mode"] == 2 and dist["sigma"] == 1.0
+        else:
+            assert dist["mode"] == 1 and dist["amplitude"] == 2.0
+        links = {(c.source, c.target) for c in resolved.system.connections}
+        assert ("dist1.tau", "arm.tau_ext1") in links and ("dist2.tau", "arm.tau_ext2") in links
+        if resolved.system.instances["ctrl1"].fmu.endswith("fntsmc_leso"):
+            # the FMU's own default is the printed form too
+            assert resolved.index.variable("ctrl1.sig_tanh").start == 1

@@ -23,7 +23,7 @@ STOP = 0.05
 
 @pytest.fixture(scope="module")
 def case_b(session_cache):
-    return cam_cosim.load_scenario(SCENARIOS / "case_b.toml", variants=["fntsmc_leso_hand"])
+    return cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", variants=["fntsmc_leso_hand"])
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +103,10 @@ def test_check_and_run_accept_an_ssp_and_export_wants_a_variant(exported, cli_ca
     assert (tmp_path / "r" / "resolved" / "base.toml").is_file()
     capsys.readouterr()
     out = tmp_path / "x.ssp"
-    assert main(["export", str(SCENARIOS / "case_b.toml"), "-o", str(out)]) == 2
+    assert main(["export", str(SCENARIOS / "case_b_rigid.toml"), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--variant" in err and "fntsmc_leso_hand" in err and not out.exists()
-    assert main(["export", str(SCENARIOS / "case_b.toml"), "--variant", "pid_hand",
+    assert main(["export", str(SCENARIOS / "case_b_rigid.toml"), "--variant", "pid_hand",
                  "-o", str(tmp_path / "x.txt")]) == 2
     assert ".ssp" in capsys.readouterr().err
 

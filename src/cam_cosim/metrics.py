@@ -39,7 +39,7 @@ __all__ = [
     "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
     "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
-    "torque_reversals", "torque_chatter_rms", "format_table", "ERROR_METRICS",
+    "torque_reversals", "torque_chatter_rms", "torque_ripple", "format_table", "ERROR_METRICS",
     "TORQUE_METRICS",
 ]
 
@@ -417,7 +417,11 @@ TORQUE_METRICS = {
     "peak_abs": "peak |u|",
     "reversals_per_s": "reversals [1/s]",
     "chatter_rms": "chatter (2nd diff. rms)",
+    "ripple_rms": "ripple > 5 Hz (rms)",
 }
+
+#: The frequency (Hz) above which :func:`torque_ripple` counts a torque's content.
+RIPPLE_CUTOFF_HZ = 5.0
 
 
 def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
@@ -495,6 +499,64 @@ def torque_chatter_rms(t, u, window: tuple[float, float] | None = None) -> float
         return 0.0
     z = seg[1:-1] - 0.5 * (seg[:-2] + seg[2:])
     return float(np.sqrt(np.mean(z * z)))
+
+
+def torque_ripple(t, u, window: tuple[float, float] | None = None,
+                  cutoff: float = RIPPLE_CUTOFF_HZ) -> float:
+    """RMS of a signal's content above ``cutoff`` Hz over the window: the oscillation a
+    sample-level chatter count misses.
+
+    :func:`torque_reversals` and :func:`torque_chatter_rms` see a torque that alternates
+    at every control step; a limit cycle of a few tens of hertz between the torque limits
+    is smooth from sample to sample and passes both, but it is no "smooth control signal".
+    The ripple measures it: the window's samples, less their least-squares straight line,
+    are transformed (real FFT) and the power of the bins above ``cutoff`` summed
+    (Parseval). A sine of amplitude ``a`` at ``f > cutoff`` gives ``a / sqrt(2)``; the
+    paper's disturbance ``2 cos(pi t)`` (0.5 Hz) and a step response's slow settling give
+    about 0; a torque that alternates at every step gives about its amplitude. Content
+    that the disturbance itself brings (Case C's noise, held for 0.1 s, has a broad
+    spectrum) counts too: compare controllers on the same disturbance.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), uniformly spaced (a recording).
+    u : array_like
+        Samples (N m for a joint torque).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+    cutoff : float
+        Hz, > 0; default :data:`RIPPLE_CUTOFF_HZ`, ten times the paper's disturbance.
+
+    Returns
+    -------
+    float
+        In the unit of ``u``; NaN with fewer than four samples in the window.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    idx = np.flatnonzero(window_mask(t, window))
+    if idx.size < 4:
+        return math.nan
+    seg = u[idx[0]:idx[-1] + 1]
+    ts = t[idx[0]:idx[-1] + 1]
+    n = seg.size
+    dt = float(ts[-1] - ts[0]) / (n - 1)
+    if not dt > 0.0:
+        return math.nan
+    x = (ts - ts[0]) / (ts[-1] - ts[0]) - 0.5
+    slope = float(np.dot(x, seg - seg.mean()) / np.dot(x, x))
+    r = seg - seg.mean() - slope * x
+    spectrum = np.fft.rfft(r)
+    freqs = np.fft.rfftfreq(n, dt)
+    power = np.abs(spectrum) ** 2
+    # Parseval: mean(r**2) = (|X0|^2 + 2 sum |Xk|^2 (+ |X_n/2|^2 counted once)) / n^2
+    weight = np.full(power.size, 2.0)
+    weight[0] = 1.0
+    if n % 2 == 0:
+        weight[-1] = 1.0
+    high = freqs > cutoff
+    return float(np.sqrt(np.sum(weight[high] * power[high]) / (n * n)))
 
 
 def step_start(reference) -> int | None:
@@ -605,7 +667,8 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         u = _column(data, name, f"metrics.torques[{i}]")
         torques[name] = {"peak_abs": peak_abs(u),
                          "reversals_per_s": torque_reversals(t, u, metrics.window),
-                         "chatter_rms": torque_chatter_rms(t, u, metrics.window)}
+                         "chatter_rms": torque_chatter_rms(t, u, metrics.window),
+                         "ripple_rms": torque_ripple(t, u, metrics.window)}
     return {"unit": metrics.unit_label,
             "window": None if metrics.window is None else list(metrics.window),
             "errors": errors, "torques": torques}

@@ -325,7 +325,7 @@ def target_distances(rows, header, target: Sequence[tuple[str, float]]) -> np.nd
 def _target_section(rows, header, names, values_of_row, target, torques) -> list[str]:
     d = target_distances(rows, header, target)
     order = np.argsort(d, kind="stable")
-    torque_cols = [(t, k) for t in torques for k in ("reversals_per_s", "chatter_rms")
+    torque_cols = [(t, k) for t in torques for k in ("ripple_rms", "reversals_per_s", "chatter_rms")
                    if f"{t}.{k}" in header]
     lines = ["", "## Distance to the target", "",
              "Target: " + ", ".join(f"`{n}` = {v:g}" for n, v in target)

@@ -42,6 +42,7 @@ from .optimize import minimize
 from .plots import new_figure
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
+from .statistics import compare_runs
 from .sweeps import sweep_points
 from .system import OPTIMIZERS, TuneSpec
 from .toml_writer import write_parameter_file
@@ -425,6 +426,18 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     for i, name in enumerate(spec.names):
         cells = [f"{report.best(a).x[i]:.5g}" for a in report.runs]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    comparisons = compare_runs({alg: [r.fun for r in runs] for alg, runs in report.runs.items()})
+    if comparisons:
+        lines += ["", f"All runs compared (final {spec.objective} of each run; two-sided "
+                      f"rank-sum test, p adjusted by Holm over the {len(comparisons)} "
+                      f"comparisons; A12 = the probability that a run of the first ends "
+                      f"lower than one of the second, 0.5 for no difference):", "",
+                  "| comparison | median | median | p | p (Holm) | A12 |",
+                  "|---|---|---|---|---|---|"]
+        for c in comparisons:
+            lines.append(f"| {c.a} vs {c.b} | {c.median_a:.6g} | {c.median_b:.6g} | "
+                         f"{c.p:.3g} | {c.p_holm:.3g} | {c.a12:.2f} |")
+        summary["comparisons"] = [c.as_dict() for c in comparisons]
     if per_condition:
         # The robust score's parts: the best candidate on each condition alone.
         labels = list(next(iter(per_condition.values())))

@@ -37,7 +37,11 @@ changes ``c_eq``).
 
 ``sig_tanh = 1`` replaces every ``sig(x)**a`` by the paper's printed ``|x|**a*tanh(x)``; eq.
 (21) (and so the cancellation above) then no longer holds exactly, and near zero
-``|x|**a*tanh(x) ≈ sig(x)**(a+1)`` weakens the terminal terms. Default 0 (exact sign).
+``|x|**a*tanh(x) ≈ sig(x)**(a+1)`` weakens the terminal terms. The functions here take the
+form as an argument (default 0, the exact sign, for which the properties above hold); the
+FMU's parameter ``sig_tanh`` defaults to 1, the printed form, which the study of the paper's
+setting also measured to be the one that gives Table 2's gains smooth torques
+(docs/cases.md, docs/deviations.md).
 
 Rate: ``de`` uses the LESO rate estimate ``z2`` (``use_dq = 0``, default: the controller then
 needs only the angle measurement, like the LADRC) or the ``dq`` input (``use_dq = 1``).
