@@ -31,6 +31,7 @@ from typing import Callable, Mapping
 from fmpy.validation import validate_fmu
 
 from .animation import animate
+from .errors import Interrupted
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
@@ -106,14 +107,27 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     """
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
     outcomes = []
-    for name, resolved in scenario.variants.items():
-        with Execution(resolved) as execution:
-            result = execution.run()
-        outcome = run_outcome(name, scenario.labels.get(name, name), result,
-                              resolved.system.metrics)
-        outcomes.append(outcome)
-        status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
-        echo(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
+    try:
+        for name, resolved in scenario.variants.items():
+            try:
+                with Execution(resolved) as execution:
+                    result = execution.run()
+            except Interrupted as exc:
+                if exc.result is not None:   # the variant running: kept, marked interrupted
+                    outcomes.append(run_outcome(name, scenario.labels.get(name, name),
+                                                exc.result, resolved.system.metrics,
+                                                interrupted=True))
+                raise
+            outcome = run_outcome(name, scenario.labels.get(name, name), result,
+                                  resolved.system.metrics)
+            outcomes.append(outcome)
+            status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
+            echo(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
+    except Interrupted:
+        # What had finished is written, complete; the variant running is marked.
+        write_results(scenario.system, outcomes, out, plots=plots, echo=echo,
+                      interrupted=True)
+        raise
     return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
 
 

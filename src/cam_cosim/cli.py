@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from . import api
+from . import api, interrupts
 from .errors import CamCosimError, InputError, Problem, UsageError
 from .fmu_build import BUILTIN_FMUS, ensure_built
 from .fmu_catalog import FMU_SETS, in_set, parse_builtin
@@ -345,13 +345,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with interrupts.handling():
+            return args.func(args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        # Ctrl-C (or SIGTERM): what had finished is on disk, marked; never a failure.
         print("interrupted", file=sys.stderr)
-        return 130
+        return interrupts.exit_code(exc)
     except CamCosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED

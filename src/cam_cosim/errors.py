@@ -17,6 +17,10 @@ Two families:
   :class:`NonFiniteOutputError`, :class:`InitializationError`), :class:`BuildError`,
   :class:`TuningSetupError`. The command line exits with code 1.
 
+:class:`Interrupted` is no error: a SIGINT or SIGTERM (a ``KeyboardInterrupt``, so that
+``except Exception`` never swallows it and a model failure is never confused with it); the
+command line exits with 128 + the signal (130 for Ctrl-C).
+
 :class:`OptimizerError` is a programming error of the optimizer API (bad bounds or options),
 a :class:`ValueError` outside both families.
 """
@@ -40,6 +44,7 @@ __all__ = [
     "InitializationError",
     "TuningSetupError",
     "OptimizerError",
+    "Interrupted",
 ]
 
 
@@ -206,3 +211,21 @@ class TuningSetupError(CamCosimError, RuntimeError):
 
 class OptimizerError(CamCosimError, ValueError):
     """Invalid optimizer input: bounds, options, budget, evaluator output or resume state."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The user stopped the work: SIGINT (Ctrl-C) or SIGTERM (see :mod:`cam_cosim.interrupts`).
+
+    Attributes
+    ----------
+    signum : int
+        The signal number.
+    result : object or None
+        Set by :meth:`cam_cosim.execution.Execution.run`: the rows recorded before the
+        interrupt (a :class:`~cam_cosim.execution.RunResult`).
+    """
+
+    def __init__(self, signum: int = 2):
+        self.signum = int(signum)
+        self.result = None
+        super().__init__(f"interrupted by signal {self.signum}")

@@ -15,6 +15,8 @@ result of a tuning is the same whatever evaluates it, and whatever the number of
   clean, with no FMU library state inherited). Each worker instantiates the FMUs once and
   resets them between evaluations. Workers die with their parent: each one watches its
   parent process and exits as soon as it is gone (a killed tuner leaves no worker behind).
+  Workers ignore Ctrl-C (a terminal sends it to the whole process group): the parent is
+  interrupted, and terminates its workers at once rather than waiting for their runs.
 * :class:`DaskEvaluator` evaluates on a Dask distributed cluster. The scheduler address is
   input: its form is checked (:func:`check_scheduler_address`) and the connection is tried
   with a short timeout before anything is written, so that a wrong address is one clear
@@ -31,11 +33,13 @@ import re
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Iterator, Protocol, Sequence
 
 import numpy as np
 
-from .errors import CamCosimError, UsageError
+from . import interrupts
+from .errors import CamCosimError, Interrupted, SimulationError, UsageError
 from .objective import Evaluation, TuningObjective
 
 __all__ = ["Evaluator", "SerialEvaluator", "ProcessPoolEvaluator", "DaskEvaluator",
@@ -92,6 +96,7 @@ def _watch_parent(parent: int) -> None:
 
 def _pool_init(objective: TuningObjective, parent: int) -> None:
     global _WORKER_OBJECTIVE
+    interrupts.ignore_in_worker()
     _WORKER_OBJECTIVE = objective
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
                      name="cam-cosim-parent-watch").start()
@@ -122,13 +127,36 @@ class ProcessPoolEvaluator:
 
     def imap(self, X: np.ndarray, cutoffs: Sequence[float]) -> Iterator[Evaluation]:
         """Evaluate every row of ``X`` with its cutoff, yielding in row order."""
-        return self._pool.map(_pool_eval, [(tuple(map(float, x)), float(c))
-                                           for x, c in zip(X, cutoffs)])
+        results = self._pool.map(_pool_eval, [(tuple(map(float, x)), float(c))
+                                              for x, c in zip(X, cutoffs)])
+        try:
+            yield from results
+        except BrokenProcessPool:
+            signum = interrupts.received()
+            if signum is not None:   # a SIGTERM to the process group took the workers too
+                raise Interrupted(signum) from None
+            raise SimulationError("a worker process died (killed, or out of memory); "
+                                  "the evaluations finished so far are kept") from None
+        except (Exception, KeyboardInterrupt):
+            self._abandon = True
+            raise
+
+    _abandon = False
 
     def close(self) -> None:
-        """Stop the worker processes."""
+        """Stop the worker processes (at once, without waiting for their runs, after an
+        interrupt or an error)."""
         if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+            if self._abandon or interrupts.received() is not None:
+                # The pool's own shutdown would wait for the runs in progress.
+                for process in list((getattr(self._pool, "_processes", None) or {}).values()):
+                    try:
+                        process.terminate()
+                    except (OSError, AttributeError):
+                        pass
+                self._pool.shutdown(wait=True, cancel_futures=True)
+            else:
+                self._pool.shutdown(cancel_futures=True)
             self._pool = None
         self.objective.close()
 

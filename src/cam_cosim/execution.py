@@ -47,8 +47,9 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import interrupts
 from .algorithm import FixedStepAlgorithm, TimeGrid, make_algorithm
-from .errors import CamCosimError, Problem, ScenarioError, SimulationError
+from .errors import CamCosimError, Interrupted, Problem, ScenarioError, SimulationError
 from .observer import Recorder, RowMonitor
 from .resolve import ResolvedSystem, check_values, resolve
 from .slave import FmuSlave
@@ -65,6 +66,10 @@ DEFAULT_INIT_PASSES = 50
 # How often (in base steps) the wall-time limit is checked; a power of two is not needed,
 # this just keeps the check's cost far below one step's.
 _WATCHDOG_EVERY = 256
+# How often (in base steps) a deferred signal is honoured without a wall-time limit: well
+# under a second with the slowest built-in FMUs, and rare enough not to split the compiled
+# lane's runs much.
+_INTERRUPT_EVERY = 2048
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,8 @@ class _Schedule:
         self._pos = 0
         self._deadline = deadline
         self._start, self._step = start, step
-        self._next_watch = _WATCHDOG_EVERY if deadline is not None else n_steps + 1
+        self._every = _WATCHDOG_EVERY if deadline is not None else _INTERRUPT_EVERY
+        self._next_watch = self._every
         self._far = n_steps + 1
         self.next_k = self._compute_next()
 
@@ -129,8 +135,9 @@ class _Schedule:
 
     def apply(self, k: int) -> int:
         if k >= self._next_watch:
-            self._next_watch = k + _WATCHDOG_EVERY
-            if _time.perf_counter() > self._deadline:
+            self._next_watch = k + self._every
+            interrupts.check()   # a safe point: between FMU calls
+            if self._deadline is not None and _time.perf_counter() > self._deadline:
                 t = self._start + k * self._step
                 raise SimulationError(f"wall-time limit exceeded at t={t:.6g} s", time=t)
         while self._pos < len(self._entries) and self._entries[self._pos][0] <= k:
@@ -238,33 +245,38 @@ class Execution:
         self._closed = False
         self._ran = False
         try:
-            if isinstance(system, ResolvedSystem):
-                if slave_factory is not None:
-                    self.slaves = {n: slave_factory(system.system.instances[n])
-                                   for n in system.names}
-                resolved = system
-            else:
-                supplied = None
-                if slave_factory is not None:
-                    self.slaves = {n: slave_factory(inst)
-                                   for n, inst in system.instances.items()}
-                    supplied = {n: tuple(s.variables) for n, s in self.slaves.items()}
-                resolved = resolve(system, strict=strict, variables=supplied)
-            self.resolved = resolved
-            self.system = resolved.system
-            self.warnings = resolved.warnings
-            self.index = resolved.index
-            for name in resolved.names:
-                if name not in self.slaves:
-                    self.slaves[name] = FmuSlave(resolved.fmu_paths[name], name,
-                                                 logging_on=logging_on)
-            for slave in self.slaves.values():
-                if slave.state in ("loaded", "freed"):
-                    slave.instantiate()
-            self._compile()
+            with interrupts.deferred():
+                self._set_up(system, strict, slave_factory, logging_on)
         except BaseException:
-            self._release()
+            with interrupts.deferred():
+                self._release()
             raise
+
+    def _set_up(self, system, strict, slave_factory, logging_on) -> None:
+        if isinstance(system, ResolvedSystem):
+            if slave_factory is not None:
+                self.slaves = {n: slave_factory(system.system.instances[n])
+                               for n in system.names}
+            resolved = system
+        else:
+            supplied = None
+            if slave_factory is not None:
+                self.slaves = {n: slave_factory(inst)
+                               for n, inst in system.instances.items()}
+                supplied = {n: tuple(s.variables) for n, s in self.slaves.items()}
+            resolved = resolve(system, strict=strict, variables=supplied)
+        self.resolved = resolved
+        self.system = resolved.system
+        self.warnings = resolved.warnings
+        self.index = resolved.index
+        for name in resolved.names:
+            if name not in self.slaves:
+                self.slaves[name] = FmuSlave(resolved.fmu_paths[name], name,
+                                             logging_on=logging_on)
+        for slave in self.slaves.values():
+            if slave.state in ("loaded", "freed"):
+                slave.instantiate()
+        self._compile()
 
     # -- set-up -----------------------------------------------------------------------------
 
@@ -360,12 +372,19 @@ class Execution:
         error: SimulationError | None = None
         stopped_at = None
         try:
-            k_stop = self._run(plan, recorder, start, h, n, start + n * h, time_limit, wall0)
+            with interrupts.deferred():
+                k_stop = self._run(plan, recorder, start, h, n, start + n * h, time_limit,
+                                   wall0)
             if k_stop is not None:
                 stopped_at = start + k_stop * h
         except SimulationError as e:
             error = e
             _log.info("run stopped: %s", e)
+        except Interrupted as e:
+            # Not a failure: the rows so far go with the interrupt, for the caller to keep.
+            e.result = RunResult(recorder.result(), False, None,
+                                 _time.perf_counter() - wall0, None)
+            raise
         result = RunResult(recorder.result(), error is None and stopped_at is None, error,
                            _time.perf_counter() - wall0, stopped_at)
         if error is not None and raise_errors:
@@ -422,7 +441,8 @@ class Execution:
         """Terminate and free every instance and unload the FMUs. Idempotent."""
         if not self._closed:
             self._closed = True
-            self._release()
+            with interrupts.deferred():
+                self._release()
 
     def __enter__(self) -> "Execution":
         return self

@@ -74,6 +74,8 @@ class VariantOutcome:
         :func:`cam_cosim.metrics.compute_metrics` of the recorded rows.
     csv : Path or None
         The CSV file, once written.
+    interrupted : bool
+        The run was stopped by Ctrl-C or SIGTERM (not a failure).
     """
 
     name: str
@@ -84,11 +86,23 @@ class VariantOutcome:
     wall_time: float
     metrics: dict
     csv: Path | None = None
+    interrupted: bool = False
+
+    @property
+    def status(self) -> str:
+        """``complete``, ``failed`` or ``interrupted``."""
+        if self.complete:
+            return "complete"
+        return "interrupted" if self.interrupted else "failed"
 
     @property
     def display_label(self) -> str:
-        """The label, marked ``(FAILED at t = ... s)`` when the run did not complete."""
-        return self.label if self.complete else f"{self.label} {failure_label(self.error)}"
+        """The label, marked ``(FAILED at t = ... s)`` (or ``(INTERRUPTED at t = ... s)``)
+        when the run did not complete."""
+        if self.complete:
+            return self.label
+        mark = failure_label(self.error)
+        return f"{self.label} {mark.replace('FAILED', 'INTERRUPTED') if self.interrupted else mark}"
 
 
 @dataclass
@@ -236,7 +250,8 @@ def _jsonable(value):
 
 
 def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: Path,
-                  plots: bool = True, echo: Callable[[str], None] = print) -> RunReport:
+                  plots: bool = True, echo: Callable[[str], None] = print,
+                  interrupted: bool = False) -> RunReport:
     """Write every result file of a run into ``out_dir`` (already prepared).
 
     Parameters
@@ -251,6 +266,9 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         Write PNG plots.
     echo : callable
         Where the metrics table and the folder name go.
+    interrupted : bool
+        The run was interrupted: ``metrics.json`` says so (the variants not run are not in
+        it).
 
     Returns
     -------
@@ -269,7 +287,7 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         write_csv(o.csv, o.data, complete=o.complete, error=o.error)
     summary = {
         o.name: {"label": o.label, "complete": o.complete,
-                 "status": "complete" if o.complete else "failed",
+                 "status": o.status,
                  "error": None if o.error is None else str(o.error),
                  "failed_at_s": getattr(o.error, "time", None),
                  "wall_time_s": o.wall_time, "metrics": o.metrics}
@@ -277,6 +295,8 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     }
     summary_doc = {"scenario": system.name, "window_s": system.metrics.window,
                    "unit": system.metrics.unit_label, "variants": summary}
+    if interrupted:
+        summary_doc["interrupted"] = True
     (out_dir / "metrics.json").write_text(json.dumps(summary_doc, indent=2, default=_jsonable))
     table_input = {o.display_label: o.metrics for o in report.outcomes if o.metrics}
     if table_input:
@@ -290,11 +310,17 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     return report
 
 
-def run_outcome(name: str, label: str, result, metrics_spec) -> VariantOutcome:
-    """A :class:`VariantOutcome` from an :class:`~cam_cosim.execution.RunResult`."""
+def run_outcome(name: str, label: str, result, metrics_spec,
+                interrupted: bool = False) -> VariantOutcome:
+    """A :class:`VariantOutcome` from an :class:`~cam_cosim.execution.RunResult`
+    (``interrupted``: the rows recorded before Ctrl-C or SIGTERM)."""
     metrics = compute_metrics(result.data, metrics_spec) if len(result.data) else {}
     error = result.error
-    if not result.complete and error is None:
+    if interrupted:
+        t = float(result.data["time"][-1]) if len(result.data) else None
+        at = f" at t={t:.6g} s" if t is not None else ""
+        error = SimulationError(f"interrupted{at} (Ctrl-C or SIGTERM)", time=t)
+    elif not result.complete and error is None:
         error = SimulationError(f"stopped at t={result.stopped_at!r} s", time=result.stopped_at)
     return VariantOutcome(name, label, result.data, result.complete, error,
-                          result.wall_time, metrics)
+                          result.wall_time, metrics, interrupted=interrupted)

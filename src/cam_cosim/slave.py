@@ -43,7 +43,8 @@ import numpy as np
 from fmpy import calloc, free
 from fmpy.fmi2 import FMU2Slave
 
-from .errors import FmuCallError, SimulationError
+from . import interrupts
+from .errors import FmuCallError, Interrupted, SimulationError
 from .fmu_files import extract_fmu, fmu_digest, model_description
 
 __all__ = [
@@ -312,6 +313,13 @@ class FmuSlave:
         return status
 
     def _fail(self, function: str, status: int):
+        signum = interrupts.pending()
+        if signum is not None:
+            # A second Ctrl-C raised inside a Python FMU comes back as a bad status: it is
+            # the interrupt, not a model failure.
+            self.state = "fatal" if status == _FATAL else "error"
+            interrupts.check()
+            raise Interrupted(signum)
         if status == _FATAL:
             self.state = "fatal"
         elif self.state != "fatal":
@@ -368,6 +376,7 @@ class FmuSlave:
             int(self.logging_on))
         if not ptr:
             self.state = "freed"
+            interrupts.check()
             raise FmuCallError(self.name, "fmi2Instantiate", _FATAL, None,
                                list(self.log_messages))
         self._component = c_void_p(ptr)

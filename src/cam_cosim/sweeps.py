@@ -11,7 +11,8 @@ output folder:
 * ``points.csv`` -- one row per (point, variant), in job order (points in order, the
   variants of a point together), appended and flushed as each finishes: the point, its
   parameter values, ``status`` (``ok``, or ``failed: <reason>`` for an FMU error or a
-  non-finite value; a run that limit-cycles is finished, not failed), the wall time and
+  non-finite value; a run that limit-cycles is finished, not failed; ``interrupted`` for
+  the run in progress at Ctrl-C or SIGTERM, run again by ``--resume``), the wall time and
   every metric of ``[metrics]``. Values are written with ``repr`` (bit-exact).
 * ``summary.md`` -- per variant, the mean, percentiles and worst of each metric, the
   failures, and where the ranking of the variants changes; ``plots/`` -- a heat map per
@@ -41,7 +42,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import CamCosimError, UsageError
+from .errors import CamCosimError, Interrupted, UsageError
 from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
@@ -60,6 +61,8 @@ POINTS_FILE = "points.csv"
 SUMMARY_FILE = "summary.md"
 FORMAT = "cam-cosim sweep/1"
 STATUS_OK = "ok"
+#: The status of the run in progress when a sweep was interrupted (run again on resume).
+STATUS_INTERRUPTED = "interrupted"
 _FIXED = ("point", "name", "variant", "status", "wall_s")
 
 
@@ -707,6 +710,11 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
                                              f"--resume {out_dir} to continue it")
         got_header, done_rows = read_points(out_dir / POINTS_FILE) \
             if (out_dir / POINTS_FILE).exists() else ([], [])
+        # Runs interrupted are not done: from the first of them on, everything runs again.
+        cut = next((k for k, row in enumerate(done_rows)
+                    if len(row) > 3 and row[3] == STATUS_INTERRUPTED), None)
+        if cut is not None:
+            done_rows = done_rows[:cut]
         if got_header and got_header != header:
             raise UsageError.single("--resume", f"{out_dir / POINTS_FILE} has other columns "
                                                 "than this sweep")
@@ -742,12 +750,26 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
                                desc=f"sweep {scenario.name}")
             with open(path, "a", newline="", encoding="utf-8") as f:
                 w = csv.writer(f, lineterminator="\n")
-                for (i, j), res in zip(remaining, results):
-                    w.writerow([i, labels[i], wanted[j], res.status, repr(res.wall)]
-                               + [repr(float(v)) for v in values[i]]
-                               + [repr(float(v)) for v in res.values])
-                    f.flush()
-                    os.fsync(f.fileno())
+                written = 0
+                try:
+                    for (i, j), res in zip(remaining, results):
+                        w.writerow([i, labels[i], wanted[j], res.status, repr(res.wall)]
+                                   + [repr(float(v)) for v in values[i]]
+                                   + [repr(float(v)) for v in res.values])
+                        written += 1
+                        f.flush()
+                        os.fsync(f.fileno())
+                except Interrupted:
+                    # The run in progress is marked (never failed); --resume runs it again.
+                    if written < len(remaining):
+                        i, j = remaining[written]
+                        w.writerow([i, labels[i], wanted[j], STATUS_INTERRUPTED, "nan"]
+                                   + [repr(float(v)) for v in values[i]]
+                                   + ["nan"] * len(task.columns))
+                        f.flush()
+                    echo(f"sweep interrupted after {done + written} of {len(jobs)} runs; "
+                         f"cam-cosim sweep --resume {out_dir} continues it")
+                    raise
     finally:
         evaluator.close()
     header, rows = read_points(out_dir / POINTS_FILE)

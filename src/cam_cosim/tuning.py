@@ -35,7 +35,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from .errors import Problem, UsageError
+from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
@@ -234,7 +234,14 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
         prepare_out_dir(out_dir)
         claim_out_dir(out_dir, fingerprint(resolved, spec, conditions))
         write_settings(out_dir, settings)
-        report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs, progress)
+        try:
+            report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs,
+                              progress)
+        except Interrupted:
+            # Every evaluation finished is in evaluations.csv, every iteration in its run's
+            # checkpoint; the candidates running are not scored (never penalised).
+            echo(f"tuning interrupted; cam-cosim tune --resume {out_dir} continues it")
+            raise
     finally:
         evaluator.close()
     per_condition = _per_condition(resolved, spec, conditions, report) \

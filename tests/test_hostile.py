@@ -1,0 +1,200 @@
+"""Hostile use: interrupts, inputs sized to exhaust the machine, writes that fail.
+
+The interrupt tests send real signals to the process group of a ``cam-cosim`` child, as a
+terminal sends Ctrl-C, on short runs of the pythonfmu FMUs (whose Python runs in our
+interpreter, where an interrupt can land inside ``do_step``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cam_cosim import interrupts
+from cam_cosim.errors import Interrupted
+
+REPO = Path(__file__).resolve().parents[1]
+
+needs_signals = pytest.mark.skipif(not hasattr(os, "killpg"), reason="needs POSIX signals")
+
+
+# --------------------------------------------------------------------------- interrupts
+
+
+@needs_signals
+def test_a_signal_inside_fmu_calls_waits_for_a_safe_point():
+    with interrupts.handling():
+        with pytest.raises(Interrupted) as info:
+            with interrupts.deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.01)          # the handler has run: nothing raised yet
+                assert interrupts.pending() == signal.SIGINT
+                interrupts.check()        # the safe point
+        assert info.value.signum == signal.SIGINT and interrupts.pending() is None
+        # a second signal while one is pending raises at once, still as the interrupt
+        with pytest.raises(Interrupted):
+            with interrupts.deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.01)
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.01)
+                pytest.fail("the second signal should have raised")
+        # outside FMU calls a signal raises at once
+        with pytest.raises(Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.5)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _scenario(tmp_path: Path, extra: str, stop: float = 0.3) -> Path:
+    """Case B on the cable arm, shortened, plus ``extra`` (a [sweep] table)."""
+    text = (REPO / "scenarios" / "case_b_cable.toml").read_text()
+    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
+        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
+    path = tmp_path / "s.toml"
+    path.write_text(text + "\n" + extra)
+    return path
+
+
+def _cli(*args) -> list[str]:
+    return [sys.executable, "-m", "cam_cosim.cli", *map(str, args)]
+
+
+def _interrupt(args, ready, sig=signal.SIGINT, timeout=120.0):
+    """Start the command in its own process group, wait until ``ready()``, send ``sig`` to
+    the group; return (exit code, stdout, stderr, seconds it took to stop)."""
+    child = subprocess.Popen(args, start_new_session=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + timeout
+        while not ready():
+            if child.poll() is not None or time.monotonic() > deadline:
+                out, err = child.communicate()
+                pytest.fail(f"never ready (exit {child.returncode}): {err[-2000:]}")
+            time.sleep(0.02)
+        sent = time.monotonic()
+        os.killpg(child.pid, sig)
+        out, err = child.communicate(timeout=60)
+        return child.returncode, out, err, time.monotonic() - sent
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+
+
+def _lines(path: Path, n: int):
+    return lambda: path.exists() and len(path.read_text().splitlines()) >= n
+
+
+def _points(out: Path):
+    with open(out / "points.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    wall = rows[0].index("wall_s")
+    return [r[:wall] + r[wall + 1:] for r in rows]
+
+
+SWEEP = """
+[sweep]
+variants = ["pid_hand"]
+grid = { "arm.Ks1" = [40.0, 50.0, 60.0, 70.0, 80.0] }
+"""
+
+
+@needs_signals
+@pytest.mark.integration
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_interrupted_sweep_marks_the_run_in_progress_and_resumes_bit_for_bit(
+        tmp_path, cli_cache, workers):
+    import cam_cosim
+    import cam_cosim.cli
+
+    path = _scenario(tmp_path, SWEEP, stop=0.2)
+    part = tmp_path / "part"
+    code, out, err, took = _interrupt(
+        _cli("sweep", path, "--out", part, "--workers", workers, "--no-plots",
+             "--no-progress"), _lines(part / "points.csv", 2))
+    assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    assert "Traceback" not in err and took < 10
+    rows = _points(part)
+    status = rows[0].index("status")
+    assert [r[status] for r in rows[1:]][-1] == "interrupted"
+    assert all(r[status] in ("ok", "interrupted") for r in rows[1:]), rows
+    assert not (part / "summary.md").exists()
+    # --resume (here in this process) runs the interrupted point again: the file is that
+    # of a sweep never stopped
+    assert cam_cosim.cli.main(["sweep", "--resume", str(part), "--workers", "1",
+                               "--no-plots", "--no-progress"]) == 0
+    scenario = cam_cosim.load_scenario(path)
+    cam_cosim.sweep(scenario, tmp_path / "whole", workers=1, progress=False, plots=False,
+                    echo=lambda s: None)
+    assert _points(part) == _points(tmp_path / "whole")
+
+
+@needs_signals
+@pytest.mark.integration
+def test_an_interrupted_run_keeps_the_variants_done_and_marks_the_one_running(tmp_path,
+                                                                            cli_cache):
+    path = _scenario(tmp_path, "", stop=5.0)
+    out = tmp_path / "out"
+    # the first variant's results are kept in memory until the end: wait for its line
+    lines: list[str] = []
+    child = subprocess.Popen(_cli("run", path, "--out", out, "--no-plots", "--variant",
+                                  "pid_hand", "--variant", "fntsmc_leso_hand"),
+                             start_new_session=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        while not lines or not lines[-1].startswith("[pid_hand]"):
+            lines.append(child.stdout.readline())
+            assert lines[-1] or child.poll() is None, child.stderr.read()
+        time.sleep(0.3)   # into the second variant (about a second long)
+        os.killpg(child.pid, signal.SIGINT)
+        rest, err = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+    assert child.returncode == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["interrupted"] is True
+    assert summary["variants"]["pid_hand"]["status"] == "complete"
+    assert summary["variants"]["fntsmc_leso_hand"]["status"] == "interrupted"
+    assert (out / "pid_hand.csv").read_text().startswith("time,")
+    marked = (out / "fntsmc_leso_hand.csv").read_text().splitlines()[0]
+    assert marked.startswith("# incomplete: interrupted at t=")
+    assert "FAILED" not in rest + err
+
+
+@needs_signals
+@pytest.mark.integration
+def test_an_interrupted_tuning_resumes_to_the_uninterrupted_result(tmp_path, cli_cache):
+    import cam_cosim
+    import cam_cosim.cli
+
+    text = (REPO / "scenarios" / "case_a.toml").read_text()
+    text = text.replace("stop = 5.0", "stop = 0.2").replace(
+        "window = [1.0, 5.0]", "window = [0.0, 0.2]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
+    path = tmp_path / "a.toml"
+    path.write_text(text)
+    budget = ["--population", "3", "--iterations", "1", "--runs", "1", "--no-progress"]
+    part = tmp_path / "part"
+    code, out, err, took = _interrupt(
+        _cli("tune", path, "--out", part, "--workers", "1", *budget),
+        _lines(part / "evaluations.csv", 4))
+    assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    log = (part / "evaluations.csv").read_text()
+    assert "failed" not in log and "error" not in log and "1000000.0" not in log
+    assert cam_cosim.cli.main(["tune", "--resume", str(part), "--workers", "1",
+                               "--no-progress"]) == 0
+    assert cam_cosim.cli.main(["tune", str(path), "--out", str(tmp_path / "whole"),
+                               "--workers", "1", *budget]) == 0
+    a, b = (json.loads((d / "issa" / "run_00" / "result.json").read_text())
+            for d in (part, tmp_path / "whole"))
+    assert (a["x"], a["fun"], a["history"]) == (b["x"], b["fun"], b["history"])
