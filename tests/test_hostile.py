@@ -198,3 +198,115 @@ def test_an_interrupted_tuning_resumes_to_the_uninterrupted_result(tmp_path, cli
     a, b = (json.loads((d / "issa" / "run_00" / "result.json").read_text())
             for d in (part, tmp_path / "whole"))
     assert (a["x"], a["fun"], a["history"]) == (b["x"], b["fun"], b["history"])
+
+
+# --------------------------------------------------------------------------- bounded input
+
+
+def _check(*args):
+    import cam_cosim.cli
+
+    return cam_cosim.cli.main(["check", *map(str, args)])
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
+def test_a_device_or_a_fifo_as_scenario_is_refused_before_reading(tmp_path, capsys):
+    started = time.monotonic()
+    assert _check("/dev/zero") == 2
+    assert "is a device; expected a regular scenario file" in capsys.readouterr().err
+    fifo = tmp_path / "s.toml"
+    os.mkfifo(fifo)
+    assert _check(fifo) == 2
+    assert "is a FIFO" in capsys.readouterr().err
+    assert time.monotonic() - started < 5
+
+
+def test_symlink_loops_are_named_not_a_traceback(tmp_path, capsys):
+    loop = tmp_path / "loop.toml"
+    loop.symlink_to(tmp_path / "loop.toml")
+    assert _check(loop) == 2
+    assert "symbolic-link loop" in capsys.readouterr().err
+    (tmp_path / "g.toml").symlink_to(tmp_path / "g.toml")
+    (tmp_path / "f.fmu").symlink_to(tmp_path / "f.fmu")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('[simulation]\nstop = 1.0\nstep = 0.1\n'
+                        '[instances.a]\nfmu = "f.fmu"\n'
+                        '[instances.b]\nfmu = "pid"\nparameters_file = "g.toml"\n')
+    assert _check(scenario) == 2
+    err = capsys.readouterr().err
+    assert "instances.a.fmu" in err and "instances.b.parameters_file" in err
+    assert err.count("symbolic-link loop") == 2 and "Traceback" not in err
+
+
+def test_an_oversized_scenario_is_refused_with_the_cap(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as f:
+        f.truncate(17 << 20)   # sparse: no disk used
+    assert _check(big) == 2
+    assert "over the 16 MiB a scenario may have" in capsys.readouterr().err
+
+
+def _ssp(path: Path, members):
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members:
+            zf.writestr(name, data)
+    return path
+
+
+def test_archives_are_checked_from_their_central_directory(tmp_path, capsys):
+    import warnings
+
+    from cam_cosim.fmu_files import check_archive, extract_fmu
+    from cam_cosim.errors import FmuFileError
+
+    # 64 MiB of zeros compress about 1000 to 1: refused before anything is extracted
+    bomb = _ssp(tmp_path / "bomb.ssp", [("SystemStructure.ssd", b"<a/>"),
+                                        ("resources/x.fmu", bytes(64 << 20))])
+    assert _check(bomb) == 2
+    err = capsys.readouterr().err
+    assert "resources/x.fmu: compressed" in err and "zip bomb" in err
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # zipfile warns of the duplicate name
+        twice = _ssp(tmp_path / "twice.ssp", [("SystemStructure.ssd", b"<a/>"),
+                                              ("SystemStructure.ssd", b"<b/>")])
+    with pytest.raises(FmuFileError, match="two members of this name"):
+        check_archive(twice)
+    # members nothing uses are not extracted
+    fine = _ssp(tmp_path / "fine.ssp", [("SystemStructure.ssd", b"<a/>"),
+                                        ("documentation/big.bin", bytes(1000)),
+                                        ("resources/p.ssv", b"<p/>")])
+    root = extract_fmu(fine)
+    assert (root / "SystemStructure.ssd").exists() and (root / "resources" / "p.ssv").exists()
+    assert not (root / "documentation").exists()
+
+
+def test_a_member_holding_more_than_it_declares_is_stopped(tmp_path):
+    import zipfile
+
+    from cam_cosim.safe_io import extract_member
+
+    path = tmp_path / "a.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as zf:
+        zf.writestr("resources/a.bin", bytes(1000))
+    with zipfile.ZipFile(path) as zf:
+        info = zf.getinfo("resources/a.bin")
+        info.file_size = 10   # a lying header
+        with pytest.raises(zipfile.BadZipFile):
+            extract_member(zf, info, tmp_path / "out.bin")
+
+
+def test_animate_on_a_cut_or_empty_csv_is_a_clean_message(tmp_path, capsys):
+    import cam_cosim.cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.resolved.toml").write_text('[instances.arm]\nfmu = "manipulator"\n')
+    (run / "v.csv").write_text("")
+    assert cam_cosim.cli.main(["animate", str(run)]) == 2
+    assert "cannot read v.csv" in capsys.readouterr().err
+    (run / "v.csv").write_text("time,arm.q1,arm.q2\n0.0,0.1,0.2\n0.1,0.1")
+    assert cam_cosim.cli.main(["animate", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "fewer than two rows" in err and "Traceback" not in err

@@ -33,6 +33,7 @@ from .models.aerial_manipulator import rotation
 from .models.cable_manipulator import DEFAULT_ARM
 from .models.quadrotor import DEFAULT_QUADROTOR
 from .results import read_csv
+from .safe_io import input_file, read_capped, write_failure
 from .system import file_name_problem
 
 __all__ = ["Geometry", "vehicle_points", "animate", "FORMATS"]
@@ -97,13 +98,15 @@ def vehicle_points(pose: Sequence[float], q: Sequence[float], geometry: Geometry
 
 def _read_resolved(results_dir: Path) -> dict:
     path = results_dir / _RESOLVED
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         raise UsageError.single("RESULTS_DIR", f"{results_dir} holds no {_RESOLVED}: name a "
-                                               "folder written by `cam-cosim run`") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+                                               "folder written by `cam-cosim run`")
+    checked, problem = input_file(path, "resolved scenario")
+    if problem is not None:
+        raise UsageError.single("RESULTS_DIR", problem)
+    try:
+        return tomllib.loads(read_capped(checked, "resolved scenario").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UsageError.single("RESULTS_DIR", f"cannot read {path}: {exc}") from None
 
 
@@ -224,7 +227,12 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
     arm_inst = _instance(doc, "manipulator", arm, "--arm")
     if arm_inst is None:
         raise UsageError.single("--arm", "the run has no manipulator instance to draw")
-    data, _, _ = read_csv(csv_path)
+    try:
+        data, _, _ = read_csv(csv_path)
+    except (OSError, ValueError) as exc:
+        raise UsageError.single("RESULTS_DIR", f"cannot read {csv_path.name}: "
+                                               f"{getattr(exc, 'strerror', None) or exc}") \
+            from None
     columns = set(data.dtype.names or ())
     wanted = [f"{arm_inst[0]}.{j}" for j in _JOINTS]
     if quad_inst is not None:
@@ -291,11 +299,19 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
 
     anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     # Written beside the target and renamed: a failure leaves no partial file.
-    fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
+    except OSError as exc:
+        raise UsageError.single("--out", f"cannot write {path}: "
+                                         f"{write_failure(path, exc).args[0].split(': ')[-1]}"
+                                ) from None
     os.close(fd)
     try:
-        anim.save(tmp, writer=writer)
-        os.replace(tmp, path)
+        try:
+            anim.save(tmp, writer=writer)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise write_failure(path, exc) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -235,6 +235,6 @@ def locate_fmu(fmu: str, base_dir: str | os.PathLike | None = None,
     try:
         path = (Path(base_dir or ".") / fmu).resolve()
         exists = path.is_file()
-    except (OSError, ValueError):  # a NUL character, a name too long
+    except (OSError, ValueError, RuntimeError):  # a NUL, a name too long, a symlink loop
         return None, False, str(Path(base_dir or ".") / fmu)
     return (path if exists else None), False, str(path)

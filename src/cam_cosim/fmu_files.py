@@ -8,7 +8,9 @@ An FMU is a ZIP archive holding code, so it is treated as input:
   would refuse) and in :func:`extract_fmu`.
 * :func:`model_description` reads and validates the model description once per file
   content (SHA-256, :func:`fmu_digest`) and requires FMI 2.0 co-simulation.
-* :func:`extract_fmu` extracts once per file content per process into a private
+* :func:`extract_fmu` extracts only the members used (``modelDescription.xml``,
+  ``binaries/``, ``resources/``; for an SSP its ``.ssd`` and ``resources/``), counting bytes
+  as it copies, once per file content per process into a private
   temporary folder ``cam-cosim-fmu-*``, removed at exit. A process killed before it could
   remove its folder leaves it behind; each folder holds a lock file that its process keeps
   locked (``fcntl.flock``) while it lives, so the next process that extracts an FMU removes
@@ -40,6 +42,7 @@ except ImportError:  # pragma: no cover - not POSIX: stale folders are left to t
 from fmpy import read_model_description
 
 from .errors import FmuFileError, Problem
+from .safe_io import archive_problems, extract_member, input_file
 
 __all__ = ["fmu_digest", "check_archive", "model_description", "optional_inputs",
            "extract_fmu", "remove_stale_folders", "FOLDER_PREFIX", "VENDOR_TOOL"]
@@ -89,7 +92,10 @@ def fmu_digest(path: str | os.PathLike) -> str:
     FmuFileError
         If the file does not exist or cannot be read.
     """
-    p = Path(path).resolve()
+    p, problem = input_file(path, "FMU" if Path(path).suffix.lower() != ".ssp"
+                            else "SSP package")
+    if problem is not None:
+        raise _bad_fmu(path, "<file>", problem)
     try:
         st = p.stat()
         key = (str(p), st.st_size, st.st_mtime_ns)
@@ -121,8 +127,16 @@ def _member_problem(info: zipfile.ZipInfo) -> str | None:
     return None
 
 
+def _kind(path) -> str:
+    return "SSP package" if Path(path).suffix.lower() == ".ssp" else "FMU"
+
+
 def check_archive(path: str | os.PathLike) -> list[zipfile.ZipInfo]:
     """Check that an FMU archive is a ZIP file whose members are all safe to extract.
+
+    Read from the central directory only, before anything is extracted: member names, the
+    member count, declared sizes, their total and compression ratios, and names that occur
+    twice (:func:`cam_cosim.safe_io.archive_problems`).
 
     Parameters
     ----------
@@ -146,6 +160,8 @@ def check_archive(path: str | os.PathLike) -> list[zipfile.ZipInfo]:
         raise _bad_fmu(path, "<archive>", f"not a readable ZIP archive ({e})") from e
     problems = [Problem(str(path), info.filename, msg) for info in members
                 for msg in [_member_problem(info)] if msg]
+    problems += [Problem(str(path), member, msg)
+                 for member, msg in archive_problems(members, _kind(path))]
     if problems:
         raise FmuFileError(problems)
     return members
@@ -308,6 +324,15 @@ def _process_folder() -> Path:
     return _folder
 
 
+def _used(name: str, kind: str) -> bool:
+    """Whether a member is extracted: what loading the FMU (or reading the SSP) uses, and
+    nothing else (no ``sources/``, ``documentation/``, stray files)."""
+    top = name.split("/", 1)[0]
+    if kind == "SSP package":
+        return ("/" not in name and name.endswith(".ssd")) or top == "resources"
+    return name == "modelDescription.xml" or top in ("binaries", "resources")
+
+
 def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
     """Extract an FMU (or any package checked like one: an SSP) safely, once per file
     content per process.
@@ -350,11 +375,13 @@ def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
             root = partial.resolve()
             with zipfile.ZipFile(fmu) as zf:
                 for info in members:
+                    if not _used(info.filename, _kind(fmu)):
+                        continue
                     dest = (partial / info.filename).resolve()
                     # Belt and braces after the name checks: the resolved path stays inside.
                     if dest != root and root not in dest.parents:
                         raise _bad_fmu(fmu, info.filename, "archive member escapes the folder")
-                    zf.extract(info, partial)
+                    extract_member(zf, info, dest)
         except zipfile.BadZipFile as e:
             shutil.rmtree(partial, ignore_errors=True)
             raise _bad_fmu(fmu, "<archive>", f"not a ZIP archive ({e})") from e

@@ -70,6 +70,7 @@ from .algorithm import Link, delayed_links
 from .errors import BuildError, FmuFileError, Problem, ScenarioError, UsageError
 from .fmu_build import ensure_built, locate_fmu
 from .observer import select_variables
+from .safe_io import input_file
 from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
 from .toml_writer import toml_key
@@ -338,8 +339,9 @@ def _fmu_path(r: _Resolution, inst: Instance) -> Path | None:
                 r.err(key, f"missing FMU: {inst.fmu!r} is not an existing file (looked for "
                       f"{looked_for})")
             return None
-    if not path.is_file():
-        r.err(key, f"FMU file not found: {path}")
+    _, problem = input_file(path, "FMU")
+    if problem is not None:
+        r.err(key, problem)
         return None
     if not os.access(path, os.R_OK):
         r.err(key, f"FMU file is not readable: {path}")

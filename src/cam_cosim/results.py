@@ -40,6 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import SimulationError, UsageError
+from .safe_io import input_file, read_capped
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
 from .system import System
@@ -158,6 +159,8 @@ def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
 def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
     """Read a file written by :func:`write_csv`.
 
+    A last line cut short is left out.
+
     Returns
     -------
     array : numpy.ndarray
@@ -166,9 +169,19 @@ def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
         False when the file starts with the incomplete marker.
     error : str or None
         The marker's text.
+
+    Raises
+    ------
+    ValueError
+        If the file is no regular file, is over 2 GiB, or is not such a CSV.
     """
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
+    checked, problem = input_file(path, "results CSV")
+    if problem is not None:
+        raise ValueError(problem)
+    text = read_capped(checked, "results CSV").decode("utf-8", "replace")
+    if text and not text.endswith("\n"):
+        # A last line cut short (the writer killed, the disk full) is not a row.
+        text = text[: text.rfind("\n") + 1]
     lines = text.splitlines()
     complete, error = True, None
     if lines and lines[0].startswith(INCOMPLETE_PREFIX):
@@ -180,7 +193,10 @@ def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
     body = "\n".join(lines[1:])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
-        values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        try:
+            values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a results CSV ({str(exc)[:200]})") from None
     if values.size == 0:
         values = values.reshape(0, len(names))
     if values.shape[1] != len(names):

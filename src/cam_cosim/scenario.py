@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,7 @@ from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
 from .metrics import ERROR_METRICS
 from .resolve import Scenario, resolve_scenario
+from .safe_io import input_file, read_capped
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
 from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
                      TUNE_CONDITIONS, UNITS, Connection, Distribution, ErrorSignal, Event,
@@ -364,10 +366,15 @@ def _position(message: str) -> tuple[str, str]:
     return message[:match.start()], where
 
 
-def _read_toml(p: _Problems, path: Path, key: str) -> dict | None:
-    """Parse a TOML file; problems are reported against ``p.file`` at ``key``."""
+def _read_toml(p: _Problems, path: Path, key: str, kind: str = "scenario") -> dict | None:
+    """Parse a TOML file (a regular file under the cap of ``kind``, see
+    :mod:`cam_cosim.safe_io`); problems are reported against ``p.file`` at ``key``."""
+    checked, problem = input_file(path, kind)
+    if problem is not None:
+        p.add(key, problem)
+        return None
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = read_capped(checked, kind).decode("utf-8")
     except OSError as exc:
         p.add(key, f"cannot read {path}: {exc.strerror or exc}")
         return None
@@ -475,6 +482,15 @@ def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path, fmu_set: st
         # Stored absolute: a relative string would mean nothing once the System leaves
         # the scenario's folder (e.g. in a dumped, resolved scenario).
         return str(path), path, False
+    try:
+        there = os.path.lexists(base_dir / value)
+    except (OSError, ValueError):
+        there = False
+    if there:   # something is there, but no regular file: say what
+        problem = input_file(base_dir / value, "FMU")[1]
+        if problem is not None:
+            p.add(key, problem)
+            return None
     p.add(key, f"missing FMU: {value!r} is neither a built-in FMU "
                f"({', '.join(sorted(BUILTIN_FMUS))}) nor an existing file (looked for "
                f"{looked_for})")
@@ -490,12 +506,12 @@ def _parameters_from_file(p: _Problems, tbl: dict, key: str, slot_name: str,
         p.add(file_key, f"expected {_INSTANCE_KEYS['parameters_file']}, "
                         f"got {_describe(value)}")
         return {}, {}
-    path = (base_dir / value).resolve()
-    if not path.is_file():
-        p.add(file_key, f"parameters file not found: {path}")
+    path, problem = input_file(base_dir / value, "parameters file")
+    if problem is not None:
+        p.add(file_key, problem)
         return {}, {}
     pf = p.for_file(str(path))
-    doc = _read_toml(pf, path, "<file>")
+    doc = _read_toml(pf, path, "<file>", "parameters file")
     if doc is None:
         return {}, {}
     for name, section in doc.items():
@@ -1270,10 +1286,10 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     path = Path(path)
     p = _Problems(str(path))
     out = ParsedScenario(system=System(simulation=Simulation(), instances={}))
-    try:
-        source = path.resolve()
-    except (OSError, ValueError) as exc:
-        p.add("<file>", f"cannot read {path}: {exc}")
+    kind = {".ssp": "SSP package", ".ssd": "SSD"}.get(path.suffix.lower(), "scenario")
+    source, problem = input_file(path, kind)
+    if problem is not None:
+        p.add("<file>", problem)
         out.problems = p.items
         out.incomplete.add("document")
         return out
