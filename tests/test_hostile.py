@@ -310,3 +310,78 @@ def test_animate_on_a_cut_or_empty_csv_is_a_clean_message(tmp_path, capsys):
     assert cam_cosim.cli.main(["animate", str(run)]) == 2
     err = capsys.readouterr().err
     assert "fewer than two rows" in err and "Traceback" not in err
+
+
+def test_a_huge_scenario_is_refused_in_seconds_with_the_cap(tmp_path, capsys):
+    path = tmp_path / "big.toml"
+    path.write_text("[simulation]\nstop = 0.01\nstep = 0.001\n"
+                    + "".join(f'[instances.d{i}]\nfmu = "disturbance"\n' for i in range(10_001))
+                    + "[record]\nvariables = [" + ",".join(['"d0.x"'] * 100_001) + "]\n")
+    started = time.monotonic()
+    assert _check(path) == 2
+    err = capsys.readouterr().err
+    assert "instances: 10001 entries, more than the 10000" in err
+    assert "record.variables: 100001 entries, more than the 100000" in err
+    assert time.monotonic() - started < 20
+
+
+def test_messages_quote_a_bounded_piece_and_count_the_rest():
+    from cam_cosim.errors import Problem, ScenarioError
+
+    value = "x" * 50_000_000
+    p = Problem("s.toml", "instances.a.parameters.k", f"expected a number, got {value!r}")
+    assert len(str(p)) < 1000 and str(p).endswith("…(50000024 characters)")
+    text = str(ScenarioError([Problem("s.toml", f"connections[{i}].to", "taken twice")
+                              for i in range(20_000)]))
+    assert text.startswith("20000 problems") and "... and 19800 more problems" in text
+    assert len(text) < 20_000
+
+
+def test_labels_and_fmu_log_text_are_printed_escaped():
+    from cam_cosim.errors import FmuCallError, Problem
+
+    p = Problem("s.toml", "compare.a.label", "a\x1b[31mred\x07\nerror: forged")
+    assert "\x1b" not in str(p) and "\n" not in str(p) and "\\x1b[31m" in str(p)
+    e = FmuCallError("ctrl1", "fmi2DoStep", 4, 0.5, ["boom\x1b]0;title\x07"])
+    assert "\x1b" not in str(e) and "\\x07" in str(e)
+
+
+def test_names_differing_only_by_case_are_refused(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text('[simulation]\nstop = 0.1\nstep = 0.01\n'
+                    '[instances.d]\nfmu = "disturbance"\n[instances.D]\nfmu = "disturbance"\n'
+                    '[compare.pid]\nlabel = "a"\n[compare.PID]\nlabel = "b"\n')
+    assert _check(path) == 2
+    err = capsys.readouterr().err
+    assert "instances.D: instance names 'd' and 'D' differ only by case" in err
+    assert "compare.PID: variant names 'pid' and 'PID' differ only by case" in err
+
+
+def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsys):
+    import cam_cosim.cli
+
+    scenario = REPO / "scenarios" / "case_a.toml"
+    out = tmp_path / "t"
+    assert cam_cosim.cli.main(["tune", str(scenario), "--population", "1000000000000",
+                               "--out", str(out)]) == 2
+    assert "at most 100000 fits" in capsys.readouterr().err and not out.exists()
+    sweep = REPO / "scenarios" / "case_b_montecarlo.toml"
+    assert cam_cosim.cli.main(["sweep", str(sweep), "--samples", "1000000000",
+                               "--out", str(out)]) == 2
+    assert "--samples: expected an integer from 1 to 100000" in capsys.readouterr().err
+    assert cam_cosim.cli.main(["sweep", str(sweep), "--workers", "10000",
+                               "--out", str(out)]) == 2
+    assert "more than 256" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.integration
+def test_a_connected_input_is_no_tuning_parameter(tmp_path, cli_cache, capsys):
+    text = (REPO / "scenarios" / "case_a.toml").read_text().replace(
+        'parameters = { "ctrl1.wo" = [10.0, 1000.0, "log"]',
+        'parameters = { "ctrl1.q" = [0.0, 1.0], "ctrl1.wo" = [10.0, 1000.0, "log"]').replace(
+        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
+    path = tmp_path / "a.toml"
+    path.write_text(text)
+    assert _check(path) == 2
+    err = capsys.readouterr().err
+    assert "tune.parameters.ctrl1.q" in err and "only Real parameters can be tuned" in err

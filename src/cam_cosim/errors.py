@@ -30,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable
 
+from .text import MAX_PROBLEMS, QUOTE_CHARS, clip, printable
+
 __all__ = [
     "CamCosimError",
     "Problem",
@@ -71,6 +73,14 @@ class Problem:
     key: str
     message: str
 
+    def __post_init__(self):
+        # A message quotes a bounded piece of a value and no control characters: a 50 MB
+        # value is not echoed, and a label cannot paint the terminal.
+        for name in ("file", "key", "message"):
+            text = str(getattr(self, name))
+            limit = 3 * QUOTE_CHARS if name == "message" else QUOTE_CHARS
+            object.__setattr__(self, name, printable(clip(text, limit)))
+
     def __str__(self) -> str:
         return f"{self.file}: {self.key}: {self.message}"
 
@@ -91,7 +101,11 @@ class InputError(CamCosimError, ValueError):
         self.problems = list(problems)
         n = len(self.problems)
         head = f"{n} problem{'s' if n != 1 else ''} in {self.what}"
-        super().__init__(head + ":\n" + "\n".join(f"  {p}" for p in self.problems))
+        shown = [f"  {p}" for p in self.problems[:MAX_PROBLEMS]]
+        if n > MAX_PROBLEMS:
+            shown.append(f"  ... and {n - MAX_PROBLEMS} more problems (the first "
+                         f"{MAX_PROBLEMS} are listed)")
+        super().__init__(head + ":\n" + "\n".join(shown))
 
 
 class ScenarioError(InputError):
@@ -168,7 +182,8 @@ class FmuCallError(SimulationError):
                  log: list[str] | None = None):
         self.function = function
         self.status = status
-        self.log = list(log or [])
+        # An FMU's log text is printed: bounded, no control characters.
+        self.log = [printable(clip(line, 3 * QUOTE_CHARS)) for line in (log or [])]
         name = self.STATUS_NAMES.get(status, str(status))
         at = f" at t={time:.6g} s" if time is not None else ""
         msg = f"instance '{instance}': {function} returned {name}{at}"

@@ -30,6 +30,7 @@ import multiprocessing as mp
 import os
 import pickle
 import re
+import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -50,6 +51,8 @@ __all__ = ["Evaluator", "SerialEvaluator", "ProcessPoolEvaluator", "DaskEvaluato
 CONNECT_TIMEOUT_S = 5.0
 #: How often (s) a worker process checks that its parent still lives.
 PARENT_CHECK_S = 0.5
+#: Local worker processes at most (each holds its own FMU instances).
+MAX_WORKERS = 256
 
 _SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _HOST_PORT = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
@@ -294,5 +297,12 @@ def make_evaluator(objective: TuningObjective, workers: int | None = None,
     """
     if scheduler is not None:
         return DaskEvaluator(objective, scheduler)
-    n = workers or os.cpu_count() or 1
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > MAX_WORKERS:
+        raise UsageError.single("--workers", f"{workers} worker processes is more than "
+                                             f"{MAX_WORKERS}; this machine has {cores} cores")
+    if workers is not None and workers > cores:
+        print(f"warning: --workers {workers} is more than this machine's {cores} cores; "
+              "the runs will share them", file=sys.stderr)
+    n = workers or cores
     return SerialEvaluator(objective) if n <= 1 else ProcessPoolEvaluator(objective, n)

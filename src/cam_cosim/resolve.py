@@ -73,8 +73,11 @@ from .observer import select_variables
 from .safe_io import input_file
 from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
+from .text import clip, printable
 from .toml_writer import toml_key
-from .variables import Variable, VariableIndex, read_variables, split_name, value_problem
+from .fmu_files import model_description, optional_inputs
+from .variables import (Variable, VariableIndex, split_name, value_problem,
+                        variables_from_model_description)
 
 __all__ = [
     "StartValue", "ResolvedEvent", "ResolvedSystem", "Scenario", "resolve",
@@ -356,6 +359,10 @@ def _base_dir(system: System) -> Path:
 def _check_instances(r: _Resolution) -> None:
     """Rates, FMU files and their variables; builds the index."""
     loaded: dict[str, tuple[Variable, ...]] = {}
+    # One FMU file is checked and described once, however many instances use it: the
+    # set-up stays linear in the number of instances.
+    paths: dict[tuple, Path | None] = {}
+    described: dict[Path, tuple] = {}
     for name, inst in r.system.instances.items():
         base = inst.table_key
         if name in r.failed:
@@ -370,12 +377,17 @@ def _check_instances(r: _Resolution) -> None:
             loaded[name] = tuple(r.supplied[name])
             r.fmu_paths[name] = None
             continue
-        path = _fmu_path(r, inst)
+        where = (inst.fmu, str(inst.fmu_path))
+        path = paths.get(where) or _fmu_path(r, inst)   # a bad one: named per instance
+        paths[where] = path
         if path is None:
             r.failed.add(name)
             continue
         try:
-            loaded[name] = read_variables(path, name)
+            if path not in described:
+                described[path] = (model_description(path), optional_inputs(path))
+            loaded[name] = variables_from_model_description(*described[path][:1], name,
+                                                            described[path][1])
         except FmuFileError as e:
             for p in e.problems:
                 r.err(f"{base}.fmu", f"{path}: {p.key}: {p.message}")
@@ -624,9 +636,10 @@ def _check_tune(r: _Resolution) -> None:
         var = r.variable(name, key, "tuned parameter")
         if var is None:
             continue
-        if var.type != "Real" or not var.settable_before_start:
+        if var.type != "Real" or not var.settable_before_start or var.causality != "parameter":
             r.err(key, f"'{var.name}' is a {var.type} {var.causality} ({var.variability}); "
-                       "only settable Real variables can be tuned")
+                       "only Real parameters can be tuned (an input takes its value from "
+                       "its connection, an output from the model)")
             continue
         if (var.min is not None and lo < var.min) or (var.max is not None and hi > var.max):
             r.warn(key, f"bounds [{lo!r}, {hi!r}] leave the declared range [{var.min}, "
@@ -951,7 +964,8 @@ def resolve_scenario(system: System, *, select: Sequence[str] | None = None,
                 tuning_variants[name] = rs
         else:
             resolved[name if system.variants else "base"] = rs
-            labels[name if system.variants else "base"] = label
+            # Labels are printed (tables, progress lines, legends): no control characters.
+            labels[name if system.variants else "base"] = printable(clip(label))
     errors, warnings = ([_tagged(ident, names, n_checked) for ident, names in table.items()]
                         for table in found)
     all_errors = list(problems) + [e for e in errors if e not in problems]

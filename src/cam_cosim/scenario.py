@@ -366,6 +366,25 @@ def _position(message: str) -> tuple[str, str]:
     return message[:match.start()], where
 
 
+#: The largest scenario checked: more is refused at once, before any FMU is looked at
+#: (checking stays well under a minute at these sizes). Keys are dotted TOML paths.
+SIZE_CAPS = {"instances": 10_000, "connections": 100_000, "record.variables": 100_000,
+             "events": 100_000, "compare": 1_000}
+
+
+def _too_large(p: _Problems, doc: dict) -> bool:
+    """Report the tables over :data:`SIZE_CAPS`; True if any is."""
+    over = False
+    for dotted, cap in SIZE_CAPS.items():
+        value = doc
+        for part in dotted.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if isinstance(value, (list, dict)) and len(value) > cap:
+            p.add(dotted, f"{len(value)} entries, more than the {cap} a scenario may have")
+            over = True
+    return over
+
+
 def _read_toml(p: _Problems, path: Path, key: str, kind: str = "scenario") -> dict | None:
     """Parse a TOML file (a regular file under the cap of ``kind``, see
     :mod:`cam_cosim.safe_io`); problems are reported against ``p.file`` at ``key``."""
@@ -602,6 +621,7 @@ def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario, fmu
         p.add("instances", "expected at least one [instances.NAME] table")
     slots: dict[str, _Slot] = {}
     names: set[str] = set()
+    _case_collisions(p, tbl, "instances", "instance")
     for name, value in tbl.items():
         key = _key("instances", name)
         if not _NAME.match(name):
@@ -849,6 +869,20 @@ def _check_figure_names(p: _Problems, metrics: Metrics, plots: Plots) -> None:
                                    f"{TRAJECTORY_FIGURE[:-4]}); choose another")
 
 
+def _case_collisions(p: _Problems, names, table: str, what: str) -> None:
+    """Names that differ only by case are refused: they become file names (CSVs, resolved
+    scenarios, plots), which collide on a case-insensitive filesystem."""
+    first: dict[str, str] = {}
+    for name in names:
+        folded = str(name).casefold()
+        if folded in first:
+            p.add(_key(table, name), f"{what} names {first[folded]!r} and {name!r} differ "
+                                     "only by case; their files would collide on a "
+                                     "case-insensitive filesystem")
+        else:
+            first[folded] = name
+
+
 def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
               base_dir: Path, out: ParsedScenario, fmu_set: str):
     """Return ``{variant: (label, {slot: _Slot})}`` with slots merged over the base."""
@@ -859,6 +893,7 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
         p.add("compare", f"expected {_TOP_KEYS['compare']}, got {_describe(tbl)}")
         return {}
     result = {}
+    _case_collisions(p, tbl, "compare", "variant")
     for vname, value in tbl.items():
         key = _key("compare", vname)
         vt = _table(p, value, key, _VARIANT_KEYS)
@@ -1303,7 +1338,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
             out.incomplete.add("ssp")
     else:
         doc = _read_toml(p, path, "<file>")
-    if doc is None:
+    if doc is None or _too_large(p, doc):
         out.problems = p.items
         out.incomplete.add("document")
         return out

@@ -671,8 +671,11 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
         if spec.mode != "montecarlo":
             raise UsageError.single("--samples", "the sweep is not a Monte Carlo study "
                                                  "(use --points for a grid or points)")
-        if not 1 <= int(samples):
-            raise UsageError.single("--samples", f"expected an integer >= 1, got {samples}")
+        from .scenario import MAX_SWEEP_POINTS
+
+        if not 1 <= int(samples) <= MAX_SWEEP_POINTS:
+            raise UsageError.single("--samples", f"expected an integer from 1 to "
+                                                 f"{MAX_SWEEP_POINTS}, got {samples}")
         spec = replace(spec, samples=int(samples))
     if points is not None:
         if spec.mode == "montecarlo":

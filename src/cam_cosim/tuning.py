@@ -142,15 +142,27 @@ def _conditions_text(spec: TuneSpec, conditions: Sequence[Condition] = ()) -> st
     return (f"{len(conditions)} [sweep] points" if conditions else "every [sweep] point")
 
 
+#: The largest budget accepted: a population, iterations and runs beyond these cannot be
+#: held (the optimizer keeps population x parameters floats per iteration) or finished.
+MAX_POPULATION = 100_000
+MAX_ITERATIONS = 1_000_000
+MAX_RUNS = 10_000
+MAX_SEED = 2 ** 63 - 1
+
+
 def _check_arguments(algorithms, population, iterations, runs, seed, workers) -> list[str]:
     problems = []
-    for name, value, minimum in (("--population", population, 2),
-                                 ("--iterations", iterations, 1), ("--runs", runs, 1),
-                                 ("--seed", seed, 0), ("--workers", workers, 1)):
+    for name, value, minimum, maximum in (
+            ("--population", population, 2, MAX_POPULATION),
+            ("--iterations", iterations, 1, MAX_ITERATIONS), ("--runs", runs, 1, MAX_RUNS),
+            ("--seed", seed, 0, MAX_SEED), ("--workers", workers, 1, None)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int)
                                   or value < minimum):
             problems.append(Problem("command line", name, f"expected an integer >= {minimum}, "
                                                           f"got {value!r}"))
+        elif value is not None and maximum is not None and value > maximum:
+            problems.append(Problem("command line", name, f"{value} is more than can be run "
+                                                          f"or held; at most {maximum} fits"))
     bad = [a for a in algorithms if a not in OPTIMIZERS]
     if bad or not algorithms:
         problems.append(Problem("command line", "--compare",

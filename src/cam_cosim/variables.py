@@ -169,6 +169,18 @@ def read_variables(fmu_path: str | os.PathLike, instance: str) -> tuple[Variable
                                             optional_inputs(fmu_path))
 
 
+class _Names(tuple):
+    """A tuple of names whose ``in`` is a dictionary look-up (validation stays linear)."""
+
+    def __new__(cls, names: Mapping[str, object]):
+        obj = super().__new__(cls, names)
+        obj._set = names
+        return obj
+
+    def __contains__(self, name) -> bool:
+        return name in self._set
+
+
 class VariableIndex:
     """Name resolution over the variables of every instance.
 
@@ -181,11 +193,12 @@ class VariableIndex:
     def __init__(self, variables: Mapping[str, Iterable[Variable]]):
         self._by_instance: dict[str, dict[str, Variable]] = {
             inst: {v.name: v for v in vs} for inst, vs in variables.items()}
+        self._instances = _Names(self._by_instance)
 
     @property
     def instances(self) -> tuple[str, ...]:
-        """Instance names, in the order given."""
-        return tuple(self._by_instance)
+        """Instance names, in the order given (a tuple; ``in`` is a set look-up)."""
+        return self._instances
 
     def of(self, instance: str) -> Mapping[str, Variable]:
         """The variables of one instance, by name, in model-description order."""
@@ -223,6 +236,9 @@ class VariableIndex:
         types : sequence of str or None
             Keep only these types; None keeps all.
         """
+        if not any(c in pattern for c in "*?["):   # a plain name: one look-up, not a scan
+            v = self.find(pattern)
+            return [v] if v is not None and (types is None or v.type in types) else []
         found = []
         for vs in self._by_instance.values():
             for v in vs.values():
