@@ -330,7 +330,7 @@ def test_messages_quote_a_bounded_piece_and_count_the_rest():
 
     value = "x" * 50_000_000
     p = Problem("s.toml", "instances.a.parameters.k", f"expected a number, got {value!r}")
-    assert len(str(p)) < 1000 and str(p).endswith("…(50000024 characters)")
+    assert len(str(p)) < 1000 and str(p).endswith("…(50000025 characters)")
     text = str(ScenarioError([Problem("s.toml", f"connections[{i}].to", "taken twice")
                               for i in range(20_000)]))
     assert text.startswith("20000 problems") and "... and 19800 more problems" in text
