@@ -385,3 +385,79 @@ def test_a_connected_input_is_no_tuning_parameter(tmp_path, cli_cache, capsys):
     assert _check(path) == 2
     err = capsys.readouterr().err
     assert "tune.parameters.ctrl1.q" in err and "only Real parameters can be tuned" in err
+
+
+# --------------------------------------------------------------------------- writes
+
+
+def test_a_results_file_is_whole_or_absent_when_the_disk_fills(tmp_path):
+    resource = pytest.importorskip("resource")
+    import numpy as np
+
+    from cam_cosim.errors import SimulationError
+    from cam_cosim.results import write_csv
+
+    data = np.zeros(20_000, dtype=[("time", float), ("x", float)])
+    data["x"] = np.pi
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, hard))
+    try:
+        with pytest.raises(SimulationError) as info:
+            write_csv(tmp_path / "pid.csv", data, complete=True)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+    assert str(info.value) == f"cannot write {tmp_path / 'pid.csv'}: file too large"
+    assert list(tmp_path.iterdir()) == []   # no half file, no temporary left
+
+
+@pytest.mark.integration
+def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
+    resource = pytest.importorskip("resource")
+
+    import cam_cosim
+
+    path = _scenario(tmp_path, "", stop=4.0)
+    cam_cosim.load_scenario(path)   # builds the FMUs (before the file-size limit)
+    out = tmp_path / "out"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (500_000, resource.RLIM_INFINITY))
+
+    done = subprocess.run(_cli("run", path, "--out", out, "--no-plots", "--variant",
+                               "pid_hand"), preexec_fn=limit, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 1, done.stderr
+    assert "Traceback" not in done.stderr
+    assert f"error: cannot write {out / 'pid_hand.csv'}: file too large" in done.stderr
+    assert not (out / "pid_hand.csv").exists()
+
+
+def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_path):
+    from cam_cosim.errors import UsageError
+    from cam_cosim.results import clear_previous_run
+    from cam_cosim.safe_io import folder_lock
+
+    with folder_lock(tmp_path):
+        with pytest.raises(UsageError, match=r"is in use by another run \(process \d+\)"):
+            with folder_lock(tmp_path):
+                pass
+    with folder_lock(tmp_path):   # released: taken again
+        pass
+    for name in ("pid.csv", "ladrc.csv", "metrics.json", "plots/a.png", "notes.txt"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("x")
+    clear_previous_run(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim.lock", "notes.txt"]
+
+
+def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
+    import cam_cosim.cli
+
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc")
+    scenario = _scenario(tmp_path, "")
+    assert cam_cosim.cli.main(["export", str(scenario), "--variant", "pid_hand", "-o",
+                               "/proc/self/x.ssp"]) == 2
+    err = capsys.readouterr().err
+    assert "error: command line: --out: cannot write /proc/self/x.ssp" in err
+    assert "Traceback" not in err

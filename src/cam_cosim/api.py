@@ -35,8 +35,9 @@ from .errors import Interrupted
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
-from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_dir,
-                      run_outcome, write_results)
+from .results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
+                      prepare_out_dir, run_outcome, write_results)
+from .safe_io import folder_lock
 from .scenario import load_scenario
 from .ssp import export_ssp
 from .sweeps import SweepReport, run_sweep as sweep
@@ -106,6 +107,13 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
+    with folder_lock(out):
+        clear_previous_run(out)
+        return _run_variants(scenario, out, plots, echo)
+
+
+def _run_variants(scenario: Scenario, out: Path, plots: bool,
+                  echo: Callable[[str], None]) -> RunReport:
     outcomes = []
     try:
         for name, resolved in scenario.variants.items():

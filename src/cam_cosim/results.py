@@ -20,7 +20,15 @@ line ``# incomplete: <error>``; :func:`read_csv` understands that line.
 
 Output folders are input too (:func:`prepare_out_dir`): a folder that cannot be created or
 written to is refused with one :class:`~cam_cosim.errors.UsageError` before anything runs,
-and leaves nothing behind.
+and leaves nothing behind. A run holds its folder under a lock
+(:func:`cam_cosim.safe_io.folder_lock`): a second run into it is refused while the first
+runs. A new run into a folder holding an earlier run replaces all of that run's files
+(:func:`clear_previous_run`, before it starts): the folder never mixes two runs.
+
+Every file is written to a temporary name and renamed into place: a reader sees the whole
+file or none. A write that fails (no space left, a read-only filesystem, no permission)
+stops with a :class:`~cam_cosim.errors.SimulationError` naming the file (exit 1); the
+files written before it are complete.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import SimulationError, UsageError
-from .safe_io import input_file, read_capped
+from .safe_io import atomic_writer, input_file, read_capped, write_failure
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
 from .system import System
@@ -49,6 +57,7 @@ from .toml_writer import dump_scenario
 __all__ = [
     "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
     "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
+    "clear_previous_run", "RUN_FILES",
 ]
 
 #: First line of a CSV file holding an incomplete result.
@@ -148,7 +157,9 @@ def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
     names = array.dtype.names
     if not names:
         raise ValueError("expected a structured array")
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    # Through a temporary name: a reader sees the whole file or none, also when the disk
+    # fills up (then a SimulationError names the file).
+    with atomic_writer(path, "w", newline="", encoding="utf-8") as f:
         if not complete:
             f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
         csv.writer(f, lineterminator="\n").writerow(names)
@@ -255,6 +266,48 @@ def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
     return path
 
 
+def _write_text(path: Path, text: str) -> None:
+    with atomic_writer(path, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+#: What a run writes into its folder: a new run into a folder holding an old run removes
+#: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
+RUN_FILES = ("*.csv", "metrics.json", "scenario.resolved.toml", "resolved", "plots",
+             "animation_*.gif", "animation_*.mp4")
+
+
+def clear_previous_run(out_dir: Path) -> list[Path]:
+    """Remove the files of an earlier run in ``out_dir`` (:data:`RUN_FILES`), if it holds
+    one (it has a ``metrics.json`` or ``scenario.resolved.toml``); other files are left.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+
+    Raises
+    ------
+    SimulationError
+        If a file cannot be removed (named).
+    """
+    out_dir = Path(out_dir)
+    if not any((out_dir / n).exists() for n in ("metrics.json", "scenario.resolved.toml")):
+        return []
+    removed = []
+    for pattern in RUN_FILES:
+        for path in sorted(out_dir.glob(pattern)):
+            try:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                else:
+                    path.unlink()
+            except OSError as exc:
+                raise write_failure(path, exc) from None
+            removed.append(path)
+    return removed
+
+
 def _jsonable(value):
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
@@ -291,12 +344,15 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     RunReport
     """
     out_dir = Path(out_dir)
-    (out_dir / "scenario.resolved.toml").write_text(dump_scenario(system))
-    (out_dir / "resolved").mkdir(exist_ok=True)
+    _write_text(out_dir / "scenario.resolved.toml", dump_scenario(system))
+    try:
+        (out_dir / "resolved").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise write_failure(out_dir / "resolved", exc) from None
     for o in outcomes:
         own = system.with_variant(o.name) if o.name in system.variants else system
         own = replace(own, variants={}, tune=None, sweep=None)
-        (out_dir / "resolved" / f"{o.name}.toml").write_text(dump_scenario(own))
+        _write_text(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
     report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
     for o in report.outcomes:
         o.csv = out_dir / f"{o.name}.csv"
@@ -313,7 +369,7 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
                    "unit": system.metrics.unit_label, "variants": summary}
     if interrupted:
         summary_doc["interrupted"] = True
-    (out_dir / "metrics.json").write_text(json.dumps(summary_doc, indent=2, default=_jsonable))
+    _write_text(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
     table_input = {o.display_label: o.metrics for o in report.outcomes if o.metrics}
     if table_input:
         echo(format_table(table_input))

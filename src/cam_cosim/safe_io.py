@@ -38,7 +38,7 @@ from .errors import SimulationError
 
 __all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped",
            "archive_problems", "extract_member", "atomic_writer", "write_failure",
-           "format_size"]
+           "format_size", "folder_lock", "LOCK_NAME"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -262,3 +262,51 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no folder locks
+    fcntl = None
+
+#: The lock file a run holds in its results folder.
+LOCK_NAME = ".cam-cosim.lock"
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike, key: str = "--out") -> Iterator[Path]:
+    """Hold a results folder for one run: a second run into it is refused meanwhile.
+
+    The lock (``fcntl.flock`` on ``.cam-cosim.lock``) dies with its process, so a killed
+    run leaves no stale lock.
+
+    Raises
+    ------
+    UsageError
+        If another live process holds the folder.
+    """
+    from .errors import UsageError
+
+    folder = Path(folder)
+    path = folder / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise UsageError.single(key, str(write_failure(path, exc))) from None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                try:
+                    holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+                except OSError:
+                    holder = ""
+                raise UsageError.single(key, f"{folder} is in use by another run"
+                                             f"{f' (process {holder})' if holder else ''}; "
+                                             "wait for it or choose another folder") from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield folder
+    finally:
+        os.close(fd)   # releases the lock

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 
 from .errors import FmuFileError, Problem, UsageError
 from .fmu_files import extract_fmu, fmu_digest, model_description
+from .safe_io import write_failure
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
     from .resolve import ResolvedSystem
@@ -224,14 +225,21 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
         fmu_names[name] = by_digest[digest]
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
+    except OSError as exc:   # read-only, no permission, not a folder one can write (/proc)
+        raise UsageError.single("--out", str(write_failure(out, exc))) from None
     os.close(fd)
     try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
-            for file_name, path in files.items():
-                zf.write(path, f"resources/{file_name}")
-        os.replace(tmp, out)
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text
+                            + "\n")
+                for file_name, path in files.items():
+                    zf.write(path, f"resources/{file_name}")
+            os.replace(tmp, out)
+        except OSError as exc:   # the disk full while writing
+            raise write_failure(out, exc) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

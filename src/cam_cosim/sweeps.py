@@ -29,6 +29,7 @@ was never interrupted.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -47,6 +48,7 @@ from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
+from .safe_io import folder_lock
 from .system import Distribution, Metrics, SweepSpec
 from .tuning_store import atomic_write, system_digest
 from .variables import typed_value
@@ -732,9 +734,12 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     evaluator = make_evaluator(task, workers, scheduler)   # may refuse the scheduler
     jobs = [(i, j) for i in range(len(labels)) for j in range(len(variants))]
     done = len(done_rows)
+    held = contextlib.ExitStack()
     try:
         if saved is None:
             prepare_out_dir(out_dir)
+        held.enter_context(folder_lock(out_dir))   # one sweep at a time in a folder
+        if saved is None:
             atomic_write(out_dir / SETTINGS_FILE, json.dumps(fp, indent=2))
         # Rewrite the rows kept (drops a line cut short), then append.
         path = out_dir / POINTS_FILE
@@ -775,6 +780,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
                     raise
     finally:
         evaluator.close()
+        held.close()
     header, rows = read_points(out_dir / POINTS_FILE)
     text, data = summarize(header, rows, wanted, scenario.labels, names,
                            scenario.system.metrics, spec.rank_by, scenario.name,

@@ -25,6 +25,7 @@ Files in the output folder (besides those of :mod:`cam_cosim.tuning_store`): ``s
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -42,6 +43,7 @@ from .optimize import minimize
 from .plots import new_figure
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
+from .safe_io import folder_lock
 from .sweeps import sweep_points
 from .system import OPTIMIZERS, TuneSpec
 from .toml_writer import write_parameter_file
@@ -242,8 +244,10 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
              f"aggregated as {spec.aggregate}")
     objective = TuningObjective(resolved, spec, conditions)
     evaluator = make_evaluator(objective, workers, scheduler)   # connects: may refuse
+    held = contextlib.ExitStack()
     try:
         prepare_out_dir(out_dir)
+        held.enter_context(folder_lock(out_dir))   # one tuning at a time in a folder
         claim_out_dir(out_dir, fingerprint(resolved, spec, conditions))
         write_settings(out_dir, settings)
         try:
@@ -256,6 +260,7 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
             raise
     finally:
         evaluator.close()
+        held.close()
     per_condition = _per_condition(resolved, spec, conditions, report) \
         if len(conditions) > 1 else {}
     _write_outputs(report, resolved, echo, per_condition)
