@@ -461,3 +461,11 @@ def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "error: command line: --out: cannot write /proc/self/x.ssp" in err
     assert "Traceback" not in err
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.resolved.toml").write_text('[instances.arm]\nfmu = "manipulator"\n')
+    (run / "v.csv").write_text("time,arm.q1,arm.q2\n0.0,0.1,0.2\n0.1,0.1,0.3\n")
+    assert cam_cosim.cli.main(["animate", str(run), "--out", "/proc/self/a.gif"]) == 2
+    err = capsys.readouterr().err
+    assert "error: command line: --out: cannot write /proc/self/a.gif" in err
+    assert "Traceback" not in err
