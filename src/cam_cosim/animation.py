@@ -297,7 +297,6 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
         ax.set_title(f"{label}   t = {t[k]:6.2f} s")
         return frame_a, frame_b, rotors, links, trail
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     # Written beside the target and renamed: a failure leaves no partial file.
     try:
         fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
@@ -306,6 +305,7 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
                                          f"{write_failure(path, exc).args[0].split(': ')[-1]}"
                                 ) from None
     os.close(fd)
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     try:
         try:
             anim.save(tmp, writer=writer)
