@@ -31,11 +31,13 @@ from typing import Callable, Mapping
 from fmpy.validation import validate_fmu
 
 from .animation import animate
+from .errors import Interrupted
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
-from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_dir,
-                      run_outcome, write_results)
+from .results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
+                      prepare_out_dir, run_outcome, write_results)
+from .safe_io import folder_lock
 from .scenario import load_scenario
 from .ssp import export_ssp
 from .sweeps import SweepReport, run_sweep as sweep
@@ -105,15 +107,35 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
+    with folder_lock(out):
+        clear_previous_run(out)
+        return _run_variants(scenario, out, plots, echo)
+
+
+def _run_variants(scenario: Scenario, out: Path, plots: bool,
+                  echo: Callable[[str], None]) -> RunReport:
     outcomes = []
-    for name, resolved in scenario.variants.items():
-        with Execution(resolved) as execution:
-            result = execution.run()
-        outcome = run_outcome(name, scenario.labels.get(name, name), result,
-                              resolved.system.metrics)
-        outcomes.append(outcome)
-        status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
-        echo(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
+    try:
+        for name, resolved in scenario.variants.items():
+            try:
+                with Execution(resolved) as execution:
+                    result = execution.run()
+            except Interrupted as exc:
+                if exc.result is not None:   # the variant running: kept, marked interrupted
+                    outcomes.append(run_outcome(name, scenario.labels.get(name, name),
+                                                exc.result, resolved.system.metrics,
+                                                interrupted=True))
+                raise
+            outcome = run_outcome(name, scenario.labels.get(name, name), result,
+                                  resolved.system.metrics)
+            outcomes.append(outcome)
+            status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
+            echo(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
+    except Interrupted:
+        # What had finished is written, complete; the variant running is marked.
+        write_results(scenario.system, outcomes, out, plots=plots, echo=echo,
+                      interrupted=True)
+        raise
     return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,7 @@ from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
 from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
 from .metrics import ERROR_METRICS
 from .resolve import Scenario, resolve_scenario
+from .safe_io import input_file, read_capped
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
 from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
                      TUNE_CONDITIONS, UNITS, Connection, Distribution, ErrorSignal, Event,
@@ -364,10 +366,34 @@ def _position(message: str) -> tuple[str, str]:
     return message[:match.start()], where
 
 
-def _read_toml(p: _Problems, path: Path, key: str) -> dict | None:
-    """Parse a TOML file; problems are reported against ``p.file`` at ``key``."""
+#: The largest scenario checked: more is refused at once, before any FMU is looked at
+#: (checking stays well under a minute at these sizes). Keys are dotted TOML paths.
+SIZE_CAPS = {"instances": 10_000, "connections": 100_000, "record.variables": 100_000,
+             "events": 100_000, "compare": 1_000}
+
+
+def _too_large(p: _Problems, doc: dict) -> bool:
+    """Report the tables over :data:`SIZE_CAPS`; True if any is."""
+    over = False
+    for dotted, cap in SIZE_CAPS.items():
+        value = doc
+        for part in dotted.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if isinstance(value, (list, dict)) and len(value) > cap:
+            p.add(dotted, f"{len(value)} entries, more than the {cap} a scenario may have")
+            over = True
+    return over
+
+
+def _read_toml(p: _Problems, path: Path, key: str, kind: str = "scenario") -> dict | None:
+    """Parse a TOML file (a regular file under the cap of ``kind``, see
+    :mod:`cam_cosim.safe_io`); problems are reported against ``p.file`` at ``key``."""
+    checked, problem = input_file(path, kind)
+    if problem is not None:
+        p.add(key, problem)
+        return None
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = read_capped(checked, kind).decode("utf-8")
     except OSError as exc:
         p.add(key, f"cannot read {path}: {exc.strerror or exc}")
         return None
@@ -475,6 +501,15 @@ def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path, fmu_set: st
         # Stored absolute: a relative string would mean nothing once the System leaves
         # the scenario's folder (e.g. in a dumped, resolved scenario).
         return str(path), path, False
+    try:
+        there = os.path.lexists(base_dir / value)
+    except (OSError, ValueError):
+        there = False
+    if there:   # something is there, but no regular file: say what
+        problem = input_file(base_dir / value, "FMU")[1]
+        if problem is not None:
+            p.add(key, problem)
+            return None
     p.add(key, f"missing FMU: {value!r} is neither a built-in FMU "
                f"({', '.join(sorted(BUILTIN_FMUS))}) nor an existing file (looked for "
                f"{looked_for})")
@@ -490,12 +525,12 @@ def _parameters_from_file(p: _Problems, tbl: dict, key: str, slot_name: str,
         p.add(file_key, f"expected {_INSTANCE_KEYS['parameters_file']}, "
                         f"got {_describe(value)}")
         return {}, {}
-    path = (base_dir / value).resolve()
-    if not path.is_file():
-        p.add(file_key, f"parameters file not found: {path}")
+    path, problem = input_file(base_dir / value, "parameters file")
+    if problem is not None:
+        p.add(file_key, problem)
         return {}, {}
     pf = p.for_file(str(path))
-    doc = _read_toml(pf, path, "<file>")
+    doc = _read_toml(pf, path, "<file>", "parameters file")
     if doc is None:
         return {}, {}
     for name, section in doc.items():
@@ -586,6 +621,7 @@ def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario, fmu
         p.add("instances", "expected at least one [instances.NAME] table")
     slots: dict[str, _Slot] = {}
     names: set[str] = set()
+    _case_collisions(p, tbl, "instances", "instance")
     for name, value in tbl.items():
         key = _key("instances", name)
         if not _NAME.match(name):
@@ -833,6 +869,20 @@ def _check_figure_names(p: _Problems, metrics: Metrics, plots: Plots) -> None:
                                    f"{TRAJECTORY_FIGURE[:-4]}); choose another")
 
 
+def _case_collisions(p: _Problems, names, table: str, what: str) -> None:
+    """Names that differ only by case are refused: they become file names (CSVs, resolved
+    scenarios, plots), which collide on a case-insensitive filesystem."""
+    first: dict[str, str] = {}
+    for name in names:
+        folded = str(name).casefold()
+        if folded in first:
+            p.add(_key(table, name), f"{what} names {first[folded]!r} and {name!r} differ "
+                                     "only by case; their files would collide on a "
+                                     "case-insensitive filesystem")
+        else:
+            first[folded] = name
+
+
 def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
               base_dir: Path, out: ParsedScenario, fmu_set: str):
     """Return ``{variant: (label, {slot: _Slot})}`` with slots merged over the base."""
@@ -843,6 +893,7 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
         p.add("compare", f"expected {_TOP_KEYS['compare']}, got {_describe(tbl)}")
         return {}
     result = {}
+    _case_collisions(p, tbl, "compare", "variant")
     for vname, value in tbl.items():
         key = _key("compare", vname)
         vt = _table(p, value, key, _VARIANT_KEYS)
@@ -1270,10 +1321,10 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     path = Path(path)
     p = _Problems(str(path))
     out = ParsedScenario(system=System(simulation=Simulation(), instances={}))
-    try:
-        source = path.resolve()
-    except (OSError, ValueError) as exc:
-        p.add("<file>", f"cannot read {path}: {exc}")
+    kind = {".ssp": "SSP package", ".ssd": "SSD"}.get(path.suffix.lower(), "scenario")
+    source, problem = input_file(path, kind)
+    if problem is not None:
+        p.add("<file>", problem)
         out.problems = p.items
         out.incomplete.add("document")
         return out
@@ -1287,7 +1338,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
             out.incomplete.add("ssp")
     else:
         doc = _read_toml(p, path, "<file>")
-    if doc is None:
+    if doc is None or _too_large(p, doc):
         out.problems = p.items
         out.incomplete.add("document")
         return out
