@@ -29,12 +29,12 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import Problem, UsageError
-from .file_modes import as_umask_allows
-from .progress import progress_bar
 from .models.aerial_manipulator import rotation
 from .models.cable_manipulator import DEFAULT_ARM
 from .models.quadrotor import DEFAULT_QUADROTOR
+from .progress import progress_bar
 from .results import read_csv
+from .safe_io import input_file, new_file_mode, read_capped, write_failure
 from .system import file_name_problem
 
 __all__ = ["Geometry", "vehicle_points", "animate", "FORMATS"]
@@ -99,13 +99,15 @@ def vehicle_points(pose: Sequence[float], q: Sequence[float], geometry: Geometry
 
 def _read_resolved(results_dir: Path) -> dict:
     path = results_dir / _RESOLVED
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         raise UsageError.single("RESULTS_DIR", f"{results_dir} holds no {_RESOLVED}: name a "
-                                               "folder written by `cam-cosim run`") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+                                               "folder written by `cam-cosim run`")
+    checked, problem = input_file(path, "resolved scenario")
+    if problem is not None:
+        raise UsageError.single("RESULTS_DIR", problem)
+    try:
+        return tomllib.loads(read_capped(checked, "resolved scenario").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UsageError.single("RESULTS_DIR", f"cannot read {path}: {exc}") from None
 
 
@@ -228,7 +230,12 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
     arm_inst = _instance(doc, "manipulator", arm, "--arm")
     if arm_inst is None:
         raise UsageError.single("--arm", "the run has no manipulator instance to draw")
-    data, _, _ = read_csv(csv_path)
+    try:
+        data, _, _ = read_csv(csv_path)
+    except (OSError, ValueError) as exc:
+        raise UsageError.single("RESULTS_DIR", f"cannot read {csv_path.name}: "
+                                               f"{getattr(exc, 'strerror', None) or exc}") \
+            from None
     columns = set(data.dtype.names or ())
     wanted = [f"{arm_inst[0]}.{j}" for j in _JOINTS]
     if quad_inst is not None:
@@ -294,10 +301,15 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
         ax.set_title(f"{label}   t = {t[k]:6.2f} s")
         return frame_a, frame_b, rotors, links, trail
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     # Written beside the target and renamed: a failure leaves no partial file.
-    fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
+    except OSError as exc:
+        raise UsageError.single("--out", f"cannot write {path}: "
+                                         f"{write_failure(path, exc).args[0].split(': ')[-1]}"
+                                ) from None
     os.close(fd)
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     bar = progress_bar(len(frames), f"animate {label}", "frame", enabled=progress,
                        lines=False)
     last = [0]
@@ -307,9 +319,12 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
         last[0] = current + 1
 
     try:
-        anim.save(tmp, writer=writer, progress_callback=advance)
-        as_umask_allows(tmp)   # mkstemp made it 0600
-        os.replace(tmp, path)
+        try:
+            anim.save(tmp, writer=writer, progress_callback=advance)
+            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise write_failure(path, exc) from None
     finally:
         bar.close()
         if os.path.exists(tmp):

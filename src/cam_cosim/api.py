@@ -31,12 +31,14 @@ from typing import Callable, Mapping
 from fmpy.validation import validate_fmu
 
 from .animation import animate
+from .errors import Interrupted
 from .execution import Execution
 from .fmu_build import build_all
 from .resolve import Scenario
+from .results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
+                      prepare_out_dir, run_outcome, write_results)
 from .runner import run_variants
-from .results import (RunReport, VariantOutcome, default_out_dir, prepare_out_dir,
-                      run_outcome, write_results)
+from .safe_io import folder_lock
 from .scenario import load_scenario
 from .ssp import export_ssp
 from .sweeps import SweepReport, run_sweep as sweep
@@ -113,9 +115,18 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
-    outcomes = run_variants(scenario.variants, scenario.labels, workers=workers,
-                            progress=progress, echo=echo)
-    return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
+    with folder_lock(out):
+        clear_previous_run(out)
+        outcomes: list[VariantOutcome] = []
+        try:
+            run_variants(scenario.variants, scenario.labels, workers=workers,
+                         progress=progress, echo=echo, into=outcomes)
+        except Interrupted:
+            # What had finished is written, complete; the variant running is marked.
+            write_results(scenario.system, outcomes, out, plots=plots, echo=echo,
+                          interrupted=True)
+            raise
+        return write_results(scenario.system, outcomes, out, plots=plots, echo=echo)
 
 
 def build_fmus(out_dir: str | Path | None = None, validate: bool = False,

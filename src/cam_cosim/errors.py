@@ -17,6 +17,10 @@ Two families:
   :class:`NonFiniteOutputError`, :class:`InitializationError`), :class:`BuildError`,
   :class:`TuningSetupError`. The command line exits with code 1.
 
+:class:`Interrupted` is no error: a SIGINT or SIGTERM (a ``KeyboardInterrupt``, so that
+``except Exception`` never swallows it and a model failure is never confused with it); the
+command line exits with 128 + the signal (130 for Ctrl-C).
+
 :class:`OptimizerError` is a programming error of the optimizer API (bad bounds or options),
 a :class:`ValueError` outside both families.
 """
@@ -25,6 +29,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Iterable
+
+from .text import MAX_PROBLEMS, QUOTE_CHARS, clip, printable
 
 __all__ = [
     "CamCosimError",
@@ -40,6 +46,7 @@ __all__ = [
     "InitializationError",
     "TuningSetupError",
     "OptimizerError",
+    "Interrupted",
 ]
 
 
@@ -66,6 +73,14 @@ class Problem:
     key: str
     message: str
 
+    def __post_init__(self):
+        # A message quotes a bounded piece of a value and no control characters: a 50 MB
+        # value is not echoed, and a label cannot paint the terminal.
+        for name in ("file", "key", "message"):
+            text = str(getattr(self, name))
+            limit = 3 * QUOTE_CHARS if name == "message" else QUOTE_CHARS
+            object.__setattr__(self, name, printable(clip(text, limit)))
+
     def __str__(self) -> str:
         return f"{self.file}: {self.key}: {self.message}"
 
@@ -86,7 +101,11 @@ class InputError(CamCosimError, ValueError):
         self.problems = list(problems)
         n = len(self.problems)
         head = f"{n} problem{'s' if n != 1 else ''} in {self.what}"
-        super().__init__(head + ":\n" + "\n".join(f"  {p}" for p in self.problems))
+        shown = [f"  {p}" for p in self.problems[:MAX_PROBLEMS]]
+        if n > MAX_PROBLEMS:
+            shown.append(f"  ... and {n - MAX_PROBLEMS} more problems (the first "
+                         f"{MAX_PROBLEMS} are listed)")
+        super().__init__(head + ":\n" + "\n".join(shown))
 
 
 class ScenarioError(InputError):
@@ -163,7 +182,8 @@ class FmuCallError(SimulationError):
                  log: list[str] | None = None):
         self.function = function
         self.status = status
-        self.log = list(log or [])
+        # An FMU's log text is printed: bounded, no control characters.
+        self.log = [printable(clip(line, 3 * QUOTE_CHARS)) for line in (log or [])]
         name = self.STATUS_NAMES.get(status, str(status))
         at = f" at t={time:.6g} s" if time is not None else ""
         msg = f"instance '{instance}': {function} returned {name}{at}"
@@ -206,3 +226,21 @@ class TuningSetupError(CamCosimError, RuntimeError):
 
 class OptimizerError(CamCosimError, ValueError):
     """Invalid optimizer input: bounds, options, budget, evaluator output or resume state."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The user stopped the work: SIGINT (Ctrl-C) or SIGTERM (see :mod:`cam_cosim.interrupts`).
+
+    Attributes
+    ----------
+    signum : int
+        The signal number.
+    result : object or None
+        Set by :meth:`cam_cosim.execution.Execution.run`: the rows recorded before the
+        interrupt (a :class:`~cam_cosim.execution.RunResult`).
+    """
+
+    def __init__(self, signum: int = 2):
+        self.signum = int(signum)
+        self.result = None
+        super().__init__(f"interrupted by signal {self.signum}")

@@ -21,7 +21,15 @@ line ``# incomplete: <error>``; :func:`read_csv` understands that line.
 
 Output folders are input too (:func:`prepare_out_dir`): a folder that cannot be created or
 written to is refused with one :class:`~cam_cosim.errors.UsageError` before anything runs,
-and leaves nothing behind.
+and leaves nothing behind. A run holds its folder under a lock
+(:func:`cam_cosim.safe_io.folder_lock`): a second run into it is refused while the first
+runs. A new run into a folder holding an earlier run replaces all of that run's files
+(:func:`clear_previous_run`, before it starts): the folder never mixes two runs.
+
+Every file is written to a temporary name and renamed into place: a reader sees the whole
+file or none. A write that fails (no space left, a read-only filesystem, no permission)
+stops with a :class:`~cam_cosim.errors.SimulationError` naming the file (exit 1); the
+files written before it are complete.
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import SimulationError, UsageError
+from .safe_io import atomic_writer, input_file, read_capped, write_failure
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
 from .report import write_report
@@ -50,6 +59,7 @@ from .toml_writer import dump_scenario
 __all__ = [
     "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
     "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
+    "clear_previous_run", "RUN_FILES",
 ]
 
 #: First line of a CSV file holding an incomplete result.
@@ -76,6 +86,8 @@ class VariantOutcome:
         :func:`cam_cosim.metrics.compute_metrics` of the recorded rows.
     csv : Path or None
         The CSV file, once written.
+    interrupted : bool
+        The run was stopped by Ctrl-C or SIGTERM (not a failure).
     """
 
     name: str
@@ -86,11 +98,23 @@ class VariantOutcome:
     wall_time: float
     metrics: dict
     csv: Path | None = None
+    interrupted: bool = False
+
+    @property
+    def status(self) -> str:
+        """``complete``, ``failed`` or ``interrupted``."""
+        if self.complete:
+            return "complete"
+        return "interrupted" if self.interrupted else "failed"
 
     @property
     def display_label(self) -> str:
-        """The label, marked ``(FAILED at t = ... s)`` when the run did not complete."""
-        return self.label if self.complete else f"{self.label} {failure_label(self.error)}"
+        """The label, marked ``(FAILED at t = ... s)`` (or ``(INTERRUPTED at t = ... s)``)
+        when the run did not complete."""
+        if self.complete:
+            return self.label
+        mark = failure_label(self.error)
+        return f"{self.label} {mark.replace('FAILED', 'INTERRUPTED') if self.interrupted else mark}"
 
 
 @dataclass
@@ -136,7 +160,9 @@ def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
     names = array.dtype.names
     if not names:
         raise ValueError("expected a structured array")
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    # Through a temporary name: a reader sees the whole file or none, also when the disk
+    # fills up (then a SimulationError names the file).
+    with atomic_writer(path, "w", newline="", encoding="utf-8") as f:
         if not complete:
             f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
         csv.writer(f, lineterminator="\n").writerow(names)
@@ -147,6 +173,8 @@ def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
 def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
     """Read a file written by :func:`write_csv`.
 
+    A last line cut short is left out.
+
     Returns
     -------
     array : numpy.ndarray
@@ -155,9 +183,19 @@ def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
         False when the file starts with the incomplete marker.
     error : str or None
         The marker's text.
+
+    Raises
+    ------
+    ValueError
+        If the file is no regular file, is over 2 GiB, or is not such a CSV.
     """
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
+    checked, problem = input_file(path, "results CSV")
+    if problem is not None:
+        raise ValueError(problem)
+    text = read_capped(checked, "results CSV").decode("utf-8", "replace")
+    if text and not text.endswith("\n"):
+        # A last line cut short (the writer killed, the disk full) is not a row.
+        text = text[: text.rfind("\n") + 1]
     lines = text.splitlines()
     complete, error = True, None
     if lines and lines[0].startswith(INCOMPLETE_PREFIX):
@@ -169,7 +207,10 @@ def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
     body = "\n".join(lines[1:])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
-        values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        try:
+            values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a results CSV ({str(exc)[:200]})") from None
     if values.size == 0:
         values = values.reshape(0, len(names))
     if values.shape[1] != len(names):
@@ -228,6 +269,48 @@ def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
     return path
 
 
+def _write_text(path: Path, text: str) -> None:
+    with atomic_writer(path, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+#: What a run writes into its folder: a new run into a folder holding an old run removes
+#: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
+RUN_FILES = ("*.csv", "metrics.json", "scenario.resolved.toml", "resolved", "plots",
+             "animation_*.gif", "animation_*.mp4")
+
+
+def clear_previous_run(out_dir: Path) -> list[Path]:
+    """Remove the files of an earlier run in ``out_dir`` (:data:`RUN_FILES`), if it holds
+    one (it has a ``metrics.json`` or ``scenario.resolved.toml``); other files are left.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+
+    Raises
+    ------
+    SimulationError
+        If a file cannot be removed (named).
+    """
+    out_dir = Path(out_dir)
+    if not any((out_dir / n).exists() for n in ("metrics.json", "scenario.resolved.toml")):
+        return []
+    removed = []
+    for pattern in RUN_FILES:
+        for path in sorted(out_dir.glob(pattern)):
+            try:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                else:
+                    path.unlink()
+            except OSError as exc:
+                raise write_failure(path, exc) from None
+            removed.append(path)
+    return removed
+
+
 def _jsonable(value):
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
@@ -239,7 +322,8 @@ def _jsonable(value):
 
 
 def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: Path,
-                  plots: bool = True, echo: Callable[[str], None] = print) -> RunReport:
+                  plots: bool = True, echo: Callable[[str], None] = print,
+                  interrupted: bool = False) -> RunReport:
     """Write every result file of a run into ``out_dir`` (already prepared).
 
     Parameters
@@ -254,25 +338,31 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         Write PNG plots.
     echo : callable
         Where the metrics table and the folder name go.
+    interrupted : bool
+        The run was interrupted: ``metrics.json`` says so (the variants not run are not in
+        it).
 
     Returns
     -------
     RunReport
     """
     out_dir = Path(out_dir)
-    (out_dir / "scenario.resolved.toml").write_text(dump_scenario(system))
-    (out_dir / "resolved").mkdir(exist_ok=True)
+    _write_text(out_dir / "scenario.resolved.toml", dump_scenario(system))
+    try:
+        (out_dir / "resolved").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise write_failure(out_dir / "resolved", exc) from None
     for o in outcomes:
         own = system.with_variant(o.name) if o.name in system.variants else system
         own = replace(own, variants={}, tune=None, sweep=None)
-        (out_dir / "resolved" / f"{o.name}.toml").write_text(dump_scenario(own))
+        _write_text(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
     report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
     for o in report.outcomes:
         o.csv = out_dir / f"{o.name}.csv"
         write_csv(o.csv, o.data, complete=o.complete, error=o.error)
     summary = {
         o.name: {"label": o.label, "complete": o.complete,
-                 "status": "complete" if o.complete else "failed",
+                 "status": o.status,
                  "error": None if o.error is None else str(o.error),
                  "failed_at_s": getattr(o.error, "time", None),
                  "wall_time_s": o.wall_time, "metrics": o.metrics}
@@ -280,7 +370,9 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     }
     summary_doc = {"scenario": system.name, "window_s": system.metrics.window,
                    "unit": system.metrics.unit_label, "variants": summary}
-    (out_dir / "metrics.json").write_text(json.dumps(summary_doc, indent=2, default=_jsonable))
+    if interrupted:
+        summary_doc["interrupted"] = True
+    _write_text(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
     table_input = {o.display_label: o.metrics for o in report.outcomes if o.metrics}
     if table_input:
         echo(format_table(table_input))
@@ -295,11 +387,17 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     return report
 
 
-def run_outcome(name: str, label: str, result, metrics_spec) -> VariantOutcome:
-    """A :class:`VariantOutcome` from an :class:`~cam_cosim.execution.RunResult`."""
+def run_outcome(name: str, label: str, result, metrics_spec,
+                interrupted: bool = False) -> VariantOutcome:
+    """A :class:`VariantOutcome` from an :class:`~cam_cosim.execution.RunResult`
+    (``interrupted``: the rows recorded before Ctrl-C or SIGTERM)."""
     metrics = compute_metrics(result.data, metrics_spec) if len(result.data) else {}
     error = result.error
-    if not result.complete and error is None:
+    if interrupted:
+        t = float(result.data["time"][-1]) if len(result.data) else None
+        at = f" at t={t:.6g} s" if t is not None else ""
+        error = SimulationError(f"interrupted{at} (Ctrl-C or SIGTERM)", time=t)
+    elif not result.complete and error is None:
         error = SimulationError(f"stopped at t={result.stopped_at!r} s", time=result.stopped_at)
     return VariantOutcome(name, label, result.data, result.complete, error,
-                          result.wall_time, metrics)
+                          result.wall_time, metrics, interrupted=interrupted)

@@ -21,7 +21,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .errors import CamCosimError, SimulationError
+from .errors import CamCosimError, Interrupted, SimulationError
 from .execution import Execution, RunResult
 from .evaluators import ProcessPoolEvaluator
 from .progress import is_terminal, progress_bar
@@ -110,8 +110,13 @@ class VariantTask:
 
 def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str], *,
                  workers: int | None = None, progress: bool = True,
-                 echo: Callable[[str], None] = print) -> list[VariantOutcome]:
+                 echo: Callable[[str], None] = print,
+                 into: list[VariantOutcome] | None = None) -> list[VariantOutcome]:
     """Run every variant once and return the outcomes, in the order of ``variants``.
+
+    An interrupt (:class:`~cam_cosim.errors.Interrupted`) is raised on; what had finished
+    is then in ``into``, with the variant running here (one at a time) marked interrupted
+    and its rows kept.
 
     Parameters
     ----------
@@ -126,6 +131,8 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
         Progress bars on a terminal (lines elsewhere are written through ``echo``).
     echo : callable
         One line per finished variant.
+    into : list, optional
+        Receives each outcome as it comes (in the order of ``variants``).
 
     Returns
     -------
@@ -137,11 +144,13 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
     terminal = progress and is_terminal()
     say = bar.write if terminal else echo
     outcomes: dict[str, VariantOutcome] = {}
+    into = [] if into is None else into
 
     def finished(name: str, result: RunResult) -> None:
         resolved = variants[name]
         outcome = run_outcome(name, labels.get(name, name), result, resolved.system.metrics)
         outcomes[name] = outcome
+        into.append(outcome)
         status = "ok" if outcome.complete else f"FAILED: {outcome.error}"
         say(f"[{name}] {len(result.data)} rows in {result.wall_time:.3f} s wall: {status}")
         bar.update(1)
@@ -162,6 +171,11 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
                         rows = resolved.n_steps // max(resolved.record_every, 1) + 1
                         monitor = TimeProgress(inner, rows) if terminal else None
                         result = execution.run(monitor=monitor)
+                except Interrupted as exc:
+                    if exc.result is not None:   # the variant running: kept, marked
+                        into.append(run_outcome(name, labels.get(name, name), exc.result,
+                                                resolved.system.metrics, interrupted=True))
+                    raise
                 finally:
                     inner.close()
                 finished(name, result)

@@ -46,9 +46,9 @@ from typing import Any
 from typing import TYPE_CHECKING
 
 from .errors import FmuFileError, Problem, UsageError
-from .file_modes import as_umask_allows
 from .fmu_files import extract_fmu, fmu_digest, model_description
 from .paper import paper_for_variant
+from .safe_io import new_file_mode, write_failure
 from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
@@ -247,15 +247,22 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
         fmu_names[name] = by_digest[digest]
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
+    except OSError as exc:   # read-only, no permission, not a folder one can write (/proc)
+        raise UsageError.single("--out", str(write_failure(out, exc))) from None
     os.close(fd)
     try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
-            for file_name, path in files.items():
-                zf.write(path, f"resources/{file_name}")
-        as_umask_allows(tmp)   # mkstemp made it 0600
-        os.replace(tmp, out)
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text
+                            + "\n")
+                for file_name, path in files.items():
+                    zf.write(path, f"resources/{file_name}")
+            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
+            os.replace(tmp, out)
+        except OSError as exc:   # the disk full while writing
+            raise write_failure(out, exc) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

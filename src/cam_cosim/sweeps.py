@@ -11,7 +11,8 @@ output folder:
 * ``points.csv`` -- one row per (point, variant), in job order (points in order, the
   variants of a point together), appended and flushed as each finishes: the point, its
   parameter values, ``status`` (``ok``, or ``failed: <reason>`` for an FMU error or a
-  non-finite value; a run that limit-cycles is finished, not failed), the wall time and
+  non-finite value; a run that limit-cycles is finished, not failed; ``interrupted`` for
+  the run in progress at Ctrl-C or SIGTERM, run again by ``--resume``), the wall time and
   every metric of ``[metrics]``. Values are written with ``repr`` (bit-exact).
 * ``summary.md`` -- per variant, the mean, percentiles and worst of each metric, the
   failures, and where the ranking of the variants changes; ``plots/`` -- a heat map per
@@ -29,6 +30,7 @@ was never interrupted.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -42,13 +44,14 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import CamCosimError, UsageError
+from .errors import CamCosimError, Interrupted, UsageError
 from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
 from .progress import progress_bar
 from .report import sweep_report
 from .results import prepare_out_dir
+from .safe_io import folder_lock
 from .system import Distribution, Metrics, SweepSpec
 from .tuning_store import atomic_write, system_digest
 from .variables import typed_value
@@ -63,6 +66,8 @@ POINTS_FILE = "points.csv"
 SUMMARY_FILE = "summary.md"
 FORMAT = "cam-cosim sweep/1"
 STATUS_OK = "ok"
+#: The status of the run in progress when a sweep was interrupted (run again on resume).
+STATUS_INTERRUPTED = "interrupted"
 _FIXED = ("point", "name", "variant", "status", "wall_s")
 
 
@@ -328,7 +333,7 @@ def target_distances(rows, header, target: Sequence[tuple[str, float]]) -> np.nd
 def _target_section(rows, header, names, values_of_row, target, torques) -> list[str]:
     d = target_distances(rows, header, target)
     order = np.argsort(d, kind="stable")
-    torque_cols = [(t, k) for t in torques for k in ("reversals_per_s", "chatter_rms")
+    torque_cols = [(t, k) for t in torques for k in ("ripple_rms", "reversals_per_s", "chatter_rms")
                    if f"{t}.{k}" in header]
     lines = ["", "## Distance to the target", "",
              "Target: " + ", ".join(f"`{n}` = {v:g}" for n, v in target)
@@ -673,8 +678,11 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
         if spec.mode != "montecarlo":
             raise UsageError.single("--samples", "the sweep is not a Monte Carlo study "
                                                  "(use --points for a grid or points)")
-        if not 1 <= int(samples):
-            raise UsageError.single("--samples", f"expected an integer >= 1, got {samples}")
+        from .scenario import MAX_SWEEP_POINTS
+
+        if not 1 <= int(samples) <= MAX_SWEEP_POINTS:
+            raise UsageError.single("--samples", f"expected an integer from 1 to "
+                                                 f"{MAX_SWEEP_POINTS}, got {samples}")
         spec = replace(spec, samples=int(samples))
     if points is not None:
         if spec.mode == "montecarlo":
@@ -712,6 +720,11 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
                                              f"--resume {out_dir} to continue it")
         got_header, done_rows = read_points(out_dir / POINTS_FILE) \
             if (out_dir / POINTS_FILE).exists() else ([], [])
+        # Runs interrupted are not done: from the first of them on, everything runs again.
+        cut = next((k for k, row in enumerate(done_rows)
+                    if len(row) > 3 and row[3] == STATUS_INTERRUPTED), None)
+        if cut is not None:
+            done_rows = done_rows[:cut]
         if got_header and got_header != header:
             raise UsageError.single("--resume", f"{out_dir / POINTS_FILE} has other columns "
                                                 "than this sweep")
@@ -726,9 +739,12 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     evaluator = make_evaluator(task, workers, scheduler)   # may refuse the scheduler
     jobs = [(i, j) for i in range(len(labels)) for j in range(len(variants))]
     done = len(done_rows)
+    held = contextlib.ExitStack()
     try:
         if saved is None:
             prepare_out_dir(out_dir)
+        held.enter_context(folder_lock(out_dir))   # one sweep at a time in a folder
+        if saved is None:
             atomic_write(out_dir / SETTINGS_FILE, json.dumps(fp, indent=2))
         # Rewrite the rows kept (drops a line cut short), then append.
         path = out_dir / POINTS_FILE
@@ -743,16 +759,31 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
             bar = progress_bar(len(X), f"sweep {scenario.name}", "run", enabled=progress)
             with bar, open(path, "a", newline="", encoding="utf-8") as f:
                 w = csv.writer(f, lineterminator="\n")
-                for (i, j), res in zip(remaining, results):
-                    bar.set_postfix_str(f"{labels[i]} {wanted[j]}: {res.status}")
-                    bar.update(1)
-                    w.writerow([i, labels[i], wanted[j], res.status, repr(res.wall)]
-                               + [repr(float(v)) for v in values[i]]
-                               + [repr(float(v)) for v in res.values])
-                    f.flush()
-                    os.fsync(f.fileno())
+                written = 0
+                try:
+                    for (i, j), res in zip(remaining, results):
+                        w.writerow([i, labels[i], wanted[j], res.status, repr(res.wall)]
+                                   + [repr(float(v)) for v in values[i]]
+                                   + [repr(float(v)) for v in res.values])
+                        written += 1
+                        f.flush()
+                        os.fsync(f.fileno())
+                        bar.set_postfix_str(f"{labels[i]} {wanted[j]}: {res.status}")
+                        bar.update(1)
+                except Interrupted:
+                    # The run in progress is marked (never failed); --resume runs it again.
+                    if written < len(remaining):
+                        i, j = remaining[written]
+                        w.writerow([i, labels[i], wanted[j], STATUS_INTERRUPTED, "nan"]
+                                   + [repr(float(v)) for v in values[i]]
+                                   + ["nan"] * len(task.columns))
+                        f.flush()
+                    echo(f"sweep interrupted after {done + written} of {len(jobs)} runs; "
+                         f"cam-cosim sweep --resume {out_dir} continues it")
+                    raise
     finally:
         evaluator.close()
+        held.close()
     header, rows = read_points(out_dir / POINTS_FILE)
     text, data = summarize(header, rows, wanted, scenario.labels, names,
                            scenario.system.metrics, spec.rank_by, scenario.name,

@@ -26,6 +26,7 @@ Files in the output folder (besides those of :mod:`cam_cosim.tuning_store`): ``s
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -35,7 +36,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import Problem, UsageError
+from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
@@ -44,6 +45,8 @@ from .progress import progress_bar
 from .report import tune_report
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
+from .safe_io import folder_lock
+from .statistics import compare_runs
 from .sweeps import sweep_points
 from .system import OPTIMIZERS, TuneSpec
 from .toml_writer import write_parameter_file
@@ -144,15 +147,27 @@ def _conditions_text(spec: TuneSpec, conditions: Sequence[Condition] = ()) -> st
     return (f"{len(conditions)} [sweep] points" if conditions else "every [sweep] point")
 
 
+#: The largest budget accepted: a population, iterations and runs beyond these cannot be
+#: held (the optimizer keeps population x parameters floats per iteration) or finished.
+MAX_POPULATION = 100_000
+MAX_ITERATIONS = 1_000_000
+MAX_RUNS = 10_000
+MAX_SEED = 2 ** 63 - 1
+
+
 def _check_arguments(algorithms, population, iterations, runs, seed, workers) -> list[str]:
     problems = []
-    for name, value, minimum in (("--population", population, 2),
-                                 ("--iterations", iterations, 1), ("--runs", runs, 1),
-                                 ("--seed", seed, 0), ("--workers", workers, 1)):
+    for name, value, minimum, maximum in (
+            ("--population", population, 2, MAX_POPULATION),
+            ("--iterations", iterations, 1, MAX_ITERATIONS), ("--runs", runs, 1, MAX_RUNS),
+            ("--seed", seed, 0, MAX_SEED), ("--workers", workers, 1, None)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int)
                                   or value < minimum):
             problems.append(Problem("command line", name, f"expected an integer >= {minimum}, "
                                                           f"got {value!r}"))
+        elif value is not None and maximum is not None and value > maximum:
+            problems.append(Problem("command line", name, f"{value} is more than can be run "
+                                                          f"or held; at most {maximum} fits"))
     bad = [a for a in algorithms if a not in OPTIMIZERS]
     if bad or not algorithms:
         problems.append(Problem("command line", "--compare",
@@ -233,13 +248,23 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
              f"aggregated as {spec.aggregate}")
     objective = TuningObjective(resolved, spec, conditions)
     evaluator = make_evaluator(objective, workers, scheduler)   # connects: may refuse
+    held = contextlib.ExitStack()
     try:
         prepare_out_dir(out_dir)
+        held.enter_context(folder_lock(out_dir))   # one tuning at a time in a folder
         claim_out_dir(out_dir, fingerprint(resolved, spec, conditions))
         write_settings(out_dir, settings)
-        report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs, progress)
+        try:
+            report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs,
+                              progress)
+        except Interrupted:
+            # Every evaluation finished is in evaluations.csv, every iteration in its run's
+            # checkpoint; the candidates running are not scored (never penalised).
+            echo(f"tuning interrupted; cam-cosim tune --resume {out_dir} continues it")
+            raise
     finally:
         evaluator.close()
+        held.close()
     per_condition = _per_condition(resolved, spec, conditions, report) \
         if len(conditions) > 1 else {}
     _write_outputs(report, resolved, echo, per_condition)
@@ -427,6 +452,18 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     for i, name in enumerate(spec.names):
         cells = [f"{report.best(a).x[i]:.5g}" for a in report.runs]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    comparisons = compare_runs({alg: [r.fun for r in runs] for alg, runs in report.runs.items()})
+    if comparisons:
+        lines += ["", f"All runs compared (final {spec.objective} of each run; two-sided "
+                      f"rank-sum test, p adjusted by Holm over the {len(comparisons)} "
+                      f"comparisons; A12 = the probability that a run of the first ends "
+                      f"lower than one of the second, 0.5 for no difference):", "",
+                  "| comparison | median | median | p | p (Holm) | A12 |",
+                  "|---|---|---|---|---|---|"]
+        for c in comparisons:
+            lines.append(f"| {c.a} vs {c.b} | {c.median_a:.6g} | {c.median_b:.6g} | "
+                         f"{c.p:.3g} | {c.p_holm:.3g} | {c.a12:.2f} |")
+        summary["comparisons"] = [c.as_dict() for c in comparisons]
     if per_condition:
         # The robust score's parts: the best candidate on each condition alone.
         labels = list(next(iter(per_condition.values())))
