@@ -212,7 +212,8 @@ def test_a_bad_paper_table_is_one_message_naming_the_key_and_exit_2(tmp_path, ca
     text = text.replace('"gains/', f'"{ROOT / "scenarios" / "gains"}/')
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    problems = parse_scenario(path).problems
+    # (only the [paper] table's problems: the rest of the file is case_b's)
+    problems = [p for p in parse_scenario(path).problems if p.key.startswith("paper")]
     assert [(p.key, says in p.message) for p in problems] == [(key, True)], problems
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err
@@ -227,7 +228,7 @@ def test_every_problem_of_a_paper_table_is_collected(tmp_path):
     text = text.replace('"gains/', f'"{ROOT / "scenarios" / "gains"}/')
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    keys = sorted(p.key for p in parse_scenario(path).problems)
+    keys = sorted(p.key for p in parse_scenario(path).problems if p.key.startswith("paper"))
     assert keys == ["paper.extra", "paper.figures[0].caption", "paper.values[0].source",
                     "paper.values[0].value", "paper.values[0].variants"]
 
