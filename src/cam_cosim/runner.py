@@ -36,9 +36,10 @@ def default_workers(n_variants: int, workers: int | None = None,
     """``workers``, or one per core; never more than there are variants (>= 1).
 
     By default a scenario of native FMUs only runs here, one variant after the other: a
-    C-twin variant runs in well under the seconds a worker process takes to start (Case B,
-    measured: 12 s serial against 20 s on two workers, plots included), while a pythonfmu
-    variant takes longer than that (Case B: 151 s serial, 81 s on two workers).
+    C-twin variant runs in well under the seconds a worker process takes to start (the rigid
+    Case B, measured on two cores under load 4-5: 12 s serial against 20 s on two workers,
+    plots included), while a pythonfmu variant takes longer than that (151 s serial, 81 s
+    on two workers; with the second core busy, load 2, the two were even: 43 s).
     """
     if workers is None:
         workers = 1 if native_only else (os.cpu_count() or 1)
