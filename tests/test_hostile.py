@@ -146,8 +146,9 @@ def test_an_interrupted_run_keeps_the_variants_done_and_marks_the_one_running(tm
     out = tmp_path / "out"
     # the first variant's results are kept in memory until the end: wait for its line
     lines: list[str] = []
-    child = subprocess.Popen(_cli("run", path, "--out", out, "--no-plots", "--variant",
-                                  "pid_hand", "--variant", "fntsmc_leso_hand"),
+    # one variant after the other (--workers 1): on workers both would run at once
+    child = subprocess.Popen(_cli("run", path, "--out", out, "--no-plots", "--workers", "1",
+                                  "--variant", "pid_hand", "--variant", "fntsmc_leso_hand"),
                              start_new_session=True, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     try:
