@@ -287,7 +287,7 @@ def test_several_instances_of_several_fmus_in_one_process(make):
             "ladrc": _pure("ladrc", dict(b0=1.0 / 0.03, wc=20.0, wo=100.0, tau_max=5.0), H),
             "fnt": _pure("fntsmc_leso", dict(mbar=0.03, wo=500.25, beta=0.045, gamma=1.5,
                                              k1=9.55, k2=40.0, p=0.5, tau_max=5.0,
-                                             literal_eq22=0, sig_tanh=0, use_dq=0), H)}
+                                             literal_eq22=0, sig_tanh=1, use_dq=0), H)}
     joints = {name: [0.0, 0.0] for name in controllers}        # (q, dq) per plant
     states = {name: () for name in controllers}
     inertia = 0.03
