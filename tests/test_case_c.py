@@ -30,8 +30,10 @@ def test_the_quadrotor_climbs_along_its_reference_while_the_arm_holds(case_c):
     np.testing.assert_allclose(d["flight.z_ref"], z_ref, atol=1e-12)
     assert d["quad.z"][-1] > 0.3     # airborne and climbing at 2.5 s (z_ref = 0.326 m)
     assert np.max(np.abs(d["quad.z"] - z_ref)) < 0.01
-    # the joints hold 0 against the noise, well inside a degree
-    assert np.max(np.abs(d["arm.q1"])) < np.radians(1.0)
+    # the joints hold 0 against the noise: on the paper profile Table 2's gains limit-cycle
+    # about it (docs/cases.md), a few degrees each way, centred within a degree
+    assert abs(np.mean(d["arm.q1"])) < np.radians(1.0)
+    assert np.radians(1.0) < np.max(np.abs(d["arm.q1"])) < np.radians(15.0)
     assert np.std(d["dist1.tau"]) > 0.3
 
 

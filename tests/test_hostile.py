@@ -365,7 +365,7 @@ def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsy
     assert cam_cosim.cli.main(["tune", str(scenario), "--population", "1000000000000",
                                "--out", str(out)]) == 2
     assert "at most 100000 fits" in capsys.readouterr().err and not out.exists()
-    sweep = REPO / "scenarios" / "case_b_montecarlo.toml"
+    sweep = REPO / "scenarios" / "case_b_montecarlo_rigid.toml"
     assert cam_cosim.cli.main(["sweep", str(sweep), "--samples", "1000000000",
                                "--out", str(out)]) == 2
     assert "--samples: expected an integer from 1 to 100000" in capsys.readouterr().err
@@ -377,8 +377,8 @@ def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsy
 @pytest.mark.integration
 def test_a_connected_input_is_no_tuning_parameter(tmp_path, cli_cache, capsys):
     text = (REPO / "scenarios" / "case_a.toml").read_text().replace(
-        'parameters = { "ctrl1.wo" = [10.0, 1000.0, "log"]',
-        'parameters = { "ctrl1.q" = [0.0, 1.0], "ctrl1.wo" = [10.0, 1000.0, "log"]').replace(
+        'parameters = { "ctrl1.wo" = [10.0, 3000.0, "log"]',
+        'parameters = { "ctrl1.q" = [0.0, 1.0], "ctrl1.wo" = [10.0, 3000.0, "log"]').replace(
         'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
     path = tmp_path / "a.toml"
     path.write_text(text)

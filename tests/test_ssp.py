@@ -189,7 +189,7 @@ def test_a_component_whose_fmu_is_outside_the_package_is_refused(exported, tmp_p
 
 
 def test_each_variant_gets_a_resolved_file_complete_on_its_own(session_cache, tmp_path):
-    scenario = cam_cosim.load_scenario(SCENARIOS / "case_b.toml", stop=1.002,
+    scenario = cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", stop=1.002,
                                        variants=["ladrc_hand", "pid_hand"])
     cam_cosim.run_scenario(scenario, tmp_path / "r", plots=False, echo=lambda s: None)
     for name in ("ladrc_hand", "pid_hand"):
