@@ -443,3 +443,16 @@ def build_test_fmus(tmp_path_factory) -> dict[str, Path]:
     finally:
         sys.path[:] = saved_path  # the builder leaves the script folder on sys.path
     return dict(_built)
+
+
+def short_case_b(tmp_path: Path, extra: str = "", stop: float = 0.2) -> Path:
+    """``scenarios/case_b_cable.toml`` cut to ``stop`` seconds (its window too), its gains
+    files addressed where they are, plus ``extra`` (a [sweep] table, say): ``tmp_path/s.toml``."""
+    repo = Path(__file__).resolve().parents[1]
+    text = (repo / "scenarios" / "case_b_cable.toml").read_text()
+    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
+        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{repo}/scenarios/gains/')
+    path = tmp_path / "s.toml"
+    path.write_text(text + "\n" + extra)
+    return path

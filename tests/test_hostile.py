@@ -20,6 +20,7 @@ import pytest
 
 from cam_cosim import interrupts
 from cam_cosim.errors import Interrupted
+from cosim_testkit import short_case_b
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -56,13 +57,7 @@ def test_a_signal_inside_fmu_calls_waits_for_a_safe_point():
 
 def _scenario(tmp_path: Path, extra: str, stop: float = 0.3) -> Path:
     """Case B on the cable arm, shortened, plus ``extra`` (a [sweep] table)."""
-    text = (REPO / "scenarios" / "case_b_cable.toml").read_text()
-    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
-        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
-    path = tmp_path / "s.toml"
-    path.write_text(text + "\n" + extra)
-    return path
+    return short_case_b(tmp_path, extra, stop)
 
 
 def _cli(*args) -> list[str]:

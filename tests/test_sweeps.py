@@ -16,8 +16,8 @@ from cam_cosim.cli import main
 from cam_cosim.errors import ScenarioError, UsageError
 from cam_cosim.scenario import parse_scenario, read_scenario
 from cam_cosim.system import Distribution, SweepSpec
+from cosim_testkit import short_case_b
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 # --------------------------------------------------------------------------- points
@@ -67,13 +67,7 @@ def test_monte_carlo_draws_are_the_seeds_and_stay_in_their_support():
 
 def _scenario(tmp_path: Path, sweep: str, stop: float = 0.2) -> Path:
     """Case B on the cable arm, shortened, with its gains files, plus a [sweep] table."""
-    text = (REPO / "scenarios" / "case_b_cable.toml").read_text()
-    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
-        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
-    path = tmp_path / "s.toml"
-    path.write_text(text + "\n" + textwrap.dedent(sweep))
-    return path
+    return short_case_b(tmp_path, textwrap.dedent(sweep), stop)
 
 
 def _problems(path, **kw):
