@@ -20,6 +20,7 @@ import pytest
 
 from cam_cosim import interrupts
 from cam_cosim.errors import Interrupted
+from cosim_testkit import short_case_b
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -56,13 +57,7 @@ def test_a_signal_inside_fmu_calls_waits_for_a_safe_point():
 
 def _scenario(tmp_path: Path, extra: str, stop: float = 0.3) -> Path:
     """Case B on the cable arm, shortened, plus ``extra`` (a [sweep] table)."""
-    text = (REPO / "scenarios" / "case_b_cable.toml").read_text()
-    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
-        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
-    path = tmp_path / "s.toml"
-    path.write_text(text + "\n" + extra)
-    return path
+    return short_case_b(tmp_path, extra, stop)
 
 
 def _cli(*args) -> list[str]:
@@ -366,7 +361,7 @@ def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsy
     assert cam_cosim.cli.main(["tune", str(scenario), "--population", "1000000000000",
                                "--out", str(out)]) == 2
     assert "at most 100000 fits" in capsys.readouterr().err and not out.exists()
-    sweep = REPO / "scenarios" / "case_b_montecarlo.toml"
+    sweep = REPO / "scenarios" / "case_b_montecarlo_rigid.toml"
     assert cam_cosim.cli.main(["sweep", str(sweep), "--samples", "1000000000",
                                "--out", str(out)]) == 2
     assert "--samples: expected an integer from 1 to 100000" in capsys.readouterr().err
@@ -378,8 +373,8 @@ def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsy
 @pytest.mark.integration
 def test_a_connected_input_is_no_tuning_parameter(tmp_path, cli_cache, capsys):
     text = (REPO / "scenarios" / "case_a.toml").read_text().replace(
-        'parameters = { "ctrl1.wo" = [10.0, 1000.0, "log"]',
-        'parameters = { "ctrl1.q" = [0.0, 1.0], "ctrl1.wo" = [10.0, 1000.0, "log"]').replace(
+        'parameters = { "ctrl1.wo" = [10.0, 3000.0, "log"]',
+        'parameters = { "ctrl1.q" = [0.0, 1.0], "ctrl1.wo" = [10.0, 3000.0, "log"]').replace(
         'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
     path = tmp_path / "a.toml"
     path.write_text(text)
