@@ -31,6 +31,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
 
+from .text import describe
+
 __all__ = ["PaperValue", "PaperFigure", "Paper", "parse_paper", "paper_document",
            "paper_for_variant",
            "FIGURE_FILE"]
@@ -129,18 +131,7 @@ class Paper:
         return {f.file: f.caption for f in self.figures}
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"boolean {str(value).lower()}"
-    if isinstance(value, (int, float)):
-        return f"number {value!r}"
-    if isinstance(value, str):
-        return f"string {value!r}"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
+_describe = describe
 
 
 def _known_keys(add, tbl: Mapping, key: str, allowed: Mapping[str, str]) -> None:

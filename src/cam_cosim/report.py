@@ -584,6 +584,18 @@ def run_report(out_dir: str | os.PathLike) -> Path:
 # --------------------------------------------------------------------------- sweep, tune
 
 
+def _folder(out_dir: Path, settings_file: str):
+    """A sweep's or tuning's settings file and the scenario it names (None if it is gone):
+    ``(settings, source, system, description, name)``."""
+    settings = _read_json(out_dir / settings_file)
+    if settings is None:
+        raise UsageError.single("DIR", f"{out_dir} holds no readable {settings_file}")
+    source = Path(str(settings.get("scenario", "")))
+    system, description = _load_system(source)
+    return settings, source, system, description, (system.name if system is not None
+                                                    else source.stem)
+
+
 def sweep_report(out_dir: str | os.PathLike) -> Path:
     """Write ``report.html`` of a ``sweep`` folder (``sweep.json``, ``summary.md``,
     ``plots/``) from its files.
@@ -598,12 +610,7 @@ def sweep_report(out_dir: str | os.PathLike) -> Path:
         If the folder holds no ``sweep.json``.
     """
     out_dir = Path(out_dir)
-    settings = _read_json(out_dir / "sweep.json")
-    if settings is None:
-        raise UsageError.single("DIR", f"{out_dir} holds no readable sweep.json")
-    source = Path(str(settings.get("scenario", "")))
-    system, description = _load_system(source)
-    name = system.name if system is not None else source.stem
+    settings, source, system, description, name = _folder(out_dir, "sweep.json")
     body = [f"<h1>Sweep: {_e(name)}</h1>",
             f"<p class=\"meta\">Results of <code>cam-cosim sweep</code> of {_e(source)} in "
             f"{_e(out_dir)}: {_e(settings.get('points'))} points of "
@@ -642,12 +649,7 @@ def tune_report(out_dir: str | os.PathLike) -> Path:
         If the folder holds no ``tune.json``.
     """
     out_dir = Path(out_dir)
-    settings = _read_json(out_dir / "tune.json")
-    if settings is None:
-        raise UsageError.single("DIR", f"{out_dir} holds no readable tune.json")
-    source = Path(str(settings.get("scenario", "")))
-    system, description = _load_system(source)
-    name = system.name if system is not None else source.stem
+    settings, source, system, description, name = _folder(out_dir, "tune.json")
     body = [f"<h1>Tuning: {_e(name)}</h1>",
             f"<p class=\"meta\">Results of <code>cam-cosim tune</code> of {_e(source)} in "
             f"{_e(out_dir)}.</p>"]

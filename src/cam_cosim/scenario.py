@@ -40,6 +40,7 @@ from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRI
                      TUNE_CONDITIONS, UNITS, Connection, Distribution, ErrorSignal, Event,
                      Instance, Metrics, Origin, PlotGroup, Plots, Record, Simulation,
                      SweepSpec, System, TRAJECTORY_FIGURE, TuneSpec, Variant)
+from .text import describe
 from .toml_writer import toml_key
 
 __all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
@@ -228,20 +229,7 @@ def _key(prefix: str, name: str) -> str:
     return f"{prefix}.{part}" if prefix else part
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"boolean {str(value).lower()}"
-    if isinstance(value, int):
-        return f"integer {value}"
-    if isinstance(value, float):
-        return f"float {value!r}"
-    if isinstance(value, str):
-        return f"string {value!r}"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__  # dates and times, which TOML also has
+_describe = describe
 
 
 def _table(p: _Problems, value: Any, key: str, allowed: Mapping[str, str],

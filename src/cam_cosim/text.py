@@ -38,3 +38,20 @@ def clip(text: object, limit: int = QUOTE_CHARS) -> str:
     """At most ``limit`` characters of ``text``, then ``…(N characters)``."""
     s = str(text)
     return s if len(s) <= limit else f"{s[:limit]}…({len(s)} characters)"
+
+
+def describe(value: object) -> str:
+    """What a TOML value is, for a message: ``"integer 3"``, ``"string 'x'"``, ``"a table"``."""
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, int):
+        return f"integer {value}"
+    if isinstance(value, float):
+        return f"float {value!r}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__  # dates and times, which TOML also has
