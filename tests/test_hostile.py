@@ -32,6 +32,7 @@ needs_signals = pytest.mark.skipif(not hasattr(os, "killpg"), reason="needs POSI
 
 @needs_signals
 def test_a_signal_inside_fmu_calls_waits_for_a_safe_point():
+    before = signal.getsignal(signal.SIGINT)   # SIG_IGN under nohup or a background job
     with interrupts.handling():
         with pytest.raises(Interrupted) as info:
             with interrupts.deferred():
@@ -52,7 +53,7 @@ def test_a_signal_inside_fmu_calls_waits_for_a_safe_point():
         with pytest.raises(Interrupted):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.5)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before          # the handler is restored
 
 
 def _scenario(tmp_path: Path, extra: str, stop: float = 0.3) -> Path:
