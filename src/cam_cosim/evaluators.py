@@ -130,8 +130,9 @@ class ProcessPoolEvaluator:
 
     def imap(self, X: np.ndarray, cutoffs: Sequence[float]) -> Iterator[Evaluation]:
         """Evaluate every row of ``X`` with its cutoff, yielding in row order."""
-        results = self._pool.map(_pool_eval, [(tuple(map(float, x)), float(c))
-                                              for x, c in zip(X, cutoffs)])
+        with interrupts.workers_start_deaf():   # submitting starts the workers
+            results = self._pool.map(_pool_eval, [(tuple(map(float, x)), float(c))
+                                                  for x, c in zip(X, cutoffs)])
         try:
             yield from results
         except BrokenProcessPool:

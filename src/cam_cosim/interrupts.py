@@ -32,7 +32,7 @@ from typing import Iterator
 from .errors import Interrupted
 
 __all__ = ["deferred", "handling", "check", "pending", "received", "ignore_in_worker",
-           "exit_code", "Interrupted"]
+           "workers_start_deaf", "exit_code", "Interrupted"]
 
 _SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None))
                  if s is not None)
@@ -143,3 +143,27 @@ def ignore_in_worker() -> None:
     _state.worker = True
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if hasattr(signal, "pthread_sigmask"):   # started deaf: see workers_start_deaf
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextmanager
+def workers_start_deaf() -> Iterator[None]:
+    """Start worker processes inside this block, so that a Ctrl-C cannot reach them while
+    they boot.
+
+    A Ctrl-C goes to the whole process group. A worker that is still starting up (importing
+    and unpickling, before its initializer calls :func:`ignore_in_worker`) would die of it
+    with a traceback. Inside this block SIGINT is blocked in the calling thread, and a process
+    started from it inherits the blocked mask across ``exec``. The signal then waits in the
+    worker until its initializer ignores it and unblocks it. The parent loses nothing: its
+    other threads take the signal, or it is delivered when the block ends.
+    """
+    if not (hasattr(signal, "pthread_sigmask") and hasattr(signal, "SIGINT")):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
