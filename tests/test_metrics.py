@@ -334,3 +334,86 @@ def test_ripple_sees_a_limit_cycle_that_the_chatter_counts_pass():
     assert mt.torque_ripple(t, np.sin(2 * np.pi * 3.0 * t), window, cutoff=2.0) == \
         pytest.approx(1 / math.sqrt(2), rel=0.01)
     assert math.isnan(mt.torque_ripple(t[:3], cycle[:3]))
+
+
+def _resonance_driven_by_held_noise(t, f0=22.0, zeta=0.2, hold=0.1, seed=3):
+    """A lightly damped mode (f0 Hz, damping ratio zeta) driven by Gaussian noise held for
+    `hold` s: what a smooth controller's torque looks like under Case C's noise."""
+    from scipy.signal import lsim
+    rng = np.random.default_rng(seed)
+    steps = int(round(hold / (t[1] - t[0])))
+    noise = np.repeat(rng.normal(size=len(t) // steps + 1), steps)[:len(t)]
+    w = 2 * np.pi * f0
+    _, y, _ = lsim(([w * w], [1.0, 2 * zeta * w, w * w]), noise, t)
+    return y
+
+
+def test_limit_cycle_flags_a_sustained_narrow_band_oscillation():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    # a 22 Hz cycle clipped at the 5 N.m limit (nearly a square wave), on a slow follow
+    cycle = np.clip(8.0 * np.sin(2 * np.pi * 22.0 * t), -5.0, 5.0) - 0.5 * np.cos(np.pi * t)
+    hz, ripple = mt.limit_cycle(t, cycle, window)
+    assert hz == pytest.approx(22.0, abs=0.3)
+    assert ripple == pytest.approx(mt.torque_ripple(t, cycle, window))
+    assert mt.saturated_fraction(t, cycle, 4.9, window) > 0.3
+    # a cycle whose frequency a slow disturbance modulates (22 +- 1 Hz at 0.5 Hz) still is one
+    phase = 2 * np.pi * (22.0 * t + np.sin(np.pi * t) / np.pi)
+    assert mt.limit_cycle(t, np.clip(8.0 * np.sin(phase), -5.0, 5.0), window) is not None
+    # a small sine is a cycle too, if it is above the floor
+    assert mt.limit_cycle(t, 0.3 * np.sin(2 * np.pi * 41.0 * t), window)[0] == \
+        pytest.approx(41.0, abs=0.3)
+
+
+def test_limit_cycle_passes_smooth_noisy_and_decaying_torques():
+    h = 1e-3
+    t = np.arange(0, 25.0 + h / 2, h)
+    window = (5.0, 25.0)
+    # a step response that settles, and the paper's disturbance followed
+    assert mt.limit_cycle(t, 2.0 * (1 - np.exp(-5 * t)) - 2 * np.cos(np.pi * t), window) is None
+    # below the floor: a sustained but tiny cycle is not flagged
+    assert mt.limit_cycle(t, 0.05 * np.sin(2 * np.pi * 22.0 * t), window) is None
+    # a broadband response of a resonance to held noise: large ripple, not a cycle
+    for seed, zeta in ((3, 0.2), (4, 0.1), (5, 0.05)):
+        noisy = _resonance_driven_by_held_noise(t, zeta=zeta, seed=seed)
+        assert mt.torque_ripple(t, noisy, window) > mt.LIMIT_CYCLE_MIN_RIPPLE
+        assert mt.limit_cycle(t, noisy, window) is None
+    # a large ringing that decays over the window is a transient
+    ring = 4.0 * np.exp(-(t - 5.0) / 2.0) * np.sin(2 * np.pi * 10.0 * t)
+    assert mt.torque_ripple(t, ring, window) > 0.5
+    assert mt.limit_cycle(t, ring, window) is None
+    assert mt.limit_cycle(t[:10], ring[:10]) is None
+
+
+def test_saturated_fraction_counts_samples_at_the_level():
+    t = np.arange(10) * 0.1
+    u = np.array([0.0, 5.0, -5.0, 4.9, -4.89, 1.0, 5.0, 0.0, 0.0, 0.0])
+    assert mt.saturated_fraction(t, u, 4.9) == pytest.approx(0.4)
+    assert mt.saturated_fraction(t, u, 4.9, (0.0, 0.25)) == pytest.approx(2 / 3)
+    assert math.isnan(mt.saturated_fraction(t, u, None))
+    assert math.isnan(mt.saturated_fraction(t, u, 4.9, (2.0, 3.0)))
+
+
+def test_the_table_and_the_flag_say_which_variant_cycles():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    ref = np.full(t.size, 0.5)
+    smooth = ref - 0.5 * np.exp(-10 * t)
+    data = np.zeros(t.size, dtype=[("time", float), ("ref.q", float), ("arm.q", float),
+                                   ("c.tau", float)])
+    data["time"], data["ref.q"], data["arm.q"] = t, ref, smooth
+    m = Metrics(errors=(ErrorSignal("q", "ref.q", "arm.q"),), window=(1.0, 5.0),
+                torques=("c.tau",), saturation_level=4.9)
+    calm = mt.compute_metrics(data, m)
+    data["c.tau"] = np.clip(8.0 * np.sin(2 * np.pi * 20.0 * t), -5.0, 5.0)
+    cycling = mt.compute_metrics(data, m)
+    assert math.isnan(calm["torques"]["c.tau"]["limit_cycle_hz"])
+    assert calm["torques"]["c.tau"]["saturated_fraction"] == 0.0
+    assert cycling["torques"]["c.tau"]["limit_cycle_hz"] == pytest.approx(20.0, abs=0.3)
+    note = mt.limit_cycle_note(cycling["torques"]["c.tau"])
+    assert note.startswith("limit cycle 20 Hz, ripple 4") and "at the limit" in note
+    assert mt.limit_cycle_note(calm["torques"]["c.tau"]) is None
+    lines = mt.format_table({"calm": calm, "cycling": cycling}).splitlines()
+    flags = [line for line in lines if line.startswith("LIMIT CYCLE")]
+    assert len(flags) == 1 and "cycling: c.tau limit cycle 20 Hz" in flags[0]

@@ -39,8 +39,8 @@ __all__ = [
     "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
     "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
-    "torque_reversals", "torque_chatter_rms", "torque_ripple", "format_table", "ERROR_METRICS",
-    "TORQUE_METRICS",
+    "torque_reversals", "torque_chatter_rms", "torque_ripple", "saturated_fraction",
+    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "format_table", "ERROR_METRICS", "TORQUE_METRICS",
 ]
 
 #: Per error signal, the keys :func:`compute_metrics` produces, with table labels.
@@ -418,10 +418,21 @@ TORQUE_METRICS = {
     "reversals_per_s": "reversals [1/s]",
     "chatter_rms": "chatter (2nd diff. rms)",
     "ripple_rms": "ripple > 5 Hz (rms)",
+    "saturated_fraction": "at the limit [fraction]",
+    "limit_cycle_hz": "limit cycle [Hz]",
 }
 
 #: The frequency (Hz) above which :func:`torque_ripple` counts a torque's content.
 RIPPLE_CUTOFF_HZ = 5.0
+
+#: :func:`limit_cycle`: the smallest ripple (the torque's unit, N m) called a limit cycle;
+#: the lag (s) at which its phase must still be coherent, and the least normalised
+#: autocorrelation there; the least ratio of the ripple of the window's second half to that
+#: of its first half (a cycle persists, a transient decays).
+LIMIT_CYCLE_MIN_RIPPLE = 0.1
+LIMIT_CYCLE_LAG_S = 0.2
+LIMIT_CYCLE_COHERENCE = 0.35
+LIMIT_CYCLE_PERSISTENCE = 0.5
 
 
 def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
@@ -559,6 +570,133 @@ def torque_ripple(t, u, window: tuple[float, float] | None = None,
     return float(np.sqrt(np.sum(weight[high] * power[high]) / (n * n)))
 
 
+def saturated_fraction(t, u, level: float | None,
+                       window: tuple[float, float] | None = None) -> float:
+    """Fraction of the window's samples at or above a saturation level, ``|u| >= level``.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s) of the samples.
+    u : array_like
+        Samples (N m for a joint torque).
+    level : float or None
+        The level (unit of ``u``, > 0), e.g. just below a controller's torque limit; None
+        gives NaN (no level known).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+
+    Returns
+    -------
+    float
+        In [0, 1]; NaN without a level or without samples in the window.
+    """
+    if level is None:
+        return math.nan
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    seg = u[window_mask(t, window)]
+    if seg.size == 0:
+        return math.nan
+    return float(np.count_nonzero(np.abs(seg) >= level)) / seg.size
+
+
+def limit_cycle(t, u, window: tuple[float, float] | None = None
+                ) -> tuple[float, float] | None:
+    """A sustained, phase-coherent oscillation of a signal over the window, if it holds one.
+
+    A limit cycle (the cable loop oscillating between the torque limits, say) is told
+    apart from a torque that merely passes on a broadband disturbance, or rings down
+    after a step, by three tests on the window's samples, all of which must hold:
+
+    1. **size**: the ripple (:func:`torque_ripple`, the RMS above
+       :data:`RIPPLE_CUTOFF_HZ`) is at least :data:`LIMIT_CYCLE_MIN_RIPPLE`;
+    2. **coherence**: the content above the cutoff keeps its phase. Its normalised
+       autocorrelation (unbiased, 1 at lag 0) reaches at least
+       :data:`LIMIT_CYCLE_COHERENCE` within one period of the strongest frequency after a
+       lag of :data:`LIMIT_CYCLE_LAG_S` (a quarter of the window if that is shorter).
+       Measured on this project's runs: the cable loop's limit cycles stay at 0.46-1.0
+       there (the lower values where noise or a slow disturbance modulates their
+       frequency by +-1 Hz); a 22 Hz mode driven by white or held Gaussian noise stays
+       below 0.16 at a damping ratio of 0.1-0.2 and below 0.34 at 0.05 (a mode that
+       lightly damped is nearly a cycle);
+    3. **persistence**: the ripple of the window's second half is at least
+       :data:`LIMIT_CYCLE_PERSISTENCE` times that of its first half.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), uniformly spaced (a recording).
+    u : array_like
+        Samples (N m for a joint torque).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+
+    Returns
+    -------
+    (float, float) or None
+        ``(frequency, ripple)``: the strongest frequency above the cutoff (Hz) and the
+        ripple (unit of ``u``); None if the signal holds no limit cycle, or the window has
+        fewer than 16 samples.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    idx = np.flatnonzero(window_mask(t, window))
+    if idx.size < 16:
+        return None
+    ts, seg = t[idx[0]:idx[-1] + 1], u[idx[0]:idx[-1] + 1]
+    ripple = torque_ripple(ts, seg)
+    if not ripple >= LIMIT_CYCLE_MIN_RIPPLE:
+        return None
+    n = seg.size
+    dt = float(ts[-1] - ts[0]) / (n - 1)
+    x = seg - np.polyval(np.polyfit(ts - ts[0], seg, 1), ts - ts[0])
+    spectrum = np.fft.rfft(x)
+    freqs = np.fft.rfftfreq(n, dt)
+    spectrum[freqs <= RIPPLE_CUTOFF_HZ] = 0.0
+    peak = float(freqs[int(np.argmax(np.abs(spectrum)))])
+    high = np.fft.irfft(spectrum, n)
+    r = np.fft.irfft(np.abs(np.fft.rfft(high, 2 * n)) ** 2, 2 * n)[:n]
+    if not r[0] > 0.0:
+        return None
+    r = r / r[0] * n / (n - np.arange(n))
+    lag = int(round(min(LIMIT_CYCLE_LAG_S, 0.25 * (ts[-1] - ts[0])) / dt))
+    period = int(math.ceil(1.0 / (peak * dt))) + 1
+    if not float(np.max(r[lag:lag + period])) >= LIMIT_CYCLE_COHERENCE:
+        return None
+    half = n // 2
+    first, second = torque_ripple(ts[:half], seg[:half]), torque_ripple(ts[half:], seg[half:])
+    if not second >= LIMIT_CYCLE_PERSISTENCE * first:
+        return None
+    return peak, ripple
+
+
+def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
+    """The flag of one torque's metrics: ``"limit cycle 22 Hz, ripple 4.8 N m"``, or None.
+
+    Parameters
+    ----------
+    torque : mapping
+        One torque's entry of :func:`compute_metrics` (``limit_cycle_hz``,
+        ``ripple_rms``, ``saturated_fraction``).
+    unit : str
+        The torque's unit, for the text.
+
+    Returns
+    -------
+    str or None
+        None when no limit cycle was seen.
+    """
+    hz = torque.get("limit_cycle_hz")
+    if not isinstance(hz, (int, float)) or not math.isfinite(hz):
+        return None
+    text = f"limit cycle {hz:.3g} Hz, ripple {torque.get('ripple_rms', math.nan):.2g} {unit}"
+    sat = torque.get("saturated_fraction")
+    if isinstance(sat, (int, float)) and math.isfinite(sat) and sat > 0.0:
+        text += f", at the limit {100.0 * sat:.0f} % of the time"
+    return text
+
+
 def step_start(reference) -> int | None:
     """Index at which a step reference reaches its final value, or None if not a step.
 
@@ -621,8 +759,11 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         settling time (s after the step) over the whole record from the step, NaN when
         the reference is not a step; a window without samples (a run stopped early)
         gives NaN. Peak torque is over the whole record, unscaled (N m for joint torques);
-        the chatter of a torque (:func:`torque_reversals`, :func:`torque_chatter_rms`) over
-        the window, at the recording interval.
+        the chatter of a torque (:func:`torque_reversals`, :func:`torque_chatter_rms`), its
+        ripple (:func:`torque_ripple`), the fraction of the window at the limit
+        (:func:`saturated_fraction` at ``metrics.saturation_level``, NaN without one) and
+        the fundamental of a limit cycle (:func:`limit_cycle`, Hz; NaN when there is none)
+        over the window, at the recording interval.
 
     Raises
     ------
@@ -665,10 +806,14 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     torques = {}
     for i, name in enumerate(metrics.torques):
         u = _column(data, name, f"metrics.torques[{i}]")
+        cycle = limit_cycle(t, u, metrics.window)
         torques[name] = {"peak_abs": peak_abs(u),
                          "reversals_per_s": torque_reversals(t, u, metrics.window),
                          "chatter_rms": torque_chatter_rms(t, u, metrics.window),
-                         "ripple_rms": torque_ripple(t, u, metrics.window)}
+                         "ripple_rms": torque_ripple(t, u, metrics.window),
+                         "saturated_fraction": saturated_fraction(
+                             t, u, metrics.saturation_level, metrics.window),
+                         "limit_cycle_hz": math.nan if cycle is None else cycle[0]}
     return {"unit": metrics.unit_label,
             "window": None if metrics.window is None else list(metrics.window),
             "errors": errors, "torques": torques}
@@ -739,4 +884,29 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
               "reversals and chatter at the recording interval)")
     out = [title, line(header), line(["-" * w for w in widths])]
     out += [line(r) for r in rows]
+    out += limit_cycle_lines(metrics_by_variant)
     return "\n".join(out)
+
+
+def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
+    """One line per variant whose torques hold a limit cycle, for the reader to see.
+
+    Parameters
+    ----------
+    metrics_by_variant : mapping of str to dict
+        Variant label -> result of :func:`compute_metrics`.
+
+    Returns
+    -------
+    list of str
+        ``"LIMIT CYCLE  label: ctrl1.tau limit cycle 22 Hz, ripple 4.8 N m, ..."``; empty
+        when no torque cycles.
+    """
+    out = []
+    for label, result in metrics_by_variant.items():
+        notes = [f"{name} {note}" for name, torque in result.get("torques", {}).items()
+                 if (note := limit_cycle_note(torque)) is not None]
+        if notes:
+            out.append(f"LIMIT CYCLE  {label}: " + "; ".join(notes)
+                       + " (its errors measure the cycle, not tracking)")
+    return out

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from .errors import UsageError
-from .metrics import ERROR_METRICS, TORQUE_METRICS
+from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note
 from .paper import Paper, PaperValue
 from .system import UNITS, System
 
@@ -453,6 +453,26 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
     return out
 
 
+def _limit_cycles(summary: Mapping[str, Mapping]) -> list[str]:
+    """The variants whose torques hold a limit cycle, said before any number of theirs."""
+    rows = []
+    for name, entry in summary.items():
+        torques = (entry.get("metrics") or {}).get("torques") or {}
+        notes = [f"{_e(signal)}: {_e(note)}" for signal, torque in torques.items()
+                 if isinstance(torque, Mapping)
+                 and (note := limit_cycle_note(torque)) is not None]
+        if notes:
+            rows.append(f"<li><strong>{_e(entry.get('label', name))}</strong> "
+                        f"({_e(name)}): " + "; ".join(notes) + "</li>")
+    if not rows:
+        return []
+    return ["<h2>Limit cycles</h2>",
+            "<div class=\"error\"><p>These variants' torques oscillate in a sustained, "
+            "narrow-band cycle over the metrics window: their errors measure the cycle's "
+            "amplitude, not tracking, and rank nothing.</p><ul>" + "".join(rows)
+            + "</ul></div>"]
+
+
 def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None) -> list[str]:
     out: list[str] = []
     signals: dict[str, list[str]] = {"errors": [], "torques": []}
@@ -549,6 +569,7 @@ def run_report(out_dir: str | os.PathLike) -> Path:
                         f"<span class=\"failed\">{_e(e.get('status', 'failed'))}{at}"
                         f"</span>; the rows recorded up to it are kept.</p>")
             body.append(f"<div class=\"error\">{_e(e.get('error') or 'unknown error')}</div>")
+    body += _limit_cycles(summary)
     if system is not None:
         body.append("<h2>Profile</h2>")
         body += _profile(system)

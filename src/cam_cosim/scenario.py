@@ -108,6 +108,7 @@ _METRICS_KEYS = {
     "torques": "an array of 'instance.variable' names",
     "settling_band": "a number in (0, 1): fraction of the step size",
     "unit": "'rad', 'deg' or 'm' (the unit errors are reported in)",
+    "saturation_level": "a positive number: |torque| at or above it counts as at the limit",
 }
 _ERROR_SIGNAL_KEYS = {
     "name": "a name (letters, digits, underscore)",
@@ -776,12 +777,18 @@ def _metrics(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> M
         band = None
     unit = _string(p, tbl, "unit", "metrics", _METRICS_KEYS["unit"], default="rad",
                    choices=tuple(UNITS))
+    level = _number(p, tbl, "saturation_level", "metrics", _METRICS_KEYS["saturation_level"],
+                    default=None)
+    if level is not None and not level > 0.0:
+        p.add("metrics.saturation_level", f"expected {_METRICS_KEYS['saturation_level']}, "
+                                          f"got {level!r}")
+        level = None
     if p.count() > before:
         out.incomplete.add("metrics")
     return Metrics(errors=tuple(errors), window=window, torques=tuple(torques),
                    settling_band=band if band is not None else Metrics().settling_band,
                    unit_scale=UNITS.get(unit or "rad"), unit_label=unit or "rad",
-                   torque_keys=tuple(torque_keys))
+                   saturation_level=level, torque_keys=tuple(torque_keys))
 
 
 def _plots(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> Plots:

@@ -253,7 +253,9 @@ class Metrics:
 
     ``settling_band`` is the fraction of the step size used for settling time (0.02 = 2 %).
     ``unit_scale`` multiplies errors before the metrics are computed (e.g. 57.29578 to
-    report in degrees); ``unit_label`` names the resulting unit.
+    report in degrees); ``unit_label`` names the resulting unit. ``saturation_level`` (the
+    torques' unit, N m; None when not given) is the level at and above which a torque
+    sample counts as at its limit.
     """
 
     errors: tuple[ErrorSignal, ...] = ()
@@ -262,6 +264,7 @@ class Metrics:
     settling_band: float = 0.02
     unit_scale: float = 1.0
     unit_label: str = "rad"
+    saturation_level: float | None = None
     torque_keys: tuple[str, ...] = field(default=(), compare=False)   # "metrics.torques[1]"
 
     def window_of(self, sig: ErrorSignal) -> tuple[float, float] | None:

@@ -151,6 +151,8 @@ def scenario_document(system: System) -> dict[str, Any]:
     }
     if m.window is not None:
         metrics["window"] = list(m.window)
+    if m.saturation_level is not None:
+        metrics["saturation_level"] = m.saturation_level
     doc["metrics"] = metrics
     plots: dict[str, Any] = {
         "groups": [{"name": g.name, "signals": list(g.signals),
