@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.lib.recfunctions  # noqa: F401 (append_fields)
 import pytest
 
 from cam_cosim import metrics as mt
@@ -129,6 +130,19 @@ def test_settling_time_edge_cases():
     assert mt.settling_time(t, np.ones_like(t), 1.0, 0.0) == 0.0
     assert mt.settling_time(t, 0.5 * np.ones_like(t), 1.0, 0.0) == math.inf
     assert math.isnan(mt.settling_time(t, np.ones_like(t), 1.0, 1.0))
+
+
+def test_a_response_that_enters_the_band_only_in_the_last_samples_is_not_settled():
+    # Case B's 4.997 s in a 5 s run: the last entry into the band, 3 ms before the end,
+    # says nothing about staying there.
+    t = grid(0.0, 5.0, 5001)
+    y = np.where(t < 4.997, 1.0 + 0.5 * np.sin(40 * t), 1.0)
+    assert mt.settling_time(t, y, 1.0, 0.0) == math.inf
+    # Inside for 5 % of the record (0.25 s) it counts; a shorter hold can be asked for.
+    late = np.where(t < 4.7, 1.3, 1.0)
+    assert mt.settling_time(t, late, 1.0, 0.0) == pytest.approx(4.7, abs=2e-3)
+    assert mt.settling_time(t, y, 1.0, 0.0, hold=0.0) == pytest.approx(4.997, abs=2e-3)
+    assert mt.SETTLING_HOLD_FRACTION == 0.05
 
 
 def test_step_start():
@@ -263,15 +277,61 @@ def test_format_table():
     text = mt.format_table({"PID": a, "FNTSMC-LESO": b})
     lines = text.splitlines()
     assert "[1, 5] s" in lines[0]
-    assert lines[1].split()[:4] == ["signal", "metric", "PID", "FNTSMC-LESO"]
-    rmse_row = next(line for line in lines if line.startswith("q1") and "RMSE [deg]" in line)
+    header = next(line for line in lines if line.startswith("signal, metric"))
+    assert header.split()[2:] == ["PID", "FNTSMC-LESO"]
+    rmse_row = lines[lines.index("q1") + 1]
+    assert rmse_row.split()[:2] == ["RMSE", "[deg]"]
     assert rmse_row.split()[-2:] == [f"{a['errors']['q1']['rmse']:.4g}",
                                      f"{b['errors']['q1']['rmse']:.4g}"]
     assert any("MAE (max |e|) [deg]" in line for line in lines)
-    overshoot_e = next(line for line in lines if line.startswith("e ") and "overshoot" in line)
-    assert overshoot_e.split()[-2:] == ["-", "-"]
-    assert any(line.startswith("arm.tau1") and "peak |u|" in line for line in lines)
+    # The trajectory's overshoot does not apply in any variant: one line says so.
+    assert not any(line.strip().startswith("overshoot") for line in
+                   lines[lines.index("e"):lines.index("arm.tau1")])
+    assert any(line.startswith("does not apply (-) in any variant: e: overshoot [%]")
+               for line in lines)
+    assert "peak |u| [N m]" in lines[lines.index("arm.tau1") + 1]
     assert mt.format_table({}) == "(no metrics)"
+
+
+def test_the_table_fits_100_columns_and_summarises_rows_of_zeros():
+    # Case C's shape: five variants with long names and labels, errors that are zero in
+    # every variant (the uncoupled quadrotor's x, y and attitude), one limit-cycling.
+    t, y, tau, data = case()
+    data = np.lib.recfunctions.append_fields(data, ["quad.x", "flight.x_ref"],
+                                             [np.zeros(t.size), np.zeros(t.size)],
+                                             usemask=False)
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),
+                        ErrorSignal("x", "flight.x_ref", "quad.x", unit="m"),
+                        ErrorSignal("y", "flight.x_ref", "quad.x", unit="m")),
+                window=(1.0, 5.0), torques=("arm.tau1",), saturation_level=4.9,
+                unit_scale=180 / math.pi, unit_label="deg")
+    calm = mt.compute_metrics(data, m)
+    data["arm.tau1"] = np.clip(8.0 * np.sin(2 * np.pi * 20.0 * t), -5.0, 5.0)
+    cycling = mt.compute_metrics(data, m)
+    names = ["table2", "fntsmc_leso", "ladrc", "pid", "table2_noise_1ms", "pid_robust_worst"]
+    runs = {n: (cycling if n == "table2" else calm) for n in names}
+    labels = {n: f"{n.upper()} with a long label that says a lot about it" for n in names}
+    text = mt.format_table(runs, labels=labels, flags={"pid": "FAILED"})
+    lines = text.splitlines()
+    assert max(map(len, lines)) <= 100
+    assert mt.format_table(runs, width=72).count("\n") > 0
+    assert max(map(len, mt.format_table(runs, width=72).splitlines())) <= 72
+    # x and y are zero throughout: no row of theirs, one line naming them.
+    assert "x" not in lines and "y" not in lines
+    assert "zero in every variant, every metric: x, y" in lines
+    # Six columns do not fit 100 characters beside the labels: two blocks, each headed.
+    heads = [i for i, line in enumerate(lines) if line.startswith("signal, metric")]
+    assert len(heads) == 2
+    first = lines[heads[0]].split()[2:]
+    second = lines[heads[1]].split()[2:]
+    assert first + second == names and len(first) >= 4   # every one, once
+    # Flagged beside its numbers: the limit cycle under its name, the failure too.
+    flags = lines[heads[0] + 1]
+    assert flags.split()[:2] == ["limit", "cycle"]
+    assert "FAILED" in " ".join(lines[heads[0] + 1:heads[0] + 2] + lines[heads[1] + 1:])
+    assert any(line.startswith("LIMIT CYCLE  table2: arm.tau1") for line in lines)
+    # The variants' labels are listed above, folded.
+    assert lines[2].startswith("variants: table2 = TABLE2 with a long label")
 
 
 @pytest.mark.parametrize("freq, amp", [(18.7, 0.3), (2.25, 1.5), (7.0, 1e-4)])

@@ -37,10 +37,11 @@ from .system import Metrics
 
 __all__ = [
     "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
-    "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
+    "overshoot", "settling_time", "SETTLING_HOLD_FRACTION", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
     "torque_reversals", "torque_chatter_rms", "torque_ripple", "saturated_fraction",
-    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "format_table", "ERROR_METRICS", "TORQUE_METRICS",
+    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "format_table", "TABLE_WIDTH",
+    "ERROR_METRICS", "TORQUE_METRICS",
 ]
 
 #: Per error signal, the keys :func:`compute_metrics` produces, with table labels.
@@ -307,7 +308,14 @@ def overshoot(y, target: float, initial: float = 0.0) -> float:
     return float(100.0 * max(0.0, beyond) / abs(size))
 
 
-def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02) -> float:
+#: :func:`settling_time`: a response counts as settled only if it stays in the band for at
+#: least this fraction of the record after its last entry; one that entered in the last
+#: samples is "not settled" (nothing says it would stay).
+SETTLING_HOLD_FRACTION = 0.05
+
+
+def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02,
+                  hold: float = SETTLING_HOLD_FRACTION) -> float:
     """Time after which a step response stays within ``band`` of the step size.
 
     Parameters
@@ -321,13 +329,16 @@ def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02)
     band : float
         Half-width of the band around ``target`` as a fraction of ``|target - initial|``
         (0.02 is the usual 2 % band).
+    hold : float
+        The least time in the band after the last entry, as a fraction of the record
+        (``t[-1] - t[0]``), for the response to count as settled.
 
     Returns
     -------
     float
         Seconds from ``t[0]`` to the last entry into the band (interpolated linearly between
-        samples); 0 if always inside; ``inf`` if outside at the last sample; NaN for a zero
-        step or no samples.
+        samples); 0 if always inside; ``inf`` ("not settled") if outside at the last sample
+        or inside for less than ``hold`` of the record; NaN for a zero step or no samples.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -343,7 +354,10 @@ def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02)
     if last == y.size - 1:
         return math.inf
     frac = (dev[last] - limit) / (dev[last] - dev[last + 1])
-    return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])
+    entry = float(t[last] + frac * (t[last + 1] - t[last]))
+    if t[-1] - entry < hold * (t[-1] - t[0]):
+        return math.inf   # only the last samples are inside: nothing says it stays
+    return entry - float(t[0])
 
 
 def dominant_oscillation(t, e, window: tuple[float, float] | None = None
@@ -413,11 +427,12 @@ def peak_abs(u) -> float:
 
 
 #: Per torque signal, the keys :func:`compute_metrics` produces, with table labels.
+#: Torques are in N m (the joint torques of every built-in controller).
 TORQUE_METRICS = {
-    "peak_abs": "peak |u|",
+    "peak_abs": "peak |u| [N m]",
     "reversals_per_s": "reversals [1/s]",
-    "chatter_rms": "chatter (2nd diff. rms)",
-    "ripple_rms": "ripple > 5 Hz (rms)",
+    "chatter_rms": "chatter (2nd diff. rms) [N m]",
+    "ripple_rms": "ripple > 5 Hz (rms) [N m]",
     "saturated_fraction": "at the limit [fraction]",
     "limit_cycle_hz": "limit cycle [Hz]",
 }
@@ -827,28 +842,46 @@ def _cell(value: float) -> str:
     return f"{value:.4g}"
 
 
-def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
-    """A plain-text table comparing variants, one column per variant.
+#: The terminal table's shorter labels (it fits 100 columns); the report has the long ones.
+_SHORT_LABELS = {
+    "mean_abs_error": "mean |e| [{u}]",
+    "dominant_hz": "dominant osc. [Hz]",
+    "dominant_amplitude": "its amplitude [{u}]",
+    "chatter_rms": "chatter [N m]",
+    "ripple_rms": "ripple >5 Hz [N m]",
+    "saturated_fraction": "at limit [fraction]",
+}
 
-    Parameters
-    ----------
-    metrics_by_variant : mapping of str to dict
-        Variant label -> result of :func:`compute_metrics`.
+#: The width (characters) :func:`format_table` fits its lines to by default.
+TABLE_WIDTH = 100
 
-    Returns
-    -------
-    str
-        Rows "signal, metric", columns the variants; "-" marks a metric that does not apply
-        (e.g. overshoot of a trajectory) and "not settled" a response still outside the
-        band at the end.
-    """
-    variants = list(metrics_by_variant)
-    if not variants:
-        return "(no metrics)"
-    first = metrics_by_variant[variants[0]]
-    unit = first.get("unit", "")
-    window = first.get("window")
 
+def _wrap(text: str, width: int, indent: str = "") -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, width, subsequent_indent=indent, break_on_hyphens=False,
+                         break_long_words=True) or [""]
+
+
+def _head_lines(name: str, width: int) -> list[str]:
+    """A column heading over lines of at most ``width`` characters, broken after ``_``."""
+    parts = [p + "_" for p in name.split("_")]
+    parts[-1] = parts[-1][:-1]
+    lines = [""]
+    for part in parts:
+        while len(part) > width:               # a part too long is cut, not overflowed
+            if lines[-1]:
+                lines.append("")
+            lines[-1], part = part[:width], part[width:]
+            lines.append("")
+        if lines[-1] and len(lines[-1]) + len(part) > width:
+            lines.append("")
+        lines[-1] += part
+    return [line for line in lines if line] or [""]
+
+
+def _rows(metrics_by_variant: Mapping[str, Mapping], variants: Sequence[str]):
+    """``(signal, label, key, cells)`` per metric row, signals in the variants' order."""
     def union(section: str) -> list[str]:
         names: list[str] = []
         for result in metrics_by_variant.values():
@@ -857,34 +890,155 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
                     names.append(name)
         return names
 
-    rows: list[list[str]] = []
+    unit = next(iter(metrics_by_variant.values())).get("unit", "")
     for name in union("errors"):
         own = next((r["errors"][name]["unit"] for r in metrics_by_variant.values()
                     if "unit" in r.get("errors", {}).get(name, {})), unit)
         for key, label in ERROR_METRICS.items():
-            cells = [_cell(metrics_by_variant[v].get("errors", {}).get(name, {}).get(key))
-                     for v in variants]
-            rows.append([name, label.format(u=own)] + cells)
+            values = [metrics_by_variant[v].get("errors", {}).get(name, {}).get(key)
+                      for v in variants]
+            yield name, _SHORT_LABELS.get(key, label).format(u=own), values
     for name in union("torques"):
         for key, label in TORQUE_METRICS.items():
-            cells = [_cell(metrics_by_variant[v].get("torques", {}).get(name, {}).get(key))
-                     for v in variants]
-            rows.append([name, label] + cells)
-    header = ["signal", "metric"] + variants
-    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+            values = [metrics_by_variant[v].get("torques", {}).get(name, {}).get(key)
+                      for v in variants]
+            yield name, _SHORT_LABELS.get(key, label), values
 
-    def line(cells: Sequence[str]) -> str:
-        left = [c.ljust(w) for c, w in zip(cells[:2], widths[:2])]
-        right = [c.rjust(w) for c, w in zip(cells[2:], widths[2:])]
-        return "  ".join(left + right).rstrip()
+
+def _is_zero(value) -> bool:
+    return isinstance(value, (int, float)) and value == 0.0
+
+
+def _is_missing(value) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _summary_lines(zero: Mapping[str, list[str]], missing: Mapping[str, list[str]],
+                   whole: Sequence[str], width: int) -> list[str]:
+    """The rows left out of the table, one line each (folded): those that are 0 in every
+    variant, and those that do not apply ("-") in any."""
+    out = []
+
+    def said(rows: Mapping[str, list[str]]) -> str:
+        # Signals with the same rows left out are named together.
+        by_rows: dict[tuple, list[str]] = {}
+        for signal, labels in rows.items():
+            by_rows.setdefault(tuple(labels), []).append(signal)
+        return "; ".join(f"{', '.join(signals)}: {', '.join(labels)}"
+                         for labels, signals in by_rows.items())
+
+    if whole:
+        out += _wrap(f"zero in every variant, every metric: {', '.join(whole)}", width,
+                     "  ")
+    if zero:
+        out += _wrap(f"zero in every variant: {said(zero)}", width, "  ")
+    if missing:
+        out += _wrap(f"does not apply (-) in any variant: {said(missing)}", width, "  ")
+    return out
+
+
+def format_table(metrics_by_variant: Mapping[str, Mapping],
+                 labels: Mapping[str, str] | None = None,
+                 flags: Mapping[str, str] | None = None,
+                 width: int = TABLE_WIDTH) -> str:
+    """A plain-text table comparing variants, one column per variant, that fits ``width``
+    columns.
+
+    Parameters
+    ----------
+    metrics_by_variant : mapping of str to dict
+        Column name (a variant's name, or its label) -> result of :func:`compute_metrics`.
+    labels : mapping, optional
+        Column name -> the variant's label, listed above the table.
+    flags : mapping, optional
+        Column name -> a flag printed under its heading (``FAILED``); a column whose
+        torques hold a limit cycle is flagged ``limit cycle``.
+    width : int
+        The most characters a line may have (default :data:`TABLE_WIDTH`).
+
+    Returns
+    -------
+    str
+        A title; the columns' labels; per signal a heading line and its metrics, one row
+        each; "-" marks a metric that does not apply (e.g. overshoot of a trajectory) and
+        "not settled" a response still outside the band at the end. Rows that are 0 in
+        every variant, or "-" in every variant, are summarised in one line each, signals
+        that are 0 throughout in one line; columns that do not fit are folded into
+        blocks, the names broken after ``_``; the limit cycles are listed below
+        (:func:`limit_cycle_lines`).
+    """
+    variants = list(metrics_by_variant)
+    if not variants:
+        return "(no metrics)"
+    labels = dict(labels or {})
+    flags = dict(flags or {})
+    for v in variants:
+        if limit_cycle_lines({v: metrics_by_variant[v]}):
+            flags[v] = " ".join(filter(None, (flags.get(v), "limit cycle")))
+    window = next(iter(metrics_by_variant.values())).get("window")
+    shown: list[tuple[str, str, list[str]]] = []
+    zero: dict[str, list[str]] = {}
+    missing: dict[str, list[str]] = {}
+    counts: dict[str, int] = {}
+    for signal, label, values in _rows(metrics_by_variant, variants):
+        counts[signal] = counts.get(signal, 0) + 1
+        if all(_is_zero(x) or _is_missing(x) for x in values) and any(map(_is_zero, values)):
+            zero.setdefault(signal, []).append(label)
+        elif all(map(_is_missing, values)):
+            missing.setdefault(signal, []).append(label)
+        else:
+            shown.append((signal, label, [_cell(x) for x in values]))
+    whole = [s for s in counts if s not in {row[0] for row in shown}
+             and len(zero.get(s, ())) > 0]
+    for s in whole:
+        zero.pop(s, None)
+        missing.pop(s, None)
 
     title = ("metrics over the whole run" if window is None
              else f"metrics over [{window[0]:g}, {window[1]:g}] s")
-    title += (" (overshoot and settling from the step; peak |u| over the whole run; torque "
-              "reversals and chatter at the recording interval)")
-    out = [title, line(header), line(["-" * w for w in widths])]
-    out += [line(r) for r in rows]
-    out += limit_cycle_lines(metrics_by_variant)
+    title += ("; overshoot and settling from the step; peak |u| over the whole run; torque "
+              "reversals and chatter at the recording interval")
+    out = _wrap(title, width, "  ")
+    if labels:
+        out += _wrap("variants: " + "; ".join(f"{v} = {labels.get(v, v)}" for v in variants),
+                     width, "  ")
+    left = max([len(label) for _, label, _ in shown] + [len("metric")]) + 2
+    col = 11
+    heads = {v: _head_lines(v, max(col, min(len(v), 16))) for v in variants}
+    widths = {v: max([len(h) for h in heads[v]] + [len(c) for _, _, cells in shown
+                                                     for c in cells] + [len(flags.get(v, ""))])
+              for v in variants}
+    # As many columns per block as fit the width; the blocks follow each other.
+    blocks: list[list[int]] = [[]]
+    used = left
+    for i, v in enumerate(variants):
+        if blocks[-1] and used + 2 + widths[v] > width:
+            blocks.append([])
+            used = left
+        blocks[-1].append(i)
+        used += 2 + widths[v]
+    for block in blocks:
+        names = [variants[i] for i in block]
+        depth = max(len(heads[v]) for v in names)
+        for k in range(depth):
+            cells = [(heads[v][k] if k < len(heads[v]) else "").rjust(widths[v])
+                     for v in names]
+            out.append(("signal, metric" if k == depth - 1 else "").ljust(left)
+                       + "  ".join(cells).rstrip())
+        if any(v in flags for v in names):
+            out.append(" " * left + "  ".join(flags.get(v, "").rjust(widths[v])
+                                              for v in names).rstrip())
+        out.append("-" * min(width, left + sum(2 + widths[v] for v in names) - 2))
+        signal = None
+        for sig, label, cells in shown:
+            if sig != signal:
+                out.append(sig[:width])
+                signal = sig
+            out.append(("  " + label).ljust(left)
+                       + "  ".join(cells[i].rjust(widths[variants[i]]) for i in block).rstrip())
+    out += _summary_lines(zero, missing, whole, width)
+    for line in limit_cycle_lines(metrics_by_variant):
+        out += _wrap(line, width, "  ")
     return "\n".join(out)
 
 

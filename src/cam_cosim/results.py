@@ -373,9 +373,11 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     if interrupted:
         summary_doc["interrupted"] = True
     _write_text(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
-    table_input = {o.display_label: o.metrics for o in report.outcomes if o.metrics}
-    if table_input:
-        echo(format_table(table_input))
+    shown = [o for o in report.outcomes if o.metrics]
+    if shown:
+        echo(format_table({o.name: o.metrics for o in shown},
+                          labels={o.name: o.display_label for o in shown},
+                          flags={o.name: o.status.upper() for o in shown if not o.complete}))
     if plots:
         report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
                                     system.metrics, out_dir / "plots",
