@@ -1,11 +1,16 @@
-"""Plots: every figure is drawn with labelled axes and the variants' labels in its legend."""
+"""Plots: every figure is drawn with labelled axes, a title and one legend naming the
+variants; small multiples for traces that chatter or would hide others; nothing drawn of
+signals that are zero in every variant; PNGs sharp when enlarged."""
 
 from __future__ import annotations
+
+import json
+import struct
 
 import numpy as np
 import pytest
 
-from cam_cosim.plots import plot_results, result_figures
+from cam_cosim.plots import (OMITTED_FILE, panel_layout, plot_results, result_figures)
 from cam_cosim.system import ErrorSignal, Metrics, PlotGroup, Plots
 
 
@@ -26,6 +31,16 @@ RESULTS = {"a": _run(201, 0.0), "b": _run(50, 0.01)}
 LABELS = {"a": "FNTSMC-LESO", "b": "PID (FAILED at t = 1 s)"}
 
 
+def _legend(fig) -> list[str]:
+    """The labels of the figure's one legend (below its axes)."""
+    assert not any(ax.get_legend() for ax in fig.axes)   # none inside or beside an axes
+    return [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+def _title(fig) -> str:
+    return fig._suptitle.get_text() if fig._suptitle is not None else ""
+
+
 def test_every_figure_has_labelled_axes_a_title_and_the_variants_in_its_legend():
     figures = dict(result_figures(RESULTS, METRICS, LABELS))
     assert sorted(figures) == ["joint1_angle.png", "joint1_error.png",
@@ -35,12 +50,11 @@ def test_every_figure_has_labelled_axes_a_title_and_the_variants_in_its_legend()
         (ax,) = fig.axes
         assert ax.get_xlabel() == "time (s)", name
         assert ax.get_ylabel(), name
-        assert ax.get_title(), name
-        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert _title(fig), name
+        legend = _legend(fig)
         assert "FNTSMC-LESO" in legend and "PID (FAILED at t = 1 s)" in legend, name
     assert figures["joint1_angle.png"].axes[0].get_ylabel() == "angle (deg)"
-    assert "reference" in [t.get_text() for t in
-                           figures["joint1_angle.png"].axes[0].get_legend().get_texts()]
+    assert "reference" in _legend(figures["joint1_angle.png"])
     assert figures["torque_c_tau.png"].axes[0].get_ylabel() == "torque (N·m)"
 
 
@@ -57,13 +71,22 @@ def test_an_error_with_its_own_unit_and_window_is_drawn_in_those():
     metrics = Metrics(errors=(ErrorSignal("joint1", "ref.q", "arm.q"),
                               ErrorSignal("x", "ref.q", "arm.q", window=(1.0, 1.5), unit="m")),
                       window=(0.5, 2.0), unit_scale=180 / np.pi, unit_label="deg")
-    figures = dict(result_figures(RESULTS, metrics, LABELS))
+    omitted = []
+    figures = dict(result_figures(RESULTS, metrics, LABELS, omitted=omitted))
     assert figures["x_value.png"].axes[0].get_ylabel() == "value (m)"
     line = figures["x_error.png"].axes[0].get_lines()[0]
     np.testing.assert_allclose(line.get_ydata(), RESULTS["a"]["ref.q"] - RESULTS["a"]["arm.q"])
     window = figures["x_error_window.png"].axes[0].get_lines()[0].get_xdata()
     assert window.min() >= 1.0 and window.max() <= 1.5
-    assert figures["joint1_angle.png"].axes[0].get_ylabel() == "angle (deg)"
+    assert not omitted
+    # A window the whole run's errors fill at the same scale adds nothing: left out,
+    # saying why.
+    wide = Metrics(errors=(ErrorSignal("x", "ref.q", "arm.q", window=(0.0, 2.0), unit="m"),))
+    omitted = []
+    figures = dict(result_figures(RESULTS, wide, LABELS, omitted=omitted))
+    assert "x_error_window.png" not in figures and "x_error.png" in figures
+    assert omitted == [{"figure": "x_error_window.png", "signal": "x",
+                        "reason": "the whole-run figure shows the window at its own scale"}]
 
 
 def test_plot_groups_have_a_panel_per_signal_and_the_trajectory_equal_scales():
@@ -76,46 +99,57 @@ def test_plot_groups_have_a_panel_per_signal_and_the_trajectory_equal_scales():
     both = figures["both.png"].axes
     assert len(both) == 2 and both[0].get_ylabel() == "arm.q (deg)"
     lines = both[0].get_lines()
-    assert lines[0].get_linestyle() == "--"   # the reference first, once
-    np.testing.assert_allclose(lines[1].get_ydata(), np.degrees(RESULTS["a"]["arm.q"]))
-    assert [t.get_text() for t in both[0].get_legend().get_texts()] == [
-        "reference (ref.q)", "FNTSMC-LESO", "PID (FAILED at t = 1 s)"]
+    np.testing.assert_allclose(lines[0].get_ydata(), np.degrees(RESULTS["a"]["arm.q"]))
+    assert lines[-1].get_linestyle() == "--" and lines[-1].get_zorder() > lines[0].get_zorder()
+    assert _legend(figures["both.png"]) == [
+        "FNTSMC-LESO", "PID (FAILED at t = 1 s)", "reference (ref.q)"]
     assert figures["one.png"].axes[0].get_ylabel() == "c.tau"
     ax = figures["trajectory_3d.png"].axes[0]
     spans = [hi - lo for lo, hi in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
     assert max(spans) == pytest.approx(min(spans))
-    assert len(ax.get_lines()) == 3   # reference and two variants
+    assert len(ax.get_lines()) == 3   # two variants and the reference, drawn last
+    assert ax.get_lines()[-1].get_label() == "reference"
 
 
-def test_plot_results_writes_each_figure_as_png(tmp_path):
+def test_plot_results_writes_each_figure_as_a_png_sharp_when_enlarged(tmp_path):
     written = plot_results(RESULTS, METRICS, tmp_path / "plots", LABELS)
     assert [p.name for p in written] == [name for name, _ in
                                          result_figures(RESULTS, METRICS, LABELS)]
     for path in written:
-        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+        data = path.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        width, height = struct.unpack(">II", data[16:24])
+        assert width == 1400, path.name    # twice the ~700 px the report shows
+    assert json.loads((tmp_path / "plots" / OMITTED_FILE).read_text()) == {"omitted": []}
 
 
 def test_a_variant_without_the_signals_is_left_out():
     other = np.zeros(3, dtype=[("time", "f8"), ("x.y", "f8")])
     figures = dict(result_figures({"a": RESULTS["a"], "z": other}, METRICS, LABELS))
-    legend = [t.get_text() for t in figures["joint1_angle.png"].axes[0].get_legend().get_texts()]
-    assert legend == ["reference", "FNTSMC-LESO", "metrics window"]
+    assert _legend(figures["joint1_angle.png"]) == ["FNTSMC-LESO", "reference",
+                                                    "metrics window"]
 
 
-def test_a_tiny_trace_beside_a_large_one_gets_a_panel_of_its_own_and_is_seen():
-    t = np.linspace(0.0, 2.0, 401)
+def _traces(**sizes):
+    t = np.linspace(0.0, 2.0, 2001)
     runs = {}
-    for name, size in (("small", 1e-3), ("large", 1.0)):
+    for name, (size, chatter) in sizes.items():
         d = np.zeros(len(t), dtype=[("time", "f8"), ("ref.q", "f8"), ("arm.q", "f8"),
                                     ("c.tau", "f8"), ("c.x[1]/y", "f8")])
         d["time"] = t
-        d["arm.q"] = -size * np.sin(6 * t)       # e = size * sin(6 t)
-        d["c.tau"] = size * np.cos(6 * t)
+        wave = size * np.sin(3 * t) + chatter * np.sign(np.sin(2 * np.pi * 40 * t))
+        d["arm.q"] = -wave        # e = wave
+        d["c.tau"] = wave
         runs[name] = d
+    return runs
+
+
+def test_a_tiny_trace_beside_a_large_one_gets_a_panel_of_its_own_and_is_seen():
+    runs = _traces(small=(1e-3, 0.0), large=(1.0, 0.0))
     figures = dict(result_figures(runs, METRICS, {"small": "tiny", "large": "big"},
                                   captions={"joint1_error.png": "Fig. 9: errors"}))
     colors = {}
-    for name in ("joint1_error.png", "joint1_error_window.png", "torque_c_tau.png"):
+    for name in ("joint1_error.png", "torque_c_tau.png"):
         axes = figures[name].axes
         assert len(axes) == 2, name                  # one panel per variant
         assert axes[0].get_shared_x_axes().joined(axes[0], axes[1])
@@ -127,20 +161,48 @@ def test_a_tiny_trace_beside_a_large_one_gets_a_panel_of_its_own_and_is_seen():
             assert (y.max() - y.min()) > 0.5 * (hi - lo), (name, line.get_label())
             colors.setdefault(line.get_label(), line.get_color())
             assert colors[line.get_label()] == line.get_color()   # one colour per variant
-    assert figures["joint1_error.png"].axes[0].get_title().startswith("Fig. 9: errors")
+            assert ax.texts[0].get_text() == line.get_label()     # named in its panel
+    assert _title(figures["joint1_error.png"]).startswith("Fig. 9: errors")
     # Traces of one size share one panel; the metrics window is shaded.
     same = dict(result_figures(RESULTS, METRICS, LABELS))["joint1_error.png"]
     assert len(same.axes) == 1
     assert any(p.get_label() == "metrics window" for p in same.axes[0].patches)
 
 
-def test_overlaid_the_larger_trace_goes_behind_the_smaller():
-    small, big = _run(201, 0.0), _run(201, 0.0)
-    big["c.tau"] = 3.0 * big["c.tau"]    # three times larger: overlaid, not in panels
-    figures = dict(result_figures({"small": small, "big": big}, METRICS,
-                                  {"small": "small", "big": "big"}))
+def test_a_trace_that_chatters_gets_a_panel_of_its_own_the_calm_ones_share_one():
+    runs = _traces(calm=(1.0, 0.0), steady=(0.8, 0.0), chattering=(1.0, 0.3),
+                   quiet=(0.9, 0.0))
+    labels = {n: n for n in runs}
+    figures = dict(result_figures(runs, METRICS, labels))
+    for name in ("joint1_error.png", "torque_c_tau.png"):   # the same rule for both
+        axes = figures[name].axes
+        panels = [[line.get_label() for line in ax.get_lines()] for ax in axes]
+        assert panels == [["calm", "steady", "quiet"], ["chattering"]], name
+    # Measured over the metrics window: a chatter that stopped before it does not count.
+    traces = [(n, d["time"], d["c.tau"], None) for n, d in runs.items()]
+    assert panel_layout(traces, window=(0.5, 2.0)) == [[0, 1, 3], [2]]
+    before = [(n, t, np.where(t < 0.4, y, np.sin(3 * t)), c) for n, t, y, c in traces]
+    assert panel_layout(before, window=(0.5, 2.0)) == [[0, 1, 2, 3]]
+
+
+def test_signals_zero_in_every_variant_draw_nothing_and_identical_traces_are_drawn_once():
+    runs = {n: _run(201, 0.0) for n in ("a", "b", "c")}
+    for d in runs.values():
+        d["c.x[1]/y"] = 0.0
+    metrics = Metrics(errors=(ErrorSignal("joint1", "ref.q", "arm.q"),
+                              ErrorSignal("flat", "c.x[1]/y", "c.x[1]/y")),
+                      window=(0.5, 2.0), torques=("c.tau", "c.x[1]/y"))
+    plots = Plots(groups=(PlotGroup("pair", ("c.tau", "c.x[1]/y")),))
+    omitted = []
+    figures = dict(result_figures(runs, metrics, {"a": "A", "b": "B", "c": "C"}, plots,
+                                  omitted=omitted))
+    assert not any(n.startswith("flat_") for n in figures)
+    assert "torque_c_x_1__y.png" not in figures
+    assert len(figures["pair.png"].axes) == 1          # the zero signal has no panel
+    reasons = {(o["figure"], o["signal"]) for o in omitted
+               if o["reason"] == "zero in every variant"}
+    assert reasons == {("flat_angle.png", "flat"), ("torque_c_x_1__y.png", "c.x[1]/y"),
+                       ("pair.png", "c.x[1]/y")}
+    # Three variants with the same samples: one line, one legend entry saying so.
     (ax,) = figures["torque_c_tau.png"].axes
-    lines = {line.get_label(): line for line in ax.get_lines()}
-    assert lines["big"].get_zorder() < lines["small"].get_zorder()
-    legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert legend[:2] == ["small", "big"]    # the legend keeps the variants' order
+    assert [line.get_label() for line in ax.get_lines()] == ["all 3 variants (identical)"]

@@ -156,35 +156,69 @@ def test_report_rebuilds_the_page_from_the_folder(tmp_path, capsys):
     assert "no results folder" in capsys.readouterr().err
 
 
-def test_the_tune_and_sweep_pages_embed_their_figures(tmp_path):
+def _tune_folder(tmp_path, algorithms) -> Path:
     from cam_cosim.plots import new_figure
 
     tune = tmp_path / "tune"
-    tune.mkdir()
+    tune.mkdir(parents=True)
     (tune / "tune.json").write_text(json.dumps(
-        {"scenario": str(ROOT / "scenarios" / "case_a.toml")}))
-    (tune / "summary.json").write_text(json.dumps({"algorithms": {"issa": {"best": 0.026}}}))
-    (tune / "report.md").write_text("# Tuning report: case_a\n\n| algorithm | best |\n"
-                                    "|---|---|\n| issa | 0.026 |\n")
+        {"scenario": str(ROOT / "scenarios" / "case_a.toml"), "algorithms": algorithms}))
+    (tune / "summary.json").write_text(json.dumps(
+        {"algorithms": {a: {"best": 0.026} for a in algorithms},
+         "finished_utc": "2026-01-02T03:04:05+00:00", "cam_cosim_version": "0.0.9"}))
+    (tune / "report.md").write_text("# Tuning report: case_a\n\n## Algorithms\n\n"
+                                    "| algorithm | best |\n|---|---|\n| issa | 0.026 |\n")
     fig, ax = new_figure()
     ax.plot([0, 1], [1, 0])
     fig.savefig(tune / "convergence.png")
-    page = _parse(write_report(tune))
+    return tune
+
+
+def test_a_tuning_page_of_one_algorithm_says_so_and_of_three_has_the_papers_caption(tmp_path):
+    page = _parse(write_report(_tune_folder(tmp_path / "one", ["issa"])))
+    (caption,) = [i["alt"] for i in page.images]
+    assert caption.startswith("Convergence of ISSA") and "three" not in caption
+    # Only the algorithm run is set beside the paper; the others are named, not "-" rows.
+    paper = {c["data-value"] for c in page.cells if c.get("data-paper") == "objective"}
+    assert paper == {"0.013"}
+    assert "0.026" in {c["data-value"] for c in page.cells if c.get("data-algorithm")}
+    text = " ".join(page.text)
+    assert "The paper also gives abc, ssa, not run here" in text
+    assert "finished 2026-01-02 03:04 UTC with cam-cosim 0.0.9" in text
+    # The report's own title is said once, its sections are in the contents.
+    assert text.count("Tuning report") == 0
+    assert "Contents" in text and "Algorithms" in text
+
+    page = _parse(write_report(_tune_folder(tmp_path / "three", ["issa", "ssa", "abc"])))
     assert [i["alt"] for i in page.images] == \
         ["Fig. 4: Iteration curves of the three algorithms"]
     paper = {c["data-value"] for c in page.cells if c.get("data-paper") == "objective"}
     assert paper == {"0.013", "0.025", "0.283"}
-    assert "0.026" in {c["data-value"] for c in page.cells if c.get("data-algorithm")}
+
+
+def test_a_sweep_page_has_no_empty_heading_and_captions_its_figures(tmp_path):
+    from cam_cosim.plots import new_figure
 
     sweep = tmp_path / "sweep"
     (sweep / "plots").mkdir(parents=True)
     (sweep / "sweep.json").write_text(json.dumps(
-        {"scenario": str(ROOT / "scenarios" / "case_b_montecarlo.toml"), "points": 3,
+        {"scenario": str(ROOT / "scenarios" / "case_b.toml"), "points": 3,
          "names": ["arm.m1"], "variants": ["pid"], "rank_by": "rmse"}))
-    (sweep / "summary.md").write_text("# Sweep\n\n| a | b |\n|---|---|\n| 1 | <x> |\n")
-    fig.savefig(sweep / "plots" / "boxplot.png")
-    page = _parse(write_report(sweep))
-    assert len(page.images) == 1 and "<x>" in " ".join(page.text)
+    (sweep / "summary.md").write_text("# Sweep of case_b\n\nthree points\n\n## Per variant"
+                                      "\n\n| a | b |\n|---|---|\n| 1 | <x> |\n")
+    fig, ax = new_figure()
+    ax.plot([0, 1], [1, 0])
+    for name in ("boxplot.png", "heatmap_points.png"):
+        fig.savefig(sweep / "plots" / name)
+    html_text = write_report(sweep).read_text()
+    page = _parse(sweep / REPORT_FILE)
+    assert len(page.images) == 2 and "<x>" in " ".join(page.text)
+    alts = sorted(i["alt"] for i in page.images)
+    assert alts[0].startswith("Box plot of each variant's score over the 3 points")
+    assert alts[1].startswith("Heat map of the score at every point")
+    # Every heading is followed by something other than another heading.
+    assert not re.search(r"</h2>\s*<h[23]", html_text), "an empty section"
+    assert "Summary" not in re.findall(r"<h2[^>]*>([^<]*)", html_text)
 
 
 @pytest.mark.parametrize("paper, key, says", [

@@ -20,22 +20,36 @@ titles our figures with the paper's captions::
 maximum absolute error, is ``max_abs_error``), ``TORQUE.KEY`` (a torque signal and a key of
 :data:`~cam_cosim.metrics.TORQUE_METRICS`) or ``objective`` (a tuning's best objective, for
 an ``algorithm``). ``variants`` are the ``[compare]`` variants the value is set beside
-(``base`` for a scenario without variants). ``figures`` lists the figures in the paper's
-order, each with its caption; a report shows them first, in that order, with the caption as
-the title. Nothing here is run or evaluated: the table is data.
+(``base`` for a scenario without variants). ``derived`` (optional) says that the paper
+does not print the value itself but what it is computed from (``"percentage"``: "0.492 is
+74.66% of it"; ``"difference"``: "0.341 lower than"), and the report says so beside it.
+``figures`` lists the figures in the paper's order, each with its caption; a report shows
+them first, in that order, with the caption as the title. Nothing here is run or
+evaluated: the table is data.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .text import describe
 
 __all__ = ["PaperValue", "PaperFigure", "Paper", "parse_paper", "paper_document",
-           "paper_for_variant",
-           "FIGURE_FILE"]
+           "paper_for_variant", "derivation_text", "convergence_caption",
+           "FIGURE_FILE", "CITATION", "DERIVATIONS"]
+
+#: The paper this project reproduces, as the reports cite it.
+CITATION = ("Li Ding, Rui Ma, Zhengtian Wu, Rongzhi Qi and Wenrui Ruan, \u201cOptimal "
+            "Joint Space Control of a Cable-Driven Aerial Manipulator\u201d")
+
+#: ``derived`` of a paper value: what the paper gives instead of the value, as said.
+DERIVATIONS = {
+    "percentage": "derived from the paper's percentage",
+    "difference": "derived from the paper's difference",
+    "ratio": "derived from the paper's ratio",
+}
 
 #: A figure's file name: letters, digits, ``_``, ``-``, ``.``, ending in ``.png``.
 FIGURE_FILE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*\.png$")
@@ -54,6 +68,8 @@ _VALUE_KEYS = {
     "algorithm": "the tuning algorithm the objective is of (e.g. 'issa')",
     "controller": "the paper's name of the controller (e.g. 'FNTSMC-LESO')",
     "unit": "the unit of this value: 'rad', 'deg' or 'm' (default: the table's)",
+    "derived": "what the paper gives instead of the value: "
+               + ", ".join(repr(d) for d in DERIVATIONS),
 }
 _FIGURE_KEYS = {
     "file": "a figure file name ending in .png (e.g. 'joint1_angle.png')",
@@ -82,6 +98,9 @@ class PaperValue:
         The paper's name of the controller.
     unit : str or None
         The unit of an error value (None: the error's own unit in the run).
+    derived : str or None
+        A key of :data:`DERIVATIONS` when the paper prints not the value but what it is
+        computed from.
     key : str
         Where it was written (``paper.values[3]``), for messages.
     """
@@ -94,6 +113,7 @@ class PaperValue:
     controller: str | None = None
     unit: str | None = None
     key: str = "paper.values"
+    derived: str | None = None
 
     @property
     def signal(self) -> str | None:
@@ -239,6 +259,10 @@ def parse_paper(value: Any, add: Callable[[str, str], None], *,
         if own_unit is not None and own_unit not in _UNITS:
             add(f"{key}.unit", f"expected {_VALUE_KEYS['unit']}, got {own_unit!r}")
             ok = False
+        derived = _text(add, item, "derived", key, _VALUE_KEYS["derived"], False)
+        if derived is not None and derived not in DERIVATIONS:
+            add(f"{key}.derived", f"expected {_VALUE_KEYS['derived']}, got {derived!r}")
+            ok = False
         names: tuple[str, ...] = ()
         if "variants" in item:
             raw = item["variants"]
@@ -281,7 +305,7 @@ def parse_paper(value: Any, add: Callable[[str, str], None], *,
             out_values.append(PaperValue(metric=metric, value=float(number), source=source,
                                          variants=names, algorithm=algorithm,
                                          controller=controller, unit=own_unit or unit,
-                                         key=key))
+                                         key=key, derived=derived))
     out_figures = []
     seen: set[str] = set()
     for i, item in enumerate(items("figures")):
@@ -314,8 +338,39 @@ def paper_for_variant(paper: Paper, variant: str | None, as_name: str = "base") 
             values.append(v)
         elif variant in v.variants or as_name in v.variants:
             values.append(PaperValue(v.metric, v.value, v.source, (as_name,), v.algorithm,
-                                     v.controller, v.unit, v.key))
+                                     v.controller, v.unit, v.key, v.derived))
     return Paper(values=tuple(values), figures=paper.figures, unit=paper.unit)
+
+
+def convergence_caption(paper: "Paper | None", algorithms: Sequence[str]) -> str:
+    """The caption of ``convergence.png``: the paper's (Fig. 4, "the three algorithms")
+    when the tuning ran the algorithms the paper compares, else one naming those it ran.
+
+    Parameters
+    ----------
+    paper : Paper or None
+        The scenario's ``[paper]`` table.
+    algorithms : sequence of str
+        The algorithms the tuning ran.
+    """
+    ran = [a.upper() for a in algorithms]
+    theirs = paper.caption("convergence.png") if paper is not None else None
+    compared = {v.algorithm for v in (paper.values if paper is not None else ())
+                if v.metric == "objective"}
+    if theirs and set(algorithms) >= compared and len(algorithms) > 1:
+        return theirs
+    own = ("Convergence of " + (", ".join(ran[:-1]) + " and " + ran[-1] if len(ran) > 1
+                                else ran[0] if ran else "the tuning")
+           + ": the best objective against evaluations")
+    return own + (f" (the paper's {theirs.split(':')[0]} compares "
+                  f"{', '.join(sorted(a.upper() for a in compared))})"
+                  if theirs and compared else "")
+
+
+def derivation_text(value: PaperValue) -> str | None:
+    """What the report says of a derived value ("derived from the paper's percentage"),
+    or None for a value the paper prints."""
+    return DERIVATIONS.get(value.derived) if value.derived is not None else None
 
 
 def paper_document(paper: Paper) -> dict:
@@ -334,6 +389,8 @@ def paper_document(paper: Paper) -> dict:
             entry["controller"] = v.controller
         if v.unit is not None and v.unit != paper.unit:
             entry["unit"] = v.unit
+        if v.derived is not None:
+            entry["derived"] = v.derived
         values.append(entry)
     doc["values"] = values
     doc["figures"] = [{"file": f.file, "caption": f.caption} for f in paper.figures]

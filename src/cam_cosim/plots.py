@@ -2,12 +2,18 @@
 
 For every error signal of ``[metrics]`` (one per joint) the figures are: the measured angle
 of every variant overlaid on the reference, the tracking error ``e = reference - measured``
-over the whole run and within its window; and for every torque signal, the control torque
-of every variant. Angles and errors are drawn in the error's unit (``rad``, ``deg`` or
-``m``); torques in N·m; time in s. ``[plots]`` adds groups of signals (one panel each, like
-the paper's attitude and position responses, Figs. 14-15) and a 3D trajectory (Fig. 13). A
-variant's legend label is what the caller gives (a failed run's label says so). Only
-reading: nothing here changes results.
+over the whole run and, where the start transient would squash it, within its window; and
+for every torque signal, the control torque of every variant. Angles and errors are drawn
+in the error's unit (``rad``, ``deg`` or ``m``); torques in N·m; time in s. ``[plots]`` adds
+groups of signals (one panel each, like the paper's attitude and position responses, Figs.
+14-15) and a 3D trajectory (Fig. 13). A variant's legend label is what the caller gives (a
+failed run's label says so). Only reading: nothing here changes results.
+
+What a reader needs, figure by figure: PNGs :data:`FIGURE_WIDTH` inches wide at
+:data:`PNG_DPI` (1400 px, sharp when enlarged), one legend per figure above its axes in
+columns, small multiples for traces that chatter or would hide the others
+(:func:`panel_layout`), identical traces drawn once, and no figure of a signal that is zero
+in every variant (:data:`OMITTED_FILE` lists what was left out and why).
 
 Figures are made with :class:`matplotlib.figure.Figure` directly, not pyplot: no GUI backend
 is touched, so plotting works headless, in threads, and in a notebook without changing its
@@ -16,6 +22,7 @@ backend.
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 from typing import Mapping
@@ -23,25 +30,35 @@ from typing import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
+from .metrics import RIPPLE_CUTOFF_HZ
+from .safe_io import atomic_writer
 from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
 __all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure",
-           "variant_colors", "run_figure_names", "spread", "SPREAD_FOR_PANELS"]
+           "variant_colors", "run_figure_names", "spread", "panel_layout",
+           "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
+           "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
+
+#: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
+#: twice what the report shows in one column, so that an enlarged figure stays sharp.
+FIGURE_WIDTH = 7.0
+PNG_DPI = 200
 
 
-def new_figure(width: float = 7.0, height: float = 3.6):
-    """A figure and its axes, independent of pyplot (no GUI backend, safe in threads).
+def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
+    """A figure and its axes, independent of pyplot (no GUI backend, safe in threads),
+    laid out by matplotlib's constrained layout.
 
     Parameters
     ----------
     width, height : float
-        Size in inches (110 dpi).
+        Size in inches (:data:`PNG_DPI` dots per inch).
 
     Returns
     -------
     (matplotlib.figure.Figure, matplotlib.axes.Axes)
     """
-    fig = Figure(figsize=(width, height), dpi=110)
+    fig = Figure(figsize=(width, height), dpi=PNG_DPI, layout="constrained")
     return fig, fig.add_subplot()
 
 
@@ -83,8 +100,19 @@ def _column(data: np.ndarray, name: str) -> np.ndarray | None:
     return data[name] if name in (data.dtype.names or ()) else None
 
 
-#: Traces whose sizes differ by more than this factor are drawn one panel per variant.
+#: Traces whose sizes differ by more than this factor: the small one gets a panel of its own.
 SPREAD_FOR_PANELS = 10.0
+#: A trace whose ripple (RMS above :data:`~cam_cosim.metrics.RIPPLE_CUTOFF_HZ`, over the
+#: metrics window) is more than this fraction of the figure's range chatters: overlaid,
+#: its band would hide the traces under it, so it gets a panel of its own.
+CHATTER_FRACTION = 0.01
+#: A trace whose ripple is more than this many times the others' (their median) gets a
+#: panel of its own too.
+RIPPLE_RATIO_FOR_PANELS = 5.0
+#: The error-window figure is drawn only where the errors inside the window span less
+#: than this fraction of their span over the whole run (the start transient would squash
+#: them); elsewhere the whole-run figure shows the window as well.
+WINDOW_ZOOM_FRACTION = 0.5
 
 
 def variant_colors(names) -> dict[str, str]:
@@ -108,20 +136,43 @@ def variant_colors(names) -> dict[str, str]:
     return {n: cmap(i % cmap.N) for i, n in enumerate(names)}
 
 
-def _legend_outside(ax) -> None:
-    """The legend to the right of the axes, never over the data."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  borderaxespad=0.0, frameon=False)
+def _legend_below(fig, skip=()) -> None:
+    """One legend for the whole figure, below its axes, in as many columns as fit: every
+    panel of a figure shares it, and it never covers data. Labels in ``skip`` (those
+    written in their own panel) are left out."""
+    handles, labels = [], []
+    for ax in fig.axes:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels and label not in skip:
+                handles.append(h)
+                labels.append(label)
+    if not handles:
+        return
+    ncols = _legend_columns([len(label) for label in labels], fig.get_figwidth() * 15)
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8.5,
+               frameon=False, handlelength=1.8, columnspacing=1.4)
+
+
+def _legend_columns(lengths, room: float) -> int:
+    """The most columns a legend of labels of these lengths (characters) fills within
+    ``room`` characters, columns filled top to bottom as matplotlib fills them, each as
+    wide as its longest label plus 6 (the line sample and the gap): about 15 characters
+    an inch at 8.5 pt."""
+    n = len(lengths)
+    for ncols in range(n, 1, -1):
+        rows = -(-n // ncols)
+        columns = [lengths[i:i + rows] for i in range(0, n, rows)]
+        if sum(max(c) + 6 for c in columns) <= room:
+            return ncols
+    return 1
 
 
 def _finish(fig, ax, title: str, ylabel: str) -> Figure:
-    ax.set_title(title, fontsize=10)
+    fig.suptitle(title, fontsize=10.5)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
-    _legend_outside(ax)
-    fig.tight_layout()
+    _legend_below(fig)
     return fig
 
 
@@ -138,6 +189,15 @@ def _size(y: np.ndarray) -> float:
     return float(np.max(np.abs(y))) if len(y) else 0.0
 
 
+def _span(traces) -> float:
+    """The range (max - min) of the finite values of ``(label, t, y, colour)`` traces."""
+    finite = [y[np.isfinite(y)] for _, _, y, _ in traces]
+    finite = [y for y in finite if len(y)]
+    if not finite:
+        return 0.0
+    return float(max(np.max(y) for y in finite) - min(np.min(y) for y in finite))
+
+
 def spread(traces) -> float:
     """How many times larger the largest trace is than the smallest (sizes by
     :func:`_size`; traces that are all zero are left out). 1.0 for fewer than two."""
@@ -145,34 +205,149 @@ def spread(traces) -> float:
     return max(sizes) / min(sizes) if len(sizes) > 1 else 1.0
 
 
-def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.2) -> Figure:
-    """Variants' traces of one quantity: overlaid, or one panel each on a shared time axis
-    when their sizes differ by more than :data:`SPREAD_FOR_PANELS` (so that the smallest
-    is still seen). ``traces`` are ``(label, t, y, colour)``."""
-    if len(traces) > 1 and spread(traces) > SPREAD_FOR_PANELS:
-        n = len(traces)
-        fig = Figure(figsize=(8.2, 0.9 + 1.45 * n), dpi=110)
-        axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
-        for i, (ax, (label, t, y, color)) in enumerate(zip(axes, traces)):
-            ax.plot(t, y, lw=lw, color=color, label=label)
-            _shade(ax, window, label=i == 0)   # said once, in the first legend
-            ax.grid(True, alpha=0.3)
-            ax.tick_params(labelsize=8)
-            ax.set_ylabel(ylabel, fontsize=8)
-            _legend_outside(ax)
-        axes[0].set_title(title + " (one panel per variant: their sizes differ more than "
-                          f"{SPREAD_FOR_PANELS:g}x)", fontsize=9)
-        axes[-1].set_xlabel("time (s)")
-        fig.tight_layout()
-        return fig
-    fig, ax = new_figure(8.2, 3.6)
-    # Overlaid, the larger traces go behind the smaller ones (the legend keeps the order).
+def _ripple(t, y, window) -> float:
+    """A trace's ripple: the RMS of its content above
+    :data:`~cam_cosim.metrics.RIPPLE_CUTOFF_HZ` over the window (0 if it cannot be told).
+
+    Unlike the metric (:func:`cam_cosim.metrics.torque_ripple`) the samples are tapered
+    (Hann) after losing their straight line, so that a smooth transient inside the window
+    leaks nothing above the cutoff: only an oscillation counts.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if window is not None:
+        keep = (t >= window[0]) & (t <= window[1])
+        if np.count_nonzero(keep) >= 16:
+            t, y = t[keep], y[keep]
+    if len(t) < 16 or not np.all(np.isfinite(y)) or not t[-1] > t[0]:
+        return 0.0
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    x = y - np.polyval(np.polyfit(t - t[0], y, 1), t - t[0])
+    w = np.hanning(len(x))
+    power = np.abs(np.fft.rfft(x * w)) ** 2
+    high = np.fft.rfftfreq(len(x), dt) > RIPPLE_CUTOFF_HZ
+    # Parseval, one-sided, and the taper's mean square: a sine of amplitude a gives a/sqrt 2.
+    return float(np.sqrt(2.0 * np.sum(power[high]) / (len(x) * np.sum(w * w))))
+
+
+def panel_layout(traces, window=None) -> list[list[int]]:
+    """Which traces share a panel: small multiples for the traces that would hide others.
+
+    A trace gets a panel of its own when it chatters (its ripple is more than
+    :data:`CHATTER_FRACTION` of the range of all traces), when its ripple is more than
+    :data:`RIPPLE_RATIO_FOR_PANELS` times the others' (their median), or when it is more
+    than :data:`SPREAD_FOR_PANELS` times smaller than the largest (so that it is seen).
+    The others are overlaid in one panel. Panels follow the variants' order. The same rule
+    for errors and torques.
+
+    Parameters
+    ----------
+    traces : sequence of (label, t, y, colour)
+        Time (s) and values of each variant.
+    window : (float, float), optional
+        The metrics window (s), over which the ripple is measured.
+
+    Returns
+    -------
+    list of list of int
+        Indices of ``traces``, one list per panel.
+    """
+    n = len(traces)
+    if n < 2:
+        return [list(range(n))]
+    span = _span(traces)
+    sizes = [_size(y) for _, _, y, _ in traces]
+    ripples = [_ripple(t, y, window) for _, t, y, _ in traces]
+    largest = max(sizes)
+    own = []
+    for i in range(n):
+        others = [r for j, r in enumerate(ripples) if j != i]
+        chatters = span > 0 and ripples[i] > CHATTER_FRACTION * span
+        louder = ripples[i] > RIPPLE_RATIO_FOR_PANELS * float(np.median(others)) \
+            and ripples[i] > 1e-3 * CHATTER_FRACTION * span
+        small = 0.0 < sizes[i] < largest / SPREAD_FOR_PANELS
+        if chatters or louder or small:
+            own.append(i)
+    shared = [i for i in range(n) if i not in own]
+    # In the variants' order (the shared panel where its first variant is): a variant has
+    # the same place in every figure.
+    return sorted(([shared] if shared else []) + [[i] for i in own], key=min)
+
+
+def _merge_identical(traces):
+    """Traces with the same samples drawn once: ``(label, t, y, colour)`` with the label
+    naming all of them (``"all 5 variants (identical)"``, ``"A = B"``)."""
+    groups: list[list[int]] = []
+    for i, (_, t, y, _) in enumerate(traces):
+        for g in groups:
+            _, t0, y0, _ = traces[g[0]]
+            if len(t0) == len(t) and np.array_equal(t0, t) and np.array_equal(y0, y,
+                                                                             equal_nan=True):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    out = []
+    for g in groups:
+        label, t, y, color = traces[g[0]]
+        if len(g) > 1:
+            label = (f"all {len(g)} variants (identical)" if len(g) == len(traces)
+                     else " = ".join(traces[i][0] for i in g))
+        out.append((label, t, y, color))
+    return out
+
+
+def _overlay(ax, traces, lw: float) -> None:
+    """Traces in one axes; the larger ones behind the smaller (the legend keeps the order)."""
     order = np.argsort([-_size(y) for _, _, y, _ in traces], kind="stable")
     depth = {int(i): 2.0 + k * 0.01 for k, i in enumerate(order)}
     for i, (label, t, y, color) in enumerate(traces):
         ax.plot(t, y, lw=lw, color=color, label=label, zorder=depth[i])
-    _shade(ax, window)
-    return _finish(fig, ax, title, ylabel)
+
+
+def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.0,
+                   metrics_window=None) -> Figure:
+    """Variants' traces of one quantity: overlaid, or in small multiples on a shared time
+    axis (:func:`panel_layout`). ``traces`` are ``(label, t, y, colour)``; ``window`` is
+    shaded, ``metrics_window`` (default ``window``) is where the ripple is measured."""
+    traces = _merge_identical(traces)
+    panels = panel_layout(traces, window if metrics_window is None else metrics_window)
+    if len(panels) == 1:
+        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
+        _overlay(ax, traces, lw)
+        _shade(ax, window)
+        return _finish(fig, ax, title, ylabel)
+    fig = Figure(figsize=(FIGURE_WIDTH, 1.1 + 1.35 * len(panels)), dpi=PNG_DPI,
+                 layout="constrained")
+    sizes = [max(_size(traces[i][2]) for i in p) for p in panels]
+    same_scale = max(sizes) <= SPREAD_FOR_PANELS * max(min(sizes), 1e-300)
+    axes = fig.subplots(len(panels), 1, sharex=True, sharey=same_scale, squeeze=False)[:, 0]
+    for k, (ax, panel) in enumerate(zip(axes, panels)):
+        _overlay(ax, [traces[i] for i in panel], lw)
+        _shade(ax, window, label=k == 0)   # said once, in the legend
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+        if len(panel) == 1:
+            ax.text(0.005, 0.96, traces[panel[0]][0], transform=ax.transAxes, fontsize=7.5,
+                    va="top", ha="left", color=traces[panel[0]][3],
+                    bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
+    fig.supylabel(ylabel, fontsize=9)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig, skip={traces[p[0]][0] for p in panels if len(p) == 1})
+    return fig
+
+
+def _zero(data: np.ndarray, names) -> bool:
+    """True when every named column that ``data`` has is exactly zero."""
+    cols = [_column(data, n) for n in names]
+    return all(c is None or not np.any(c) for c in cols)
+
+
+def _all_zero(results: Mapping[str, np.ndarray], names) -> bool:
+    """True when the signals are identically zero in every variant that records them."""
+    recorded = [d for d in results.values() if any(_column(d, n) is not None for n in names)]
+    return bool(recorded) and all(_zero(d, names) for d in recorded)
 
 
 def run_figure_names(metrics: Metrics, plots: Plots | None = None) -> list[str]:
@@ -195,11 +370,17 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]", "_", name)
 
 
+#: The file :func:`plot_results` writes beside the figures: what was not drawn, and why
+#: (``{"omitted": [{"figure": ..., "signal": ..., "reason": ...}]}``).
+OMITTED_FILE = "omitted.json"
+
+
 def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                    labels: Mapping[str, str] | None = None,
                    plots: Plots | None = None,
                    captions: Mapping[str, str] | None = None,
-                   colors: Mapping[str, object] | None = None) -> list[tuple[str, Figure]]:
+                   colors: Mapping[str, object] | None = None,
+                   omitted: list | None = None) -> list[tuple[str, Figure]]:
     """The figures of a run, by file name.
 
     Parameters
@@ -217,20 +398,27 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
     colors : mapping, optional
         Variant name -> colour; default :func:`variant_colors` of ``results``' order, so
         that a variant has the same colour in every figure.
+    omitted : list, optional
+        Filled with ``{"figure", "signal", "reason"}`` of each figure (or panel) left out.
 
     Returns
     -------
     list of (str, Figure)
         ``(file name, figure)``: ``<error>_angle.png`` (``<error>_value.png`` for an error
-        that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (with a
-        window), ``torque_<signal>.png``; then ``<group>.png`` per ``[plots]`` group and
-        ``trajectory_3d.png``. Errors and torques whose sizes differ by more than
-        :data:`SPREAD_FOR_PANELS` times are drawn one panel per variant; the metrics
-        window is shaded; legends are outside the axes.
+        that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (where
+        the window's errors span less than :data:`WINDOW_ZOOM_FRACTION` of the whole
+        run's), ``torque_<signal>.png``; then ``<group>.png`` per ``[plots]`` group and
+        ``trajectory_3d.png``. An error whose reference and measured signal are zero in
+        every variant draws no figure, a group no panel for a signal that is zero in
+        every variant (``omitted`` says so). Traces that chatter, or would hide others,
+        get panels of their own (:func:`panel_layout`); traces that are the same sample
+        for sample are drawn once; the metrics window is shaded; one legend per figure,
+        above its axes.
     """
     labels = dict(labels or {})
     captions = dict(captions or {})
     colors = dict(colors) if colors is not None else variant_colors(results)
+    omitted = [] if omitted is None else omitted
     out: list[tuple[str, Figure]] = []
 
     def title(name: str, default: str) -> str:
@@ -247,13 +435,17 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
         what = "angle" if unit in ANGLE_UNITS else "value"
         window = metrics.window_of(sig)
         name = f"{sig.name}_{what}.png"
-        fig, ax = new_figure(8.2, 3.6)
-        ref_drawn = False
-        for label, t, ref, meas, color in pairs(sig):
-            if not ref_drawn:
-                ax.plot(t, ref * scale, "k--", lw=1.2, label="reference")
-                ref_drawn = True
-            ax.plot(t, meas * scale, lw=1.2, label=label, color=color)
+        if _all_zero(results, (sig.reference, sig.measured)):
+            omitted.append({"figure": name, "signal": sig.name,
+                            "reason": "zero in every variant"})
+            continue
+        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
+        measured = [(label, t, meas * scale, color) for label, t, _, meas, color in pairs(sig)]
+        for label, t, y, color in _merge_identical(measured):
+            ax.plot(t, y, lw=1.1, label=label, color=color)
+        ref = next(pairs(sig), None)
+        if ref is not None:   # on top, where it can be seen
+            ax.plot(ref[1], ref[2] * scale, "k--", lw=1.2, label="reference", zorder=5)
         _shade(ax, window)
         out.append((name, _finish(fig, ax, title(name, f"{sig.name}: {what}"),
                                   f"{what} ({unit})")))
@@ -265,80 +457,114 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                                          f"error ({unit})", window)))
 
         if window is not None:
-            # The metrics window on its own: the start transient would hide its scale.
             lo, hi = window
             inside = []
-            for label, t, ref, meas, color in pairs(sig):
+            for label, t, e, color in traces:
                 keep = (t >= lo) & (t <= hi)
-                inside.append((label, t[keep], (ref - meas)[keep] * scale, color))
+                inside.append((label, t[keep], e[keep], color))
             name = f"{sig.name}_error_window.png"
-            out.append((name, _traces_figure(
-                inside, title(name, f"{sig.name}: tracking error in the metrics window"),
-                f"error ({unit})")))
+            if _span(inside) < WINDOW_ZOOM_FRACTION * _span(traces):
+                # The metrics window on its own: the start transient would hide its scale.
+                out.append((name, _traces_figure(
+                    inside, title(name, f"{sig.name}: tracking error in the metrics window"),
+                    f"error ({unit})", metrics_window=window)))
+            else:
+                omitted.append({"figure": name, "signal": sig.name,
+                                "reason": "the whole-run figure shows the window at its "
+                                          "own scale"})
 
     for torque in metrics.torques:
         traces = [(labels.get(v, v), data["time"], col, colors.get(v))
                   for v, data in results.items()
                   if (col := _column(data, torque)) is not None]
         name = f"torque_{_safe(torque)}.png"
+        if _all_zero(results, (torque,)):
+            omitted.append({"figure": name, "signal": torque,
+                            "reason": "zero in every variant"})
+            continue
         out.append((name, _traces_figure(traces, title(name, f"control torque {torque}"),
-                                         "torque (N·m)", metrics.window, lw=1.0)))
+                                         "torque (N·m)", metrics.window, lw=0.8)))
     if plots is not None:
         for group in plots.groups:
             name = f"{group.name}.png"
-            out.append((name, _group_figure(results, group, labels, colors,
-                                            title(name, group.name))))
+            fig = _group_figure(results, group, labels, colors, title(name, group.name),
+                                omitted)
+            if fig is not None:
+                out.append((name, fig))
         if plots.trajectory:
-            out.append((TRAJECTORY_FIGURE, _trajectory_figure(
-                results, plots, labels, colors, title(TRAJECTORY_FIGURE, "3D trajectory"))))
+            if _all_zero(results, plots.trajectory):
+                omitted.append({"figure": TRAJECTORY_FIGURE, "signal": "trajectory",
+                                "reason": "zero in every variant"})
+            else:
+                out.append((TRAJECTORY_FIGURE, _trajectory_figure(
+                    results, plots, labels, colors, title(TRAJECTORY_FIGURE,
+                                                          "3D trajectory"))))
     return out
 
 
-def _group_figure(results, group: PlotGroup, labels, colors, title: str) -> Figure:
-    """One panel per signal, the variants overlaid on the reference (dashed)."""
-    n = len(group.signals)
-    fig = Figure(figsize=(8.2, 1.2 + 1.9 * n), dpi=110)
+def _group_figure(results, group: PlotGroup, labels, colors, title: str,
+                  omitted: list) -> Figure | None:
+    """One panel per signal, the variants overlaid on the reference (dashed); a signal
+    that is zero in every variant (its reference too) gets no panel, and a group of such
+    signals no figure."""
+    keep = []
+    for i, signal in enumerate(group.signals):
+        names = (signal,) + ((group.references[i],) if group.references else ())
+        if _all_zero(results, names):
+            omitted.append({"figure": f"{group.name}.png", "signal": signal,
+                            "reason": "zero in every variant"})
+        else:
+            keep.append(i)
+    if not keep:
+        return None
+    n = len(keep)
+    fig = Figure(figsize=(FIGURE_WIDTH, 1.2 + 1.55 * n), dpi=PNG_DPI, layout="constrained")
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     scale = UNITS[group.unit] if group.unit is not None else 1.0
     unit = f" ({group.unit})" if group.unit is not None else ""
-    for i, (ax, signal) in enumerate(zip(axes, group.signals)):
-        ref_drawn = False
-        for variant, data in results.items():
-            col = _column(data, signal)
-            if col is None:
-                continue
+    for ax, i in zip(axes, keep):
+        signal = group.signals[i]
+        traces = [(labels.get(v, v), data["time"], col * scale, colors.get(v))
+                  for v, data in results.items() if (col := _column(data, signal)) is not None]
+        for label, t, y, color in _merge_identical(traces):
+            ax.plot(t, y, lw=1.1, label=label, color=color)
+        for data in results.values():
             ref = _column(data, group.references[i]) if group.references else None
-            if ref is not None and not ref_drawn:
-                ax.plot(data["time"], ref * scale, "k--", lw=1.1,
+            if ref is not None:
+                ax.plot(data["time"], ref * scale, "k--", lw=1.1, zorder=5,
                         label=f"reference ({group.references[i]})")
-                ref_drawn = True
-            ax.plot(data["time"], col * scale, lw=1.1, label=labels.get(variant, variant),
-                    color=colors.get(variant))
+                break
         ax.set_ylabel(f"{signal}{unit}", fontsize=8)
+        ax.tick_params(labelsize=8)
         ax.grid(True, alpha=0.3)
-    _legend_outside(axes[0])
-    axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig)
     return fig
 
 
 def _trajectory_figure(results, plots: Plots, labels, colors, title: str) -> Figure:
-    """The 3D path (m) of every variant, with its reference (dashed)."""
-    fig = Figure(figsize=(7.6, 5.5), dpi=110)
+    """The 3D path (m) of every variant, with its reference (dashed, drawn last so that
+    paths on it do not hide it, its start and end marked)."""
+    fig = Figure(figsize=(FIGURE_WIDTH, 5.6), dpi=PNG_DPI, layout="constrained")
     ax = fig.add_subplot(projection="3d")
-    ref_drawn = False
     spans = []
+    traces, reference = [], None
     for variant, data in results.items():
         path = [_column(data, s) for s in plots.trajectory]
         if any(c is None for c in path):
             continue
         ref = [_column(data, s) for s in plots.trajectory_reference]
-        if ref and all(c is not None for c in ref) and not ref_drawn:
-            ax.plot(*ref, "k--", lw=1.1, label="reference")
-            ref_drawn = True
-        ax.plot(*path, lw=1.2, label=labels.get(variant, variant), color=colors.get(variant))
+        if ref and all(c is not None for c in ref) and reference is None:
+            reference = ref
+        traces.append((labels.get(variant, variant), data["time"], np.vstack(path),
+                       colors.get(variant)))
         spans.append([(float(np.nanmin(c)), float(np.nanmax(c))) for c in path])
+    for label, _, path, color in _merge_identical(traces):
+        ax.plot(*path, lw=2.4, alpha=0.75, label=label, color=color)
+    if reference is not None:
+        ax.plot(*reference, color="k", ls=(0, (4, 3)), lw=1.3, label="reference")
+        ax.scatter(*[[c[0], c[-1]] for c in reference], color="k", s=14, depthshade=False)
     if spans:
         # Equal scales on the three axes: a path is a shape, not three signals.
         lo = [min(s[i][0] for s in spans) for i in range(3)]
@@ -350,10 +576,9 @@ def _trajectory_figure(results, plots: Plots, labels, colors, title: str) -> Fig
     ax.set_xlabel(f"{plots.trajectory[0]} (m)", fontsize=8)
     ax.set_ylabel(f"{plots.trajectory[1]} (m)", fontsize=8)
     ax.set_zlabel(f"{plots.trajectory[2]} (m)", fontsize=8)
-    ax.set_title(title, fontsize=10)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.05, 1.0), frameon=False)
-    fig.tight_layout()
+    ax.tick_params(labelsize=7)
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig)
     return fig
 
 
@@ -361,18 +586,24 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
                  labels: Mapping[str, str] | None = None,
                  plots: Plots | None = None,
                  captions: Mapping[str, str] | None = None) -> list[Path]:
-    """Write the figures of :func:`result_figures` as PNG files into ``out_dir`` (cropped
-    to what is drawn, the legends outside the axes included).
+    """Write the figures of :func:`result_figures` as PNG files into ``out_dir``, at
+    :data:`PNG_DPI` (sharp at twice the width the report shows them), and
+    :data:`OMITTED_FILE`, what was left out and why.
 
     Returns
     -------
     list of Path
-        The files written.
+        The figures written.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fig in result_figures(results, metrics, labels, plots, captions):
-        fig.savefig(out_dir / name, bbox_inches="tight")
+    omitted: list = []
+    for name, fig in result_figures(results, metrics, labels, plots, captions,
+                                    omitted=omitted):
+        with atomic_writer(out_dir / name, "wb") as f:
+            fig.savefig(f, format="png")
         written.append(out_dir / name)
+    with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
+        json.dump({"omitted": omitted}, f, indent=1)
     return written

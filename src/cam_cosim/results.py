@@ -59,7 +59,7 @@ from .toml_writer import dump_scenario
 __all__ = [
     "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
     "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
-    "clear_previous_run", "RUN_FILES",
+    "clear_previous_run", "RUN_FILES", "run_stamp",
 ]
 
 #: First line of a CSV file holding an incomplete result.
@@ -269,6 +269,15 @@ def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
     return path
 
 
+def run_stamp() -> dict:
+    """When a run, sweep or tuning finished (UTC, ISO 8601) and with which cam-cosim:
+    ``{"finished_utc": ..., "cam_cosim_version": ...}``, for its files and its report."""
+    from . import __version__
+
+    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return {"finished_utc": now, "cam_cosim_version": __version__}
+
+
 def _write_text(path: Path, text: str) -> None:
     with atomic_writer(path, "w", encoding="utf-8") as f:
         f.write(text)
@@ -369,7 +378,7 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         for o in report.outcomes
     }
     summary_doc = {"scenario": system.name, "window_s": system.metrics.window,
-                   "unit": system.metrics.unit_label, "variants": summary}
+                   "unit": system.metrics.unit_label, **run_stamp(), "variants": summary}
     if interrupted:
         summary_doc["interrupted"] = True
     _write_text(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))

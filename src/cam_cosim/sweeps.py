@@ -15,10 +15,12 @@ output folder:
   the run in progress at Ctrl-C or SIGTERM, run again by ``--resume``), the wall time and
   every metric of ``[metrics]``. Values are written with ``repr`` (bit-exact).
 * ``summary.md`` -- per variant, the mean, percentiles and worst of each metric, the
-  failures, and where the ranking of the variants changes; ``plots/`` -- a heat map per
-  variant for a two-parameter grid, a line per variant for a one-parameter grid, grouped
-  bars for explicit points, box plots for Monte Carlo; ``report.html`` -- the summary and
-  the figures on one self-contained page (:mod:`cam_cosim.report`).
+  failures, and where the ranking of the variants changes; ``summary.json`` -- when it
+  finished and with which cam-cosim; ``plots/`` -- a box plot of every variant's score
+  over the points, and a heat map per variant for a two-parameter grid (and of the best
+  variant), a line per variant for a one-parameter grid, a heat map of every point and
+  variant for explicit points; ``report.html`` -- the summary and the figures on one
+  self-contained page (:mod:`cam_cosim.report`).
 
 The ranking score of a run is the sum of ``rank_by`` (RMSE by default) over the error
 signals reported in the ``[metrics]`` unit (errors with a unit of their own, such as a
@@ -50,7 +52,7 @@ from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
 from .progress import progress_bar
 from .report import sweep_report
-from .results import prepare_out_dir
+from .results import prepare_out_dir, run_stamp
 from .safe_io import folder_lock
 from .system import Distribution, Metrics, SweepSpec
 from .tuning_store import atomic_write, system_digest
@@ -58,7 +60,7 @@ from .variables import typed_value
 
 __all__ = ["sweep_points", "SweepTask", "PointResult", "SweepReport", "run_sweep",
            "metric_columns", "read_points", "read_sweep_settings", "summarize",
-           "target_distances",
+           "target_distances", "sweep_captions",
            "SETTINGS_FILE", "POINTS_FILE", "FORMAT"]
 
 SETTINGS_FILE = "sweep.json"
@@ -530,11 +532,55 @@ def _distance_map(data: dict, names, variants, labels):
                 fontsize=7, color="w")
     fig.colorbar(image, ax=ax, label="distance to the target (decades, best over the rest)")
     ax.set_title("distance to the target over the two axes that move it most", fontsize=9)
-    fig.tight_layout()
+    return fig
+
+
+def _annotate(ax, grid: np.ndarray, text) -> None:
+    """Each cell's value written in it (``text(i, k, value)``), if there are few enough
+    cells to read."""
+    if grid.size > 400:
+        return
+    for (i, k), s in np.ndenumerate(grid):
+        ax.text(k, i, text(i, k, s), ha="center", va="center", fontsize=7, color="w")
+
+
+def _boxplot(scores: np.ndarray, variants, labels, what: str):
+    """The spread of each variant's score over the points."""
+    from .plots import new_figure
+
+    fig, ax = new_figure(7.0, 3.8)
+    cols = [scores[:, j][np.isfinite(scores[:, j])] for j in range(len(variants))]
+    ax.boxplot(cols)   # tick labels set apart: boxplot's keyword was renamed in mpl 3.9
+    ax.set_xticks(range(1, len(variants) + 1), [labels.get(v, v) for v in variants],
+                  rotation=20 if len(variants) > 3 else 0, ha="right" if len(variants) > 3
+                  else "center", fontsize=8)
+    ax.set_ylabel(what)
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig
+
+
+def _points_heatmap(scores: np.ndarray, points, variants, labels, what: str):
+    """The score at every point (rows) for every variant (columns)."""
+    from .plots import new_figure
+
+    fig, ax = new_figure(7.0, min(9.0, 1.6 + 0.28 * len(points)))
+    image = ax.imshow(scores, aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(variants)), [labels.get(v, v) for v in variants], fontsize=8,
+                  rotation=20 if len(variants) > 3 else 0,
+                  ha="right" if len(variants) > 3 else "center")
+    if len(points) <= 60:
+        ax.set_yticks(range(len(points)), points, fontsize=7)
+    ax.set_ylabel("point")
+    _annotate(ax, scores, lambda i, k, s: "failed" if not np.isfinite(s) else f"{s:.3g}")
+    fig.colorbar(image, ax=ax, label=what)
     return fig
 
 
 def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: Path):
+    """The sweep's figures: a box plot of every variant's score over the points (two or
+    more points), and a heat map -- per variant over a two-parameter grid (with the best
+    variant at each grid point), or of every point and variant for explicit points --, or
+    a line per variant along a one-parameter grid. Captions: :func:`sweep_captions`."""
     from .plots import new_figure
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -555,12 +601,9 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
             ax.set_yticks(range(len(v1)), [f"{x:g}" for x in v1])
             ax.set_xlabel(n2)
             ax.set_ylabel(n1)
-            for (a, b), s in np.ndenumerate(grid):
-                ax.text(b, a, "failed" if not np.isfinite(s) else f"{s:.3g}", ha="center",
-                        va="center", fontsize=7, color="w")
+            _annotate(ax, grid, lambda a, b, s: "failed" if not np.isfinite(s) else f"{s:.3g}")
             fig.colorbar(image, ax=ax, label=what)
-            ax.set_title(f"{labels.get(v, v)}")
-            fig.tight_layout()
+            ax.set_title(f"{labels.get(v, v)}", fontsize=10)
             written.append((f"heatmap_{v}.png", fig))
         # Which variant is best where: the ranking's changes on the grid.
         fig, ax = new_figure(6.0, 4.6)
@@ -577,48 +620,62 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
             text = "all failed" if k < 0 else labels.get(variants[int(k)], variants[int(k)])
             ax.text(b, a, text, ha="center", va="center", fontsize=7)
         ax.set_title(f"best variant (lowest {what})", fontsize=9)
-        fig.tight_layout()
         written.append(("heatmap_best.png", fig))
     elif spec.mode == "grid" and len(spec.grid) == 1:
         (n1, v1), = spec.grid
-        fig, ax = new_figure()
+        fig, ax = new_figure(7.0, 3.8)
         for j, v in enumerate(variants):
             ax.plot(v1, scores[:, j], "o-", label=labels.get(v, v))
         ax.set_xlabel(n1)
+        ax.set_ylabel(what)
+        ax.grid(True, alpha=0.3)
+        fig.legend(loc="outside lower center", ncols=min(4, len(variants)), fontsize=8.5,
+                   frameon=False)
         written.append(("score.png", fig))
-    elif spec.mode == "montecarlo":
-        fig, ax = new_figure()
-        cols = [scores[:, j][np.isfinite(scores[:, j])] for j in range(len(variants))]
-        ax.boxplot(cols)   # tick labels set apart: boxplot's keyword was renamed in mpl 3.9
-        ax.set_xticks(range(1, len(variants) + 1), [labels.get(v, v) for v in variants])
-        written.append(("boxplot.png", fig))
-    else:
-        fig, ax = new_figure(max(7.0, 0.6 * len(data["points"]) * len(variants) / 2), 4.0)
-        width = 0.8 / len(variants)
-        x = np.arange(len(data["points"]))
-        for j, v in enumerate(variants):
-            ax.bar(x + (j - (len(variants) - 1) / 2) * width, scores[:, j], width,
-                   label=labels.get(v, v))
-        ax.set_xticks(x, data["points"], rotation=45, ha="right", fontsize=8)
-        written.append(("points.png", fig))
+    elif spec.mode != "montecarlo":
+        written.append(("heatmap_points.png", _points_heatmap(scores, data["points"],
+                                                              variants, labels, what)))
+    if len(data["points"]) > 1:
+        written.append(("boxplot.png", _boxplot(scores, variants, labels, what)))
     if "distances" in data:
         fig = _distance_map(data, names, variants, labels)
         if fig is not None:
             written.append(("heatmap_target_distance.png", fig))
     paths = []
     for name, fig in written:
-        ax = fig.axes[0]
-        if not name.startswith("heatmap_"):
-            ax.set_ylabel(what)
-            ax.grid(True, alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                          frameon=False)   # outside the data
-            ax.set_title(f"sweep: {what}")
-            fig.tight_layout()
-        fig.savefig(out_dir / name, bbox_inches="tight")
+        fig.savefig(out_dir / name)
         paths.append(out_dir / name)
     return paths
+
+
+def sweep_captions(files: Sequence[str], settings: Mapping | None = None) -> dict[str, str]:
+    """The captions the sweep page gives its figures (file name -> caption).
+
+    Parameters
+    ----------
+    files : sequence of str
+        The figure files of the folder's ``plots/``.
+    settings : mapping, optional
+        ``sweep.json`` (its ``rank_by`` and ``points``).
+    """
+    settings = settings or {}
+    rank_by = settings.get("rank_by", "rmse")
+    n = settings.get("points")
+    score = f"score: the sum of {rank_by} over the error signals, lower is better"
+    out = {
+        "boxplot.png": f"Box plot of each variant's score over the {n or ''} points".replace(
+            "  ", " ") + " (box: first to third quartile, line: median, whiskers: 1.5 "
+                         f"times the box; {score})",
+        "heatmap_points.png": f"Heat map of the score at every point and variant ({score})",
+        "heatmap_best.png": "Heat map of the best variant at each grid point",
+        "heatmap_target_distance.png": "Heat map of the distance to the [sweep] target "
+                                       "over the two axes that move it most",
+        "score.png": f"The score along the grid ({score})",
+    }
+    for name in files:
+        if name.startswith("heatmap_") and name not in out:
+            out[name] = f"Heat map of the score of {name[8:-4]} over the grid ({score})"
+    return {name: out[name] for name in files if name in out}
 
 
 # --------------------------------------------------------------------------- driver
@@ -792,6 +849,9 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
         data["distances"] = target_distances(rows, header, spec.target).reshape(
             len(data["points"]), len(wanted))
     atomic_write(out_dir / SUMMARY_FILE, text)
+    atomic_write(out_dir / "summary.json", json.dumps(
+        {**run_stamp(), "runs": len(jobs), "failed": sum(r[3] != STATUS_OK for r in rows)},
+        indent=2))
     report = SweepReport(out_dir=out_dir, jobs=len(jobs), done_before=done,
                          failed=sum(r[3] != STATUS_OK for r in rows), summary=text)
     if plots:

@@ -40,11 +40,12 @@ from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
+from .paper import convergence_caption
 from .plots import new_figure
 from .progress import progress_bar
 from .report import tune_report
 from .resolve import ResolvedSystem, Scenario
-from .results import prepare_out_dir
+from .results import prepare_out_dir, run_stamp
 from .safe_io import folder_lock
 from .statistics import compare_runs
 from .sweeps import sweep_points
@@ -409,12 +410,20 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                "algorithms": {}}
     robust = (f" Robust: each candidate scored on {_conditions_text(spec)}, aggregated as "
               f"{spec.aggregate}." if spec.conditions != "nominal" else "")
+    stamp = run_stamp()
+    summary.update(stamp)
+    window = (f"over {spec.window[0]:g}-{spec.window[1]:g} s" if spec.window is not None
+              else "over the whole run")
     lines = [f"# Tuning report: {system.name}", "",
-             f"Objective: {spec.objective} over window {spec.window or 'whole run'};{robust} "
+             f"Finished {stamp['finished_utc'].replace('T', ' ')} with cam-cosim "
+             f"{stamp['cam_cosim_version']}.", "",
+             f"Objective: {spec.objective.upper()} {window};{robust} "
              f"N = {spec.population}, T = {spec.iterations}, {spec.runs} runs, "
              f"seeds {spec.seed}..{spec.seed + spec.runs - 1}.", "",
-             "| algorithm | best | median of runs | worst of runs | evaluations/run | "
-             "penalised | stopped at cutoff | simulated fraction |",
+             "## Algorithms", "",
+             f"Per run: the mean over the {spec.runs} runs.", "",
+             "| algorithm | best | median of runs | worst of runs | evaluations per run | "
+             "penalised per run | stopped at cutoff per run | simulated fraction |",
              "|---|---|---|---|---|---|---|---|"]
     warnings: list[str] = []
     for alg, runs in report.runs.items():
@@ -428,9 +437,10 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                       "n_stopped": r.n_stopped, "simulated_fraction": r.simulated_fraction,
                       "wall_time_s": r.wall_time} for r in runs]}
         fraction = float(np.mean([r.simulated_fraction for r in runs]))
+        per_run = [f"{np.mean([getattr(r, k) for r in runs]):.4g}"
+                   for k in ("n_evaluations", "n_penalised", "n_stopped")]
         lines.append(f"| {alg} | {best.fun:.6g} | {np.median(funs):.6g} | {funs.max():.6g} | "
-                     f"{best.n_evaluations} | {sum(r.n_penalised for r in runs)} | "
-                     f"{sum(r.n_stopped for r in runs)} | {fraction:.3f} |")
+                     + " | ".join(per_run) + f" | {fraction:.3f} |")
         if not best.fun < spec.penalty:
             warnings.append(f"**Warning:** every {alg} candidate was penalised; "
                             f"tuned_{alg}.toml holds no usable result (see evaluations.csv).")
@@ -446,7 +456,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     lines += ["", "Penalised: failed runs (error, NaN); stopped at cutoff: runs ended once "
                   "they could no longer win (their values are lower bounds; not failures). "
                   "The iteration means in summary.json are over exact values only.",
-              "", "Best parameters (like the paper's Table 2):", "",
+              "", "## Best parameters", "", "The best run's (like the paper's Table 2):",
+              "",
               "| parameter | " + " | ".join(report.runs) + " |",
               "|---|" + "---|" * len(report.runs)]
     for i, name in enumerate(spec.names):
@@ -454,7 +465,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     comparisons = compare_runs({alg: [r.fun for r in runs] for alg, runs in report.runs.items()})
     if comparisons:
-        lines += ["", f"All runs compared (final {spec.objective} of each run; two-sided "
+        lines += ["", "## Algorithms compared", "",
+                  f"All runs compared (final {spec.objective} of each run; two-sided "
                       f"rank-sum test, p adjusted by Holm over the {len(comparisons)} "
                       f"comparisons; A12 = the probability that a run of the first ends "
                       f"lower than one of the second, 0.5 for no difference):", "",
@@ -467,7 +479,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     if per_condition:
         # The robust score's parts: the best candidate on each condition alone.
         labels = list(next(iter(per_condition.values())))
-        lines += ["", f"Best candidate on each condition alone ({spec.objective}; the score "
+        lines += ["", "## Conditions", "",
+                  f"Best candidate on each condition alone ({spec.objective}; the score "
                       f"is their {spec.aggregate}):", "",
                   "| condition | " + " | ".join(per_condition) + " |",
                   "|---|" + "---|" * len(per_condition)]
@@ -482,7 +495,7 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     (out / "report.md").write_text("\n".join(lines) + "\n")
     paper = system.paper
     _plot_convergence(report, out / "convergence.png",
-                      title=paper.caption("convergence.png") if paper is not None else None)
+                      title=convergence_caption(paper, list(report.runs)))
     tune_report(out)
     echo("\n".join(lines))
     echo(f"tuning results in {out} (open report.html)")
@@ -500,7 +513,7 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
         b = np.array([np.inf if h["best"] is None else h["best"] for h in run.history])
         return e, b
 
-    fig, ax = new_figure(7, 4)
+    fig, ax = new_figure(7.0, 3.9)
     for alg, runs in report.runs.items():
         # Runs of ABC record at different evaluation counts (scouts vary): put every run on
         # one grid, each value being the best found up to that evaluation.
@@ -522,6 +535,6 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
     ax.grid(True, which="both", alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, bbox_inches="tight")
+    fig.legend(loc="outside lower center", ncols=2 if len(report.runs) > 1 else 1,
+               fontsize=8.5, frameon=False)
+    fig.savefig(path)
