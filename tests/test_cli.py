@@ -37,7 +37,10 @@ def test_run_writes_results_and_the_resolved_scenario_reproduces_them(tmp_path, 
         assert (out / name).is_file(), name
     data, complete, _ = read_csv(out / "pid.csv")
     assert complete and data["time"][-1] == pytest.approx(1.5)
-    assert "RMSE" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "RMSE" in printed
+    assert max(len(line) for line in printed.splitlines()) <= 100   # a 100-column terminal
+    assert not (out / ".cam-cosim.lock").exists()   # the run ended: its lock is gone
 
     again = tmp_path / "again"
     assert main(["run", str(out / "scenario.resolved.toml"), "--out", str(again),

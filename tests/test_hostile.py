@@ -444,7 +444,7 @@ def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_
         (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text("x")
     clear_previous_run(tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim.lock", "notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]   # no lock left
 
 
 def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):

@@ -838,9 +838,55 @@ def test_override_problems(built, tmp_path):
     assert [p.key for p in problems] == ["--set"] * 4
     assert all(p.file == "command line" for p in problems)
     assert "unknown instance 'ghost'" in problems[0].message
-    assert "'instance.parameter=value'" in problems[1].message
-    assert "'instance.parameter=value'" in problems[2].message
+    assert "'[VARIANT:]instance.parameter=value'" in problems[1].message
+    assert "'[VARIANT:]instance.parameter=value'" in problems[2].message
     assert "missing value" in problems[3].message
+
+
+def test_a_variant_prefixed_override_sets_that_variant_only(built, tmp_path):
+    system = read_scenario(write(tmp_path, variants_text()),
+                           overrides=["pid_fast:ctrl1.kp=7", "ladrc:ctrl1.wo=50",
+                                      "ladrc:arm.m1=4.0"])
+    v = system.variants
+    assert v["pid_fast"].instances["ctrl1"].parameters["kp"] == 7
+    assert v["same_fmu"].instances["ctrl1"].parameters["kp"] == 10.0   # untouched
+    assert system.instances["ctrl1"].parameters["kp"] == 10.0
+    assert v["ladrc"].instances["ctrl1"].parameters == {"b0": 2.0, "wo": 50}
+    assert "wo" not in v["ladrc_1khz"].instances["ctrl1"].parameters
+    # A slot the variant keeps from the base becomes its own copy, the base untouched.
+    assert v["ladrc"].instances["arm"].parameters == {"m1": 4.0}
+    assert v["ladrc"].instances["arm"].fmu == "manipulator"
+    assert "arm" not in v["pid_fast"].instances and "m1" not in system.instances["arm"].parameters
+    origin = v["ladrc"].instances["arm"].origins["m1"]
+    assert (origin.file, origin.key) == ("command line", "--set ladrc:arm.m1")
+    # An unknown variant is named, with the closest one whatever its case.
+    problems = problems_of(write(tmp_path, variants_text()),
+                           overrides=["PID_FAST:ctrl1.kp=1", "nope:ctrl1.kp=1"])
+    problems = [p for p in problems if p.key == "--set"]
+    assert len(problems) == 2
+    assert "unknown variant 'PID_FAST'" in problems[0].message
+    assert "(did you mean 'pid_fast'?)" in problems[0].message
+    assert "variants: pid_fast, ladrc" in problems[1].message
+
+
+def test_a_variant_that_swaps_a_controller_is_labelled_by_its_fmu_unless_it_names_one(
+        built, tmp_path):
+    system = read_scenario(write(tmp_path, variants_text() + """
+[compare.pid]
+instances.ctrl1 = { fmu = "native:pid" }
+"""))
+    labels = {n: v.label for n, v in system.variants.items()}
+    assert labels["ladrc"] == "LADRC"                 # named: kept
+    assert labels["ladrc_1khz"] == "LADRC (ladrc_1khz)"   # swapped, unnamed: the new FMU's
+    assert labels["pid"] == "PID"                     # the variant is the FMU's name
+    assert labels["same_fmu"] is None and labels["base"] is None   # nothing swapped
+    from cam_cosim.scenario import swapped_label
+
+    assert swapped_label("mix", ["pid", "ladrc", "pid"]) == "PID + LADRC (mix)"
+    assert swapped_label("mine", [str(tmp_path / "my_ctrl.fmu")]) == "my_ctrl (mine)"
+    # A resolved variant's own file carries its label (and an SSP export).
+    assert system.with_variant("ladrc_1khz").simulation.label == "LADRC (ladrc_1khz)"
+    assert system.with_variant("ladrc_1khz").runnable()[0].label == "LADRC (ladrc_1khz)"
 
 
 def test_stop_override(built, tmp_path):

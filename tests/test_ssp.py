@@ -82,6 +82,12 @@ def test_an_exported_variant_runs_back_to_the_same_numbers_and_metrics(case_b, e
     toml_run = cam_cosim.run(case_b, "fntsmc_leso_hand", stop=STOP)
     ssp = cam_cosim.load_scenario(exported)
     assert list(ssp.variants) == ["base"]
+    # The annotation carries the variant's label and each instance's role.
+    assert ssp.labels["base"] == case_b.labels["fntsmc_leso_hand"] == "FNTSMC-LESO (hand)"
+    roles = {n: i.role for n, i in ssp.system.instances.items()}
+    assert roles == {"arm": "plant", "ref1": "references", "ref2": "references",
+                     "dist1": "disturbance", "dist2": "disturbance", "ctrl1": "control",
+                     "ctrl2": "control"}
     ssp_run = cam_cosim.run(ssp, stop=STOP)
     assert toml_run.complete and ssp_run.complete
     # Our annotation carries [record], [metrics], [plots] and [paper]: the SSP run records
@@ -117,6 +123,9 @@ def test_check_and_run_accept_an_ssp_and_export_wants_a_variant(exported, cli_ca
                  "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "base.csv").is_file()
     assert (tmp_path / "r" / "resolved" / "base.toml").is_file()
+    page = (tmp_path / "r" / "report.html").read_text()
+    assert "<td>control</td><td>ctrl1</td>" in page and "<td>other</td>" not in page
+    assert "FNTSMC-LESO (hand)" in page
     capsys.readouterr()
     out = tmp_path / "x.ssp"
     assert main(["export", str(SCENARIOS / "case_b_rigid.toml"), "-o", str(out)]) == 2

@@ -17,17 +17,19 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from . import api, interrupts
+from . import __version__, api, interrupts
 from .errors import CamCosimError, InputError, Problem, UsageError
-from .fmu_build import BUILTIN_FMUS, ensure_built
-from .fmu_catalog import FMU_SETS, in_set, parse_builtin
+from .fmu_build import BUILTIN_FMUS, cached_fmu, ensure_built
+from .fmu_catalog import FMU_SETS, cache_dir, in_set, parse_builtin
 from .fmu_files import model_description
 from .native_interface import fmu_set_of
 from .hosting import host_environment
+from .native_build import NoCompilerError
 from .report import write_report
 from .results import default_out_dir
-from .system import OPTIMIZERS
+from .system import OPTIMIZERS, TuneSpec
 from .scenario import load_scenario
+from .text import did_you_mean
 from .tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
 __all__ = ["main"]
@@ -40,11 +42,46 @@ def _warn(problems) -> None:
         print(f"warning: {w}", file=sys.stderr)
 
 
+#: About how long one built-in FMU takes to build, by set (s; measured on a 2-core
+#: machine under load: the nine native twins in 26 s, the nine pythonfmu FMUs in 4 s).
+BUILD_SECONDS = {"native": 3.0, "pythonfmu": 0.5}
+
+
+class _Builds:
+    """``build(name) -> Path`` for the scenario loader that says, once per FMU set, before
+    the first FMU that is not in the cache is built, that FMUs are being built."""
+
+    def __init__(self):
+        self.said: set[str] = set()
+
+    def announce(self, names) -> None:
+        """Say that the FMUs among ``names`` that are not cached are about to be built."""
+        todo: dict[str, int] = {}
+        for name in names:
+            builtin = parse_builtin(name)
+            try:
+                if builtin is not None and cached_fmu(name) is None:
+                    todo[builtin[0]] = todo.get(builtin[0], 0) + 1
+            except (NoCompilerError, OSError):
+                continue   # building says what is wrong
+        for fmu_set, n in todo.items():
+            if fmu_set not in self.said:
+                self.said.add(fmu_set)
+                each = BUILD_SECONDS.get(fmu_set, 1.0)
+                print(f"building the {fmu_set} FMUs (once: they are kept in {cache_dir()}; "
+                      f"about {each:g} s each)…", file=sys.stderr, flush=True)
+
+    def __call__(self, name: str):
+        self.announce([name])
+        return ensure_built(name)
+
+
 def _cmd_run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError.single("--workers", f"expected an integer >= 1, got {args.workers}")
     scenario = load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
-                             variants=args.variant, strict=args.strict, fmus=args.fmus)
+                             variants=args.variant, strict=args.strict, fmus=args.fmus,
+                             build=args.build)
     _warn(scenario.warnings)
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
@@ -52,7 +89,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None, fmus=args.fmus)
+    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None, fmus=args.fmus,
+                             build=args.build)
     _warn(scenario.warnings)
     system = scenario.system
     tune = ", [tune] table" if scenario.tuning is not None else ""
@@ -62,8 +100,9 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    built, problems = api.build_fmus(args.out, validate=args.validate,
-                                     fmus="native" if args.native else "pythonfmu")
+    fmu_set = "native" if args.native else "pythonfmu"
+    args.build.announce(in_set(n, fmu_set) for n in BUILTIN_FMUS)
+    built, problems = api.build_fmus(args.out, validate=args.validate, fmus=fmu_set)
     for name, path in built.items():
         print(f"{name:18s} {path}")
     if args.validate:
@@ -79,13 +118,14 @@ def _cmd_build(args) -> int:
 def _cmd_info(args) -> int:
     builtin = parse_builtin(args.fmu)
     if builtin is not None:
-        path = ensure_built(in_set(builtin[1], args.fmus or builtin[0]))
+        path = args.build(in_set(builtin[1], args.fmus or builtin[0]))
     else:
         path = Path(args.fmu)
         if not path.is_file():
-            raise UsageError.single("FMU", f"{args.fmu!r} is no file and not a built-in FMU "
-                                           f"(built-ins: {', '.join(BUILTIN_FMUS)}, also as "
-                                           f"native:NAME)")
+            hint = did_you_mean(args.fmu.rpartition(":")[2], BUILTIN_FMUS)
+            raise UsageError.single("FMU", f"{args.fmu!r} is no file and not a built-in FMU"
+                                           f"{hint} (built-ins: {', '.join(BUILTIN_FMUS)}, "
+                                           f"also as native:NAME)")
     md = model_description(path)
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {path})")
     print(f"  set: {fmu_set_of(md)}")
@@ -131,7 +171,8 @@ def _cmd_tune(args) -> int:
     if scenario_path is None:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [tune] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, run=False, tuning=True, fmus=args.fmus)
+    scenario = load_scenario(scenario_path, run=False, tuning=True, fmus=args.fmus,
+                             build=args.build)
     out = args.resume or args.out or default_out_dir(scenario.name, prefix="tune_")
     if args.resume is None and args.out is not None and (Path(out) / SETTINGS_FILE).exists():
         saved = read_settings(Path(out))
@@ -159,7 +200,7 @@ def _cmd_sweep(args) -> int:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [sweep] table, or --resume DIR")])
     scenario = load_scenario(scenario_path, stop=args.stop, variants=args.variant,
-                             fmus=args.fmus)
+                             fmus=args.fmus, build=args.build)
     _warn(scenario.warnings)
     if scenario.system.sweep is None:
         raise UsageError.single("SCENARIO", f"{scenario_path} has no [sweep] table")
@@ -180,7 +221,8 @@ def _cmd_animate(args) -> int:
 def _cmd_export(args) -> int:
     scenario = load_scenario(args.scenario, overrides=args.set or (),
                              variants=[args.variant] if args.variant else None,
-                             strict=args.strict, tuning=False, fmus=args.fmus)
+                             strict=args.strict, tuning=False, fmus=args.fmus,
+                             build=args.build)
     _warn(scenario.warnings)
     if args.variant is None and len(scenario.variants) > 1:
         raise UsageError.single("--variant", "the scenario has several variants ("
@@ -204,17 +246,20 @@ def _cmd_host_env(args) -> int:
     return EXIT_OK
 
 
-def _fmus_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--fmus", choices=FMU_SETS, default=None,
-                   help="the set the built-in FMU names mean: pythonfmu (the default) or "
-                        "native (their C twins: same results, no Python, much faster); "
-                        "replaces the scenario's [simulation] fmus")
+def _fmus_option(p: argparse.ArgumentParser, scenario: bool = True) -> None:
+    what = ("the set the scenario's built-in FMU names mean: pythonfmu or native (their C "
+            "twins: same results, no Python, much faster); replaces the scenario's "
+            "[simulation] fmus (default: that, else pythonfmu)" if scenario else
+            "the set a bare built-in name means: pythonfmu or native (default: pythonfmu; "
+            "native:NAME names a twin whatever this says)")
+    p.add_argument("--fmus", choices=FMU_SETS, default=None, help=what)
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cam-cosim",
         description="FMI 2.0 co-simulation of a cable-driven aerial manipulator.")
+    parser.add_argument("--version", action="version", version=f"cam-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("run", help="run a scenario and write CSV, metrics and plots",
@@ -223,10 +268,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--out", help="results folder (default results/<scenario>/<timestamp>/)")
     p.add_argument("--variant", action="append", metavar="NAME",
-                   help="run only this [compare] variant (repeatable)")
-    p.add_argument("--set", action="append", metavar="INST.PARAM=VALUE",
-                   help="override a parameter (repeatable)")
-    p.add_argument("--stop", type=float, metavar="T", help="override the stop time (s)")
+                   help="run only this [compare] variant (repeatable; default: every one)")
+    p.add_argument("--set", action="append", metavar="[VARIANT:]INST.PARAM=VALUE",
+                   help="override a parameter, in every variant or, with VARIANT:, in that "
+                        "one (repeatable; default: none)")
+    p.add_argument("--stop", type=float, metavar="T",
+                   help="override the stop time (s) (default: the scenario's)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     p.add_argument("--workers", type=int, default=None, metavar="N",
@@ -244,7 +291,7 @@ def _parser() -> argparse.ArgumentParser:
                        description="Validate syntax and schema, that every FMU exists and that "
                                    "every variable matches its model description, for every "
                                    "variant and the [tune] table.")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="scenario TOML file (or an .ssp package) to check")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
     p.set_defaults(func=_cmd_check)
@@ -253,7 +300,8 @@ def _parser() -> argparse.ArgumentParser:
                        description="Build (or take from the cache) every built-in FMU: the "
                                    "pythonfmu set, or with --native their C twins (needs a "
                                    "C compiler: $CC, cc or gcc).")
-    p.add_argument("--out", help="also copy the FMUs into this folder")
+    p.add_argument("--out", help="also copy the FMUs into this folder (default: only the "
+                                 "cache, $CAM_COSIM_CACHE or ~/.cache/cam-cosim)")
     p.add_argument("--native", action="store_true",
                    help="build the native (C) twins instead of the pythonfmu FMUs")
     p.add_argument("--validate", action="store_true",
@@ -263,29 +311,41 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="list an FMU's variables, units and causality",
                        description="Print the variables of an FMU file or built-in FMU name.")
     p.add_argument("fmu", help="a .fmu path or a built-in name (e.g. pid, native:pid)")
-    _fmus_option(p)
+    _fmus_option(p, scenario=False)
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("tune", help="tune FMU parameters with ISSA, SSA or ABC",
                        description="Tune the parameters named in the scenario's [tune] table.")
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [tune] table (not needed with --resume)")
-    p.add_argument("--algorithm", choices=OPTIMIZERS, default=None)
+    p.add_argument("--algorithm", choices=OPTIMIZERS, default=None,
+                   help="the optimizer (default: the scenario's [tune] algorithm, else "
+                        f"{TuneSpec.algorithm})")
     p.add_argument("--compare", metavar="ALGS",
                    help="comma-separated algorithms run on the same seeds, e.g. "
                         "issa,ssa,abc (one of " + ", ".join(OPTIMIZERS) + "; all on the "
-                        "budget N (T + 1) but abc_cycles, which runs T ABC cycles)")
-    p.add_argument("--population", type=int, default=None)
-    p.add_argument("--iterations", type=int, default=None)
-    p.add_argument("--runs", type=int, default=None, help="independent runs (seeds)")
-    p.add_argument("--seed", type=int, default=None, help="base seed")
-    p.add_argument("--workers", type=int, default=None,
+                        "budget N (T + 1) but abc_cycles, which runs T ABC cycles; "
+                        "default: --algorithm alone)")
+    p.add_argument("--population", type=int, default=None, metavar="N",
+                   help="population size N (default: the scenario's [tune] population, "
+                        f"else {TuneSpec.population})")
+    p.add_argument("--iterations", type=int, default=None, metavar="T",
+                   help="iterations T of each run (default: the scenario's [tune] "
+                        f"iterations, else {TuneSpec.iterations})")
+    p.add_argument("--runs", type=int, default=None,
+                   help="independent runs, run k on seed + k (default: the scenario's "
+                        f"[tune] runs, else {TuneSpec.runs})")
+    p.add_argument("--seed", type=int, default=None,
+                   help="base seed (default: the scenario's [tune] seed, else "
+                        f"{TuneSpec.seed})")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run evaluations on this Dask distributed scheduler "
-                        "(tcp://HOST:PORT)")
-    p.add_argument("--resume", metavar="DIR", help="continue an interrupted tuning run")
-    p.add_argument("--out", help="output folder")
+                        "(tcp://HOST:PORT; default: local workers)")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue an interrupted tuning run (default: start a new one)")
+    p.add_argument("--out", help="output folder (default results/<scenario>/tune_<time>/)")
     p.add_argument("--no-cutoff", action="store_true",
                    help="run every candidate to the end (same result, slower)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -299,21 +359,26 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [sweep] table (not needed with --resume)")
     p.add_argument("--out", help="output folder (default results/<scenario>/sweep_<time>/)")
-    p.add_argument("--resume", metavar="DIR", help="continue an interrupted sweep")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue an interrupted sweep (default: start a new one)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on this Dask distributed scheduler (tcp://HOST:PORT)")
+                   help="run on this Dask distributed scheduler (tcp://HOST:PORT; "
+                        "default: local workers)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--stop", type=float, metavar="T",
-                   help="override the stop time (s) of every run (windows are clipped)")
+                   help="override the stop time (s) of every run, windows clipped "
+                        "(default: the scenario's)")
     p.add_argument("--variant", action="append", metavar="NAME",
-                   help="sweep only this [compare] variant (repeatable)")
+                   help="sweep only this [compare] variant (repeatable; default: [sweep] "
+                        "variants, else every one)")
     p.add_argument("--samples", type=int, metavar="N",
-                   help="a Monte Carlo study: draw N points instead of [sweep] samples")
+                   help="a Monte Carlo study: draw N points (default: [sweep] samples)")
     p.add_argument("--points", type=int, metavar="N",
-                   help="a grid or explicit points: run only the first N points")
+                   help="a grid or explicit points: run only the first N points (default: "
+                        "every one)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_sweep)
 
@@ -321,15 +386,18 @@ def _parser() -> argparse.ArgumentParser:
                        description="Draw the quadrotor and its arm frame by frame from a "
                                    "folder written by `run`, as GIF or MP4 (needs ffmpeg).")
     p.add_argument("results", metavar="RESULTS_DIR", help="a folder written by `run`")
-    p.add_argument("--variant", metavar="NAME", help="the variant to draw (needed when the "
-                                                     "run has several)")
+    p.add_argument("--variant", metavar="NAME",
+                   help="the variant to draw (needed when the run has several; default: "
+                        "its only one)")
     p.add_argument("--out", help="output .gif or .mp4 (default "
                                  "RESULTS_DIR/animation_<variant>.gif)")
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulated seconds per video second (default 1: real time)")
-    p.add_argument("--quad", metavar="INSTANCE", help="the quadrotor instance, if several")
-    p.add_argument("--arm", metavar="INSTANCE", help="the manipulator instance, if several")
+    p.add_argument("--quad", metavar="INSTANCE",
+                   help="the quadrotor instance, if several (default: the only one)")
+    p.add_argument("--arm", metavar="INSTANCE",
+                   help="the manipulator instance, if several (default: the only one)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar over the frames (there is none without a terminal)")
     p.set_defaults(func=_cmd_animate)
@@ -344,9 +412,10 @@ def _parser() -> argparse.ArgumentParser:
                                    "left out.")
     p.add_argument("scenario", help="scenario TOML file (or an .ssp)")
     p.add_argument("--variant", metavar="NAME",
-                   help="the [compare] variant to export (needed when there are several)")
-    p.add_argument("--set", action="append", metavar="INST.PARAM=VALUE",
-                   help="override a parameter (repeatable)")
+                   help="the [compare] variant to export (needed when there are several; "
+                        "default: the only one)")
+    p.add_argument("--set", action="append", metavar="[VARIANT:]INST.PARAM=VALUE",
+                   help="override a parameter (repeatable; default: none)")
     p.add_argument("-o", "--out", required=True, metavar="OUT.ssp", help="the package")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
@@ -375,6 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
+    args.build = _Builds()   # says once per command that FMUs are being built
     try:
         with interrupts.handling():
             return args.func(args)

@@ -36,7 +36,8 @@ from .errors import BuildError
 from .fmu_catalog import (BUILTIN_FMUS, DEFAULT_FMU_SET, FmuSpec, cache_dir, fmu_sources_dir,
                           in_set, parse_builtin)
 
-__all__ = ["BUILTIN_FMUS", "FmuSpec", "build_fmu", "ensure_built", "build_all", "cache_dir",
+__all__ = ["BUILTIN_FMUS", "FmuSpec", "build_fmu", "ensure_built", "cached_fmu", "build_all",
+           "cache_dir",
            "fmu_sources_dir", "locate_fmu"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -153,18 +154,39 @@ def ensure_built(name_or_script: str | os.PathLike, cache: Path | None = None) -
     builtin = parse_builtin(name_or_script) if isinstance(name_or_script, str) else None
     if builtin is not None and builtin[0] == "native":
         return native_build.ensure_native(builtin[1], cache)
+    script, folder = _cache_folder(name_or_script, builtin, cache)
+    existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
+    if existing:
+        return existing[0]
+    return build_fmu(script, folder)
+
+
+def _cache_folder(name_or_script, builtin, cache: Path | None) -> tuple[Path, Path]:
+    """``(adapter script, its cache folder)`` of a pythonfmu FMU."""
     if builtin is not None:
         script = fmu_sources_dir() / BUILTIN_FMUS[builtin[1]].script
     else:
         script = Path(name_or_script)
     if not script.is_file():
         raise BuildError(f"no FMU source {script}")
-    key = _content_key(script)
-    folder = (cache or cache_dir()) / "fmus" / key
+    return script, (cache or cache_dir()) / "fmus" / _content_key(script)
+
+
+def cached_fmu(name_or_script: str | os.PathLike, cache: Path | None = None) -> Path | None:
+    """The FMU :func:`ensure_built` would return, if it is built already; None if it must
+    be built first (nothing is built here).
+
+    Parameters
+    ----------
+    name_or_script, cache
+        As for :func:`ensure_built`.
+    """
+    builtin = parse_builtin(name_or_script) if isinstance(name_or_script, str) else None
+    if builtin is not None and builtin[0] == "native":
+        return native_build.cached_native(builtin[1], cache)
+    _, folder = _cache_folder(name_or_script, builtin, cache)
     existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
-    if existing:
-        return existing[0]
-    return build_fmu(script, folder)
+    return existing[0] if existing else None
 
 
 def build_all(out_dir: str | os.PathLike | None = None,

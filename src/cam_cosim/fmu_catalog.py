@@ -24,7 +24,7 @@ from pathlib import Path
 from .errors import BuildError
 
 __all__ = ["BUILTIN_FMUS", "FmuSpec", "FMU_SETS", "DEFAULT_FMU_SET", "cache_dir",
-           "fmu_sources_dir", "parse_builtin", "in_set"]
+           "fmu_sources_dir", "parse_builtin", "in_set", "builtin_role"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -35,23 +35,36 @@ DEFAULT_FMU_SET = "pythonfmu"
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """A built-in FMU: its adapter script (in ``fmus/``) and what it is."""
+    """A built-in FMU: its adapter script (in ``fmus/``), what it is, the label of a
+    variant that swaps it in and names none, and its role in a system (the report's
+    profile)."""
 
     script: str
     summary: str
+    label: str
+    role: str
 
 
 #: Built-in FMUs by the name scenarios use.
 BUILTIN_FMUS: dict[str, FmuSpec] = {
-    "manipulator": FmuSpec("manipulator.py", "cable-driven 2-link arm plant, eq. (11)-(12)"),
-    "quadrotor": FmuSpec("quadrotor.py", "6-DOF quadrotor plant with X mixer, eq. (1)-(10)"),
-    "autopilot": FmuSpec("autopilot.py", "cascaded PID position/attitude autopilot"),
-    "pid": FmuSpec("pid.py", "joint PID with derivative filter and anti-windup"),
-    "ladrc": FmuSpec("ladrc.py", "joint LADRC (Gao's bandwidth parameterisation)"),
-    "fntsmc_leso": FmuSpec("fntsmc_leso.py", "joint FNTSMC with LESO, eq. (18)-(26)"),
-    "joint_reference": FmuSpec("joint_reference.py", "joint step / cycloidal reference"),
-    "flight_reference": FmuSpec("flight_reference.py", "take-off to hover reference"),
-    "disturbance": FmuSpec("disturbance.py", "cosine / seeded Gaussian / zero torque"),
+    "manipulator": FmuSpec("manipulator.py", "cable-driven 2-link arm plant, eq. (11)-(12)",
+                           "manipulator", "plant"),
+    "quadrotor": FmuSpec("quadrotor.py", "6-DOF quadrotor plant with X mixer, eq. (1)-(10)",
+                         "quadrotor", "plant"),
+    "autopilot": FmuSpec("autopilot.py", "cascaded PID position/attitude autopilot",
+                         "autopilot", "control"),
+    "pid": FmuSpec("pid.py", "joint PID with derivative filter and anti-windup", "PID",
+                   "control"),
+    "ladrc": FmuSpec("ladrc.py", "joint LADRC (Gao's bandwidth parameterisation)", "LADRC",
+                     "control"),
+    "fntsmc_leso": FmuSpec("fntsmc_leso.py", "joint FNTSMC with LESO, eq. (18)-(26)",
+                           "FNTSMC-LESO", "control"),
+    "joint_reference": FmuSpec("joint_reference.py", "joint step / cycloidal reference",
+                               "joint reference", "references"),
+    "flight_reference": FmuSpec("flight_reference.py", "take-off to hover reference",
+                                "flight reference", "references"),
+    "disturbance": FmuSpec("disturbance.py", "cosine / seeded Gaussian / zero torque",
+                           "disturbance", "disturbance"),
 }
 
 
@@ -98,3 +111,10 @@ def in_set(fmu: str, fmu_set: str) -> str:
     if fmu in BUILTIN_FMUS and fmu_set != DEFAULT_FMU_SET:
         return f"{fmu_set}:{fmu}"
     return fmu
+
+
+def builtin_role(fmu: str) -> str | None:
+    """The role of a built-in FMU (``"plant"``, ``"references"``, ``"disturbance"``,
+    ``"control"``) named as a scenario names it (``pid``, ``native:pid``); None for a file."""
+    builtin = parse_builtin(fmu)
+    return BUILTIN_FMUS[builtin[1]].role if builtin is not None else None

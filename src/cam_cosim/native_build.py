@@ -36,7 +36,7 @@ from .fmu_catalog import BUILTIN_FMUS, cache_dir, fmu_sources_dir
 
 __all__ = ["NoCompilerError", "CFLAGS", "find_compiler", "native_sources_dir",
            "native_available", "shared_library_suffix", "compile_shared_library",
-           "build_native", "ensure_native"]
+           "build_native", "ensure_native", "cached_native"]
 
 #: Compiler flags of every native FMU: C99, optimised, no fused multiply-add contraction.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
@@ -230,12 +230,29 @@ def ensure_native(name: str, cache: Path | None = None) -> Path:
     cache : Path, optional
         Cache root; default :func:`cam_cosim.fmu_build.cache_dir`.
     """
-    if name not in BUILTIN_FMUS:
-        raise BuildError(f"{name!r} is not a built-in FMU")
-    key = _content_key(name, find_compiler())
-    folder = (cache or cache_dir()) / "native" / key
+    folder = _cache_folder(name, cache)
     existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
     if existing:
         return existing[0]
     return build_native(name, folder)
+
+
+def _cache_folder(name: str, cache: Path | None) -> Path:
+    if name not in BUILTIN_FMUS:
+        raise BuildError(f"{name!r} is not a built-in FMU")
+    return (cache or cache_dir()) / "native" / _content_key(name, find_compiler())
+
+
+def cached_native(name: str, cache: Path | None = None) -> Path | None:
+    """The native twin :func:`ensure_native` would return, if it is built already (None:
+    it must be built first; nothing is built here).
+
+    Raises
+    ------
+    NoCompilerError
+        If there is no C compiler (the cache is keyed by the compiler).
+    """
+    folder = _cache_folder(name, cache)
+    existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
+    return existing[0] if existing else None
 

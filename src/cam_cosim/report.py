@@ -52,6 +52,7 @@ from . import __version__
 from .errors import UsageError
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note
 from .paper import CITATION, Paper, PaperValue, convergence_caption, derivation_text
+from .fmu_catalog import builtin_role
 from .system import UNITS, System
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
@@ -291,14 +292,15 @@ def _title(name: str, description: str) -> str:
 
 
 def _header(kind: str, name: str, description: str, meta: str,
-            paper: Paper | None) -> list[str]:
-    """What was run, when and with what; the paper; the description as prose."""
+            paper: Paper | None, beside: str = "") -> list[str]:
+    """What was run, when and with what; the paper (and what of it the page sets
+    ``beside`` ours); the description as prose."""
     out = [f"<p class=\"kind\">cam-cosim {_e(kind)} &middot; {_e(name)}</p>",
            f"<h1>{_e(_title(name, description))}</h1>",
            f"<p class=\"meta\">{meta}</p>"]
     if paper is not None:
-        out.append(f"<p class=\"cite\">Reproduces {_e(CITATION)}: the paper's values are set "
-                   "beside ours, its captions on our figures.</p>")
+        out.append(f"<p class=\"cite\">Reproduces {_e(CITATION)}"
+                   + (f": {_e(beside)}" if beside else "") + ".</p>")
     out += _description(description)
     return out
 
@@ -580,25 +582,13 @@ def _paper_rows(paper: Paper, variants: Mapping[str, Mapping]) -> list[str]:
 # --------------------------------------------------------------------------- run
 
 
-_ROLES = (
-    ("plant", ("manipulator", "quadrotor", "cable_manipulator", "aerial_manipulator")),
-    ("references", ("joint_reference", "flight_reference")),
-    ("disturbance", ("disturbance",)),
-    ("control", ("pid", "ladrc", "fntsmc_leso", "autopilot")),
-)
+#: The profile's roles, in its order.
+_ROLES = ("plant", "references", "disturbance", "control")
 
 
 def _role(inst) -> str:
     """An instance's role in the profile: its own ``role``, else its built-in FMU's."""
-    own = getattr(inst, "role", None)
-    if own:
-        return own
-    fmu = inst.fmu
-    name = fmu.rpartition(":")[2] if ":" in fmu and os.sep not in fmu else fmu
-    for role, names in _ROLES:
-        if name in names:
-            return role
-    return "other"
+    return inst.role or builtin_role(inst.fmu) or "other"
 
 
 def _params(parameters: Mapping) -> str:
@@ -621,7 +611,7 @@ def _profile(system: System) -> list[str]:
            f"{_e(system.metrics.unit_label)}.</p>"]
     rows = ["<table><tr><th>role</th><th>instance</th><th>FMU</th><th>step (s)</th>"
             "<th>parameters</th></tr>"]
-    order = [r for r, _ in _ROLES]
+    order = list(_ROLES)
     by_role = sorted(system.instances.items(),
                      key=lambda item: (order.index(_role(item[1]))
                                        if _role(item[1]) in order else len(order)))
@@ -887,7 +877,8 @@ def run_report(out_dir: str | os.PathLike) -> Path:
         body += _profile(system)
     body.append(sections.heading("Files"))
     body += _files(out_dir)
-    header = _header("run", name, description, meta, paper if has_paper else None)
+    header = _header("run", name, description, meta, paper if has_paper else None,
+                     "the paper's values are set beside ours, its captions on our figures")
     return _write(out_dir, _page(f"{name}: cam-cosim results", header, sections, body))
 
 
@@ -1025,7 +1016,8 @@ def tune_report(out_dir: str | os.PathLike) -> Path:
                      {"convergence.png": caption}, ("convergence.png",))
     body.append(sections.heading("Files"))
     body += _files(out_dir)
-    header = _header("tune", name, description, meta, paper if objectives else None)
+    header = _header("tune", name, description, meta, paper if objectives else None,
+                     "the paper's best objectives are set beside ours")
     return _write(out_dir, _page(f"tuning {name}: cam-cosim", header, sections, body))
 
 

@@ -56,7 +56,6 @@ Tune
 
 from __future__ import annotations
 
-import difflib
 import functools
 import json
 import math
@@ -73,7 +72,7 @@ from .observer import select_variables
 from .safe_io import input_file
 from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
-from .text import clip, printable
+from .text import clip, did_you_mean, printable
 from .toml_writer import toml_key
 from .fmu_files import model_description, optional_inputs
 from .variables import (Variable, VariableIndex, split_name, value_problem,
@@ -213,8 +212,7 @@ class Scenario:
 
 
 def _suggest(name: str, candidates: Iterable[str]) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=3)
-    return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+    return did_you_mean(name, candidates, n=3)
 
 
 def _is_number(value) -> bool:
@@ -463,8 +461,12 @@ def _check_parameters(r: _Resolution) -> None:
             origin = inst.origin(pname, r.file)
             var = variables.get(pname)
             if var is None:
+                every = origin.key.startswith("--set ") and ":" not in origin.key
                 r.err(origin.key, f"instance '{name}' has no variable '{pname}'"
-                      + _suggest(pname, variables), origin.file)
+                      + _suggest(pname, variables)
+                      + ("; --set VARIANT:INST.PARAM=VALUE sets a parameter in one variant "
+                         "only" if every and r.system.variant_name is not None else ""),
+                      origin.file)
                 continue
             msg = value_problem(var, value)
             if msg:

@@ -285,7 +285,8 @@ def folder_lock(folder: str | os.PathLike, key: str = "--out") -> Iterator[Path]
     """Hold a results folder for one run: a second run into it is refused meanwhile.
 
     The lock (``fcntl.flock`` on ``.cam-cosim.lock``) dies with its process, so a killed
-    run leaves no stale lock.
+    run leaves no stale lock; a run that ends removes the file (while it still holds the
+    lock: a run that opened the file meanwhile finds it gone and takes a new one).
 
     Raises
     ------
@@ -296,24 +297,45 @@ def folder_lock(folder: str | os.PathLike, key: str = "--out") -> Iterator[Path]
 
     folder = Path(folder)
     path = folder / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise UsageError.single(key, str(write_failure(path, exc))) from None
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise UsageError.single(key, str(write_failure(path, exc))) from None
+        if fcntl is None:
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise UsageError.single(key, f"{folder} is in use by another run"
+                                         f"{f' (process {holder})' if holder else ''}; "
+                                         "wait for it or choose another folder") from None
+        if _same_file(fd, path):
+            break
+        os.close(fd)   # the run before removed it as we took it: take the new one
     try:
         if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                try:
-                    holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
-                except OSError:
-                    holder = ""
-                raise UsageError.single(key, f"{folder} is in use by another run"
-                                             f"{f' (process {holder})' if holder else ''}; "
-                                             "wait for it or choose another folder") from None
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield folder
     finally:
+        try:
+            if fcntl is not None and _same_file(fd, path):
+                os.unlink(path)   # still held: no other run can hold this file now
+        except OSError:
+            pass   # a folder made read-only meanwhile keeps its lock file; harmless
         os.close(fd)   # releases the lock
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the file open as ``fd``."""
+    try:
+        a, b = os.fstat(fd), os.stat(path)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)

@@ -19,7 +19,6 @@ The schema is documented in ``docs/scenario_format.md`` and, key by key, in
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import re
@@ -30,7 +29,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .errors import Problem, ScenarioError
 from .fmu_build import BUILTIN_FMUS, ensure_built, locate_fmu
-from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set
+from .fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from .metrics import ERROR_METRICS, TORQUE_METRICS
 from .paper import Paper, parse_paper
 from .resolve import Scenario, resolve_scenario
@@ -40,11 +39,11 @@ from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRI
                      TUNE_CONDITIONS, UNITS, Connection, Distribution, ErrorSignal, Event,
                      Instance, Metrics, Origin, PlotGroup, Plots, Record, Simulation,
                      SweepSpec, System, TRAJECTORY_FIGURE, TuneSpec, Variant)
-from .text import describe
+from .text import describe, did_you_mean
 from .toml_writer import toml_key
 
 __all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
-           "TUNE_SCALES"]
+           "swapped_label", "TUNE_SCALES"]
 
 #: Search scales of a tuned parameter (``[lo, hi, "log"]``): uniform in the value or its log.
 TUNE_SCALES = ("linear", "log")
@@ -79,6 +78,8 @@ _SIMULATION_KEYS = {
     "algorithm": "one of " + ", ".join(repr(a) for a in ALGORITHMS),
     "time_grid": "one of " + ", ".join(repr(g) for g in TIME_GRIDS),
     "fmus": "the set of built-in FMUs, one of " + ", ".join(repr(s) for s in FMU_SETS),
+    "label": "a string: the label of this system's own run in tables and plots (default "
+             "'base'; [compare] variants have their own)",
 }
 _INSTANCE_KEYS = {
     "fmu": ("a built-in FMU name or a path to a .fmu file relative to the scenario (a "
@@ -86,6 +87,8 @@ _INSTANCE_KEYS = {
     "parameters": "an inline table of name = number, boolean or string",
     "parameters_file": "a path (relative to the scenario) to a TOML file of [INSTANCE] tables",
     "rate": "a positive integer (step every `rate` base steps)",
+    "role": "a string: the instance's role in the report's profile (plant, references, "
+            "disturbance, control, ...; default: its built-in FMU's, else 'other')",
 }
 _CONNECTION_KEYS = {
     "from": "an output 'instance.variable'",
@@ -241,8 +244,7 @@ def _table(p: _Problems, value: Any, key: str, allowed: Mapping[str, str],
         return None
     for name in value:
         if name not in allowed:
-            close = difflib.get_close_matches(name, list(allowed), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            hint = did_you_mean(name, allowed)
             p.add(_key(key, name),
                   f"unknown key{hint}; allowed keys: {', '.join(allowed)}")
     for name in required:
@@ -434,6 +436,7 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                         default="float", choices=TIME_GRIDS)
     fmus = _string(p, tbl, "fmus", key, _SIMULATION_KEYS["fmus"], default=DEFAULT_FMU_SET,
                    choices=FMU_SETS)
+    label = _string(p, tbl, "label", key, _SIMULATION_KEYS["label"], default=None)
     if fmus_override is not None:
         if fmus_override not in FMU_SETS:
             p.add("--fmus", f"expected {_SIMULATION_KEYS['fmus']}, got {fmus_override!r}")
@@ -454,14 +457,16 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                       stop=stop if stop is not None else 1.0,
                       step=step if step is not None else 1e-3,
                       algorithm=algorithm or "jacobi", stop_key=stop_key,
-                      time_grid=time_grid or "float", fmus=fmus or DEFAULT_FMU_SET), name
+                      time_grid=time_grid or "float", fmus=fmus or DEFAULT_FMU_SET,
+                      label=label), name
 
 
 class _Slot:
     """Intermediate form of one instance (or a variant's replacement of one)."""
 
     def __init__(self, fmu: str | None, fmu_path: Path | None, builtin: bool,
-                 parameters: dict, origins: dict, rate: int | None, key: str):
+                 parameters: dict, origins: dict, rate: int | None, key: str,
+                 role: str | None = None):
         self.fmu = fmu
         self.fmu_path = fmu_path
         self.builtin = builtin
@@ -469,12 +474,13 @@ class _Slot:
         self.origins = origins
         self.rate = rate
         self.key = key
+        self.role = role
 
     def instance(self, name: str) -> Instance:
         return Instance(name=name, fmu=self.fmu, fmu_path=self.fmu_path,
                         parameters=dict(self.parameters),
                         rate=1 if self.rate is None else self.rate, key=self.key,
-                        origins=dict(self.origins))
+                        origins=dict(self.origins), role=self.role)
 
 
 def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path, fmu_set: str
@@ -501,10 +507,22 @@ def _resolve_fmu(p: _Problems, value: str, key: str, base_dir: Path, fmu_set: st
         if problem is not None:
             p.add(key, problem)
             return None
-    p.add(key, f"missing FMU: {value!r} is neither a built-in FMU "
+    p.add(key, f"missing FMU: {value!r} is neither a built-in FMU"
+               f"{did_you_mean(value.rpartition(':')[2], BUILTIN_FMUS)} "
                f"({', '.join(sorted(BUILTIN_FMUS))}) nor an existing file (looked for "
-               f"{looked_for})")
+               f"{looked_for}{_relative_note(value, base_dir)})")
     return None
+
+
+def _relative_note(value: str, base_dir: Path) -> str:
+    """``"; paths in a scenario are relative to its folder, DIR"``, for a relative path
+    that was not found (a scenario copied elsewhere keeps its ``gains/...`` paths)."""
+    try:
+        relative = not Path(value).is_absolute()
+    except (TypeError, ValueError):
+        return ""
+    return (f"; paths in a scenario are relative to the scenario file's folder, {base_dir}"
+            if relative else "")
 
 
 def _parameters_from_file(p: _Problems, tbl: dict, key: str, slot_name: str,
@@ -518,7 +536,8 @@ def _parameters_from_file(p: _Problems, tbl: dict, key: str, slot_name: str,
         return {}, {}
     path, problem = input_file(base_dir / value, "parameters file")
     if problem is not None:
-        p.add(file_key, problem)
+        missing = not os.path.lexists(base_dir / value)
+        p.add(file_key, problem + (_relative_note(value, base_dir) if missing else ""))
         return {}, {}
     pf = p.for_file(str(path))
     doc = _read_toml(pf, path, "<file>", "parameters file")
@@ -594,9 +613,10 @@ def _slot(p: _Problems, value: Any, key: str, name: str, base_dir: Path,
     rate = _integer(p, tbl, "rate", key, _INSTANCE_KEYS["rate"], None, default=None)
     if "rate" in tbl and rate is None:
         ok = False
+    role = _string(p, tbl, "role", key, _INSTANCE_KEYS["role"], default=None)
     if not ok:
         return None
-    return _Slot(fmu, fmu_path, builtin, parameters, origins, rate, key)
+    return _Slot(fmu, fmu_path, builtin, parameters, origins, rate, key, role)
 
 
 def _instances(p: _Problems, doc: dict, base_dir: Path, out: ParsedScenario, fmu_set: str):
@@ -898,6 +918,7 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
             continue
         label = _string(p, vt, "label", key, _VARIANT_KEYS["label"], default=None)
         replaced: dict[str, _Slot] = {}
+        swapped: list[str] = []   # the FMUs the variant puts in place of the base's
         inst_tbl = vt.get("instances", {})
         ikey = _key(key, "instances")
         if not isinstance(inst_tbl, dict):
@@ -923,16 +944,48 @@ def _variants(p: _Problems, doc: dict, slots: dict[str, _Slot], names: set[str],
                 merged = _Slot(base.fmu, base.fmu_path, base.builtin,
                                {**base.parameters, **new.parameters},
                                {**base.origins, **new.origins},
-                               base.rate if new.rate is None else new.rate, skey)
+                               base.rate if new.rate is None else new.rate, skey,
+                               new.role or base.role)
             else:
                 # Another FMU: the old FMU's parameters mean nothing to it. The rate is a
                 # property of the slot (the sampling period), so it is kept.
                 merged = _Slot(new.fmu, new.fmu_path, new.builtin, dict(new.parameters),
                                dict(new.origins),
-                               base.rate if new.rate is None else new.rate, skey)
+                               base.rate if new.rate is None else new.rate, skey, new.role)
+                swapped.append(new.fmu)
             replaced[sname] = merged
-        result[vname] = (label, replaced)
+        result[vname] = (label if label is not None else swapped_label(vname, swapped),
+                         replaced)
     return result
+
+
+def swapped_label(variant: str, fmus: Sequence[str]) -> str | None:
+    """The label of a variant that names none: from the FMUs it swaps in (``"PID"`` for
+    the variant ``pid``, ``"PID (fast)"`` for ``fast``, ``"PID + LADRC (mixed)"``), so that
+    a PID variant is not labelled as the base's controller; None (its name) when it swaps
+    no FMU.
+
+    Parameters
+    ----------
+    variant : str
+        The variant's name.
+    fmus : sequence of str
+        The FMUs it puts in slots in place of the base's: built-in names (``pid``,
+        ``native:pid``) or paths of FMU files.
+    """
+    names: list[str] = []
+    said = {variant.lower()}   # names that make the variant's own name needless
+    for fmu in fmus:
+        builtin = parse_builtin(fmu)
+        name = BUILTIN_FMUS[builtin[1]].label if builtin is not None else Path(fmu).stem
+        if builtin is not None and builtin[1] == variant.lower():
+            said.add(name.lower())
+        if name not in names:
+            names.append(name)
+    if not names:
+        return None
+    text = " + ".join(names)
+    return text if text.lower() in said else f"{text} ({variant})"
 
 
 def _paper(p: _Problems, doc: dict, metrics: Metrics, variants: Mapping,
@@ -1252,10 +1305,13 @@ def _parse_value(text: str) -> Any:
     return text
 
 
-def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str]):
-    """``--set inst.param=value`` strings (or a mapping) as ``[(inst, param, value)]``,
-    and their problems, in the order given (file ``command line``, key ``--set``)."""
+def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str],
+               variants: Iterable[str] = ()):
+    """``--set [VARIANT:]inst.param=value`` strings (or a mapping) as ``[(variant, inst,
+    param, value)]`` (``variant`` None: every one), and their problems, in the order given
+    (file ``command line``, key ``--set``)."""
     p = _Problems("command line")
+    variants = list(variants)
     result = []
     if overrides is None:
         return result, p.items
@@ -1265,13 +1321,14 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
         items = [overrides]
     else:
         items = list(overrides)
+    form = "'[VARIANT:]instance.parameter=value'"
     for item in items:
         if isinstance(item, tuple):
             lhs, value, text = item
         else:
             text = item
             if not isinstance(text, str) or "=" not in text:
-                p.add("--set", f"expected 'instance.parameter=value', got {text!r}")
+                p.add("--set", f"expected {form}, got {text!r}")
                 continue
             lhs, rhs = text.split("=", 1)
             lhs = lhs.strip()
@@ -1279,21 +1336,55 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
                 p.add("--set", f"missing value in {text!r}")
                 continue
             value = _parse_value(rhs)
-        match = _SIGNAL.match(lhs)
+        variant, _, target = lhs.partition(":") if ":" in lhs.split(".", 1)[0] \
+            else ("", "", lhs)
+        variant = variant.strip() or None
+        match = _SIGNAL.match(target.strip())
         if not match:
-            p.add("--set", f"expected 'instance.parameter=value', got {text!r}")
+            p.add("--set", f"expected {form}, got {text!r}")
+            continue
+        if variant is not None and variant not in variants and not (
+                variant == "base" and not variants):
+            p.add("--set", f"unknown variant '{variant}' in {text!r}"
+                           f"{did_you_mean(variant, variants)}; variants: "
+                           f"{', '.join(variants) or 'none (the scenario has no [compare])'}")
             continue
         inst, param = match.groups()
         if inst not in names:
-            p.add("--set", f"unknown instance '{inst}' in {text!r}; instances: "
-                           f"{', '.join(sorted(names)) or '(none)'}")
+            p.add("--set", f"unknown instance '{inst}' in {text!r}{did_you_mean(inst, names)}; "
+                           f"instances: {', '.join(sorted(names)) or '(none)'}")
             continue
         if isinstance(value, (bool, str)) or (_is_number(value) and math.isfinite(value)):
-            result.append((inst, param, value))
+            result.append((None if variant == "base" else variant, inst, param, value))
         else:
-            p.add("--set", f"expected a finite number, boolean or string for {lhs}, got "
+            p.add("--set", f"expected a finite number, boolean or string for {target}, got "
                            f"{value!r}")
     return result, p.items
+
+
+def _apply_overrides(overridden, slots: dict[str, _Slot], variants: dict) -> None:
+    """Set each override in the slots it addresses: the base instance and that slot in
+    every variant, or, for ``VARIANT:``, that variant's slot only (a slot the variant does
+    not replace becomes its own copy of the base's)."""
+    for variant, inst, param, value in overridden:
+        origin = Origin("command line", f"--set {variant + ':' if variant else ''}"
+                                        f"{inst}.{param}")
+        if variant is None:
+            # An override addresses the slot, whatever FMU a variant puts in it: the user
+            # who runs `--variant pid --set ctrl1.kp=10` means the PID in slot ctrl1.
+            targets = [slots.get(inst)] + [r.get(inst) for _, r in variants.values()]
+        else:
+            replaced = variants[variant][1]
+            if inst not in replaced and inst in slots:
+                base = slots[inst]
+                replaced[inst] = _Slot(base.fmu, base.fmu_path, base.builtin,
+                                       dict(base.parameters), dict(base.origins), base.rate,
+                                       base.key, base.role)
+            targets = [replaced.get(inst)]
+        for slot in targets:
+            if slot is not None:
+                slot.parameters[param] = value
+                slot.origins[param] = origin
 
 
 # --------------------------------------------------------------------------- public API
@@ -1357,8 +1448,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
 
     for name in doc:
         if name not in _TOP_KEYS:
-            close = difflib.get_close_matches(name, list(_TOP_KEYS), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            hint = did_you_mean(name, _TOP_KEYS)
             p.add(_key("", name), f"unknown top-level key{hint}; allowed: "
                                   f"{', '.join(_TOP_KEYS)}")
     sim, name = _simulation(p, doc, stop, out, fmus)
@@ -1374,16 +1464,9 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     sweep = _sweep(p, doc, names, variants, out, metrics)
     paper = _paper(p, doc, metrics, variants, out)
 
-    overridden, problems = _overrides(overrides, names)
+    overridden, problems = _overrides(overrides, names, variants)
     p.items.extend(problems)
-    for inst, param, value in overridden:
-        origin = Origin("command line", f"--set {inst}.{param}")
-        # An override addresses the slot, whatever FMU a variant puts in it: the user who
-        # runs `--variant pid --set ctrl1.kp=10` means the PID in slot ctrl1.
-        for slot in [slots.get(inst)] + [r.get(inst) for _, r in variants.values()]:
-            if slot is not None:
-                slot.parameters[param] = value
-                slot.origins[param] = origin
+    _apply_overrides(overridden, slots, variants)
 
     # Clip to a --stop that makes a horizon (one that does not is the resolver's problem).
     if stop is not None and "simulation" not in out.incomplete and sim.stop > sim.start:

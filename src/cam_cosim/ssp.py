@@ -12,10 +12,12 @@ the Open Simulation Platform's ``osp:FixedStepAlgorithm`` (``baseStepSize``,
 ``numWorkerThreads="0"``: libcosim's serial configuration) with ``osp:StepSizeHint`` on each
 component that steps slower than the base step; and ``org.cam-cosim``'s ``cam:Algorithm``
 (``jacobi`` or ``gauss-seidel``, and the time grid when it is not the default), which
-other tools ignore. An ``org.cam-cosim.scenario`` annotation holds, as TOML text in a
-``cam:Scenario`` element, the tables SSP has no place for -- ``[record]``, ``[metrics]``,
-``[plots]`` and ``[paper]`` -- so that ``run`` of our own export records, measures and
-reports as the TOML did. Events, variants, ``[tune]`` and ``[sweep]`` are left out.
+other tools ignore; ``org.cam-cosim.run``'s ``cam:Run`` holds the exported variant's label
+and each component's ``cam:Component`` its role (plant, control...), so that the report
+of a run of the package keeps them. An ``org.cam-cosim.scenario`` annotation holds, as
+TOML text in a ``cam:Scenario`` element, the tables SSP has no place for -- ``[record]``,
+``[metrics]``, ``[plots]`` and ``[paper]`` -- so that ``run`` of our own export records,
+measures and reports as the TOML did. Events, variants, ``[tune]`` and ``[sweep]`` are left out.
 
 **Import** (``cam-cosim run FILE.ssp``, :func:`read_ssp_document`) reads an SSP 1.0 subset --
 FMU components, connectors, connections with linear transformations, parameter bindings
@@ -48,6 +50,7 @@ from typing import TYPE_CHECKING
 from .errors import FmuFileError, Problem, UsageError
 from .fmu_files import extract_fmu, fmu_digest, model_description
 from .paper import paper_for_variant
+from .fmu_catalog import builtin_role
 from .safe_io import new_file_mode, write_failure
 from .toml_writer import dump_document, scenario_document
 
@@ -71,6 +74,8 @@ OSP_TYPE = "com.opensimulationplatform"
 CAM_TYPE = "org.cam-cosim"
 #: Our annotation of the scenario tables SSP has no place for (one element per annotation).
 CAM_SCENARIO_TYPE = "org.cam-cosim.scenario"
+#: Our annotation of the exported variant's run (its label).
+CAM_RUN_TYPE = "org.cam-cosim.run"
 
 #: The scenario tables our ``cam:Scenario`` annotation carries (SSP has no place for them).
 CARRIED_TABLES = ("record", "metrics", "plots", "paper")
@@ -167,10 +172,16 @@ def system_structure(resolved: ResolvedSystem, fmu_names: dict[str, str]) -> ET.
                 var = resolved.index.variable(f"{name}.{pname}")
                 param = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
                 _value_element(param, var.type, value)
-        if inst.rate != 1:
+        role = inst.role or builtin_role(inst.fmu)
+        if inst.rate != 1 or role is not None:
             notes = ET.SubElement(comp, _q("ssd", "Annotations"))
+        if inst.rate != 1:
             note = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": OSP_TYPE})
             ET.SubElement(note, _q("osp", "StepSizeHint"), {"value": _num(inst.rate * sim.step)})
+        if role is not None:
+            # The report's profile keeps the role once the FMU is a file of the package.
+            note = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": CAM_TYPE})
+            ET.SubElement(note, _q("cam", "Component"), {"role": role})
     if system.connections:
         conns = ET.SubElement(ssd_system, _q("ssd", "Connections"))
         for c in system.connections:
@@ -195,6 +206,13 @@ def system_structure(resolved: ResolvedSystem, fmu_names: dict[str, str]) -> ET.
     ET.SubElement(cam, _q("cam", "Algorithm"), {
         "name": sim.algorithm, "step": _num(sim.step),
         **({} if sim.time_grid == "float" else {"timeGrid": sim.time_grid})})
+    if sim.label is not None:
+        # The variant exported: its run is labelled as the scenario's was (an annotation
+        # of its own: SSP's holds one element).
+        run = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": CAM_RUN_TYPE})
+        ET.SubElement(run, _q("cam", "Run"), {"label": sim.label,
+                                              **({"variant": system.variant_name}
+                                                 if system.variant_name else {})})
     ET.indent(root)
     # After indenting: the TOML text is kept as written, its newlines included.
     if system.paper is not None:
@@ -479,6 +497,10 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
             elif kind == CAM_SCENARIO_TYPE:
                 for carried in note.iter(_q("cam", "Scenario")):
                     _carried_tables(r, carried, doc, keys)
+            elif kind == CAM_RUN_TYPE:
+                for run in note.iter(_q("cam", "Run")):
+                    if run.get("label"):
+                        sim["label"] = run.get("label")
             elif kind == CAM_TYPE:
                 for alg in note.iter(_q("cam", "Algorithm")):
                     algorithm = alg.get("name")
@@ -564,6 +586,9 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
             value = _float_attr(r, note, "value", f"{ckey}/osp:StepSizeHint")
             if value is not None:
                 hints[cname] = value
+        for note in comp.iter(_q("cam", "Component")):
+            if note.get("role"):
+                table["role"] = note.get("role")
         doc["instances"][cname] = table
         if keys is not None:
             keys[f"instances.{cname}"] = f"System/Elements/ssd:Component[{cname}]"

@@ -126,6 +126,9 @@ class Simulation:
     and step sizes ``r*step``; ``"nanoseconds"``, libcosim's integer-nanosecond clock,
     ``t_k = (start_ns + k*step_ns) / 1e9`` and ``(r*step_ns) / 1e9``, so that a run can be
     compared with libcosim's bit for bit (start and step must be whole nanoseconds).
+
+    ``label`` is the label of the system's own run (a scenario without ``[compare]``, a
+    resolved variant, an SSP export): in tables and legends, ``base`` when None.
     """
 
     start: float = 0.0
@@ -135,6 +138,7 @@ class Simulation:
     stop_key: str = field(default="simulation.stop", compare=False)
     time_grid: str = "float"
     fmus: str = "pythonfmu"
+    label: str | None = field(default=None, compare=False)
 
     @property
     def n_steps(self) -> int:
@@ -165,6 +169,9 @@ class Instance:
     origins : Mapping[str, Origin]
         Per parameter, where its value was written (default: ``key.parameters.NAME`` of
         the system's file).
+    role : str or None
+        Its role in the report's profile (``plant``, ``control``...); None: that of its
+        built-in FMU (:func:`cam_cosim.fmu_catalog.builtin_role`).
     """
 
     name: str
@@ -174,6 +181,7 @@ class Instance:
     rate: int = 1
     key: str = field(default="", compare=False)
     origins: Mapping[str, Origin] = field(default_factory=dict, compare=False)
+    role: str | None = field(default=None, compare=False)
 
     @property
     def table_key(self) -> str:
@@ -549,8 +557,11 @@ class System:
         instances.update(variant.instances)
         # The paper's values of this variant are now those of the system's only one.
         paper = None if self.paper is None else paper_for_variant(self.paper, variant.name)
+        # Its label goes with it: the system's own run (resolved/<variant>.toml, an SSP
+        # export) is labelled as the variant was.
+        simulation = replace(self.simulation, label=variant.label or variant.name)
         return replace(self, instances=instances, variants={}, variant_name=variant.name,
-                       paper=paper)
+                       paper=paper, simulation=simulation)
 
     def runnable(self, names: Sequence[str] | None = None) -> list[Variant]:
         """The variants a run runs: those named, else every ``[compare]`` variant, else the
@@ -559,7 +570,7 @@ class System:
         Unknown names are not checked here (see :func:`cam_cosim.resolve.resolve_scenario`).
         """
         if not self.variants:
-            return [Variant(name="base", instances={}, label="base")]
+            return [Variant(name="base", instances={}, label=self.simulation.label or "base")]
         if not names:
             return list(self.variants.values())
         return [self.variants[n] for n in names if n in self.variants]

@@ -9,9 +9,11 @@ long text and says how long it was (``…(52428800 characters)``).
 
 from __future__ import annotations
 
+import difflib
 import re
+from typing import Iterable
 
-__all__ = ["printable", "clip", "QUOTE_CHARS", "MAX_PROBLEMS"]
+__all__ = ["printable", "clip", "describe", "did_you_mean", "QUOTE_CHARS", "MAX_PROBLEMS"]
 
 #: Characters of a value quoted in a message.
 QUOTE_CHARS = 200
@@ -55,3 +57,27 @@ def describe(value: object) -> str:
     if isinstance(value, dict):
         return "a table"
     return type(value).__name__  # dates and times, which TOML also has
+
+
+def did_you_mean(name: str, candidates: Iterable[str], n: int = 1) -> str:
+    """``" (did you mean 'pid'?)"``: the closest of ``candidates`` to ``name``, matched
+    without regard to case (``PID`` finds ``pid``), or ``""`` when none is close.
+
+    Parameters
+    ----------
+    name : str
+        What the user wrote.
+    candidates : iterable of str
+        What is there.
+    n : int
+        How many to suggest at most.
+    """
+    by_lower: dict[str, str] = {}
+    for c in candidates:
+        by_lower.setdefault(str(c).lower(), str(c))
+    key = str(name).lower()
+    close = [by_lower[key]] if key in by_lower else [
+        by_lower[c] for c in difflib.get_close_matches(key, list(by_lower), n=n)]
+    if not close:
+        return ""
+    return f" (did you mean {', '.join(repr(c) for c in close[:n])}?)"

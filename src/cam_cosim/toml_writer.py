@@ -83,7 +83,8 @@ def _instance_doc(inst: Instance) -> dict:
     fmu = inst.fmu
     if parse_builtin(fmu) is None and inst.fmu_path is not None:
         fmu = str(inst.fmu_path)
-    return {"fmu": fmu, "rate": inst.rate, "parameters": dict(inst.parameters)}
+    return {"fmu": fmu, "rate": inst.rate, "parameters": dict(inst.parameters),
+            **({} if inst.role is None else {"role": inst.role})}
 
 
 def _unit_name(metrics: Metrics) -> str:
@@ -130,7 +131,8 @@ def scenario_document(system: System) -> dict[str, Any]:
         "simulation": {"name": system.name, "start": sim.start, "stop": sim.stop,
                        "step": sim.step, "algorithm": sim.algorithm,
                        **({} if sim.time_grid == "float" else {"time_grid": sim.time_grid}),
-                       **({} if sim.fmus == DEFAULT_FMU_SET else {"fmus": sim.fmus})},
+                       **({} if sim.fmus == DEFAULT_FMU_SET else {"fmus": sim.fmus}),
+                       **({} if sim.label is None else {"label": sim.label})},
         "instances": {n: _instance_doc(i) for n, i in system.instances.items()},
         "connections": [{"from": c.source, "to": c.target, "gain": c.gain,
                          "offset": c.offset} for c in system.connections],

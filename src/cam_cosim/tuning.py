@@ -415,7 +415,7 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     window = (f"over {spec.window[0]:g}-{spec.window[1]:g} s" if spec.window is not None
               else "over the whole run")
     lines = [f"# Tuning report: {system.name}", "",
-             f"Finished {stamp['finished_utc'].replace('T', ' ')} with cam-cosim "
+             f"Finished {stamp['finished_utc'][:16].replace('T', ' ')} UTC with cam-cosim "
              f"{stamp['cam_cosim_version']}.", "",
              f"Objective: {spec.objective.upper()} {window};{robust} "
              f"N = {spec.population}, T = {spec.iterations}, {spec.runs} runs, "
