@@ -41,6 +41,7 @@ def test_a_parallel_run_writes_the_files_and_numbers_of_a_serial_one(session_cac
         doc = json.loads((folder / "metrics.json").read_text())
         for v in doc["variants"].values():
             assert v.pop("wall_time_s") > 0
+        assert doc.pop("finished_utc") and doc.pop("cam_cosim_version")   # when, with what
         return doc
 
     assert numbers(serial) == numbers(parallel)

@@ -198,7 +198,8 @@ def test_a_sweep_is_the_same_on_one_or_two_workers_and_resumes_to_the_same(tmp_p
     assert (tmp_path / "one" / "summary.md").read_text() == \
         (tmp_path / "two" / "summary.md").read_text()
     assert {p.name for p in one.plots} == {"heatmap_fntsmc_leso_hand.png",
-                                           "heatmap_pid_hand.png", "heatmap_best.png"}
+                                           "heatmap_pid_hand.png", "heatmap_best.png",
+                                           "boxplot.png"}
     # Interrupted: three runs done and a line cut short; resuming ends with the same file.
     lines = (tmp_path / "one" / "points.csv").read_text().splitlines(keepends=True)
     part = tmp_path / "part"
@@ -333,4 +334,6 @@ def test_cli_sweep_tried_small_stop_variant_samples_and_points(tmp_path, cli_cac
                  "--points", "3"]) == 0
     header, rows = sw.read_points(out / "points.csv")
     assert [r[1] for r in rows] == ["g0000", "g0001", "g0002"]
-    assert (out / "plots" / "points.png").is_file()     # the first points are no grid
+    # The first points are no grid: a heat map of the points and variants, and a box plot.
+    assert (out / "plots" / "heatmap_points.png").is_file()
+    assert (out / "plots" / "boxplot.png").is_file()

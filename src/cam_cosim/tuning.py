@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import textwrap
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -534,7 +535,7 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
     ax.set_ylabel(f"best objective ({report.spec.objective})")
     ax.grid(True, which="both", alpha=0.3)
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(textwrap.fill(title, 80), fontsize=10)   # a long caption on two lines
     fig.legend(loc="outside lower center", ncols=2 if len(report.runs) > 1 else 1,
                fontsize=8.5, frameon=False)
     fig.savefig(path)
