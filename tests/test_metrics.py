@@ -375,7 +375,7 @@ def test_limit_cycle_passes_smooth_noisy_and_decaying_torques():
     # below the floor: a sustained but tiny cycle is not flagged
     assert mt.limit_cycle(t, 0.05 * np.sin(2 * np.pi * 22.0 * t), window) is None
     # a broadband response of a resonance to held noise: large ripple, not a cycle
-    for seed, zeta in ((3, 0.2), (4, 0.1), (5, 0.05)):
+    for seed, zeta in ((3, 0.2), (4, 0.1), (5, 0.05), (6, 0.02)):
         noisy = _resonance_driven_by_held_noise(t, zeta=zeta, seed=seed)
         assert mt.torque_ripple(t, noisy, window) > mt.LIMIT_CYCLE_MIN_RIPPLE
         assert mt.limit_cycle(t, noisy, window) is None
@@ -414,6 +414,12 @@ def test_the_table_and_the_flag_say_which_variant_cycles():
     note = mt.limit_cycle_note(cycling["torques"]["c.tau"])
     assert note.startswith("limit cycle 20 Hz, ripple 4") and "at the limit" in note
     assert mt.limit_cycle_note(calm["torques"]["c.tau"]) is None
+    # no cycle, but at the limit a fifth of the time: flagged as such
+    assert mt.limit_cycle_note({"limit_cycle_hz": math.nan, "ripple_rms": 4.7,
+                                "saturated_fraction": 0.2}) == \
+        "at the limit 20 % of the time, ripple 4.7 N m"
+    assert mt.limit_cycle_note({"limit_cycle_hz": math.nan, "ripple_rms": 1.0,
+                                "saturated_fraction": 0.05}) is None
     lines = mt.format_table({"calm": calm, "cycling": cycling}).splitlines()
     flags = [line for line in lines if line.startswith("LIMIT CYCLE")]
     assert len(flags) == 1 and "cycling: c.tau limit cycle 20 Hz" in flags[0]

@@ -464,6 +464,17 @@ def test_outputs_and_tuned_parameter_file_drive_a_scenario(case, reference, tmp_
 
     best = report.best("issa")
     tuned = out / "tuned_issa.toml"
+    # the file says what produced it: scenario, control step, seed, budget, objective
+    import tomllib
+    from cam_cosim.toml_writer import PROVENANCE_TABLE
+    prov = tomllib.loads(tuned.read_text())[PROVENANCE_TABLE]
+    assert prov["scenario"] == "case_a_short"
+    assert prov["algorithm"] == "issa" and prov["seed"] == best.seed
+    assert prov["seeds"] == [r.seed for r in report.runs["issa"]]
+    assert (prov["population"], prov["iterations"]) == (spec.population, spec.iterations)
+    assert prov["evaluations"] == best.n_evaluations and prov["value"] == best.fun
+    assert prov["objective"] == spec.objective
+    assert prov["step_s"] == 1e-3       # the scenario's step; the controllers' rate is 1
     # The tuned file holds only the tuned gains; mbar (not tuned) stays inline.
     text = scenario_text(
         ctrl1=f'parameters_file = "{tuned}"\nparameters = {{ mbar = 0.029, k2 = 5.0 }}',

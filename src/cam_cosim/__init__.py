@@ -16,12 +16,13 @@ Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` fo
 :class:`SimulationError` for a failed run.
 """
 
+# Before the imports: modules that record the version (tuning provenance) import it.
+__version__ = "0.1.0"
+
 from .api import (RunReport, Scenario, SweepReport, TuneReport, VariantOutcome, animate,
                   build_fmus, export_ssp, load_scenario, run, run_scenario, sweep, tune)
 from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
                      SimulationError, UsageError)
-
-__version__ = "0.1.0"
 
 __all__ = [
     "load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate", "export_ssp",

@@ -427,12 +427,14 @@ RIPPLE_CUTOFF_HZ = 5.0
 
 #: :func:`limit_cycle`: the smallest ripple (the torque's unit, N m) called a limit cycle;
 #: the lag (s) at which its phase must still be coherent, and the least normalised
-#: autocorrelation there; the least ratio of the ripple of the window's second half to that
-#: of its first half (a cycle persists, a transient decays).
+#: autocorrelation there; the half-width (Hz) of the band around its frequency whose
+#: envelope is measured, and the largest coefficient of variation of that envelope (a cycle
+#: keeps its amplitude; a resonance driven by noise does not).
 LIMIT_CYCLE_MIN_RIPPLE = 0.1
 LIMIT_CYCLE_LAG_S = 0.2
 LIMIT_CYCLE_COHERENCE = 0.35
-LIMIT_CYCLE_PERSISTENCE = 0.5
+LIMIT_CYCLE_BAND_HZ = 3.0
+LIMIT_CYCLE_ENVELOPE_CV = 0.4
 
 
 def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
@@ -606,8 +608,8 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None
     """A sustained, phase-coherent oscillation of a signal over the window, if it holds one.
 
     A limit cycle (the cable loop oscillating between the torque limits, say) is told
-    apart from a torque that merely passes on a broadband disturbance, or rings down
-    after a step, by three tests on the window's samples, all of which must hold:
+    apart from a torque that merely passes on a broadband disturbance, rings at a lightly
+    damped mode that noise keeps excited, or rings down after a step, by three tests on the window's samples, all of which must hold:
 
     1. **size**: the ripple (:func:`torque_ripple`, the RMS above
        :data:`RIPPLE_CUTOFF_HZ`) is at least :data:`LIMIT_CYCLE_MIN_RIPPLE`;
@@ -620,8 +622,15 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None
        frequency by +-1 Hz); a 22 Hz mode driven by white or held Gaussian noise stays
        below 0.16 at a damping ratio of 0.1-0.2 and below 0.34 at 0.05 (a mode that
        lightly damped is nearly a cycle);
-    3. **persistence**: the ripple of the window's second half is at least
-       :data:`LIMIT_CYCLE_PERSISTENCE` times that of its first half.
+    3. **constant amplitude**: the envelope (the modulus of the analytic signal) of the
+       content within :data:`LIMIT_CYCLE_BAND_HZ` of that frequency, over the window less
+       5 % at each end, has a coefficient of variation (standard deviation over mean) below
+       :data:`LIMIT_CYCLE_ENVELOPE_CV`. A narrow-band Gaussian process has a Rayleigh
+       envelope, whose coefficient of variation is ``sqrt(4/pi - 1) = 0.52``; a ringing
+       that decays over the window varies more. Measured on this project's runs: the
+       cable loop's cycles stay at 0.00-0.35 (the upper values under Case C's noise);
+       closed loops that Case C's noise keeps ringing at their lightly damped mode (and
+       that settle without it) at 0.48-0.85.
 
     Parameters
     ----------
@@ -664,15 +673,34 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None
     period = int(math.ceil(1.0 / (peak * dt))) + 1
     if not float(np.max(r[lag:lag + period])) >= LIMIT_CYCLE_COHERENCE:
         return None
-    half = n // 2
-    first, second = torque_ripple(ts[:half], seg[:half]), torque_ripple(ts[half:], seg[half:])
-    if not second >= LIMIT_CYCLE_PERSISTENCE * first:
+    band = spectrum.copy()
+    band[np.abs(freqs - peak) > LIMIT_CYCLE_BAND_HZ] = 0.0
+    analytic = np.zeros(n, dtype=complex)      # positive frequencies doubled, DC once
+    analytic[:band.size] = 2.0 * band
+    analytic[0] = band[0]
+    if n % 2 == 0:
+        analytic[band.size - 1] = band[-1]
+    envelope = np.abs(np.fft.ifft(analytic))
+    edge = n // 20
+    envelope = envelope[edge:n - edge]
+    if not float(np.std(envelope)) < LIMIT_CYCLE_ENVELOPE_CV * float(np.mean(envelope)):
         return None
     return peak, ripple
 
 
+#: :func:`limit_cycle_note`: the fraction of the metrics window at the torque limit from
+#: which a torque that holds no limit cycle is flagged as riding its limit (bang-bang
+#: chatter, or a saturated drift): a tenth of the window.
+SATURATED_FLAG_FRACTION = 0.1
+
+
 def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
-    """The flag of one torque's metrics: ``"limit cycle 22 Hz, ripple 4.8 N m"``, or None.
+    """The flag of one torque's metrics, or None when it is smooth.
+
+    ``"limit cycle 22.2 Hz, ripple 4.8 N m, at the limit 40 % of the time"`` when
+    :func:`limit_cycle` saw one; ``"at the limit 86 % of the time, ripple 4.7 N m"`` when
+    the torque holds no cycle but spends at least :data:`SATURATED_FLAG_FRACTION` of the
+    window at its limit (an irregular bang-bang chatter, say).
 
     Parameters
     ----------
@@ -685,16 +713,22 @@ def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
     Returns
     -------
     str or None
-        None when no limit cycle was seen.
     """
-    hz = torque.get("limit_cycle_hz")
-    if not isinstance(hz, (int, float)) or not math.isfinite(hz):
-        return None
-    text = f"limit cycle {hz:.3g} Hz, ripple {torque.get('ripple_rms', math.nan):.2g} {unit}"
-    sat = torque.get("saturated_fraction")
-    if isinstance(sat, (int, float)) and math.isfinite(sat) and sat > 0.0:
-        text += f", at the limit {100.0 * sat:.0f} % of the time"
-    return text
+    def number(key):
+        value = torque.get(key)
+        return float(value) if isinstance(value, (int, float)) and math.isfinite(value) \
+            else None
+    hz, ripple, sat = (number(k) for k in ("limit_cycle_hz", "ripple_rms",
+                                           "saturated_fraction"))
+    rip = "" if ripple is None else f"ripple {ripple:.2g} {unit}"
+    if hz is not None:
+        text = f"limit cycle {hz:.3g} Hz" + (f", {rip}" if rip else "")
+        if sat is not None and sat > 0.0:
+            text += f", at the limit {100.0 * sat:.0f} % of the time"
+        return text
+    if sat is not None and sat >= SATURATED_FLAG_FRACTION:
+        return f"at the limit {100.0 * sat:.0f} % of the time" + (f", {rip}" if rip else "")
+    return None
 
 
 def step_start(reference) -> int | None:
@@ -889,7 +923,7 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
 
 
 def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
-    """One line per variant whose torques hold a limit cycle, for the reader to see.
+    """One line per variant whose torques are not smooth, for the reader to see.
 
     Parameters
     ----------
@@ -899,14 +933,16 @@ def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
     Returns
     -------
     list of str
-        ``"LIMIT CYCLE  label: ctrl1.tau limit cycle 22 Hz, ripple 4.8 N m, ..."``; empty
-        when no torque cycles.
+        ``"LIMIT CYCLE  label: ctrl1.tau limit cycle 22 Hz, ripple 4.8 N m, ..."`` (or
+        ``"AT THE LIMIT  label: ..."`` for a torque that rides its limit without a cycle);
+        empty when every torque is smooth.
     """
     out = []
     for label, result in metrics_by_variant.items():
         notes = [f"{name} {note}" for name, torque in result.get("torques", {}).items()
                  if (note := limit_cycle_note(torque)) is not None]
         if notes:
-            out.append(f"LIMIT CYCLE  {label}: " + "; ".join(notes)
-                       + " (its errors measure the cycle, not tracking)")
+            head = "LIMIT CYCLE" if any("limit cycle" in n for n in notes) else "AT THE LIMIT"
+            out.append(f"{head}  {label}: " + "; ".join(notes)
+                       + " (its errors measure this, not tracking)")
     return out

@@ -454,7 +454,8 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
 
 
 def _limit_cycles(summary: Mapping[str, Mapping]) -> list[str]:
-    """The variants whose torques hold a limit cycle, said before any number of theirs."""
+    """The variants whose torques hold a limit cycle or ride their limit, said before any
+    number of theirs."""
     rows = []
     for name, entry in summary.items():
         torques = (entry.get("metrics") or {}).get("torques") or {}
@@ -466,10 +467,11 @@ def _limit_cycles(summary: Mapping[str, Mapping]) -> list[str]:
                         f"({_e(name)}): " + "; ".join(notes) + "</li>")
     if not rows:
         return []
-    return ["<h2>Limit cycles</h2>",
-            "<div class=\"error\"><p>These variants' torques oscillate in a sustained, "
-            "narrow-band cycle over the metrics window: their errors measure the cycle's "
-            "amplitude, not tracking, and rank nothing.</p><ul>" + "".join(rows)
+    return ["<h2>Limit cycles and saturated torques</h2>",
+            "<div class=\"error\"><p>These variants' torques are not smooth over the "
+            "metrics window: they oscillate in a sustained, phase-coherent cycle, or ride "
+            "their limit for a tenth of the window or more. Their errors measure that, "
+            "not tracking, and rank nothing.</p><ul>" + "".join(rows)
             + "</ul></div>"]
 
 

@@ -26,7 +26,7 @@ from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
 from .paper import paper_document
 from .system import UNITS, Instance, Metrics, System
 
-__all__ = ["toml_key", "dump_document", "dump_scenario",
+__all__ = ["PROVENANCE_TABLE", "toml_key", "dump_document", "dump_scenario",
            "scenario_document",
            "write_parameter_file", "leading_comment", "RESOLVED_HEADER"]
 
@@ -276,8 +276,14 @@ def leading_comment(path: str | Path, limit: int = 1 << 20) -> str:
     return "\n".join(lines).strip("\n")
 
 
+#: The table of a parameters file that says where its values come from (a name that no
+#: instance can have: instance names hold no hyphen).
+PROVENANCE_TABLE = "tuning-provenance"
+
+
 def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[float],
-                         comment: str = "", fixed: Mapping[str, Mapping] | None = None) -> None:
+                         comment: str = "", fixed: Mapping[str, Mapping] | None = None,
+                         provenance: Mapping[str, Any] | None = None) -> None:
     """Write tuned parameters as a TOML parameters file (``[instance] param = value``).
 
     Scenarios include it with ``parameters_file = "..."`` in an ``[instances.NAME]`` table.
@@ -295,9 +301,14 @@ def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[flo
         Instance -> the parameters the tuned instances ran with that were not tuned (for
         example an FNTSMC-LESO's ``mbar``). They are written too, before the tuned ones, so
         that a scenario including the file reproduces the tuning's conditions exactly.
+    provenance : mapping, optional
+        What produced the values (scenario, step, seed, budget, objective...), written as
+        the table :data:`PROVENANCE_TABLE`, which a scenario's slots never read.
     """
     by_instance: dict[str, dict[str, object]] = {}
     for name, value in zip(names, x):
         inst, param = name.split(".", 1)
         by_instance.setdefault(inst, dict((fixed or {}).get(inst, {})))[param] = float(value)
+    if provenance:
+        by_instance[PROVENANCE_TABLE] = dict(provenance)
     Path(path).write_text(dump_document(by_instance, comment=comment))

@@ -36,6 +36,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import __version__
 from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
@@ -398,6 +399,51 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     return outcome
 
 
+def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
+                      best: RunOutcome) -> dict:
+    """What produced a tuned parameters file: the ``[tuning-provenance]`` table it carries.
+
+    Parameters
+    ----------
+    system : System
+        The tuned system (the base of the conditions of a robust tuning).
+    spec : TuneSpec
+        The ``[tune]`` settings as run (budget, objective, weights, conditions).
+    algorithm : str
+        The optimizer.
+    runs : sequence of RunOutcome
+        Every run of that optimizer; ``best`` is the one whose values the file holds.
+    best : RunOutcome
+
+    Returns
+    -------
+    dict
+        ``method`` (``"tuned"``), ``scenario``, ``step_s`` (the control step of the tuned instances, s: the base step
+        times their ``rate``), ``algorithm``, ``seed`` and ``run`` of the best run,
+        ``runs`` and ``seeds`` of all, ``population``, ``iterations``,
+        ``evaluations`` (of the best run), ``objective`` and its weights, ``window_s``,
+        ``conditions``, ``aggregate``, ``value`` (the best objective) and the
+        ``cam_cosim`` version.
+    """
+    tuned = sorted({n.split(".", 1)[0] for n in spec.names})
+    steps = {inst: system.simulation.step * system.instances[inst].rate for inst in tuned}
+    step = steps[tuned[0]] if len(set(steps.values())) == 1 else steps
+    doc = {"method": "tuned", "scenario": system.name, "step_s": step, "algorithm": algorithm,
+           "seed": best.seed, "run": best.run, "runs": len(runs),
+           "seeds": [r.seed for r in runs], "population": spec.population,
+           "iterations": spec.iterations, "evaluations": best.n_evaluations,
+           "objective": spec.objective, "effort_weight": spec.effort_weight,
+           "saturation_weight": spec.saturation_weight,
+           "conditions": (list(spec.conditions) if not isinstance(spec.conditions, str)
+                          else spec.conditions),
+           "aggregate": spec.aggregate, "value": best.fun, "cam_cosim": __version__}
+    if spec.saturation_level is not None:
+        doc["saturation_level"] = spec.saturation_level
+    if spec.window is not None:
+        doc["window_s"] = list(spec.window)
+    return doc
+
+
 def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                    per_condition: Mapping[str, Mapping[str, tuple[float, str]]] | None = None
                    ) -> None:
@@ -440,7 +486,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                  for inst in tuned_instances}
         write_parameter_file(out / f"tuned_{alg}.toml", spec.names, best.x, fixed=fixed,
                              comment=f"{alg} best of {len(runs)} runs on {system.name}: "
-                                     f"{spec.objective} = {best.fun:.6g}")
+                                     f"{spec.objective} = {best.fun:.6g}",
+                             provenance=tuning_provenance(system, spec, alg, runs, best))
     if warnings:
         lines += [""] + warnings
     lines += ["", "Penalised: failed runs (error, NaN); stopped at cutoff: runs ended once "
