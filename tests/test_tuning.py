@@ -855,3 +855,29 @@ def test_the_saturation_term_is_checked_and_adds_the_time_at_the_limit(case, tmp
                             for n in ("ctrl1.tau", "ctrl2.tau")))
     assert seconds > 0.0
     assert value - plain_value == pytest.approx(seconds, rel=1e-9)
+
+
+@pytest.mark.integration
+def test_cli_tune_set_is_recorded_and_resumed_with_the_same_values(case, tmp_path, cli_cache,
+                                                                   capsys):
+    """``tune --set``: the override reaches the tuned system, the tuned file's provenance
+    records it, ``--resume`` reuses it, and a resume with other values is refused."""
+    import tomllib
+    from cam_cosim.toml_writer import PROVENANCE_TABLE
+    scenario, out = case[0], tmp_path / "set"
+    assert main(_cli_args(scenario, out, "--set", "arm.m2=0.09")) == 0
+    prov = tomllib.loads((out / "tuned_issa.toml").read_text())[PROVENANCE_TABLE]
+    assert prov["overrides"] == {"arm.m2": 0.09}
+    assert json.loads((out / "tune.json").read_text())["overrides"] == {"arm.m2": 0.09}
+    plain = tmp_path / "plain"
+    assert main(_cli_args(scenario, plain)) == 0
+    assert "overrides" not in tomllib.loads((plain / "tuned_issa.toml").read_text())[
+        PROVENANCE_TABLE]
+    # a heavier link 2 is another system: another result
+    assert (out / "tuned_issa.toml").read_text() != (plain / "tuned_issa.toml").read_text()
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(out), "--runs", "2", "--workers", "1",
+                 "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["runs"] == 2
+    assert main(["tune", "--resume", str(out), "--set", "arm.m2=0.1", "--no-progress"]) == 2
+    assert "was tuned with --set arm.m2=0.09" in capsys.readouterr().err

@@ -27,7 +27,7 @@ from .hosting import host_environment
 from .report import write_report
 from .results import default_out_dir
 from .system import OPTIMIZERS
-from .scenario import load_scenario
+from .scenario import load_scenario, override_values
 from .tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
 __all__ = ["main"]
@@ -103,6 +103,19 @@ def _cmd_info(args) -> int:
     return EXIT_OK
 
 
+def _resume_overrides(given, saved: dict, folder: str):
+    """The ``--set`` values a resumed tuning runs with: those it was started with; ``--set``
+    on resume must repeat them exactly."""
+    if given is None:
+        return saved
+    parsed = override_values(given)
+    if parsed != saved:
+        shown = ", ".join(f"{k}={v!r}" for k, v in saved.items()) or "none"
+        raise UsageError.single("--set", f"{folder} was tuned with --set {shown}; resume it "
+                                         "without --set (or with exactly those)")
+    return saved
+
+
 def _cmd_tune(args) -> int:
     algorithms = None
     if args.compare is not None:
@@ -113,6 +126,7 @@ def _cmd_tune(args) -> int:
     elif args.algorithm:
         algorithms = [args.algorithm]
     scenario_path = args.scenario
+    overrides = args.set or ()
     requested = {"population": args.population, "iterations": args.iterations,
                  "runs": args.runs, "seed": args.seed}
     if args.resume:
@@ -125,13 +139,15 @@ def _cmd_tune(args) -> int:
         scenario_path = saved["scenario"]
         check_resume_settings(saved, {k: requested[k] for k in ("population", "iterations",
                                                                 "seed")}, key="--resume")
+        overrides = _resume_overrides(args.set, saved.get("overrides") or {}, args.resume)
         # What was not asked for again is what the tuning was started with.
         requested = {k: (saved.get(k) if v is None else v) for k, v in requested.items()}
         algorithms = algorithms or saved.get("algorithms")
     if scenario_path is None:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [tune] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, run=False, tuning=True, fmus=args.fmus)
+    scenario = load_scenario(scenario_path, overrides=overrides, run=False, tuning=True,
+                             fmus=args.fmus)
     out = args.resume or args.out or default_out_dir(scenario.name, prefix="tune_")
     if args.resume is None and args.out is not None and (Path(out) / SETTINGS_FILE).exists():
         saved = read_settings(Path(out))
@@ -285,6 +301,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="run evaluations on this Dask distributed scheduler "
                         "(tcp://HOST:PORT)")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted tuning run")
+    p.add_argument("--set", action="append", metavar="INST.PARAM=VALUE",
+                   help="override a parameter of the tuned system and of every condition "
+                        "(repeatable; recorded in the tuned file's provenance, reused by "
+                        "--resume)")
     p.add_argument("--out", help="output folder")
     p.add_argument("--no-cutoff", action="store_true",
                    help="run every candidate to the end (same result, slower)")

@@ -43,7 +43,7 @@ from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRI
 from .text import describe
 from .toml_writer import toml_key
 
-__all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
+__all__ = ["parse_scenario", "read_scenario", "load_scenario", "override_values", "ParsedScenario",
            "TUNE_SCALES"]
 
 #: Search scales of a tuned parameter (``[lo, hi, "log"]``): uniform in the value or its log.
@@ -1250,6 +1250,17 @@ def _parse_value(text: str) -> Any:
     if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
         return text[1:-1]
     return text
+
+
+def override_values(items: Iterable[str]) -> dict[str, Any]:
+    """``--set inst.param=value`` strings as ``{"inst.param": value}``, values parsed as
+    :func:`load_scenario` parses them (malformed items are left to it to report)."""
+    out: dict[str, Any] = {}
+    for text in items:
+        if isinstance(text, str) and "=" in text:
+            lhs, rhs = text.split("=", 1)
+            out[lhs.strip()] = _parse_value(rhs)
+    return out
 
 
 def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str]):

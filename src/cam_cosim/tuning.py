@@ -232,7 +232,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     out_dir = Path(out_dir)
     settings = {"scenario": str(scenario.system.source), "algorithms": algorithms,
                 "population": spec.population, "iterations": spec.iterations,
-                "runs": spec.runs, "seed": spec.seed}
+                "runs": spec.runs, "seed": spec.seed,
+                "overrides": command_line_overrides(resolved.system)}
     if (out_dir / SETTINGS_FILE).exists():
         # What each run computes must not change; more runs or algorithms may be added.
         saved = read_settings(out_dir)
@@ -399,6 +400,25 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     return outcome
 
 
+def command_line_overrides(system) -> dict:
+    """The ``--set`` values a system was loaded with: ``{"instance.parameter": value}``.
+
+    Parameters
+    ----------
+    system : System
+        A system read with overrides (:func:`cam_cosim.scenario.load_scenario`).
+
+    Returns
+    -------
+    dict
+        In instance order, then parameter order; empty when nothing was overridden.
+    """
+    return {f"{inst.name}.{param}": inst.parameters[param]
+            for inst in system.instances.values()
+            for param, origin in inst.origins.items()
+            if origin.key.startswith("--set ") and param in inst.parameters}
+
+
 def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
                       best: RunOutcome) -> dict:
     """What produced a tuned parameters file: the ``[tuning-provenance]`` table it carries.
@@ -422,8 +442,9 @@ def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[Run
         times their ``rate``), ``algorithm``, ``seed`` and ``run`` of the best run,
         ``runs`` and ``seeds`` of all, ``population``, ``iterations``,
         ``evaluations`` (of the best run), ``objective`` and its weights, ``window_s``,
-        ``conditions``, ``aggregate``, ``value`` (the best objective) and the
-        ``cam_cosim`` version.
+        ``conditions``, ``aggregate``, ``value`` (the best objective), the
+        ``cam_cosim`` version and the ``overrides`` (``--set``) the system was loaded with,
+        if any.
     """
     tuned = sorted({n.split(".", 1)[0] for n in spec.names})
     steps = {inst: system.simulation.step * system.instances[inst].rate for inst in tuned}
@@ -437,6 +458,9 @@ def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[Run
            "conditions": (list(spec.conditions) if not isinstance(spec.conditions, str)
                           else spec.conditions),
            "aggregate": spec.aggregate, "value": best.fun, "cam_cosim": __version__}
+    overrides = command_line_overrides(system)
+    if overrides:
+        doc["overrides"] = overrides
     if spec.saturation_level is not None:
         doc["saturation_level"] = spec.saturation_level
     if spec.window is not None:
