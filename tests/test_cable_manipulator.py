@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -452,3 +453,25 @@ def test_zero_motor_side_torque_is_bit_identical_to_none():
             for b in (None, base):
                 assert (cm.step(x, *u, *te, 2e-3, p, base=b, tau_m=zero)
                         == cm.step(x, *u, *te, 2e-3, p, base=b))
+
+
+def test_the_cable_modes_table_of_models_md_is_what_the_script_prints(capsys):
+    """docs/models.md gives the cable modes at each case's hold; they are the damped
+    eigenvalues of the linearised arm that docs/data/cable_modes/cable_modes.py prints."""
+    import runpy
+    root = Path(__file__).resolve().parents[1]
+    script = runpy.run_path(str(root / "docs" / "data" / "cable_modes" / "cable_modes.py"))
+    (w1, _, z1), (w2, _, _) = script["cable_modes"](math.radians(45), math.radians(45))
+    assert w1 == pytest.approx(137.3, abs=0.05) and z1 == pytest.approx(0.18, abs=0.005)
+    assert w2 == pytest.approx(383.4, abs=0.05)
+    # at q = 0 the table's cable modes are modes 3 and 4 of the undamped arm above
+    omega, _, _ = _modes(cm.DEFAULT_ARM)
+    (a, _, _), (b, _, _) = script["cable_modes"](0.0, 0.0)
+    assert (a, b) == pytest.approx((omega[2], omega[3]))
+    script["main"]()
+    printed = capsys.readouterr().out.splitlines()[2:]
+    text = (root / "docs" / "models.md").read_text()
+    for line in printed:
+        label, first, second = (c.strip() for c in line.strip("|").split("|"))
+        cells = [c.replace("zeta", "ζ") for c in (first, second)]
+        assert all(c in text for c in cells), line
