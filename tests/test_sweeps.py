@@ -334,3 +334,33 @@ def test_cli_sweep_tried_small_stop_variant_samples_and_points(tmp_path, cli_cac
     header, rows = sw.read_points(out / "points.csv")
     assert [r[1] for r in rows] == ["g0000", "g0001", "g0002"]
     assert (out / "plots" / "points.png").is_file()     # the first points are no grid
+
+
+def test_a_run_that_is_not_smooth_ranks_after_the_smooth_ones_and_is_marked():
+    """The summary's ranking: a limit-cycling or saturated run ranks after every smooth
+    run whatever its error, a failed run last; the ranking table counts and marks them."""
+    from cam_cosim.system import ErrorSignal, Metrics
+    metrics = Metrics(errors=(ErrorSignal("j1", "r.q", "a.q"),), torques=("c.tau",),
+                      saturation_level=4.9)
+    columns = sw.metric_columns(metrics)
+    header = list(sw._FIXED) + ["arm.Kd1"] + columns
+
+    def row(point, variant, rmse, cycle_hz=math.nan, at_limit=0.0, status="ok"):
+        values = {c: "nan" for c in columns}
+        values.update({"j1.rmse": str(rmse), "c.tau.limit_cycle_hz": str(cycle_hz),
+                       "c.tau.ripple_rms": "4.0" if cycle_hz == cycle_hz else "0.01",
+                       "c.tau.saturated_fraction": str(at_limit)})
+        return [str(point), f"p{point}", variant, status, "0.1", "0.35"] + \
+            [values[c] for c in columns]
+    rows = [row(0, "cycling", 0.6), row(0, "smooth", 0.5), row(0, "saturated", 0.3),
+            row(1, "cycling", 0.6), row(1, "smooth", 0.5), row(1, "saturated", 0.3),
+            row(2, "cycling", 0.1, cycle_hz=22.0), row(2, "smooth", 0.5),
+            row(2, "saturated", 0.2, at_limit=0.4)]
+    text, data = sw.summarize(header, rows, ["cycling", "smooth", "saturated"], {},
+                              ["arm.Kd1"], metrics, "rmse", "test")
+    assert "Most common ranking (best first): saturated, smooth, cycling, at 2 of 3" in text
+    assert "| cycling | 0 | 1 | 0 |" in text and "| saturated | 2 | 1 | 0 |" in text
+    assert "| smooth | 1 | 0 | 0 |" in text
+    # at point 2 the smooth run is first although the others' errors are smaller
+    assert "| smooth, cycling*, saturated* |" in text
+    assert data["scores"][2, 0] == pytest.approx(0.1)

@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import CamCosimError, Interrupted, UsageError
 from .execution import Execution
-from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
+from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics, limit_cycle_note
 from .resolve import ResolvedSystem, Scenario
 from .progress import progress_bar
 from .report import sweep_report
@@ -310,6 +310,20 @@ def _scores(rows, header, metrics: Metrics, rank_by: str) -> np.ndarray:
     return out
 
 
+def _smooth(rows, header, metrics: Metrics) -> np.ndarray:
+    """Per row, whether every torque of the run is smooth: no limit cycle, and not at its
+    limit for a tenth of the window (:func:`cam_cosim.metrics.limit_cycle_note`)."""
+    keys = ("limit_cycle_hz", "ripple_rms", "saturated_fraction")
+    cols = [{k: header.index(f"{t}.{k}") for k in keys if f"{t}.{k}" in header}
+            for t in metrics.torques]
+    out = np.ones(len(rows), dtype=bool)
+    for i, row in enumerate(rows):
+        for c in cols:
+            if limit_cycle_note({k: float(row[j]) for k, j in c.items()}) is not None:
+                out[i] = False
+    return out
+
+
 def _fmt(v: float) -> str:
     return "-" if not math.isfinite(v) else f"{v:.4g}"
 
@@ -391,6 +405,7 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
     n_points = len(rows) // n_var
     rows = list(rows[: n_points * n_var])
     scores = _scores(rows, header, metrics, rank_by).reshape(n_points, n_var)
+    smooth = _smooth(rows, header, metrics).reshape(n_points, n_var)
     point_labels = [rows[i * n_var][1] for i in range(n_points)]
     values = np.array([[float(rows[i * n_var][len(_FIXED) + j]) for j in range(len(names))]
                        for i in range(n_points)]).reshape(n_points, len(names))
@@ -400,7 +415,9 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
              + (", ".join(f"`{n}`" for n in names) or "none") + ".",
              f"Ranking score: the sum of `{rank_by}` over "
              + ", ".join(f"`{e.name}`" for e in metrics.errors if e.unit is None)
-             + f" ({unit}); a failed run ranks last.", ""]
+             + f" ({unit}); a run whose torques are not smooth (a limit cycle, or at "
+             "the limit for a tenth of the window: marked *) ranks after the smooth ones, "
+             "and a failed run last.", ""]
     shown = [(e.name, k, e.unit or unit) for e in metrics.errors
              for k in dict.fromkeys((rank_by, "max_abs_error"))]
     lines += ["## Per variant", "",
@@ -425,21 +442,23 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
                 lines.append(f"| {labels.get(v, v)} | {t} peak abs | {_fmt(np.mean(x))} | "
                              f"{_fmt(np.median(x))} | {_fmt(np.percentile(x, 90))} | "
                              f"{_fmt(np.max(x))} | {failed} |")
-    # The ranking at each point, and where it is not the usual one.
-    orders = [tuple(np.argsort(scores[i], kind="stable")) for i in range(n_points)]
+    # The ranking at each point (the smooth runs first), and where it is not the usual one.
+    orders = [tuple(np.lexsort((scores[i], ~smooth[i]))) for i in range(n_points)]
     wins = np.bincount([o[0] for o in orders], minlength=n_var)
     usual = max(set(orders), key=orders.count) if orders else ()
 
-    def ranking(o):
-        return ", ".join(labels.get(variants[k], variants[k]) for k in o)
+    def ranking(o, i=None):
+        return ", ".join(labels.get(variants[k], variants[k])
+                         + ("*" if i is not None and not smooth[i, k] else "") for k in o)
 
     lines += ["", "## Ranking", "",
               f"Most common ranking (best first): {ranking(usual)}, at {orders.count(usual)} "
               f"of {n_points} points.", "",
-              "| variant | best at | failed runs |", "|---|---|---|"]
+              "| variant | best at | not smooth (*) | failed runs |", "|---|---|---|---|"]
     for j, v in enumerate(variants):
         failed = sum(r[3] != STATUS_OK for r in rows[j::n_var])
-        lines.append(f"| {labels.get(v, v)} | {wins[j]} | {failed} |")
+        rough = int(np.sum(~smooth[:, j]))
+        lines.append(f"| {labels.get(v, v)} | {wins[j]} | {rough} | {failed} |")
     changed = [i for i, o in enumerate(orders) if o != usual]
     lines += ["", f"The ranking differs from that at {len(changed)} point(s)"
               + (":" if changed else "."), ""]
@@ -450,7 +469,7 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
         for i in changed[:200]:
             lines.append(f"| {point_labels[i]} | "
                          + " | ".join(_fmt(values[i, j]) for j in range(len(names)))
-                         + f" | {ranking(orders[i])} | "
+                         + f" | {ranking(orders[i], i)} | "
                          + " | ".join(_fmt(s) for s in scores[i]) + " |")
         if len(changed) > 200:
             lines.append(f"| ... {len(changed) - 200} more in points.csv |")
