@@ -18,7 +18,9 @@ Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` fo
 
 from importlib import metadata as _metadata
 
-try:   # the version pyproject.toml gives, as installed; set before the modules that cite it
+# Before the imports: modules that record the version (tuning provenance, reports) import
+# it. The version pyproject.toml gives, as installed.
+try:
     __version__ = _metadata.version("cam-cosim")
 except _metadata.PackageNotFoundError:   # pragma: no cover - a source tree not installed
     __version__ = "0+unknown"

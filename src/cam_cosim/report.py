@@ -537,11 +537,13 @@ def _cycling(entry: Mapping) -> list[str]:
 
 
 def _flags(entry: Mapping) -> str:
-    """Badges beside a variant's name: it limit-cycles, it failed."""
+    """Badges beside a variant's name: it limit-cycles (or rides its torque limit), it
+    failed."""
     out = ""
     notes = _cycling(entry)
     if notes:
-        out += (f"<span class=\"flag\" title=\"{_e('; '.join(notes))}\">limit cycle</span>")
+        what = "limit cycle" if any("limit cycle" in n for n in notes) else "at the limit"
+        out += f"<span class=\"flag\" title=\"{_e('; '.join(notes))}\">{what}</span>"
     if not entry.get("complete", True):
         out += f"<span class=\"flag\">{_e(entry.get('status', 'failed'))}</span>"
     return out
@@ -660,7 +662,8 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
 
 
 def _limit_cycles(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]:
-    """The variants whose torques hold a limit cycle, said before any number of theirs."""
+    """The variants whose torques hold a limit cycle or ride their limit, said before any
+    number of theirs."""
     rows = []
     for name, entry in summary.items():
         notes = _cycling(entry)
@@ -669,11 +672,12 @@ def _limit_cycles(summary: Mapping[str, Mapping], sections: _Sections) -> list[s
                         f"({_e(name)}): " + "; ".join(_e(n) for n in notes) + "</li>")
     if not rows:
         return []
-    return [sections.heading("Limit cycles"),
-            "<div class=\"notice\"><p>These variants' torques oscillate in a sustained, "
-            "narrow-band cycle over the metrics window: their errors measure the cycle's "
-            "amplitude, not tracking, and rank nothing. Their columns and rows are flagged "
-            "<span class=\"flag\">limit cycle</span> below.</p><ul>" + "".join(rows)
+    return [sections.heading("Limit cycles and saturated torques", anchor="limit-cycles"),
+            "<div class=\"notice\"><p>These variants' torques are not smooth over the "
+            "metrics window: they oscillate in a sustained, phase-coherent cycle, or ride "
+            "their limit for a tenth of the window or more. Their errors measure that, "
+            "not tracking, and rank nothing. Their columns and rows are flagged below."
+            "</p><ul>" + "".join(rows)
             + "</ul></div>"]
 
 

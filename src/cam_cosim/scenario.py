@@ -42,8 +42,8 @@ from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRI
 from .text import describe, did_you_mean
 from .toml_writer import toml_key
 
-__all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
-           "swapped_label", "TUNE_SCALES"]
+__all__ = ["parse_scenario", "read_scenario", "load_scenario", "override_values",
+           "ParsedScenario", "swapped_label", "TUNE_SCALES"]
 
 #: Search scales of a tuned parameter (``[lo, hi, "log"]``): uniform in the value or its log.
 TUNE_SCALES = ("linear", "log")
@@ -1303,6 +1303,17 @@ def _parse_value(text: str) -> Any:
     if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
         return text[1:-1]
     return text
+
+
+def override_values(items: Iterable[str]) -> dict[str, Any]:
+    """``--set inst.param=value`` strings as ``{"inst.param": value}``, values parsed as
+    :func:`load_scenario` parses them (malformed items are left to it to report)."""
+    out: dict[str, Any] = {}
+    for text in items:
+        if isinstance(text, str) and "=" in text:
+            lhs, rhs = text.split("=", 1)
+            out[lhs.strip()] = _parse_value(rhs)
+    return out
 
 
 def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str],

@@ -37,6 +37,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import __version__
 from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
@@ -233,7 +234,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     out_dir = Path(out_dir)
     settings = {"scenario": str(scenario.system.source), "algorithms": algorithms,
                 "population": spec.population, "iterations": spec.iterations,
-                "runs": spec.runs, "seed": spec.seed}
+                "runs": spec.runs, "seed": spec.seed,
+                "overrides": command_line_overrides(resolved.system)}
     if (out_dir / SETTINGS_FILE).exists():
         # What each run computes must not change; more runs or algorithms may be added.
         saved = read_settings(out_dir)
@@ -400,6 +402,74 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     return outcome
 
 
+def command_line_overrides(system) -> dict:
+    """The ``--set`` values a system was loaded with: ``{"instance.parameter": value}``.
+
+    Parameters
+    ----------
+    system : System
+        A system read with overrides (:func:`cam_cosim.scenario.load_scenario`).
+
+    Returns
+    -------
+    dict
+        In instance order, then parameter order; empty when nothing was overridden.
+    """
+    return {f"{inst.name}.{param}": inst.parameters[param]
+            for inst in system.instances.values()
+            for param, origin in inst.origins.items()
+            if origin.key.startswith("--set ") and param in inst.parameters}
+
+
+def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
+                      best: RunOutcome) -> dict:
+    """What produced a tuned parameters file: the ``[tuning-provenance]`` table it carries.
+
+    Parameters
+    ----------
+    system : System
+        The tuned system (the base of the conditions of a robust tuning).
+    spec : TuneSpec
+        The ``[tune]`` settings as run (budget, objective, weights, conditions).
+    algorithm : str
+        The optimizer.
+    runs : sequence of RunOutcome
+        Every run of that optimizer; ``best`` is the one whose values the file holds.
+    best : RunOutcome
+
+    Returns
+    -------
+    dict
+        ``method`` (``"tuned"``), ``scenario``, ``step_s`` (the control step of the tuned instances, s: the base step
+        times their ``rate``), ``algorithm``, ``seed`` and ``run`` of the best run,
+        ``runs`` and ``seeds`` of all, ``population``, ``iterations``,
+        ``evaluations`` (of the best run), ``objective`` and its weights, ``window_s``,
+        ``conditions``, ``aggregate``, ``value`` (the best objective), the
+        ``cam_cosim`` version and the ``overrides`` (``--set``) the system was loaded with,
+        if any.
+    """
+    tuned = sorted({n.split(".", 1)[0] for n in spec.names})
+    steps = {inst: system.simulation.step * system.instances[inst].rate for inst in tuned}
+    step = steps[tuned[0]] if len(set(steps.values())) == 1 else steps
+    doc = {"method": "tuned", "scenario": system.name, "step_s": step, "algorithm": algorithm,
+           "seed": best.seed, "run": best.run, "runs": len(runs),
+           "seeds": [r.seed for r in runs], "population": spec.population,
+           "iterations": spec.iterations, "evaluations": best.n_evaluations,
+           "objective": spec.objective, "effort_weight": spec.effort_weight,
+           "saturation_weight": spec.saturation_weight,
+           "conditions": (list(spec.conditions) if not isinstance(spec.conditions, str)
+                          else spec.conditions),
+           "aggregate": spec.aggregate, "value": best.fun, "cam_cosim": __version__}
+    overrides = command_line_overrides(system)
+    if overrides:
+        doc["overrides"] = overrides
+    if spec.saturation_level is not None:
+        doc["saturation_level"] = spec.saturation_level
+    if spec.window is not None:
+        doc["window_s"] = list(spec.window)
+    return doc
+
+
 def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                    per_condition: Mapping[str, Mapping[str, tuple[float, str]]] | None = None
                    ) -> None:
@@ -451,7 +521,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                  for inst in tuned_instances}
         write_parameter_file(out / f"tuned_{alg}.toml", spec.names, best.x, fixed=fixed,
                              comment=f"{alg} best of {len(runs)} runs on {system.name}: "
-                                     f"{spec.objective} = {best.fun:.6g}")
+                                     f"{spec.objective} = {best.fun:.6g}",
+                             provenance=tuning_provenance(system, spec, alg, runs, best))
     if warnings:
         lines += [""] + warnings
     lines += ["", "Penalised: failed runs (error, NaN); stopped at cutoff: runs ended once "
