@@ -177,3 +177,45 @@ def test_instances_of_one_fmu_are_independent(fmus):
     finally:
         a.close()
         b.close()
+
+
+# --- the logger, shared with fmpy -----------------------------------------------------------
+
+_AFTER_A_SLAVE = """
+import gc, sys
+from fmpy import extract, instantiate_fmu, read_model_description
+from cam_cosim.slave import FmuSlave
+path = sys.argv[1]
+slave = FmuSlave(path, "p")
+slave.instantiate()
+slave.close()
+del slave
+gc.collect()
+md = read_model_description(path)
+fmu = instantiate_fmu(extract(path), md, fmi_type="CoSimulation")   # fmpy's own callbacks
+try:
+    fmu.getReal([123456])   # an unknown value reference: the FMU logs an error
+except Exception:
+    pass
+print("still here")
+"""
+
+
+@pytest.mark.integration
+def test_fmpy_default_logger_works_after_a_slave_is_gone(fmu_cache):
+    # fmpy's logger proxy keeps one logger for the whole process, the last one registered:
+    # ours must outlive every slave, and pass on what fmpy's own FMUs log. Before, a closed
+    # slave's callback stayed registered and the next message crashed the process.
+    import subprocess
+    import sys
+
+    from cam_cosim import native_build
+
+    if not native_build.native_available():
+        pytest.skip("no C compiler: the native FMUs cannot be built here")
+    path = native_build.ensure_native("pid", fmu_cache)
+    done = subprocess.run([sys.executable, "-c", _AFTER_A_SLAVE, str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "still here" in done.stdout
+    assert "[ERROR]" in done.stdout   # the FMU's message, printed as fmpy prints it

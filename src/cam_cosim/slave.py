@@ -41,7 +41,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from fmpy import calloc, free
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, printLogMessage
 
 from . import interrupts
 from .errors import FmuCallError, Interrupted, SimulationError
@@ -63,6 +63,9 @@ _log = logging.getLogger("cam_cosim.fmu")
 # cannot take each other's messages.
 _LOG_SINKS: dict[str, deque] = {}
 _INSTANCE_SERIAL = iter(range(1, 1 << 62))
+# The same messages by the componentEnvironment each slave passes (its serial), for an FMU
+# that reports a name other than the one it was given (a container names its inner FMUs).
+_ENV_SINKS: dict[int, deque] = {}
 
 # Instances not freed yet. At interpreter exit they are freed while Python still works: an
 # FMU that lives inside this interpreter (pythonfmu) must release its objects, and stop
@@ -102,6 +105,38 @@ class _CallbackFunctions(ctypes.Structure):
         ("stepFinished", _StepFinishedType),
         ("componentEnvironment", c_void_p),
     ]
+
+
+_LEVELS = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
+
+
+def _route_log(env, instance_name, status, category, message) -> None:
+    """The FMI logger of every slave: a message goes to the slave it is about.
+
+    fmpy's logger proxy (which formats the variadic message) keeps one logger for the whole
+    process: the one registered last. So it is this function, for every slave, for the life
+    of the process, and also what FMUs instantiated elsewhere with fmpy's default callbacks
+    reach through the proxy: their messages are printed as fmpy prints them.
+    """
+    # Runs inside the FMU's C code: it must never raise.
+    try:
+        reported = (instance_name or b"").decode("utf-8", "replace")
+        sink = _LOG_SINKS.get(reported)
+        if sink is None:
+            sink = _ENV_SINKS.get(env or 0)
+        if sink is None:
+            printLogMessage(env, instance_name or b"", status, category or b"", message or b"")
+            return
+        text = (message or b"").decode("utf-8", "replace")
+        label = FmuCallError.STATUS_NAMES.get(status, str(status))
+        sink.append(f"[{label}] {text}")
+        _log.log(_LEVELS.get(status, logging.DEBUG), "%s: [%s] %s",
+                 reported.split("#", 1)[0], label, text)
+    except Exception:  # pragma: no cover - nothing sensible to do inside a callback
+        pass
+
+
+_ROUTER = _LoggerType(_route_log)
 
 
 # Return type and argument types of every FMI 2.0 function this module calls. Declared here
@@ -329,35 +364,22 @@ class FmuSlave:
         raise FmuCallError(self.name, function, status, self.time, list(self.log_messages))
 
     def _make_callbacks(self) -> _CallbackFunctions:
-        own = self.log_messages
-        levels = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
-
-        def logger(env, instance_name, status, category, message):
-            # Runs inside the FMU's C code: it must never raise.
-            try:
-                reported = (instance_name or b"").decode("utf-8", "replace")
-                sink = _LOG_SINKS.get(reported, own)
-                text = (message or b"").decode("utf-8", "replace")
-                label = FmuCallError.STATUS_NAMES.get(status, str(status))
-                sink.append(f"[{label}] {text}")
-                _log.log(levels.get(status, logging.DEBUG), "%s: [%s] %s",
-                         reported.split("#", 1)[0], label, text)
-            except Exception:  # pragma: no cover - nothing sensible to do inside a callback
-                pass
-
+        self._env = next(_INSTANCE_SERIAL)
+        _ENV_SINKS[self._env] = self.log_messages
         cb = _CallbackFunctions()
-        cb.logger = _LoggerType(logger)
+        cb.logger = _ROUTER
         cb.allocateMemory = _AllocateType(calloc)
         cb.freeMemory = _FreeType(free)
+        cb.componentEnvironment = self._env
         try:
             from fmpy.logging import addLoggerProxy
 
             # The FMI logger is variadic (printf-style); fmpy's native proxy formats the
-            # message before our Python logger sees it.
+            # message before our Python logger sees it. The proxy keeps one logger for the
+            # whole process, ours from now on: a router that lives as long as the process.
             addLoggerProxy(byref(cb))
         except Exception as e:  # pragma: no cover - proxy library missing on odd platforms
             _log.debug("no logger proxy (%s): messages arrive unformatted", e)
-        self._logger_ref = logger  # keep the Python callable alive as long as the struct
         return cb
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -471,6 +493,8 @@ class FmuSlave:
                 self._fmu.freeLibrary()
         finally:
             _release_copy(self._digest, self._copy)
+            if not self._abandoned:   # an abandoned instance may still log
+                _ENV_SINKS.pop(getattr(self, "_env", None), None)
             self.state = "closed"
 
     def __enter__(self) -> "FmuSlave":
