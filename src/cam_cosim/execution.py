@@ -392,7 +392,52 @@ class Execution:
             raise error
         return result
 
-    def _run(self, plan, recorder, start, h, n, stop, time_limit, wall0) -> int | None:
+    def initialization_values(self, parameters: Mapping[str, object] | None = None
+                              ) -> dict[str, float]:
+        """What each connected input is given before ``fmi2ExitInitializationMode``.
+
+        Runs the start of a run -- reset if needed, ``fmi2SetupExperiment``, the start
+        values, ``fmi2EnterInitializationMode``, the zero-time passes -- and stops there, in
+        initialization mode (the next :meth:`run` resets the instances).
+
+        Parameters
+        ----------
+        parameters : Mapping[str, value], optional
+            Overrides, as for :meth:`run`.
+
+        Returns
+        -------
+        dict
+            ``{"instance.input": value}`` for every connected input: ``gain * source +
+            offset`` of the source's output read in initialization mode, in the input's
+            unit.
+
+        Raises
+        ------
+        ScenarioError
+            For bad overrides.
+        SimulationError
+            If an FMU call fails or the values do not settle.
+        """
+        if self._closed:
+            raise SimulationError("the execution is closed")
+        overrides = dict(parameters or {})
+        problems = check_values(self.index, overrides, "<run parameters>")
+        if problems:
+            raise ScenarioError(problems)
+        sim = self.system.simulation
+        with interrupts.deferred():
+            self._initialize(self._settings(overrides), sim.start, sim.stop)
+        outputs = self.algorithm.outputs
+        names = self._names
+        return {f"{names[ln.target]}.{ln.target_name}":
+                ln.gain * float(outputs[self.algorithm.output_position(ln.source,
+                                                                       ln.source_vr)])
+                + ln.offset for ln in self.links}
+
+    def _initialize(self, plan, start, stop) -> None:
+        """A run up to the end of the initialization passes (still in initialization
+        mode)."""
         slaves = self._slave_list
         if self._ran:
             for s in slaves:
@@ -407,6 +452,10 @@ class Execution:
         for name, s in zip(self._names, slaves):
             plan[name][1].apply(s)
         self.algorithm.initialize(start, self.max_init_passes)
+
+    def _run(self, plan, recorder, start, h, n, stop, time_limit, wall0) -> int | None:
+        slaves = self._slave_list
+        self._initialize(plan, start, stop)
         for s in slaves:
             s.exit_initialization_mode()
         self.algorithm.read_outputs(start)
