@@ -36,10 +36,10 @@ from .paper import Paper, parse_paper
 from .resolve import Scenario, resolve_scenario
 from .safe_io import input_file, read_capped
 from .ssp import SSP_SUFFIXES, read_ssp_document, ssp_problems
-from .system import (ALGORITHMS, DISTRIBUTIONS, OBJECTIVES, OPTIMIZERS, TIME_GRIDS,
-                     TUNE_CONDITIONS, UNITS, Connection, Distribution, ErrorSignal, Event,
-                     Instance, Metrics, Origin, PlotGroup, Plots, Record, Simulation,
-                     SweepSpec, System, TRAJECTORY_FIGURE, TuneSpec, Variant)
+from .system import (ALGORITHMS, DISTRIBUTIONS, MAX_DESCRIPTION, OBJECTIVES, OPTIMIZERS,
+                     TIME_GRIDS, TUNE_CONDITIONS, UNITS, Connection, Distribution,
+                     ErrorSignal, Event, Instance, Metrics, Origin, PlotGroup, Plots, Record,
+                     Simulation, SweepSpec, System, TRAJECTORY_FIGURE, TuneSpec, Variant)
 from .text import describe
 from .toml_writer import toml_key
 
@@ -79,6 +79,7 @@ _SIMULATION_KEYS = {
     "algorithm": "one of " + ", ".join(repr(a) for a in ALGORITHMS),
     "time_grid": "one of " + ", ".join(repr(g) for g in TIME_GRIDS),
     "fmus": "the set of built-in FMUs, one of " + ", ".join(repr(s) for s in FMU_SETS),
+    "description": f"a one-line text of at most {MAX_DESCRIPTION} characters",
 }
 _INSTANCE_KEYS = {
     "fmu": ("a built-in FMU name or a path to a .fmu file relative to the scenario (a "
@@ -433,6 +434,12 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                         default="float", choices=TIME_GRIDS)
     fmus = _string(p, tbl, "fmus", key, _SIMULATION_KEYS["fmus"], default=DEFAULT_FMU_SET,
                    choices=FMU_SETS)
+    description = _string(p, tbl, "description", key, _SIMULATION_KEYS["description"],
+                          default="")
+    if description and (len(description) > MAX_DESCRIPTION or not description.isprintable()):
+        p.add("simulation.description", f"expected {_SIMULATION_KEYS['description']} "
+                                        f"(no control characters), got {_describe(description)}")
+        description = ""
     if fmus_override is not None:
         if fmus_override not in FMU_SETS:
             p.add("--fmus", f"expected {_SIMULATION_KEYS['fmus']}, got {fmus_override!r}")
@@ -453,7 +460,8 @@ def _simulation(p: _Problems, doc: dict, stop_override: Any, out: ParsedScenario
                       stop=stop if stop is not None else 1.0,
                       step=step if step is not None else 1e-3,
                       algorithm=algorithm or "jacobi", stop_key=stop_key,
-                      time_grid=time_grid or "float", fmus=fmus or DEFAULT_FMU_SET), name
+                      time_grid=time_grid or "float", fmus=fmus or DEFAULT_FMU_SET,
+                      description=description or ""), name
 
 
 class _Slot:

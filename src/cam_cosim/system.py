@@ -34,7 +34,7 @@ __all__ = [
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
     "DISTRIBUTIONS", "System", "ALGORITHMS",
     "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
-    "file_name_problem", "DEFAULT_PENALTY",
+    "file_name_problem", "DEFAULT_PENALTY", "MAX_DESCRIPTION",
 ]
 
 #: Master algorithms (``[simulation] algorithm``).
@@ -112,6 +112,11 @@ class Origin:
     key: str
 
 
+#: Longest ``[simulation] description`` (characters): one line, for model descriptions and
+#: reports.
+MAX_DESCRIPTION = 500
+
+
 @dataclass(frozen=True)
 class Simulation:
     """``[simulation]``: start (s), stop (s), communication step (s), algorithm, time grid.
@@ -126,6 +131,9 @@ class Simulation:
     and step sizes ``r*step``; ``"nanoseconds"``, libcosim's integer-nanosecond clock,
     ``t_k = (start_ns + k*step_ns) / 1e9`` and ``(r*step_ns) / 1e9``, so that a run can be
     compared with libcosim's bit for bit (start and step must be whole nanoseconds).
+
+    ``description`` is one line saying what the scenario is (empty when it says nothing);
+    a container FMU of the scenario carries it (:mod:`cam_cosim.container`).
     """
 
     start: float = 0.0
@@ -135,6 +143,7 @@ class Simulation:
     stop_key: str = field(default="simulation.stop", compare=False)
     time_grid: str = "float"
     fmus: str = "pythonfmu"
+    description: str = ""
 
     @property
     def n_steps(self) -> int:
