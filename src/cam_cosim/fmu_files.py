@@ -32,6 +32,7 @@ import threading
 import time
 import zipfile
 from pathlib import Path, PurePosixPath
+from typing import Collection, Iterable, Mapping
 from xml.etree import ElementTree
 
 try:
@@ -45,7 +46,8 @@ from .errors import FmuFileError, Problem
 from .safe_io import archive_problems, extract_member, input_file
 
 __all__ = ["fmu_digest", "check_archive", "model_description", "optional_inputs",
-           "extract_fmu", "remove_stale_folders", "FOLDER_PREFIX", "VENDOR_TOOL"]
+           "extract_fmu", "remove_stale_folders", "distinct_files", "unit_definitions",
+           "base_unit_attributes", "FOLDER_PREFIX", "VENDOR_TOOL"]
 
 #: The tool name of the vendor annotation that lists inputs which may stay unconnected
 #: (``<Tool name="cam-cosim"><OptionalInputs names="a b"/></Tool>``).
@@ -206,6 +208,71 @@ def model_description(path: str | os.PathLike):
     with _lock:
         _descriptions[digest] = md
     return md
+
+
+def distinct_files(paths: Mapping[str, str | os.PathLike]) -> tuple[dict[str, str],
+                                                                 dict[str, Path]]:
+    """One file name per distinct FMU content, for a package holding several instances.
+
+    Parameters
+    ----------
+    paths : Mapping[str, path]
+        Per instance, its FMU file.
+
+    Returns
+    -------
+    names : dict
+        Per instance, the file name its FMU gets (``CamPidNative.fmu``; the same for
+        instances of the same content; ``_2``, ``_3`` ... after the stem when two contents
+        share a file name).
+    files : dict
+        File name -> the FMU file to copy there.
+    """
+    names: dict[str, str] = {}
+    files: dict[str, Path] = {}
+    by_digest: dict[str, str] = {}
+    for instance, path in paths.items():
+        path = Path(path)
+        digest = fmu_digest(path)
+        if digest not in by_digest:
+            stem, n = path.stem, 1
+            file_name = f"{stem}.fmu"
+            while file_name in files:
+                n += 1
+                file_name = f"{stem}_{n}.fmu"
+            by_digest[digest] = file_name
+            files[file_name] = path
+        names[instance] = by_digest[digest]
+    return names, files
+
+
+#: Attributes of an FMI / SSP ``BaseUnit``: the SI base units' exponents.
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def unit_definitions(paths: Iterable[str | os.PathLike], used: Collection[str]) -> dict:
+    """The definitions (fmpy's ``Unit``) of the units named in ``used``, from the first of
+    the FMUs at ``paths`` that defines each, by name, sorted."""
+    found: dict = {}
+    for path in dict.fromkeys(paths):
+        for unit in model_description(path).unitDefinitions or ():
+            if unit.name in used and unit.name not in found:
+                found[unit.name] = unit
+    return {name: found[name] for name in sorted(found)}
+
+
+def base_unit_attributes(unit) -> dict[str, str]:
+    """A unit's ``BaseUnit`` as XML attributes (the same in FMI 2.0 and SSP 1.0): the
+    non-zero exponents, and ``factor`` / ``offset`` when not 1 / 0."""
+    b = unit.baseUnit
+    if b is None:
+        return {}
+    attrs = {a: str(getattr(b, a)) for a in _BASE_UNITS if getattr(b, a, 0)}
+    if getattr(b, "factor", 1.0) != 1.0:
+        attrs["factor"] = repr(float(b.factor))
+    if getattr(b, "offset", 0.0) != 0.0:
+        attrs["offset"] = repr(float(b.offset))
+    return attrs
 
 
 def optional_inputs(path: str | os.PathLike) -> frozenset:

@@ -34,10 +34,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Iterator
 
-from .errors import SimulationError
+from .errors import SimulationError, UsageError
 
 __all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped",
-           "archive_problems", "extract_member", "atomic_writer", "write_failure",
+           "archive_problems", "extract_member", "atomic_writer", "export_target",
+           "export_target_problem",
+           "write_failure",
            "format_size", "folder_lock", "LOCK_NAME"]
 
 MiB = 1 << 20
@@ -249,6 +251,52 @@ def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO
     except BaseException:
         _remove(tmp)
         raise
+
+
+def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
+    """What is wrong with ``out`` as the file of an export ending in ``suffix``, or None."""
+    out = Path(out)
+    if out.suffix.lower() != suffix:
+        return f"{out}: expected a file ending in {suffix}"
+    if not out.parent.is_dir():
+        return f"{out.parent} is not an existing folder"
+    return None
+
+
+@contextmanager
+def export_target(out: str | os.PathLike, suffix: str, key: str = "--out") -> Iterator[Path]:
+    """A temporary file beside ``out`` to write an export into, renamed to ``out`` when the
+    block ends without error (with the mode the umask gives new files).
+
+    ``out`` must end in ``suffix`` and its folder must exist. Nothing is left behind when
+    the block fails.
+
+    Raises
+    ------
+    UsageError
+        Before anything is written: the wrong suffix, no such folder, or a folder where no
+        file can be created (the command line exits with 2).
+    SimulationError
+        From :func:`write_failure`, when the write itself fails (a full disk).
+    """
+    out = Path(out)
+    problem = export_target_problem(out, suffix)
+    if problem is not None:
+        raise UsageError.single(key, problem)
+    try:
+        fd, tmp = tempfile.mkstemp(suffix=suffix, prefix=".export-", dir=out.parent)
+    except OSError as exc:   # read-only, no permission, not a folder one can write (/proc)
+        raise UsageError.single(key, str(write_failure(out, exc))) from None
+    os.close(fd)
+    try:
+        try:
+            yield Path(tmp)
+            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
+            os.replace(tmp, out)
+        except OSError as exc:   # the disk full while writing
+            raise write_failure(out, exc) from None
+    finally:
+        _remove(tmp)
 
 
 def _remove(path) -> None:

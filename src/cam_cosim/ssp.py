@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import replace
-import tempfile
 import tomllib
 import zipfile
 import xml.etree.ElementTree as ET
@@ -45,10 +44,10 @@ from typing import Any
 
 from typing import TYPE_CHECKING
 
-from .errors import FmuFileError, Problem, UsageError
-from .fmu_files import extract_fmu, fmu_digest, model_description
+from .errors import FmuFileError, Problem
+from .fmu_files import base_unit_attributes, distinct_files, extract_fmu, unit_definitions
 from .paper import paper_for_variant
-from .safe_io import new_file_mode, write_failure
+from .safe_io import export_target
 from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
@@ -79,7 +78,6 @@ MAX_CARRIED_CHARS = 1 << 20
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 _PSET_TYPE = "application/x-ssp-parameter-set"
 _TYPES = ("Real", "Integer", "Boolean", "String")
-_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 for _prefix, _uri in NAMESPACES.items():
     ET.register_namespace(_prefix, _uri)
@@ -98,24 +96,12 @@ def _num(value: float) -> str:
 
 def _units(resolved: ResolvedSystem, used: set[str]) -> list[ET.Element]:
     """``ssc:Unit`` elements for the units the connectors use, from the FMUs' definitions."""
-    found: dict[str, Any] = {}
-    for path in dict.fromkeys(p for p in resolved.fmu_paths.values() if p is not None):
-        for u in model_description(path).unitDefinitions or ():
-            if u.name in used and u.name not in found:
-                found[u.name] = u
+    paths = [p for p in resolved.fmu_paths.values() if p is not None]
     out = []
-    for name in sorted(found):
-        unit = ET.Element(_q("ssc", "Unit"), {"name": name})
-        b = found[name].baseUnit
-        attrs = {}
-        if b is not None:
-            attrs = {a: str(getattr(b, a)) for a in _BASE_UNITS if getattr(b, a, 0)}
-            if getattr(b, "factor", 1.0) != 1.0:
-                attrs["factor"] = _num(b.factor)
-            if getattr(b, "offset", 0.0) != 0.0:
-                attrs["offset"] = _num(b.offset)
-        ET.SubElement(unit, _q("ssc", "BaseUnit"), attrs)
-        out.append(unit)
+    for name, unit in unit_definitions(paths, used).items():
+        element = ET.Element(_q("ssc", "Unit"), {"name": name})
+        ET.SubElement(element, _q("ssc", "BaseUnit"), base_unit_attributes(unit))
+        out.append(element)
     return out
 
 
@@ -225,48 +211,15 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
     UsageError
         If ``out`` does not end in ``.ssp`` or its folder does not exist.
     """
-    out = Path(out)
-    if out.suffix.lower() != ".ssp":
-        raise UsageError.single("--out", f"{out}: expected a file ending in .ssp")
-    if not out.parent.is_dir():
-        raise UsageError.single("--out", f"{out.parent} is not an existing folder")
-    fmu_names: dict[str, str] = {}
-    files: dict[str, Path] = {}
-    by_digest: dict[str, str] = {}
-    for name in resolved.system.instances:
-        path = Path(resolved.fmu_paths[name])
-        digest = fmu_digest(path)
-        if digest not in by_digest:
-            stem, n = path.stem, 1
-            file_name = f"{stem}.fmu"
-            while file_name in files:
-                n += 1
-                file_name = f"{stem}_{n}.fmu"
-            by_digest[digest] = file_name
-            files[file_name] = path
-        fmu_names[name] = by_digest[digest]
+    fmu_names, files = distinct_files(resolved.fmu_paths)
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    try:
-        fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
-    except OSError as exc:   # read-only, no permission, not a folder one can write (/proc)
-        raise UsageError.single("--out", str(write_failure(out, exc))) from None
-    os.close(fd)
-    try:
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text
-                            + "\n")
-                for file_name, path in files.items():
-                    zf.write(path, f"resources/{file_name}")
-            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
-            os.replace(tmp, out)
-        except OSError as exc:   # the disk full while writing
-            raise write_failure(out, exc) from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return out
+    with export_target(out, ".ssp") as tmp:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
+            for file_name, path in files.items():
+                zf.write(path, f"resources/{file_name}")
+    return Path(out)
 
 
 # --------------------------------------------------------------------------- import
