@@ -17,6 +17,8 @@ errors::
     cam_cosim.tune(tuning, "results/tune_a", ["issa"], runs=1, iterations=5)
 
     cam_cosim.build_fmus("fmus_out")
+    cam_cosim.export_container(cam_cosim.load_scenario("scenarios/case_b.toml",
+                               variants=["pid"], fmus="native").variant(), "case_b.fmu")
 
 Errors are those of :mod:`cam_cosim.errors`: bad input raises an
 :class:`~cam_cosim.errors.InputError` listing every problem; a simulation that fails does not
@@ -31,6 +33,7 @@ from typing import Callable, Mapping
 from fmpy.validation import validate_fmu
 
 from .animation import animate
+from .container import ContainerExport, export_container
 from .errors import Interrupted
 from .execution import Execution
 from .fmu_build import build_all
@@ -45,8 +48,8 @@ from .sweeps import SweepReport, run_sweep as sweep
 from .tuning import TuneReport, tune
 
 __all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
-           "export_ssp",
-           "Scenario", "SweepReport",
+           "export_ssp", "export_container",
+           "Scenario", "ContainerExport", "SweepReport",
            "VariantOutcome", "RunReport", "TuneReport"]
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Sequence
 
 from . import api, interrupts
+from .container import container_info
 from .errors import CamCosimError, InputError, Problem, UsageError
 from .fmu_build import BUILTIN_FMUS, ensure_built
 from .fmu_catalog import FMU_SETS, in_set, parse_builtin
@@ -25,6 +26,7 @@ from .fmu_files import model_description
 from .native_interface import fmu_set_of
 from .hosting import host_environment
 from .report import write_report
+from .safe_io import export_target_problem
 from .results import default_out_dir
 from .system import OPTIMIZERS
 from .scenario import load_scenario
@@ -88,7 +90,21 @@ def _cmd_info(args) -> int:
                                            f"native:NAME)")
     md = model_description(path)
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {path})")
-    print(f"  set: {fmu_set_of(md)}")
+    held = container_info(path)
+    if held is None:
+        print(f"  set: {fmu_set_of(md)}")
+    else:
+        print(f"  container of scenario {held.get('scenario')} ({held.get('source')}), variant "
+              f"{held.get('variant')}; FMU Manipulation Toolbox {held.get('toolbox')}, "
+              f"{held.get('scheduling')} scheduling")
+        for level in held.get("levels", "").split():
+            rate, _, members = level.partition(":")
+            every = "at the base step" if rate == "1" else f"every {rate} base steps"
+            print(f"  holds {members.replace(',', ', ')} ({every})")
+        count = {c: sum(v.causality == c for v in md.modelVariables)
+                 for c in ("output", "input", "parameter")}
+        print(f"  {count['output']} outputs, {count['input']} inputs, "
+              f"{count['parameter']} parameters (instance.variable); link.* are its links")
     if md.description:
         print(f"  {md.description}")
     if md.defaultExperiment is not None:
@@ -178,6 +194,13 @@ def _cmd_animate(args) -> int:
 
 
 def _cmd_export(args) -> int:
+    suffix, other = (".fmu", ".ssp") if args.container else (".ssp", ".fmu")
+    problem = export_target_problem(args.out, suffix)
+    if problem is not None:   # before the scenario is loaded
+        hint = "" if Path(args.out).suffix.lower() != other else \
+            " (--container writes one FMU)" if args.container else \
+            " (or give --container to write one FMU)"
+        raise UsageError.single("--out", problem + hint)
     scenario = load_scenario(args.scenario, overrides=args.set or (),
                              variants=[args.variant] if args.variant else None,
                              strict=args.strict, tuning=False, fmus=args.fmus)
@@ -186,9 +209,22 @@ def _cmd_export(args) -> int:
         raise UsageError.single("--variant", "the scenario has several variants ("
                                 + ", ".join(scenario.variants) + "); name the one to export")
     resolved = scenario.variant(args.variant)
-    out = api.export_ssp(resolved, args.out)
-    print(f"{out}: {len(resolved.system.instances)} components, "
-          f"{len(resolved.system.connections)} connections")
+    if not args.container:
+        out = api.export_ssp(resolved, args.out)
+        print(f"{out}: {len(resolved.system.instances)} components, "
+              f"{len(resolved.system.connections)} connections")
+        return EXIT_OK
+    name = args.variant or next(iter(scenario.variants))
+    done = api.export_container(resolved, args.out, label=scenario.labels.get(name))
+    _warn(done.warnings)
+    plan, sim = done.plan, resolved.system.simulation
+    held = "; ".join(f"{', '.join(m)} " + ("at the base step" if r == 1 else
+                                            f"every {r} steps") for r, m in plan.levels if m)
+    print(f"{done.path}: one FMU holding {sum(len(m) for _, m in plan.levels)} instances "
+          f"({held}), {len(resolved.system.connections)} connections; "
+          f"{len(plan.outputs)} outputs, {len(plan.inputs)} inputs, "
+          f"{len(plan.parameters)} parameters; step {sim.step!r} s, stop {sim.stop!r} s "
+          f"(FMU Manipulation Toolbox {done.toolbox_version}, parallel scheduling)")
     return EXIT_OK
 
 
@@ -334,20 +370,27 @@ def _parser() -> argparse.ArgumentParser:
                    help="no progress bar over the frames (there is none without a terminal)")
     p.set_defaults(func=_cmd_animate)
 
-    p = sub.add_parser("export", help="write one variant as an SSP 1.0 package",
+    p = sub.add_parser("export", help="write one variant as an SSP 1.0 package or one FMU",
                        description="Write the system of one variant (FMUs, connections, "
                                    "parameters, step and stop time) as an SSP 1.0 package "
                                    "for other co-simulation tools (libcosim, OMSimulator, "
                                    "fmpy). [record], [metrics], [plots] and [paper] go in our "
                                    "own annotation (other tools ignore it), so that `run` of "
                                    "the package measures as the scenario does; events are "
-                                   "left out.")
+                                   "left out. With --container: one co-simulation FMU "
+                                   "holding every FMU (native FMUs only), built with the FMU "
+                                   "Manipulation Toolbox, that any FMI 2.0 importer runs to "
+                                   "our trajectory; its outputs are the [record] variables.")
     p.add_argument("scenario", help="scenario TOML file (or an .ssp)")
     p.add_argument("--variant", metavar="NAME",
                    help="the [compare] variant to export (needed when there are several)")
     p.add_argument("--set", action="append", metavar="INST.PARAM=VALUE",
                    help="override a parameter (repeatable)")
-    p.add_argument("-o", "--out", required=True, metavar="OUT.ssp", help="the package")
+    p.add_argument("-o", "--out", required=True, metavar="OUT.ssp|OUT.fmu",
+                   help="the package (.ssp), or the FMU with --container")
+    p.add_argument("--container", action="store_true",
+                   help="write one co-simulation FMU holding the whole system (native FMUs "
+                        "only: --fmus native; needs pip install 'cam-cosim[container]')")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
     p.set_defaults(func=_cmd_export)
