@@ -676,7 +676,7 @@ def _unit_elements(resolved: ResolvedSystem, plan: ContainerPlan) -> ET.Element 
 def _model_description(data: bytes, resolved: ResolvedSystem, plan: ContainerPlan,
                        label: str | None, version: str) -> bytes:
     """The toolbox's model description with our names, units, experiment and notes."""
-    from . import __version__
+    from . import __version__   # here: the package imports this module
     root = ET.fromstring(data)
     system, sim = resolved.system, resolved.system.simulation
     variant = system.variant_name
