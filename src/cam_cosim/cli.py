@@ -220,7 +220,8 @@ def _cmd_export(args) -> int:
     plan, sim = done.plan, resolved.system.simulation
     held = "; ".join(f"{', '.join(m)} " + ("at the base step" if r == 1 else
                                             f"every {r} steps") for r, m in plan.levels if m)
-    print(f"{done.path}: one FMU holding {sum(len(m) for _, m in plan.levels)} instances "
+    n = sum(len(m) for _, m in plan.levels)
+    print(f"{done.path}: one FMU holding {n} instance{'s' if n != 1 else ''} "
           f"({held}), {len(resolved.system.connections)} connections; "
           f"{len(plan.outputs)} outputs, {len(plan.inputs)} inputs, "
           f"{len(plan.parameters)} parameters; step {sim.step!r} s, stop {sim.stop!r} s "

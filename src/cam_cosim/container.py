@@ -54,8 +54,9 @@ harmless only if our master gives those inputs 0.0 too. The export runs our init
 FMUs so that every loop starts with an FMU for which it is so (:func:`initialization_order`);
 where none is, it says which inputs differ. In Case C the scenario's order would start the
 flight loop with the quadrotor, whose rotors start at the autopilot's commanded speeds
-(930 rad/s in our master, 0 in the container): 1e-14 m in ``quad.z`` and 6e-12 rad/s in the
-rotor speeds after take-off. The autopilot first gives the same trajectory bit for bit.
+(930 rad/s in our master, 0 in the container): up to 9.8e-15 m in ``quad.z`` and 5.6e-12
+rad/s in the rotor speeds after take-off (``benchmarks/bench_container.py --agreement``).
+The autopilot first gives the same trajectory bit for bit.
 
 The toolbox's messages
 ----------------------
@@ -250,7 +251,8 @@ def _sweep(order: Sequence[str], edges: Sequence[tuple[str, str, str]]) -> list[
         left = [n for n in order if n not in done]
         ready = [n for n in left if sources[n] <= done]
         node = min(ready or left, key=rank.__getitem__)
-        zeroed.extend(t for a, b, t in edges if b == node and a != b and a not in done)
+        # (a link of an FMU to itself too: its own output is not read yet)
+        zeroed.extend(t for a, b, t in edges if b == node and a not in done)
         done.add(node)
     return zeroed
 
@@ -379,6 +381,9 @@ class ContainerPlan:
         Inputs the container's initialization gives 0.0 where our master does not.
     scheduling : str
         One of :data:`SCHEDULINGS`.
+    link_prefix : str
+        What the local variables' names start with (``link``, unless an instance has that
+        name).
     unexposed : tuple of str
         ``[record]`` variables the container cannot show (not an output, an input or a
         parameter).
@@ -395,6 +400,7 @@ class ContainerPlan:
     differing: tuple[str, ...] = ()
     unexposed: tuple[str, ...] = ()
     scheduling: str = "parallel"
+    link_prefix: str = "link"
 
 
 def _text(var: "Variable", value) -> str:
@@ -561,7 +567,8 @@ def plan_container(resolved: ResolvedSystem, init_values: Mapping[str, float],
         parameters=tuple(parameters), links=links,
         levels=((1, tuple(n for n in names if rate[n] == 1)),
                 *((r, tuple(n for n in names if rate[n] == r)) for r in sub)),
-        differing=tuple(differing), unexposed=tuple(unexposed), scheduling=scheduling)
+        differing=tuple(differing), unexposed=tuple(unexposed), scheduling=scheduling,
+        link_prefix=link_prefix)
 
 
 # --------------------------------------------------------------------------- building
@@ -698,7 +705,7 @@ def _model_description(data: bytes, resolved: ResolvedSystem, plan: ContainerPla
         name = sv.get("name")
         var = plan.variables.get(name)
         if sv.get("causality") == "local":   # the container's locals are its links
-            name, var = plan.links.get(name, f"link.{name}"), None
+            name, var = plan.links.get(name, f"{plan.link_prefix}.{name}"), None
             sv.set("name", name)
         real = sv.find("Real")
         if var is not None and real is not None and var.unit:
