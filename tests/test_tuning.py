@@ -464,6 +464,17 @@ def test_outputs_and_tuned_parameter_file_drive_a_scenario(case, reference, tmp_
 
     best = report.best("issa")
     tuned = out / "tuned_issa.toml"
+    # the file says what produced it: scenario, control step, seed, budget, objective
+    import tomllib
+    from cam_cosim.toml_writer import PROVENANCE_TABLE
+    prov = tomllib.loads(tuned.read_text())[PROVENANCE_TABLE]
+    assert prov["scenario"] == "case_a_short"
+    assert prov["algorithm"] == "issa" and prov["seed"] == best.seed
+    assert prov["seeds"] == [r.seed for r in report.runs["issa"]]
+    assert (prov["population"], prov["iterations"]) == (spec.population, spec.iterations)
+    assert prov["evaluations"] == best.n_evaluations and prov["value"] == best.fun
+    assert prov["objective"] == spec.objective
+    assert prov["step_s"] == 1e-3       # the scenario's step; the controllers' rate is 1
     # The tuned file holds only the tuned gains; mbar (not tuned) stays inline.
     text = scenario_text(
         ctrl1=f'parameters_file = "{tuned}"\nparameters = {{ mbar = 0.029, k2 = 5.0 }}',
@@ -844,3 +855,29 @@ def test_the_saturation_term_is_checked_and_adds_the_time_at_the_limit(case, tmp
                             for n in ("ctrl1.tau", "ctrl2.tau")))
     assert seconds > 0.0
     assert value - plain_value == pytest.approx(seconds, rel=1e-9)
+
+
+@pytest.mark.integration
+def test_cli_tune_set_is_recorded_and_resumed_with_the_same_values(case, tmp_path, cli_cache,
+                                                                   capsys):
+    """``tune --set``: the override reaches the tuned system, the tuned file's provenance
+    records it, ``--resume`` reuses it, and a resume with other values is refused."""
+    import tomllib
+    from cam_cosim.toml_writer import PROVENANCE_TABLE
+    scenario, out = case[0], tmp_path / "set"
+    assert main(_cli_args(scenario, out, "--set", "arm.m2=0.09")) == 0
+    prov = tomllib.loads((out / "tuned_issa.toml").read_text())[PROVENANCE_TABLE]
+    assert prov["overrides"] == {"arm.m2": 0.09}
+    assert json.loads((out / "tune.json").read_text())["overrides"] == {"arm.m2": 0.09}
+    plain = tmp_path / "plain"
+    assert main(_cli_args(scenario, plain)) == 0
+    assert "overrides" not in tomllib.loads((plain / "tuned_issa.toml").read_text())[
+        PROVENANCE_TABLE]
+    # a heavier link 2 is another system: another result
+    assert (out / "tuned_issa.toml").read_text() != (plain / "tuned_issa.toml").read_text()
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(out), "--runs", "2", "--workers", "1",
+                 "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["runs"] == 2
+    assert main(["tune", "--resume", str(out), "--set", "arm.m2=0.1", "--no-progress"]) == 2
+    assert "was tuned with --set arm.m2=0.09" in capsys.readouterr().err

@@ -43,7 +43,7 @@ from .system import (ALGORITHMS, DISTRIBUTIONS, MAX_DESCRIPTION, OBJECTIVES, OPT
 from .text import describe
 from .toml_writer import toml_key
 
-__all__ = ["parse_scenario", "read_scenario", "load_scenario", "ParsedScenario",
+__all__ = ["parse_scenario", "read_scenario", "load_scenario", "override_values", "ParsedScenario",
            "TUNE_SCALES"]
 
 #: Search scales of a tuned parameter (``[lo, hi, "log"]``): uniform in the value or its log.
@@ -109,6 +109,7 @@ _METRICS_KEYS = {
     "torques": "an array of 'instance.variable' names",
     "settling_band": "a number in (0, 1): fraction of the step size",
     "unit": "'rad', 'deg' or 'm' (the unit errors are reported in)",
+    "saturation_level": "a positive number: |torque| at or above it counts as at the limit",
 }
 _ERROR_SIGNAL_KEYS = {
     "name": "a name (letters, digits, underscore)",
@@ -784,12 +785,18 @@ def _metrics(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> M
         band = None
     unit = _string(p, tbl, "unit", "metrics", _METRICS_KEYS["unit"], default="rad",
                    choices=tuple(UNITS))
+    level = _number(p, tbl, "saturation_level", "metrics", _METRICS_KEYS["saturation_level"],
+                    default=None)
+    if level is not None and not level > 0.0:
+        p.add("metrics.saturation_level", f"expected {_METRICS_KEYS['saturation_level']}, "
+                                          f"got {level!r}")
+        level = None
     if p.count() > before:
         out.incomplete.add("metrics")
     return Metrics(errors=tuple(errors), window=window, torques=tuple(torques),
                    settling_band=band if band is not None else Metrics().settling_band,
                    unit_scale=UNITS.get(unit or "rad"), unit_label=unit or "rad",
-                   torque_keys=tuple(torque_keys))
+                   saturation_level=level, torque_keys=tuple(torque_keys))
 
 
 def _plots(p: _Problems, doc: dict, names: set[str], out: ParsedScenario) -> Plots:
@@ -1251,6 +1258,17 @@ def _parse_value(text: str) -> Any:
     if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
         return text[1:-1]
     return text
+
+
+def override_values(items: Iterable[str]) -> dict[str, Any]:
+    """``--set inst.param=value`` strings as ``{"inst.param": value}``, values parsed as
+    :func:`load_scenario` parses them (malformed items are left to it to report)."""
+    out: dict[str, Any] = {}
+    for text in items:
+        if isinstance(text, str) and "=" in text:
+            lhs, rhs = text.split("=", 1)
+            out[lhs.strip()] = _parse_value(rhs)
+    return out
 
 
 def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str]):
