@@ -86,6 +86,7 @@ from typing import TYPE_CHECKING, Callable, Collection, Mapping, Sequence
 from fmpy import platform as fmpy_platform, sharedLibraryExtension
 from fmpy.validation import validate_fmu
 
+from . import __version__
 from .errors import BuildError, Problem, ScenarioError, UsageError
 from .execution import Execution
 from .fmu_catalog import parse_builtin
@@ -683,7 +684,6 @@ def _unit_elements(resolved: ResolvedSystem, plan: ContainerPlan) -> ET.Element 
 def _model_description(data: bytes, resolved: ResolvedSystem, plan: ContainerPlan,
                        label: str | None, version: str) -> bytes:
     """The toolbox's model description with our names, units, experiment and notes."""
-    from . import __version__   # here: the package imports this module
     root = ET.fromstring(data)
     system, sim = resolved.system, resolved.system.simulation
     variant = system.variant_name
