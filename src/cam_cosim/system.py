@@ -34,7 +34,7 @@ __all__ = [
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
     "DISTRIBUTIONS", "System", "ALGORITHMS",
     "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
-    "file_name_problem", "DEFAULT_PENALTY",
+    "file_name_problem", "DEFAULT_PENALTY", "MAX_DESCRIPTION",
 ]
 
 #: Master algorithms (``[simulation] algorithm``).
@@ -112,6 +112,11 @@ class Origin:
     key: str
 
 
+#: Longest ``[simulation] description`` (characters): one line, for model descriptions and
+#: reports.
+MAX_DESCRIPTION = 500
+
+
 @dataclass(frozen=True)
 class Simulation:
     """``[simulation]``: start (s), stop (s), communication step (s), algorithm, time grid.
@@ -129,6 +134,9 @@ class Simulation:
 
     ``label`` is the label of the system's own run (a scenario without ``[compare]``, a
     resolved variant, an SSP export): in tables and legends, ``base`` when None.
+
+    ``description`` is one line saying what the scenario is (empty when it says nothing);
+    a container FMU of the scenario carries it (:mod:`cam_cosim.container`).
     """
 
     start: float = 0.0
@@ -138,6 +146,7 @@ class Simulation:
     stop_key: str = field(default="simulation.stop", compare=False)
     time_grid: str = "float"
     fmus: str = "pythonfmu"
+    description: str = ""
     label: str | None = field(default=None, compare=False)
 
     @property
