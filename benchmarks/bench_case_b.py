@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_case_b.py [--repeat 5] [--scenario scenarios/case_b_cable.toml]
+    python benchmarks/bench_case_b.py [--repeat 5] [--scenario tests/data/case_b_1ms/case_b_cable.toml]
                                       [--json PATH]
 
 The default scenario is Case B on the cable arm at a single rate of 1 ms (the direct loop
@@ -58,7 +58,7 @@ from cam_cosim.models.pid import pid_coefficients, pid_step  # noqa: E402
 from cam_cosim.scenario import load_scenario  # noqa: E402
 from cam_cosim.slave import RealBuffer  # noqa: E402
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "case_b_cable.toml"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"
 
 #: Targets.
 TARGET_BARE_RATIO = 1.10

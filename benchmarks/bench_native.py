@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_native.py [--stop 2] [--repeat 3] [--tuning] [--cli] [--json PATH]
 
 For Case B (its first variant, at 0.1 ms), Case C, the coupled Case C and one Case A tuning
-evaluation (case_a_1ms's tuning system, 5 s at 1 ms), measured in the same run, best of
+evaluation (the Case A system of tuning_fntsmc_leso.toml, 5 s at 0.1 ms), measured in the same run, best of
 ``--repeat`` reused executions, interleaved:
 
 * ``pythonfmu``: the pythonfmu FMUs on the Python master;
@@ -47,8 +47,8 @@ from cam_cosim.scenario import load_scenario  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 CASES = (("case_b", "case_b.toml", False), ("case_c", "case_c.toml", False),
-         ("case_c_coupled", "case_c_coupled_rigid.toml", False),
-         ("case_a_evaluation", "case_a_1ms_rigid.toml", True))
+         ("case_c_coupled", "case_c_coupled.toml", False),
+         ("tuning_evaluation", "tuning_fntsmc_leso.toml", True))
 ARMS = ("pythonfmu", "native, python master", "native, lane")
 #: Real-time factor targets of issue 18 (native, lane).
 TARGETS = {"case_b": 50.0, "case_c": 50.0, "case_c_coupled": 20.0}
@@ -72,11 +72,12 @@ def _timed(execution: Execution, stop: float, lane: bool) -> float:
 
 
 def full_tuning(workers: int) -> float:
-    """Wall seconds of ``cam-cosim tune case_a_1ms_rigid.toml`` (ISSA, N 20, T 50) on native FMUs."""
+    """Wall seconds of ``cam-cosim tune tuning_fntsmc_leso.toml`` (ISSA, N 20, T 50: the
+    shipped procedure, three conditions at 0.1 ms) on native FMUs."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "cam_cosim.cli", "tune",
-                        str(SCENARIOS / "case_a_1ms_rigid.toml"), "--algorithm", "issa",
+                        str(SCENARIOS / "tuning_fntsmc_leso.toml"), "--algorithm", "issa",
                         "--population", "20", "--iterations", "50", "--runs", "1",
                         "--workers", str(workers), "--fmus", "native", "--no-progress",
                         "--out", str(Path(tmp) / "t")], check=True, capture_output=True)

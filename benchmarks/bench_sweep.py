@@ -43,16 +43,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _scenario(folder: Path, points: int, stop: float) -> Path:
     import tomllib
-    doc = tomllib.loads((ROOT / "scenarios" / "case_b_cable.toml").read_text())
+    source = ROOT / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"
+    doc = tomllib.loads(source.read_text())
     doc["simulation"]["stop"] = stop
     doc["metrics"]["window"] = [0.0, stop]
-    for inst in doc["instances"].values():       # parameter files relative to scenarios/
+    for inst in doc["instances"].values():       # parameter files relative to the source
         if "parameters_file" in inst:
-            inst["parameters_file"] = str(ROOT / "scenarios" / inst["parameters_file"])
+            inst["parameters_file"] = str(source.parent / inst["parameters_file"])
     for variant in doc.get("compare", {}).values():
         for inst in variant.get("instances", {}).values():
             if "parameters_file" in inst:
-                inst["parameters_file"] = str(ROOT / "scenarios" / inst["parameters_file"])
+                inst["parameters_file"] = str(source.parent / inst["parameters_file"])
     factors = [1.0 + 0.5 * i for i in range(points)]
     doc["sweep"] = {"grid": {"arm.Ks1": [125.69347283428334 * f for f in factors]},
                     "variants": ["fntsmc_leso_hand", "pid_hand"]}

@@ -210,7 +210,8 @@ def _cam_cosim(*args: str, cwd: Path) -> None:
 
 
 def make_screenshots(out_dir: Path, root: Path | None = None) -> list[Path]:
-    """Run Case B, a sweep of Case B's plants and a tuning of Case A on the native FMUs,
+    """Run Case B, a sweep of Case B's plants and a short FNTSMC-LESO tuning (the shipped
+    procedure, a small budget) on the native FMUs,
     and write one screenshot per page kind (``report_run.png``, ``report_sweep.png``,
     ``report_tune.png``) into ``out_dir``."""
     root = root or Path(__file__).resolve().parents[1]
@@ -221,7 +222,7 @@ def make_screenshots(out_dir: Path, root: Path | None = None) -> list[Path]:
                    "--out", str(tmp / "run"), cwd=tmp)
         _cam_cosim("sweep", str(scenarios / "case_b.toml"), "--fmus", "native",
                    "--out", str(tmp / "sweep"), cwd=tmp)
-        _cam_cosim("tune", str(scenarios / "case_a_1ms.toml"), "--fmus", "native",
+        _cam_cosim("tune", str(scenarios / "tuning_fntsmc_leso.toml"), "--fmus", "native",
                    "--compare", "issa,ssa,abc", "--runs", "3", "--population", "10",
                    "--iterations", "8", "--out", str(tmp / "tune"), cwd=tmp)
         out = []

@@ -446,13 +446,15 @@ def build_test_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 def short_case_b(tmp_path: Path, extra: str = "", stop: float = 0.2) -> Path:
-    """``scenarios/case_b_cable.toml`` cut to ``stop`` seconds (its window too), its gains
+    """``tests/data/case_b_1ms/case_b_cable.toml`` (the test fixture of a 1 ms Case B) cut
+    to ``stop`` seconds (its window too), its gains
     files addressed where they are, plus ``extra`` (a [sweep] table, say): ``tmp_path/s.toml``."""
     repo = Path(__file__).resolve().parents[1]
-    text = (repo / "scenarios" / "case_b_cable.toml").read_text()
+    folder = repo / "tests" / "data" / "case_b_1ms"
+    text = (folder / "case_b_cable.toml").read_text()
     text = text.replace("stop = 5.0", f"stop = {stop}").replace(
         "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{repo}/scenarios/gains/')
+        'parameters_file = "gains/', f'parameters_file = "{folder}/gains/')
     path = tmp_path / "s.toml"
     path.write_text(text + "\n" + extra)
     return path

@@ -13,7 +13,7 @@ import cam_cosim
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
-CASE_B = ROOT / "scenarios" / "case_b_cable.toml"
+CASE_B = ROOT / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"
 
 
 def test_the_public_names_are_exported():
@@ -64,7 +64,7 @@ def test_bad_input_raises_one_error_with_every_problem(tmp_path, cli_cache):
 
 
 def test_tune_and_build(tmp_path, cli_cache):
-    scenario = cam_cosim.load_scenario(ROOT / "scenarios" / "case_a_1ms_rigid.toml", stop=1.2,
+    scenario = cam_cosim.load_scenario(ROOT / "tests" / "data" / "case_a_1ms_rigid.toml", stop=1.2,
                                        run=False, tuning=True)
     report = cam_cosim.tune(scenario, tmp_path / "tune", ["issa"], population=3,
                             iterations=1, runs=1, workers=1, progress=False,

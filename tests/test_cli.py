@@ -16,14 +16,14 @@ from cam_cosim.results import read_csv
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
-CASE_B = ROOT / "scenarios" / "case_b_cable.toml"
+CASE_B = ROOT / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"
 
 
 def _copy_case_b(tmp_path: Path) -> Path:
     """Case B and its gain files in a scratch folder (so tests can edit it)."""
     tmp_path.mkdir(parents=True, exist_ok=True)
     shutil.copy(CASE_B, tmp_path / "case_b.toml")
-    shutil.copytree(ROOT / "scenarios" / "gains", tmp_path / "gains")
+    shutil.copytree(CASE_B.parent / "gains", tmp_path / "gains")
     return tmp_path / "case_b.toml"
 
 

@@ -17,7 +17,7 @@ from cam_cosim.errors import UsageError
 from cam_cosim.evaluators import check_scheduler_address
 
 ROOT = Path(__file__).resolve().parents[1]
-CASE_A = ROOT / "scenarios" / "case_a_1ms_rigid.toml"
+CASE_A = ROOT / "tests" / "data" / "case_a_1ms_rigid.toml"
 
 
 @pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "127.0.0.1:8786",

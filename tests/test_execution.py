@@ -403,7 +403,7 @@ def test_fmu_log_goes_to_the_instance_that_logged(cli_cache):
     from cam_cosim.scenario import load_scenario
 
     root = Path(__file__).resolve().parents[1]
-    scenario = load_scenario(root / "scenarios" / "case_b_cable.toml", stop=1.5,
+    scenario = load_scenario(root / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml", stop=1.5,
                              variants=["fntsmc_leso"])
     with Execution(scenario.variant("fntsmc_leso")) as ex:
         for bad, good in (("ctrl1", "ctrl2"), ("ctrl2", "ctrl1")):

@@ -107,7 +107,7 @@ def test_a_sweep_gives_the_same_points_on_both_sets(tmp_path, session_cache):
 def test_a_tuning_gives_the_same_evaluations_on_both_sets(tmp_path, session_cache):
     results = {}
     for fmus in ("pythonfmu", "native"):
-        scenario = cam_cosim.load_scenario(SCENARIOS / "case_a_1ms_rigid.toml", run=False,
+        scenario = cam_cosim.load_scenario(SCENARIOS.parent / "tests" / "data" / "case_a_1ms_rigid.toml", run=False,
                                            tuning=True, stop=1.5, fmus=fmus)
         out = tmp_path / fmus
         cam_cosim.tune(scenario, out, ["issa"], population=4, iterations=2, runs=1, seed=3,

@@ -22,35 +22,6 @@ def test_shipped_scenario_checks_clean(path, cli_cache):
         assert scenario.warnings == ()   # the paper's cases leave no input unconnected
 
 
-# Each "*_wide" twin differs from its base only in its name and in the upper bounds it
-# widens (docs/cases.md, "Wider bounds"); anything else would make the comparison unfair.
-WIDE = {"case_a_1ms_wide_rigid": ("case_a_1ms_rigid", {"ctrl1.wo": 10000.0,
-                                                        "ctrl2.wo": 10000.0}),
-        "case_a_ladrc_1ms_wide_rigid": ("case_a_ladrc_1ms_rigid", {"ctrl1.wo": 10000.0,
-                                                                   "ctrl2.wo": 10000.0}),
-        "case_a_pid_1ms_wide_rigid": ("case_a_pid_1ms_rigid", {"ctrl1.ki": 1e5, "ctrl2.ki": 1e5,
-                                                               "ctrl1.kd": 100.0,
-                                                               "ctrl2.kd": 100.0})}
-
-
-@pytest.mark.parametrize("wide", sorted(WIDE))
-def test_wide_twins_differ_from_their_base_only_in_the_widened_bounds(wide):
-    import tomllib
-    folder = SCENARIOS[0].parent
-    base, widened = WIDE[wide]
-    a = tomllib.loads((folder / f"{base}.toml").read_text())
-    b = tomllib.loads((folder / f"{wide}.toml").read_text())
-    assert b["simulation"].pop("name") == wide and a["simulation"].pop("name") == base
-    pa, pb = a["tune"].pop("parameters"), b["tune"].pop("parameters")
-    assert a == b and list(pa) == list(pb)
-    for name in pa:
-        expected = list(pa[name])
-        if name in widened:
-            assert widened[name] > expected[1]
-            expected[1] = widened[name]
-        assert list(pb[name]) == expected, name
-
-
 def test_the_paper_setting_study_runs_a_point_and_scores_it_against_the_paper(cli_cache):
     """scenarios/paper_setting_study.toml: one point of the study, on the native FMUs where
     there is a compiler (its runs are what the study is), shortened."""

@@ -60,7 +60,7 @@ def foreign_fmu(tmp_path_factory):
 
 
 def test_swapping_a_slot_needs_only_the_scenario(tmp_path, foreign_fmu, cli_cache):
-    shutil.copytree(ROOT / "scenarios", tmp_path / "scenarios")
+    shutil.copytree(ROOT / "tests" / "data" / "case_b_1ms", tmp_path / "scenarios")
     fmu_dir = tmp_path / "scenarios" / "third_party"
     fmu_dir.mkdir()
     shutil.copy(foreign_fmu, fmu_dir / "pd.fmu")
