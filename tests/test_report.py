@@ -156,6 +156,14 @@ def test_report_rebuilds_the_page_from_the_folder(tmp_path, capsys):
     assert "no results folder" in capsys.readouterr().err
 
 
+def _resolved_copy(scenario: Path, folder: Path) -> None:
+    from cam_cosim.scenario import parse_scenario
+    from cam_cosim.toml_writer import dump_scenario
+
+    (folder / "scenario.resolved.toml").write_text(
+        dump_scenario(parse_scenario(scenario).system))
+
+
 def test_the_tune_and_sweep_pages_embed_their_figures(tmp_path):
     from cam_cosim.plots import new_figure
 
@@ -163,6 +171,8 @@ def test_the_tune_and_sweep_pages_embed_their_figures(tmp_path):
     tune.mkdir()
     (tune / "tune.json").write_text(json.dumps(
         {"scenario": str(ROOT / "scenarios" / "case_a.toml")}))
+    # the page reads the scenario of the folder (tune writes it), never the one named
+    _resolved_copy(ROOT / "scenarios" / "case_a.toml", tune)
     (tune / "summary.json").write_text(json.dumps({"algorithms": {"issa": {"best": 0.026}}}))
     (tune / "report.md").write_text("# Tuning report: case_a\n\n| algorithm | best |\n"
                                     "|---|---|\n| issa | 0.026 |\n")
@@ -182,6 +192,7 @@ def test_the_tune_and_sweep_pages_embed_their_figures(tmp_path):
         {"scenario": str(ROOT / "scenarios" / "case_b_montecarlo.toml"), "points": 3,
          "names": ["arm.m1"], "variants": ["pid"], "rank_by": "rmse"}))
     (sweep / "summary.md").write_text("# Sweep\n\n| a | b |\n|---|---|\n| 1 | <x> |\n")
+    _resolved_copy(ROOT / "scenarios" / "case_b_montecarlo_rigid.toml", sweep)
     fig.savefig(sweep / "plots" / "boxplot.png")
     page = _parse(write_report(sweep))
     assert len(page.images) == 1 and "<x>" in " ".join(page.text)

@@ -80,13 +80,13 @@ def test_prepare_out_dir_refuses_a_folder_under_a_file_and_leaves_nothing(tmp_pa
 
 
 def test_prepare_out_dir_removes_what_it_created_when_it_cannot_write(tmp_path, monkeypatch):
-    import tempfile
+    from cam_cosim import safe_io
 
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(tempfile, "mkstemp", refuse)
-    with pytest.raises(UsageError, match="Permission denied"):
+    monkeypatch.setattr(safe_io, "_create_temp", refuse)
+    with pytest.raises(UsageError, match="permission denied"):
         prepare_out_dir(tmp_path / "new" / "folder", key="--resume")
     assert not (tmp_path / "new").exists()
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,13 +28,15 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import Problem, UsageError
+from . import interrupts
+from .errors import Interrupted, Problem, UsageError
 from .models.aerial_manipulator import rotation
 from .models.cable_manipulator import DEFAULT_ARM
 from .models.quadrotor import DEFAULT_QUADROTOR
 from .progress import progress_bar
 from .results import read_csv
-from .safe_io import input_file, new_file_mode, read_capped, write_failure
+from .safe_io import (atomic_path, folder_file, read_capped, writable_folder,
+                      write_failure)
 from .system import file_name_problem
 
 __all__ = ["Geometry", "vehicle_points", "animate", "FORMATS"]
@@ -102,7 +104,7 @@ def _read_resolved(results_dir: Path) -> dict:
     if not os.path.lexists(path):
         raise UsageError.single("RESULTS_DIR", f"{results_dir} holds no {_RESOLVED}: name a "
                                                "folder written by `cam-cosim run`")
-    checked, problem = input_file(path, "resolved scenario")
+    checked, problem = folder_file(results_dir, _RESOLVED, "resolved scenario")
     if problem is not None:
         raise UsageError.single("RESULTS_DIR", problem)
     try:
@@ -178,7 +180,8 @@ def _out_path(results_dir: Path, out: str | os.PathLike | None, variant: str) ->
 def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None, *,
             variant: str | None = None, fps: float = 20.0, speed: float = 1.0,
             quad: str | None = None, arm: str | None = None,
-            echo: Callable[[str], None] = print, progress: bool = True) -> Path:
+            echo: Callable[[str], None] = print, progress: bool = True,
+            warn: Callable[[str], None] = lambda text: print(text, file=sys.stderr)) -> Path:
     """Write the animation of one variant of a run.
 
     Parameters
@@ -198,6 +201,8 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
         The instances to draw, when the run has several quadrotors or manipulators.
     echo : callable
         Where the summary line goes.
+    warn : callable
+        Where a warning goes (default standard error): a CSV whose last line is cut short.
     progress : bool
         A bar over the frames on a terminal (:mod:`cam_cosim.progress`; none elsewhere).
 
@@ -230,12 +235,20 @@ def animate(results_dir: str | os.PathLike, out: str | os.PathLike | None = None
     arm_inst = _instance(doc, "manipulator", arm, "--arm")
     if arm_inst is None:
         raise UsageError.single("--arm", "the run has no manipulator instance to draw")
+    checked, problem = folder_file(results_dir, csv_path.name, "results CSV")
+    if problem is not None:
+        raise UsageError.single("RESULTS_DIR", f"cannot read {csv_path.name}: {problem}")
+    cut: list[int] = []
     try:
-        data, _, _ = read_csv(csv_path)
+        data, _, _ = read_csv(checked, on_cut=cut.append)
     except (OSError, ValueError) as exc:
         raise UsageError.single("RESULTS_DIR", f"cannot read {csv_path.name}: "
                                                f"{getattr(exc, 'strerror', None) or exc}") \
             from None
+    if cut:
+        warn(f"warning: {csv_path.name} ends in a line cut short ({cut[0]} bytes, left "
+             f"out): the file was cut after it was written; animating its {len(data)} "
+             "whole rows")
     columns = set(data.dtype.names or ())
     wanted = [f"{arm_inst[0]}.{j}" for j in _JOINTS]
     if quad_inst is not None:
@@ -301,14 +314,9 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
         ax.set_title(f"{label}   t = {t[k]:6.2f} s")
         return frame_a, frame_b, rotors, links, trail
 
-    # Written beside the target and renamed: a failure leaves no partial file.
-    try:
-        fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".animation-", dir=path.parent)
-    except OSError as exc:
-        raise UsageError.single("--out", f"cannot write {path}: "
-                                         f"{write_failure(path, exc).args[0].split(': ')[-1]}"
-                                ) from None
-    os.close(fd)
+    problem = writable_folder(path.parent)
+    if problem is not None:
+        raise UsageError.single("--out", f"cannot write {path}: {problem}")
     anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
     bar = progress_bar(len(frames), f"animate {label}", "frame", enabled=progress,
                        lines=False)
@@ -318,14 +326,20 @@ def _write(path: Path, t, pose, q, frames, geometry: Geometry, fps: float, label
         bar.update(current + 1 - last[0])
         last[0] = current + 1
 
+    # Written to a new temporary file beside the target and renamed: a failure (or an
+    # interrupt) leaves no partial file, and a link planted at the target is not followed.
     try:
-        try:
-            anim.save(tmp, writer=writer, progress_callback=advance)
-            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
-            os.replace(tmp, path)
-        except OSError as exc:
-            raise write_failure(path, exc) from None
+        with atomic_path(path) as tmp:
+            try:
+                anim.save(tmp, writer=writer, progress_callback=advance)
+            except OSError as exc:
+                raise write_failure(path, exc) from None
+            except Exception:
+                # A Ctrl-C before the first frame makes the writer's own clean-up fail
+                # (Pillow has no frame to save): that error is the interrupt.
+                signum = interrupts.received()
+                if signum is not None:
+                    raise Interrupted(signum) from None
+                raise
     finally:
         bar.close()
-        if os.path.exists(tmp):
-            os.unlink(tmp)

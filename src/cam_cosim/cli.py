@@ -48,6 +48,8 @@ def _cmd_run(args) -> int:
     _warn(scenario.warnings)
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
+    for error in report.write_errors:
+        print(f"error: {error}", file=sys.stderr)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 

@@ -9,8 +9,9 @@ An FMU is a ZIP archive holding code, so it is treated as input:
 * :func:`model_description` reads and validates the model description once per file
   content (SHA-256, :func:`fmu_digest`) and requires FMI 2.0 co-simulation.
 * :func:`extract_fmu` extracts only the members used (``modelDescription.xml``,
-  ``binaries/``, ``resources/``; for an SSP its ``.ssd`` and ``resources/``), counting bytes
-  as it copies, once per file content per process into a private
+  ``binaries/``, ``resources/``; for an SSP its ``.ssd`` and the files the SSD references,
+  named by :mod:`cam_cosim.ssp`), counting bytes as it copies, once per file content per
+  process into a private
   temporary folder ``cam-cosim-fmu-*``, removed at exit. A process killed before it could
   remove its folder leaves it behind; each folder holds a lock file that its process keeps
   locked (``fcntl.flock``) while it lives, so the next process that extracts an FMU removes
@@ -32,6 +33,8 @@ import threading
 import time
 import zipfile
 from pathlib import Path, PurePosixPath
+from types import MappingProxyType
+from typing import Collection, Mapping
 from xml.etree import ElementTree
 
 try:
@@ -41,11 +44,11 @@ except ImportError:  # pragma: no cover - not POSIX: stale folders are left to t
 
 from fmpy import read_model_description
 
-from .errors import FmuFileError, Problem
-from .safe_io import archive_problems, extract_member, input_file
+from .errors import FmuFileError, Problem, SimulationError
+from .safe_io import archive_problems, extract_member, input_file, write_failure
 
 __all__ = ["fmu_digest", "check_archive", "model_description", "optional_inputs",
-           "extract_fmu", "remove_stale_folders", "FOLDER_PREFIX", "VENDOR_TOOL"]
+           "substep_limits", "extract_fmu", "remove_stale_folders", "FOLDER_PREFIX", "VENDOR_TOOL"]
 
 #: The tool name of the vendor annotation that lists inputs which may stay unconnected
 #: (``<Tool name="cam-cosim"><OptionalInputs names="a b"/></Tool>``).
@@ -61,7 +64,7 @@ _UNLOCKED_GRACE_S = 60.0
 _lock = threading.Lock()
 _digests: dict[tuple[str, int, int], str] = {}
 _descriptions: dict[str, object] = {}
-_optional: dict[str, frozenset] = {}
+_annotations: dict[str, tuple] = {}
 _extracted: dict[tuple[str, int], Path] = {}
 _folder: Path | None = None
 _folder_lock_fd: int | None = None
@@ -218,12 +221,31 @@ def optional_inputs(path: str | os.PathLike) -> frozenset:
     FmuFileError
         As :func:`model_description`.
     """
+    return _annotation(path)[0]
+
+
+def substep_limits(path: str | os.PathLike) -> Mapping[str, int]:
+    """Parameters the FMU declares are the largest internal step of its integrator, each
+    with the most internal steps one ``doStep`` may take (its vendor annotation:
+    ``<SubstepLimit parameter="h_max" maxSubsteps="1000000"/>``).
+
+    Raises
+    ------
+    FmuFileError
+        As :func:`model_description`.
+    """
+    return _annotation(path)[1]
+
+
+def _annotation(path) -> tuple[frozenset, Mapping[str, int]]:
+    """cam-cosim's vendor annotation of an FMU, read once per file content."""
     model_description(path)   # checks the archive
     digest = fmu_digest(path)
     with _lock:
-        if digest in _optional:
-            return _optional[digest]
+        if digest in _annotations:
+            return _annotations[digest]
     names: set[str] = set()
+    limits: dict[str, int] = {}
     try:
         with zipfile.ZipFile(path) as zf:
             root = ElementTree.fromstring(zf.read("modelDescription.xml"))
@@ -231,11 +253,18 @@ def optional_inputs(path: str | os.PathLike) -> frozenset:
             if tool.get("name") == VENDOR_TOOL:
                 for element in tool.iterfind("OptionalInputs"):
                     names.update((element.get("names") or "").split())
+                for element in tool.iterfind("SubstepLimit"):
+                    try:
+                        limit = int(element.get("maxSubsteps") or "")
+                    except ValueError:
+                        continue
+                    if element.get("parameter") and limit >= 1:
+                        limits[element.get("parameter")] = limit
     except (KeyError, ElementTree.ParseError, zipfile.BadZipFile, OSError):
-        pass   # read as plain FMI: no optional inputs
-    found = frozenset(names)
+        pass   # read as plain FMI: no optional inputs, no limits
+    found = (frozenset(names), MappingProxyType(limits))
     with _lock:
-        _optional[digest] = found
+        _annotations[digest] = found
     return found
 
 
@@ -333,7 +362,8 @@ def _used(name: str, kind: str) -> bool:
     return name == "modelDescription.xml" or top in ("binaries", "resources")
 
 
-def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
+def extract_fmu(path: str | os.PathLike, copy: int = 0,
+                members: Collection[str] | None = None) -> Path:
     """Extract an FMU (or any package checked like one: an SSP) safely, once per file
     content per process.
 
@@ -345,6 +375,9 @@ def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
         Index of a private copy. FMUs that declare ``canBeInstantiatedOnlyOncePerProcess``
         need one extracted (and so separately loaded) library per instance; every other
         FMU shares copy 0.
+    members : collection of str, optional
+        Extract only these members (an SSP package: its SSD and the files the SSD
+        references); default what loading an FMU uses (:func:`_used`).
 
     Returns
     -------
@@ -356,26 +389,32 @@ def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
     FmuFileError
         If the file is not a readable ZIP archive or a member is unsafe
         (see :func:`check_archive`).
+    SimulationError
+        If the extraction cannot be written (the disk full): nothing is left of it.
     """
     fmu = Path(path)
     digest = fmu_digest(fmu)
-    key = (digest, copy)
+    wanted = None if members is None else frozenset(members)
+    key = (digest, copy, wanted)
     with _lock:
         if key in _extracted:
             return _extracted[key]
-    members = check_archive(fmu)
+    infos = check_archive(fmu)
     with _lock:
         if key in _extracted:
             return _extracted[key]
-        target = _process_folder() / f"{digest[:20]}-{copy}"
+        which = "" if wanted is None else "-" + hashlib.sha256(
+            "\0".join(sorted(wanted)).encode()).hexdigest()[:8]
+        target = _process_folder() / f"{digest[:20]}-{copy}{which}"
         partial = target.with_name(target.name + ".partial")
         shutil.rmtree(partial, ignore_errors=True)
         try:
             partial.mkdir(parents=True)
             root = partial.resolve()
             with zipfile.ZipFile(fmu) as zf:
-                for info in members:
-                    if not _used(info.filename, _kind(fmu)):
+                for info in infos:
+                    if not (_used(info.filename, _kind(fmu)) if wanted is None
+                            else info.filename in wanted):
                         continue
                     dest = (partial / info.filename).resolve()
                     # Belt and braces after the name checks: the resolved path stays inside.
@@ -385,6 +424,10 @@ def extract_fmu(path: str | os.PathLike, copy: int = 0) -> Path:
         except zipfile.BadZipFile as e:
             shutil.rmtree(partial, ignore_errors=True)
             raise _bad_fmu(fmu, "<archive>", f"not a ZIP archive ({e})") from e
+        except OSError as e:   # the disk full, no space for the temporary folder
+            shutil.rmtree(partial, ignore_errors=True)
+            raise SimulationError(f"cannot extract {fmu}: "
+                                  f"{write_failure(e.filename or partial, e)}") from None
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
             raise

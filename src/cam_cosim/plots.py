@@ -23,9 +23,10 @@ from typing import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
+from .safe_io import atomic_writer, make_folder
 from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
-__all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure",
+__all__ = ["plot_results", "save_figure", "result_figures", "new_figure", "cloud_model_figure",
            "variant_colors", "run_figure_names", "spread", "SPREAD_FOR_PANELS"]
 
 
@@ -369,10 +370,23 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     list of Path
         The files written.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_folder(out_dir)
     written = []
     for name, fig in result_figures(results, metrics, labels, plots, captions):
-        fig.savefig(out_dir / name, bbox_inches="tight")
+        save_figure(fig, out_dir / name)
         written.append(out_dir / name)
     return written
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Save a figure as PNG through the one writer of result files
+    (:func:`cam_cosim.safe_io.atomic_writer`), cropped to what is drawn.
+
+    Raises
+    ------
+    SimulationError
+        If the file cannot be written (named).
+    """
+    with atomic_writer(path, "wb") as f:
+        fig.savefig(f, format="png", bbox_inches="tight")
+    return Path(path)

@@ -35,20 +35,25 @@ import json
 import math
 import os
 import re
+import tomllib
 import urllib.parse
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from .errors import UsageError
+from .errors import Problem, UsageError
 from .metrics import ERROR_METRICS, TORQUE_METRICS
 from .paper import Paper, PaperValue
+from .safe_io import folder_file, read_capped, write_file
 from .system import UNITS, System
+from .text import clip
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
            "folder_kind", "paper_ratio"]
 
 #: The report's file name in a results folder.
 REPORT_FILE = "report.html"
+#: The resolved scenario of a results folder (run, sweep, tune), which the report reads.
+RESOLVED_FILE = "scenario.resolved.toml"
 
 # Files larger than this are linked, not embedded (a PNG of ours is ~50-150 kB).
 _EMBED_LIMIT = 8 << 20
@@ -126,22 +131,63 @@ def _href(rel: str) -> str:
     return _e(urllib.parse.quote(rel))
 
 
-def _read_json(path: Path) -> dict | None:
-    if not path.is_file() or path.stat().st_size > 64 << 20:
-        return None
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+# --------------------------------------------------------------------------- reading the folder
+# Only regular files that resolve inside the folder are read (safe_io.folder_file): a link
+# planted in a results folder cannot put another file into the page.
+
+#: The eight bytes every PNG file starts with.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _png_data(path: Path) -> str | None:
+def _folder_bytes(out_dir: Path, rel, kind: str = "results file") -> bytes | None:
+    """A file of the folder if it is a regular file inside it, under its cap; else None."""
+    path, problem = folder_file(out_dir, rel, kind)
+    if problem is not None:
+        return None
     try:
-        if not path.is_file() or path.stat().st_size > _EMBED_LIMIT:
-            return None
-        return base64.b64encode(path.read_bytes()).decode("ascii")
+        return read_capped(path, kind)
     except OSError:
         return None
+
+
+def _folder_text(out_dir: Path, rel) -> str | None:
+    data = _folder_bytes(out_dir, rel)
+    return None if data is None else data.decode("utf-8", "replace")
+
+
+def _read_json(out_dir: Path, rel: str, required: bool = False):
+    """The JSON document of a file of the folder; None when it is missing or unreadable
+    (``required``: a :class:`UsageError` naming the file and what is wrong, exit 2)."""
+    path, problem = folder_file(out_dir, rel, "results file")
+    if problem is not None:
+        if required:
+            raise UsageError.single("DIR", f"{out_dir} holds no readable {rel}: {problem}")
+        return None
+    try:
+        return json.loads(read_capped(path, "results file").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        if required:
+            raise UsageError([Problem(str(out_dir / rel), "<syntax>",
+                                      f"not JSON: {str(exc)[:200]}")]) from None
+        return None
+
+
+def _png_data(out_dir: Path, rel: str) -> tuple[str | None, str]:
+    """``(base64 of the PNG, "")``, or ``(None, why it is only listed)``: a figure is
+    embedded only if it is a regular file inside the folder, small enough, and a PNG by
+    its signature."""
+    path, problem = folder_file(out_dir, rel, "figure")
+    if problem is not None:
+        return None, "not a file of this folder"
+    try:
+        if path.stat().st_size > _EMBED_LIMIT:
+            return None, "too large to embed"
+        data = read_capped(path, "figure")
+    except OSError:
+        return None, "unreadable"
+    if not data.startswith(PNG_SIGNATURE):
+        return None, "not a PNG"
+    return base64.b64encode(data).decode("ascii"), ""
 
 
 def _page(title: str, body: Sequence[str]) -> str:
@@ -153,12 +199,10 @@ def _page(title: str, body: Sequence[str]) -> str:
 
 
 def _write(out_dir: Path, text: str) -> Path:
-    """Write the report next to the results, atomically (a reader never sees half)."""
-    path = out_dir / REPORT_FILE
-    tmp = out_dir / f".{REPORT_FILE}.tmp"
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    """Write the report next to the results with the one writer of result files
+    (:func:`cam_cosim.safe_io.write_file`: a reader never sees half, a planted link is
+    replaced, never written through)."""
+    return write_file(out_dir / REPORT_FILE, text)
 
 
 def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
@@ -178,9 +222,9 @@ def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
         path = by_name[name]
         rel = path.relative_to(out_dir).as_posix()
         caption = captions.get(name, name[:-4].replace("_", " "))
-        data = _png_data(path)
+        data, why = _png_data(out_dir, rel)
         if data is None:
-            img = f"<p>(too large to embed: <a href=\"{_href(rel)}\">{_e(rel)}</a>)</p>"
+            img = f"<p>({why}: <a href=\"{_href(rel)}\">{_e(rel)}</a>)</p>"
         else:
             img = (f"<input type=\"checkbox\" class=\"zoom\" id=\"fig{i}\">"
                    f"<label for=\"fig{i}\"><img src=\"data:image/png;base64,{data}\" "
@@ -282,16 +326,40 @@ def _description(text: str) -> list[str]:
     return [f"<pre class=\"description\">{_e(text)}</pre>"] if text.strip() else []
 
 
-def _load_system(path: Path) -> tuple[System | None, str]:
-    """The system a scenario file describes (parsed only: no FMU is built or opened) and
-    its description; ``(None, "")`` when it cannot be read."""
+def _load_system(out_dir: Path, rel: str = RESOLVED_FILE) -> tuple[System | None, str]:
+    """The system the folder's resolved scenario describes (parsed only: no FMU is built or
+    opened) and its description; ``(None, "")`` when it cannot be read, or when it names a
+    parameters file outside the folder (ours never names one: its values are inline)."""
     from .scenario import parse_scenario
     from .toml_writer import leading_comment
 
-    if not path.is_file():
+    path, problem = folder_file(out_dir, rel, "resolved scenario")
+    if problem is not None:
         return None, ""
+    try:
+        doc = tomllib.loads(read_capped(path, "resolved scenario").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return None, ""
+    for ref in _parameter_files(doc):
+        if not isinstance(ref, str) or folder_file(out_dir, Path(rel).parent / ref,
+                                                   "parameters file")[1] is not None:
+            return None, ""
     parsed = parse_scenario(path)
     return parsed.system, leading_comment(path)
+
+
+def _parameter_files(doc) -> list:
+    """Every ``parameters_file`` value of a scenario document, at any depth."""
+    found, stack = [], [doc]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            if "parameters_file" in node:
+                found.append(node["parameters_file"])
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return found
 
 
 # --------------------------------------------------------------------------- the paper
@@ -366,6 +434,94 @@ def _paper_rows(paper: Paper, variants: Mapping[str, Mapping]) -> list[str]:
         return ["<p class=\"meta\">The [paper] table gives no value for the variants "
                 "of this run.</p>"]
     return rows
+
+
+# --------------------------------------------------------------------------- checking documents
+# A results folder is input too: a metrics.json (or sweep.json, tune.json, summary.json) of
+# the wrong shape is one clean message naming the file and each key, never a traceback.
+
+_NUMBER = (int, float)
+_TEXT = (str,)
+_NONE = (type(None),)
+_TABLE = (dict,)
+
+#: metrics.json of a run: key -> the types allowed ("*": every entry of a table).
+_RUN_SCHEMA = {
+    "": _TABLE, "scenario": _TEXT + _NONE, "unit": _TEXT + _NONE, "interrupted": (bool,),
+    "window_s": (list,) + _NONE, "window_s.*": _NUMBER, "variants": _TABLE,
+    "variants.*": _TABLE, "variants.*.label": _TEXT + _NONE, "variants.*.complete": (bool,),
+    "variants.*.status": _TEXT + _NONE, "variants.*.error": _TEXT + _NONE,
+    "variants.*.failed_at_s": _NUMBER + _NONE, "variants.*.wall_time_s": _NUMBER + _NONE,
+    "variants.*.csv": _TEXT + _NONE, "variants.*.csv_error": _TEXT + _NONE,
+    "variants.*.metrics": _TABLE + _NONE,
+    "variants.*.metrics.errors": _TABLE, "variants.*.metrics.errors.*": _TABLE,
+    "variants.*.metrics.errors.*.*": _NUMBER + _TEXT + _NONE + (list,),
+    "variants.*.metrics.torques": _TABLE, "variants.*.metrics.torques.*": _TABLE,
+    "variants.*.metrics.torques.*.*": _NUMBER + _TEXT + _NONE,
+    "variants.*.metrics.unit": _TEXT + _NONE,
+}
+#: sweep.json and tune.json: the keys the report reads.
+_SETTINGS_SCHEMA = {
+    "": _TABLE, "scenario": _TEXT + _NONE, "points": _NUMBER + _NONE,
+    "names": (list,) + _NONE, "names.*": _TEXT, "variants": (list,) + _NONE,
+    "variants.*": _TEXT, "rank_by": _TEXT + _NONE,
+}
+#: a tuning's summary.json: the keys the report reads.
+_TUNE_SUMMARY_SCHEMA = {
+    "": _TABLE, "algorithms": _TABLE, "algorithms.*": _TABLE,
+    "algorithms.*.best": _NUMBER + _NONE,
+}
+_TYPE_NAMES = {dict: "a table", list: "a list", str: "a string", int: "a number",
+               float: "a number", bool: "true or false", type(None): "null"}
+
+
+def _check_document(path: Path, doc, schema: Mapping[str, tuple]) -> None:
+    """Check the types of a JSON document's keys against ``schema``.
+
+    Raises
+    ------
+    UsageError
+        Listing every key of the wrong type (exit 2).
+    """
+    problems: list[Problem] = []
+
+    def visit(value, key: str, pattern: str) -> None:
+        allowed = schema.get(pattern)
+        if allowed is None:
+            return   # a key the report does not read
+        ok = isinstance(value, allowed) and not (isinstance(value, bool)
+                                                 and bool not in allowed)
+        if not ok:
+            expected = " or ".join(dict.fromkeys(_TYPE_NAMES[t] for t in allowed))
+            got = _TYPE_NAMES.get(type(value), type(value).__name__)
+            problems.append(Problem(str(path), key or "<document>",
+                                    f"expected {expected}, got {got} {clip(repr(value), 60)}"))
+            return
+        children = (value.items() if isinstance(value, dict)
+                    else enumerate(value) if isinstance(value, list) else ())
+        for name, child in children:
+            sub = f"{key}.{name}" if key else str(name)
+            if isinstance(value, dict) and f"{pattern}.{name}".lstrip(".") in schema:
+                visit(child, sub, f"{pattern}.{name}".lstrip("."))
+            else:
+                visit(child, sub, f"{pattern}.*".lstrip("."))
+
+    visit(doc, "", "")
+    if problems:
+        raise UsageError(problems)
+
+
+def _run_summary(out_dir: Path) -> dict:
+    """The folder's ``metrics.json``, checked (:func:`_check_document`).
+
+    Raises
+    ------
+    UsageError
+        If it is missing, not JSON, or of the wrong shape (each key named).
+    """
+    doc = _read_json(out_dir, "metrics.json", required=True)
+    _check_document(out_dir / "metrics.json", doc, _RUN_SCHEMA)
+    return doc
 
 
 # --------------------------------------------------------------------------- run
@@ -506,6 +662,19 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None) -> list
     return out
 
 
+def _unwritten(summary: Mapping[str, Mapping]) -> list[str]:
+    """The variants whose CSV could not be written (``csv_error`` in metrics.json)."""
+    missing = {n: e for n, e in summary.items() if e.get("csv_error")}
+    if not missing:
+        return []
+    out = ["<h2>Files not written</h2>"]
+    for n, e in missing.items():
+        out.append(f"<p><strong>{_e(e.get('label', n))}</strong> ({_e(n)}): its CSV is "
+                   "absent; its metrics, computed from the run, are below.</p>")
+        out.append(f"<div class=\"error\">{_e(e['csv_error'])}</div>")
+    return out
+
+
 def run_report(out_dir: str | os.PathLike) -> Path:
     """Write ``report.html`` of a ``run`` results folder from its files.
 
@@ -526,11 +695,9 @@ def run_report(out_dir: str | os.PathLike) -> Path:
         If the folder holds no ``metrics.json``.
     """
     out_dir = Path(out_dir)
-    doc = _read_json(out_dir / "metrics.json")
-    if doc is None:
-        raise UsageError.single("DIR", f"{out_dir} holds no readable metrics.json")
+    doc = _run_summary(out_dir)
     summary = doc.get("variants") or {}
-    system, description = _load_system(out_dir / "scenario.resolved.toml")
+    system, description = _load_system(out_dir)
     paper = system.paper if system is not None else None
     name = doc.get("scenario") or (system.name if system is not None else out_dir.name)
     when = _dt.datetime.fromtimestamp((out_dir / "metrics.json").stat().st_mtime)
@@ -549,6 +716,7 @@ def run_report(out_dir: str | os.PathLike) -> Path:
                         f"<span class=\"failed\">{_e(e.get('status', 'failed'))}{at}"
                         f"</span>; the rows recorded up to it are kept.</p>")
             body.append(f"<div class=\"error\">{_e(e.get('error') or 'unknown error')}</div>")
+    body += _unwritten(summary)
     if system is not None:
         body.append("<h2>Profile</h2>")
         body += _profile(system)
@@ -585,13 +753,13 @@ def run_report(out_dir: str | os.PathLike) -> Path:
 
 
 def _folder(out_dir: Path, settings_file: str):
-    """A sweep's or tuning's settings file and the scenario it names (None if it is gone):
+    """A sweep's or tuning's settings file, checked, and the scenario it ran (from the
+    folder's resolved scenario; None in a folder of an older version, which has none):
     ``(settings, source, system, description, name)``."""
-    settings = _read_json(out_dir / settings_file)
-    if settings is None:
-        raise UsageError.single("DIR", f"{out_dir} holds no readable {settings_file}")
-    source = Path(str(settings.get("scenario", "")))
-    system, description = _load_system(source)
+    settings = _read_json(out_dir, settings_file, required=True)
+    _check_document(out_dir / settings_file, settings, _SETTINGS_SCHEMA)
+    source = Path(str(settings.get("scenario") or ""))
+    system, description = _load_system(out_dir)
     return settings, source, system, description, (system.name if system is not None
                                                     else source.stem)
 
@@ -618,10 +786,10 @@ def sweep_report(out_dir: str | os.PathLike) -> Path:
             f"{_e(', '.join(settings.get('variants') or []))}, ranked by "
             f"{_e(settings.get('rank_by'))}.</p>"]
     body += _description(description)
-    summary = out_dir / "summary.md"
-    if summary.is_file():
+    summary = _folder_text(out_dir, "summary.md")
+    if summary is not None:
         body.append("<h2>Summary</h2>")
-        body += _markdown(summary.read_text(encoding="utf-8", errors="replace"))
+        body += _markdown(summary)
     else:
         body.append("<p class=\"failed\">No summary.md yet: the sweep did not finish "
                     "(continue it with --resume).</p>")
@@ -654,7 +822,9 @@ def tune_report(out_dir: str | os.PathLike) -> Path:
             f"<p class=\"meta\">Results of <code>cam-cosim tune</code> of {_e(source)} in "
             f"{_e(out_dir)}.</p>"]
     body += _description(description)
-    summary = _read_json(out_dir / "summary.json")
+    summary = _read_json(out_dir, "summary.json")
+    if summary is not None:
+        _check_document(out_dir / "summary.json", summary, _TUNE_SUMMARY_SCHEMA)
     paper = system.paper if system is not None else None
     objectives = [v for v in (paper.values if paper is not None else ())
                   if v.metric == "objective"]
@@ -673,9 +843,9 @@ def tune_report(out_dir: str | os.PathLike) -> Path:
                         f"data-value=\"{_data_value(ours)}\">{_num(ours)}</td>"
                         f"<td class=\"num\">{_num(ratio)}</td></tr>")
         body.append("</table>")
-    report_md = out_dir / "report.md"
-    if report_md.is_file():
-        body += _markdown(report_md.read_text(encoding="utf-8", errors="replace"))
+    report_md = _folder_text(out_dir, "report.md")
+    if report_md is not None:
+        body += _markdown(report_md)
     else:
         body.append("<p class=\"failed\">No report.md yet: the tuning did not finish "
                     "(continue it with --resume).</p>")

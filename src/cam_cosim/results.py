@@ -5,7 +5,8 @@ A run writes, to ``results/<scenario>/<timestamp>/`` or to a chosen folder:
 * ``<variant>.csv``: the recorded variables, ``time`` first (an incomplete run is marked);
 * ``metrics.json``: per variant and error signal, RMSE, MAE, ITAE, overshoot, settling time,
   and peak torque per torque signal, computed over the ``[metrics]`` window, with the
-  variant's status (``complete``, or ``failed`` with the error and its time);
+  variant's status (``complete``, or ``failed`` with the error and its time) and its CSV
+  (``csv``: the file name, or null with ``csv_error`` when it could not be written);
 * ``scenario.resolved.toml``: the scenario as resolved (built-in FMUs, overrides, stop
   time), which ``cam-cosim run`` accepts to reproduce the run;
 * ``resolved/<variant>.toml``: each variant's own system, complete on its own (its slots
@@ -27,9 +28,11 @@ runs. A new run into a folder holding an earlier run replaces all of that run's 
 (:func:`clear_previous_run`, before it starts): the folder never mixes two runs.
 
 Every file is written to a temporary name and renamed into place: a reader sees the whole
-file or none. A write that fails (no space left, a read-only filesystem, no permission)
-stops with a :class:`~cam_cosim.errors.SimulationError` naming the file (exit 1); the
-files written before it are complete.
+file or none. A CSV that cannot be written (no space left, a read-only filesystem, no
+permission) is absent and marked in ``metrics.json`` and the report, which are still
+written (:attr:`RunReport.write_errors`, exit 1); any other write that fails stops with a
+:class:`~cam_cosim.errors.SimulationError` naming the file (exit 1), the files written
+before it complete.
 """
 
 from __future__ import annotations
@@ -40,7 +43,6 @@ import io
 import json
 import os
 import shutil
-import tempfile
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -49,7 +51,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import SimulationError, UsageError
-from .safe_io import atomic_writer, input_file, read_capped, write_failure
+from .safe_io import (atomic_writer, input_file, make_folder, read_capped, writable_folder,
+                      write_failure)
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
 from .report import write_report
@@ -88,6 +91,9 @@ class VariantOutcome:
         The CSV file, once written.
     interrupted : bool
         The run was stopped by Ctrl-C or SIGTERM (not a failure).
+    csv_error : SimulationError or None
+        Why the CSV could not be written (the disk full...): it is absent, and
+        ``metrics.json`` says so.
     """
 
     name: str
@@ -99,6 +105,7 @@ class VariantOutcome:
     metrics: dict
     csv: Path | None = None
     interrupted: bool = False
+    csv_error: Exception | None = None
 
     @property
     def status(self) -> str:
@@ -128,8 +135,14 @@ class RunReport:
 
     @property
     def failed(self) -> bool:
-        """True when any variant stopped before its stop time."""
-        return any(not o.complete for o in self.outcomes)
+        """True when any variant stopped before its stop time, or a file of it could not
+        be written."""
+        return any(not o.complete for o in self.outcomes) or bool(self.write_errors)
+
+    @property
+    def write_errors(self) -> list[Exception]:
+        """The result files that could not be written (each variant's CSV)."""
+        return [o.csv_error for o in self.outcomes if o.csv_error is not None]
 
 
 def failure_label(error) -> str:
@@ -170,10 +183,12 @@ def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
             f.write(",".join(map(repr, row)) + "\n")
 
 
-def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
+def read_csv(path: str | os.PathLike, *, on_cut: Callable[[int], None] | None = None
+             ) -> tuple[np.ndarray, bool, str | None]:
     """Read a file written by :func:`write_csv`.
 
-    A last line cut short is left out.
+    A last line cut short is left out; ``on_cut``, if given, is called with its length in
+    bytes (our writer never leaves one: such a file was cut by something else).
 
     Returns
     -------
@@ -195,7 +210,10 @@ def read_csv(path: str | os.PathLike) -> tuple[np.ndarray, bool, str | None]:
     text = read_capped(checked, "results CSV").decode("utf-8", "replace")
     if text and not text.endswith("\n"):
         # A last line cut short (the writer killed, the disk full) is not a row.
-        text = text[: text.rfind("\n") + 1]
+        whole = text[: text.rfind("\n") + 1]
+        if on_cut is not None:
+            on_cut(len(text.encode("utf-8")) - len(whole.encode("utf-8")))
+        text = whole
     lines = text.splitlines()
     complete, error = True, None
     if lines and lines[0].startswith(INCOMPLETE_PREFIX):
@@ -257,15 +275,13 @@ def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
         probe = probe.parent
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(dir=path, prefix=".cam-cosim-write-test-")
-        os.close(fd)
-        os.unlink(name)
+        reason = writable_folder(path)
     except OSError as e:
+        reason = e.strerror or str(e)
+    if reason is not None:
         for folder in created:  # deepest first
             shutil.rmtree(folder, ignore_errors=True)
-        reason = e.strerror or str(e)
-        raise UsageError.single(key, f"cannot write the output folder {path}: {reason}") \
-            from None
+        raise UsageError.single(key, f"cannot write the output folder {path}: {reason}")
     return path
 
 
@@ -348,24 +364,26 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     """
     out_dir = Path(out_dir)
     _write_text(out_dir / "scenario.resolved.toml", dump_scenario(system))
-    try:
-        (out_dir / "resolved").mkdir(exist_ok=True)
-    except OSError as exc:
-        raise write_failure(out_dir / "resolved", exc) from None
+    make_folder(out_dir / "resolved")
     for o in outcomes:
         own = system.with_variant(o.name) if o.name in system.variants else system
         own = replace(own, variants={}, tune=None, sweep=None)
         _write_text(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
     report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
     for o in report.outcomes:
-        o.csv = out_dir / f"{o.name}.csv"
-        write_csv(o.csv, o.data, complete=o.complete, error=o.error)
+        try:
+            write_csv(out_dir / f"{o.name}.csv", o.data, complete=o.complete, error=o.error)
+            o.csv, o.csv_error = out_dir / f"{o.name}.csv", None
+        except SimulationError as exc:   # absent, and marked: the rest is still written
+            o.csv, o.csv_error = None, exc
     summary = {
         o.name: {"label": o.label, "complete": o.complete,
                  "status": o.status,
                  "error": None if o.error is None else str(o.error),
                  "failed_at_s": getattr(o.error, "time", None),
-                 "wall_time_s": o.wall_time, "metrics": o.metrics}
+                 "wall_time_s": o.wall_time, "metrics": o.metrics,
+                 "csv": None if o.csv is None else o.csv.name,
+                 "csv_error": None if o.csv_error is None else str(o.csv_error)}
         for o in report.outcomes
     }
     summary_doc = {"scenario": system.name, "window_s": system.metrics.window,

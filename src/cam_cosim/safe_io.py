@@ -14,10 +14,20 @@ total, and the compression ratio of the large members, against :data:`ARCHIVE_CA
 :func:`extract_member` counts bytes while it copies, so a member whose header lies about
 its size is stopped at the declared size.
 
-Results are written to a temporary name beside the target and renamed into place
-(:func:`atomic_writer`): a reader sees the complete file or none. A write that fails for
-lack of space, a read-only filesystem or a permission (:func:`write_failure`) becomes one
-clean :class:`~cam_cosim.errors.SimulationError` naming the file.
+Every file the product writes -- results, reports, figures, checkpoints, cached FMUs and
+libraries -- goes through the one writer here: a temporary file of a unique name beside
+the target, created ``O_CREAT | O_EXCL | O_NOFOLLOW`` (so never an existing file, and never
+through a link planted in the folder), renamed onto the target when complete
+(:func:`atomic_writer`, :func:`atomic_path` for writers that want a file name,
+:func:`write_file`). A reader sees the complete file or none, and a link planted at the
+target is replaced, not followed. Logs that grow as work goes (:func:`open_log`) and the
+folder lock are opened ``O_NOFOLLOW`` too, and folders the product writes into are created
+by :func:`make_folder`, which refuses a link. A write that fails for lack of space, a
+read-only filesystem or a permission (:func:`write_failure`) becomes one clean
+:class:`~cam_cosim.errors.SimulationError` naming the file.
+
+Files read back from a results folder (``report``, ``animate``) go through
+:func:`folder_file`: a regular file that resolves inside the folder, under its cap.
 
 Sizes are in bytes.
 """
@@ -26,8 +36,8 @@ from __future__ import annotations
 
 import errno
 import os
+import secrets
 import stat
-import tempfile
 import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -36,9 +46,10 @@ from typing import IO, Iterator
 
 from .errors import SimulationError
 
-__all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped",
-           "archive_problems", "extract_member", "atomic_writer", "write_failure",
-           "format_size", "folder_lock", "LOCK_NAME"]
+__all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped", "folder_file",
+           "archive_problems", "extract_member", "atomic_writer", "atomic_path", "write_file",
+           "open_log", "make_folder", "writable_folder", "write_failure", "format_size",
+           "folder_lock", "LOCK_NAME"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -52,6 +63,8 @@ CAPS = {
     "SSD": 64 * MiB,
     "results CSV": 2 * GiB,
     "resolved scenario": 16 * MiB,
+    "results file": 64 * MiB,
+    "figure": 64 * MiB,
 }
 
 
@@ -147,6 +160,38 @@ def read_capped(path: Path, kind: str) -> bytes:
     return data
 
 
+def folder_file(folder: str | os.PathLike, rel: str | os.PathLike,
+                kind: str) -> tuple[Path | None, str | None]:
+    """A file of a results folder, checked before it is read (``report``, ``animate``).
+
+    Parameters
+    ----------
+    folder : path-like
+        The results folder.
+    rel : path-like
+        The file, relative to the folder (or a path inside it).
+    kind : str
+        A key of :data:`CAPS`.
+
+    Returns
+    -------
+    path : Path or None
+        The resolved path: a regular file under the cap that resolves inside the folder (a
+        link to a file of the folder is fine; a link out of it is not).
+    problem : str or None
+        Why it is not read (missing, outside the folder, not a regular file, too large).
+    """
+    path = Path(folder) / rel
+    try:
+        root = Path(folder).resolve(strict=True)
+        resolved = path.resolve(strict=True)
+    except (OSError, RuntimeError):
+        return input_file(path, kind)   # names the cause: missing, a loop, ...
+    if resolved != root and root not in resolved.parents:
+        return None, f"{path} leads out of the folder {folder} (to {resolved}); not read"
+    return input_file(resolved, kind)
+
+
 def archive_problems(infos: list[zipfile.ZipInfo], kind: str) -> list[tuple[str, str]]:
     """Check an archive's central directory: ``[(member, problem), ...]``, empty when fine.
 
@@ -192,7 +237,7 @@ def extract_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, dest: Path) -> No
         return
     dest.parent.mkdir(parents=True, exist_ok=True)
     left = info.file_size
-    with zf.open(info) as src, open(dest, "wb") as out:
+    with zf.open(info) as src, os.fdopen(os.open(dest, _CREATE, 0o666), "wb") as out:
         while True:
             block = src.read(min(1 << 20, left + 1))
             if not block:
@@ -211,7 +256,16 @@ _WRITE_ERRORS = {errno.ENOSPC: "no space left on the device",
                  errno.EROFS: "the filesystem is read-only",
                  errno.EACCES: "permission denied", errno.EPERM: "operation not permitted",
                  errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file too large",
-                 errno.ENOENT: "the folder is gone", errno.EIO: "input/output error"}
+                 errno.ENOENT: "the folder is gone", errno.EIO: "input/output error",
+                 errno.ELOOP: "it is a symbolic link, and nothing is written through one",
+                 errno.EISDIR: "it is a folder", errno.ENOTDIR: "a part of its path is "
+                                                            "not a folder"}
+
+# A new file, never an existing one nor through a link: what every write here creates.
+_CREATE = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+           | getattr(os, "O_CLOEXEC", 0))
+# Longest part of a target's name kept in its temporary name (names are <= 255 bytes).
+_TMP_NAME = 200
 
 
 def write_failure(path: str | os.PathLike, exc: OSError) -> SimulationError:
@@ -222,9 +276,27 @@ def write_failure(path: str | os.PathLike, exc: OSError) -> SimulationError:
     return error
 
 
+def _create_temp(path: Path, suffix: str = ".tmp") -> tuple[int, Path]:
+    """A new temporary file of a unique name beside ``path``: ``(fd, its path)``.
+
+    Created ``O_CREAT | O_EXCL | O_NOFOLLOW`` with mode ``0o666`` less the umask (what
+    ``open()`` gives a new file): a name planted in the folder -- a file or a link -- is
+    never opened. The name ends in ``suffix``.
+    """
+    for _ in range(100):
+        tmp = path.parent / f".{path.name[:_TMP_NAME]}.{secrets.token_hex(6)}{suffix[:16]}"
+        try:
+            return os.open(tmp, _CREATE, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(errno.EEXIST, "no free temporary name", str(path.parent))
+
+
 @contextmanager
-def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
-    """Write ``path`` through a temporary file beside it, renamed into place when complete.
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A fresh temporary file beside ``path`` for a writer that wants a file name (the
+    animation writers, the compiler); renamed onto ``path`` when the block ends, removed
+    if it raises. Its name ends as ``path``'s does (writers choose a format by it).
 
     Raises
     ------
@@ -233,15 +305,12 @@ def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO
     """
     path = Path(path)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, tmp = _create_temp(path, path.suffix or ".tmp")
     except OSError as exc:
         raise write_failure(path, exc) from None
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode, **kw) as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, new_file_mode())
+        yield tmp
         os.replace(tmp, path)
     except OSError as exc:
         _remove(tmp)
@@ -249,6 +318,100 @@ def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO
     except BaseException:
         _remove(tmp)
         raise
+
+
+@contextmanager
+def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
+    """Write ``path`` through a temporary file beside it (:func:`_create_temp`), synced
+    and renamed into place when complete: the one writer of every result file.
+
+    Raises
+    ------
+    SimulationError
+        From :func:`write_failure`, if the file cannot be written (nothing is left behind).
+    """
+    path = Path(path)
+    try:
+        fd, tmp = _create_temp(path)
+    except OSError as exc:
+        raise write_failure(path, exc) from None
+    try:
+        with os.fdopen(fd, mode, **kw) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        _remove(tmp)
+        raise write_failure(path, exc) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def writable_folder(folder: str | os.PathLike) -> str | None:
+    """Why nothing can be written into ``folder`` (read-only, no permission, gone, not a
+    folder one can create files in such as ``/proc``), or None: a new file is created
+    there and removed again."""
+    try:
+        fd, tmp = _create_temp(Path(folder) / ".cam-cosim-write-test")
+    except OSError as exc:
+        return _WRITE_ERRORS.get(exc.errno, exc.strerror or str(exc))
+    os.close(fd)
+    _remove(tmp)
+    return None
+
+
+def write_file(path: str | os.PathLike, data: str | bytes) -> Path:
+    """Write ``data`` (text as UTF-8) to ``path`` with :func:`atomic_writer`; return it."""
+    if isinstance(data, str):
+        with atomic_writer(path, "w", encoding="utf-8", newline="") as f:
+            f.write(data)
+    else:
+        with atomic_writer(path, "wb") as f:
+            f.write(data)
+    return Path(path)
+
+
+def open_log(path: str | os.PathLike, **kw) -> IO:
+    """Open a log that grows as work goes (``points.csv``, ``evaluations.csv``) for
+    appending, created if missing, never through a link (``O_NOFOLLOW``).
+
+    Raises
+    ------
+    SimulationError
+        From :func:`write_failure`.
+    """
+    flags = (os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+             | getattr(os, "O_CLOEXEC", 0))
+    try:
+        fd = os.open(path, flags, 0o666)
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise OSError(errno.EINVAL, "not a regular file")
+    except OSError as exc:
+        raise write_failure(path, exc) from None
+    return os.fdopen(fd, "a", **kw)
+
+
+def make_folder(path: str | os.PathLike) -> Path:
+    """Create a folder the product writes into (``plots/``, ``resolved/``), or take it as
+    it is if it is a folder already -- never a link to one.
+
+    Raises
+    ------
+    SimulationError
+        From :func:`write_failure`, if it cannot be created or is a link or a file.
+    """
+    path = Path(path)
+    try:
+        path.mkdir(exist_ok=True)
+        if not stat.S_ISDIR(os.lstat(path).st_mode):
+            raise OSError(errno.ELOOP if path.is_symlink() else errno.ENOTDIR,
+                          "not a folder")
+    except OSError as exc:
+        raise write_failure(path, exc) from None
+    return path
 
 
 def _remove(path) -> None:
@@ -266,8 +429,7 @@ def _umask() -> int:
 
 def new_file_mode() -> int:
     """The mode ``open()`` gives a new file under the process's umask (``0o666 & ~umask``,
-    usually ``0o644``): what a file made by :func:`tempfile.mkstemp` (``0o600``) is given
-    before it is renamed into place."""
+    usually ``0o644``)."""
     return 0o666 & ~_umask()
 
 
@@ -284,36 +446,63 @@ LOCK_NAME = ".cam-cosim.lock"
 def folder_lock(folder: str | os.PathLike, key: str = "--out") -> Iterator[Path]:
     """Hold a results folder for one run: a second run into it is refused meanwhile.
 
-    The lock (``fcntl.flock`` on ``.cam-cosim.lock``) dies with its process, so a killed
-    run leaves no stale lock.
+    The lock (``fcntl.flock`` on ``.cam-cosim.lock``, opened ``O_NOFOLLOW``: a link planted
+    there is refused, never truncated through) dies with its process, so a killed run
+    leaves no stale lock. A run that ends removes the file: the folder then holds its
+    results and nothing else. (A process that opened the file just before it was removed
+    finds, once it holds the lock, that the name no longer leads to it, and starts again.)
 
     Raises
     ------
     UsageError
-        If another live process holds the folder.
+        If another live process holds the folder, or the lock cannot be created.
     """
     from .errors import UsageError
 
     folder = Path(folder)
     path = folder / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise UsageError.single(key, str(write_failure(path, exc))) from None
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        try:
+            fd = os.open(path, flags, 0o644)
+        except OSError as exc:
+            raise UsageError.single(key, str(write_failure(path, exc))) from None
+        if fcntl is None:
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise UsageError.single(key, f"{folder} is in use by another run"
+                                         f"{f' (process {holder})' if holder else ''}; "
+                                         "wait for it or choose another folder") from None
+        if _same_file(fd, path):
+            break
+        os.close(fd)   # removed by the run that held it meanwhile: take the new one
+    else:  # pragma: no cover - a hundred runs racing for one folder
+        raise UsageError.single(key, f"{folder} is in use by other runs")
     try:
         if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            try:   # who holds it, for the message of a second run; only a help
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             except OSError:
-                try:
-                    holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
-                except OSError:
-                    holder = ""
-                raise UsageError.single(key, f"{folder} is in use by another run"
-                                             f"{f' (process {holder})' if holder else ''}; "
-                                             "wait for it or choose another folder") from None
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                pass
         yield folder
     finally:
+        if fcntl is not None and _same_file(fd, path):
+            _remove(path)   # while held: no other run holds this file
         os.close(fd)   # releases the lock
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the file open as ``fd``."""
+    try:
+        a, b = os.fstat(fd), os.lstat(path)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)

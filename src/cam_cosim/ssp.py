@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import math
 import os
+import posixpath
 from dataclasses import replace
-import tempfile
 import tomllib
 import zipfile
 import xml.etree.ElementTree as ET
@@ -46,9 +46,9 @@ from typing import Any
 from typing import TYPE_CHECKING
 
 from .errors import FmuFileError, Problem, UsageError
-from .fmu_files import extract_fmu, fmu_digest, model_description
+from .fmu_files import check_archive, extract_fmu, fmu_digest, model_description
 from .paper import paper_for_variant
-from .safe_io import new_file_mode, write_failure
+from .safe_io import CAPS, atomic_writer, writable_folder
 from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
@@ -247,25 +247,14 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
         fmu_names[name] = by_digest[digest]
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    try:
-        fd, tmp = tempfile.mkstemp(suffix=".ssp", prefix=".export-", dir=out.parent)
-    except OSError as exc:   # read-only, no permission, not a folder one can write (/proc)
-        raise UsageError.single("--out", str(write_failure(out, exc))) from None
-    os.close(fd)
-    try:
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text
-                            + "\n")
-                for file_name, path in files.items():
-                    zf.write(path, f"resources/{file_name}")
-            os.chmod(tmp, new_file_mode())   # mkstemp made it 0600
-            os.replace(tmp, out)
-        except OSError as exc:   # the disk full while writing
-            raise write_failure(out, exc) from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    problem = writable_folder(out.parent)   # read-only, no permission, /proc
+    if problem is not None:
+        raise UsageError.single("--out", f"cannot write {out}: {problem}")
+    with atomic_writer(out, "wb") as f:   # the disk full while writing: named, cleaned up
+        with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
+            for file_name, path in files.items():
+                zf.write(path, f"resources/{file_name}")
     return out
 
 
@@ -384,6 +373,31 @@ def _inside(root: Path, base: Path, source: str) -> Path | None:
     return path if path == root or root in path.parents else None
 
 
+def _package_members(path: Path) -> frozenset[str]:
+    """The members of an SSP package to extract: its SSD and the files the SSD names as a
+    component's or a parameter binding's ``source`` (inside the package), nothing else.
+    An SSD that cannot be read names nothing (the reader then reports why)."""
+    wanted = {SSD_NAME}
+    infos = {info.filename: info for info in check_archive(path)}
+    info = infos.get(SSD_NAME)
+    if info is None or info.file_size > CAPS["SSD"]:
+        return frozenset(wanted)
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open(info) as f:
+            data = f.read(CAPS["SSD"] + 1)
+    except (OSError, zipfile.BadZipFile):
+        return frozenset(wanted)
+    ssd = _parse_xml(_Reader(str(path)), data, SSD_NAME)
+    for el in ssd.iter() if ssd is not None else ():
+        source = el.get("source")
+        if _short(el.tag) in ("ssd:Component", "ssd:ParameterBinding") and source \
+                and "://" not in source and not source.startswith("/"):
+            name = posixpath.normpath(source)
+            if not name.startswith("..") and name in infos:
+                wanted.add(name)
+    return frozenset(wanted)
+
+
 def _carried_tables(r: _Reader, el: ET.Element, doc: dict, keys: dict | None) -> None:
     """Our ``cam:Scenario`` annotation: the tables SSP has no place for, as TOML text."""
     key = "DefaultExperiment/cam:Scenario"
@@ -430,7 +444,8 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
     r = _Reader(str(path))
     try:
         if path.suffix.lower() == ".ssp":
-            root_dir = extract_fmu(path)   # the same safe, once-per-content extraction
+            # The same safe, once-per-content extraction, of the SSD and what it names.
+            root_dir = extract_fmu(path, members=_package_members(path))
             ssd_path = root_dir / SSD_NAME
             if not ssd_path.is_file():
                 r.add("<archive>", f"no {SSD_NAME} at the top of the package")

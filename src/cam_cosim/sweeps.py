@@ -49,11 +49,12 @@ from .execution import Execution
 from .metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics
 from .resolve import ResolvedSystem, Scenario
 from .progress import progress_bar
-from .report import sweep_report
+from .report import RESOLVED_FILE, sweep_report
 from .results import prepare_out_dir
-from .safe_io import folder_lock
+from .safe_io import atomic_writer, folder_lock, make_folder, open_log, write_file
 from .system import Distribution, Metrics, SweepSpec
-from .tuning_store import atomic_write, system_digest
+from .toml_writer import dump_scenario
+from .tuning_store import system_digest
 from .variables import typed_value
 
 __all__ = ["sweep_points", "SweepTask", "PointResult", "SweepReport", "run_sweep",
@@ -535,9 +536,9 @@ def _distance_map(data: dict, names, variants, labels):
 
 
 def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: Path):
-    from .plots import new_figure
+    from .plots import new_figure, save_figure
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir)
     scores = np.where(np.isfinite(data["scores"]), data["scores"], np.nan)
     written = []
     what = f"score: sum of {spec.rank_by} ({unit})"
@@ -616,7 +617,7 @@ def _plots(spec: SweepSpec, data: dict, variants, labels, names, unit, out_dir: 
                           frameon=False)   # outside the data
             ax.set_title(f"sweep: {what}")
             fig.tight_layout()
-        fig.savefig(out_dir / name, bbox_inches="tight")
+        save_figure(fig, out_dir / name)
         paths.append(out_dir / name)
     return paths
 
@@ -745,10 +746,12 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
             prepare_out_dir(out_dir)
         held.enter_context(folder_lock(out_dir))   # one sweep at a time in a folder
         if saved is None:
-            atomic_write(out_dir / SETTINGS_FILE, json.dumps(fp, indent=2))
+            write_file(out_dir / SETTINGS_FILE, json.dumps(fp, indent=2))
+        # What was swept, in the folder (the report reads nothing outside it).
+        write_file(out_dir / RESOLVED_FILE, dump_scenario(scenario.system))
         # Rewrite the rows kept (drops a line cut short), then append.
         path = out_dir / POINTS_FILE
-        with open(path, "w", newline="", encoding="utf-8") as f:
+        with atomic_writer(path, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f, lineterminator="\n")
             w.writerow(header)
             w.writerows(done_rows)
@@ -757,7 +760,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
             X = np.array([[j] + list(values[i]) for i, j in remaining], dtype=float)
             results = evaluator.imap(X, [math.inf] * len(X))
             bar = progress_bar(len(X), f"sweep {scenario.name}", "run", enabled=progress)
-            with bar, open(path, "a", newline="", encoding="utf-8") as f:
+            with bar, open_log(path, newline="", encoding="utf-8") as f:
                 w = csv.writer(f, lineterminator="\n")
                 written = 0
                 try:
@@ -791,7 +794,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     if spec.target:
         data["distances"] = target_distances(rows, header, spec.target).reshape(
             len(data["points"]), len(wanted))
-    atomic_write(out_dir / SUMMARY_FILE, text)
+    write_file(out_dir / SUMMARY_FILE, text)
     report = SweepReport(out_dir=out_dir, jobs=len(jobs), done_before=done,
                          failed=sum(r[3] != STATUS_OK for r in rows), summary=text)
     if plots:

@@ -24,6 +24,7 @@ import tomli_w
 from .errors import Problem, ScenarioError
 from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
 from .paper import paper_document
+from .safe_io import write_file
 from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["toml_key", "dump_document", "dump_scenario",
@@ -298,4 +299,4 @@ def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[flo
     for name, value in zip(names, x):
         inst, param = name.split(".", 1)
         by_instance.setdefault(inst, dict((fixed or {}).get(inst, {})))[param] = float(value)
-    Path(path).write_text(dump_document(by_instance, comment=comment))
+    write_file(path, dump_document(by_instance, comment=comment))

@@ -40,18 +40,18 @@ from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
-from .plots import new_figure
+from .plots import new_figure, save_figure
 from .progress import progress_bar
-from .report import tune_report
+from .report import RESOLVED_FILE, tune_report
 from .resolve import ResolvedSystem, Scenario
 from .results import prepare_out_dir
-from .safe_io import folder_lock
+from .safe_io import folder_lock, make_folder, write_file
 from .statistics import compare_runs
 from .sweeps import sweep_points
 from .system import OPTIMIZERS, TuneSpec
-from .toml_writer import write_parameter_file
+from .toml_writer import dump_scenario, write_parameter_file
 from .variables import typed_value
-from .tuning_store import (EvaluationLog, SETTINGS_FILE, atomic_write, check_resume_settings,
+from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
                            claim_out_dir, fingerprint, read_settings, write_settings)
 
 __all__ = ["RunOutcome", "TuneReport", "tune", "tuning_spec"]
@@ -254,6 +254,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
         held.enter_context(folder_lock(out_dir))   # one tuning at a time in a folder
         claim_out_dir(out_dir, fingerprint(resolved, spec, conditions))
         write_settings(out_dir, settings)
+        # What was tuned, in the folder (the report reads nothing outside it).
+        write_file(out_dir / RESOLVED_FILE, dump_scenario(scenario.system))
         try:
             report = _run_all(resolved, spec, out_dir, algorithms, evaluator, cutoffs,
                               progress)
@@ -317,7 +319,7 @@ def _run_all(resolved: ResolvedSystem, spec: TuneSpec, out_dir: Path,
 def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cutoffs,
              horizon) -> RunOutcome:
     run_dir = out_dir / algorithm / f"run_{run:02d}"
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(make_folder(out_dir / algorithm) / f"run_{run:02d}")
     done_file, ckpt_file = run_dir / "result.json", run_dir / "checkpoint.json"
     if done_file.exists():
         outcome = RunOutcome(**json.loads(done_file.read_text()))
@@ -360,7 +362,7 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
         return values, np.array([r.stopped for r in results], dtype=bool)
 
     def callback(opt_state):
-        atomic_write(ckpt_file, json.dumps({
+        write_file(ckpt_file, json.dumps({
             "optimizer": opt_state, "n_penalised": counters["penalised"],
             "simulated_s": counters["simulated"], "n_evaluated": counters["evaluated"],
             "wall_time_s": wall_before + time.perf_counter() - started}))
@@ -394,7 +396,7 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
         wall_time=wall_before + time.perf_counter() - started, n_stopped=result.n_stopped,
         simulated_fraction=(counters["simulated"] / max(counters["evaluated"], 1)
                             / horizon if horizon > 0 else 1.0))
-    atomic_write(done_file, json.dumps(outcome.__dict__, default=float))
+    write_file(done_file, json.dumps(outcome.__dict__, default=float))
     return outcome
 
 
@@ -478,8 +480,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
         for alg, values in per_condition.items():
             summary["algorithms"][alg]["per_condition"] = {
                 label: {"value": v, "status": status} for label, (v, status) in values.items()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    write_file(out / "summary.json", json.dumps(summary, indent=2))
+    write_file(out / "report.md", "\n".join(lines) + "\n")
     paper = system.paper
     _plot_convergence(report, out / "convergence.png",
                       title=paper.caption("convergence.png") if paper is not None else None)
@@ -524,4 +526,4 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
         ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
-    fig.savefig(path, bbox_inches="tight")
+    save_figure(fig, path)

@@ -13,7 +13,7 @@ A tuning's output folder holds:
   (:class:`EvaluationLog`); also the cache that makes a resumed run take the evaluations of
   the interrupted iteration from the log rather than compute them again.
 * ``<alg>/run_<k>/checkpoint.json`` and ``result.json`` -- the optimizer state after every
-  iteration, and each finished run (written atomically, :func:`atomic_write`).
+  iteration, and each finished run (written whole, :func:`cam_cosim.safe_io.write_file`).
 
 Values are written with ``repr`` so they read back bit-identically.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import math
 import os
@@ -32,20 +33,24 @@ from typing import Mapping, Sequence
 from .errors import Problem, ScenarioError, UsageError
 from .objective import Condition, Evaluation
 from .resolve import ResolvedSystem
+from .safe_io import open_log, write_failure, write_file
 from .system import TuneSpec
 
-__all__ = ["EvaluationLog", "atomic_write", "fingerprint", "system_digest", "claim_out_dir",
+__all__ = ["EvaluationLog", "fingerprint", "system_digest", "claim_out_dir",
            "SETTINGS_FILE", "check_resume_settings", "read_settings", "write_settings"]
 
 #: The settings file of a tuning folder.
 SETTINGS_FILE = "tune.json"
 
 
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old or the new file, never half."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+def _read_log(path: Path) -> bytes:
+    """The log's bytes, read without following a link (``O_NOFOLLOW``)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError as exc:
+        raise write_failure(path, exc) from None
+    with os.fdopen(fd, "rb") as fh:
+        return fh.read()
 
 
 class EvaluationLog:
@@ -79,11 +84,13 @@ class EvaluationLog:
         header = ["algorithm", "run", "iteration", *self.names, "objective", "status",
                   "wall_time_s", "simulated_s"]
         if self.path.exists() and self.path.stat().st_size > 0:
-            raw = self.path.read_bytes()
+            raw = _read_log(self.path)
             if not raw.endswith(b"\n"):
-                with self.path.open("r+b") as fh:
-                    fh.truncate(raw.rfind(b"\n") + 1)
-            with self.path.open(newline="") as fh:
+                # The last line was cut short: keep the whole lines only (rewritten whole,
+                # never through a link).
+                raw = raw[:raw.rfind(b"\n") + 1]
+                write_file(self.path, raw)
+            with io.StringIO(raw.decode("utf-8", "replace"), newline="") as fh:
                 reader = csv.reader(fh)
                 found = next(reader, None)
                 if found != header:
@@ -95,11 +102,11 @@ class EvaluationLog:
                     self._remember((row[0], int(row[1]), x),
                                    Evaluation(float(row[3 + n]), row[4 + n], float(row[5 + n]),
                                               float(row[6 + n])))
-            self._fh = self.path.open("a", newline="")
         else:
-            self._fh = self.path.open("w", newline="")
-            csv.writer(self._fh).writerow(header)
-            self._fh.flush()
+            head = io.StringIO(newline="")
+            csv.writer(head).writerow(header)
+            write_file(self.path, head.getvalue())
+        self._fh = open_log(self.path, newline="")
         self._writer = csv.writer(self._fh)
 
     def _remember(self, key: tuple, ev: Evaluation) -> bool:
@@ -198,7 +205,7 @@ def claim_out_dir(out_dir: Path, fp: dict) -> None:
             raise UsageError.single("--out", f"{out_dir} holds a tuning with other settings ("
                                     + ", ".join(diff) + "); choose another output folder")
     else:
-        atomic_write(path, json.dumps(fp, indent=2))
+        write_file(path, json.dumps(fp, indent=2))
 
 
 def read_settings(out_dir: Path) -> dict:
@@ -219,7 +226,7 @@ def read_settings(out_dir: Path) -> dict:
 
 def write_settings(out_dir: Path, settings: Mapping) -> None:
     """Save a tuning's settings (see :func:`read_settings`)."""
-    atomic_write(Path(out_dir) / SETTINGS_FILE, json.dumps(dict(settings), indent=2))
+    write_file(Path(out_dir) / SETTINGS_FILE, json.dumps(dict(settings), indent=2))
 
 
 def check_resume_settings(saved: Mapping, requested: Mapping, key: str = "--resume") -> None:
