@@ -145,6 +145,17 @@ class ProcessPoolEvaluator:
             self._abandon = True
             raise
 
+    def submit(self, x, cutoff: float = float("inf")):
+        """Evaluate one row on a worker: a :class:`concurrent.futures.Future` of its result
+        (``BrokenProcessPool`` from ``result()`` when a worker died)."""
+        with interrupts.workers_start_deaf():   # submitting may start a worker
+            return self._pool.submit(_pool_eval, (tuple(map(float, x)), float(cutoff)))
+
+    def abandon(self) -> None:
+        """What an error or an interrupt in the caller does: :meth:`close` then stops the
+        workers at once, without waiting for their runs."""
+        self._abandon = True
+
     _abandon = False
 
     def close(self) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 from .slave import RealBuffer
 from .variables import RECORDABLE_TYPES, Variable, VariableIndex
 
-__all__ = ["Recorder", "RowMonitor", "LaneRows", "select_variables"]
+__all__ = ["Recorder", "RowMonitor", "LaneRows", "select_variables", "empty_result"]
 
 
 class RowMonitor(Protocol):
@@ -80,6 +80,32 @@ def select_variables(index: VariableIndex, patterns: Sequence[str]) -> list[Vari
             matched.update(v.qualified for v in index.match(pattern, types=RECORDABLE_TYPES))
     return [v for inst in index.instances for v in index.of(inst).values()
             if v.qualified in matched]
+
+
+def _layout(variables: Sequence[Variable], instances: Sequence[str]) -> tuple[tuple, list]:
+    """The recorder's columns (``time``, then per instance its Real outputs, other Reals,
+    Integers and Booleans) and, per instance, those four groups of variables."""
+    pos = {name: i for i, name in enumerate(instances)}
+    groups: list[list[Variable]] = [[] for _ in instances]
+    for v in variables:
+        groups[pos[v.instance]].append(v)
+    names = ["time"]
+    layout = []
+    for vs in groups:
+        reals_out = [v for v in vs if v.type == "Real" and v.causality == "output"]
+        reals_other = [v for v in vs if v.type == "Real" and v.causality != "output"]
+        ints = [v for v in vs if v.type in ("Integer", "Enumeration")]
+        bools = [v for v in vs if v.type == "Boolean"]
+        layout.append((reals_out, reals_other, ints, bools))
+        names += [v.qualified for v in reals_out + reals_other + ints + bools]
+    return tuple(names), layout
+
+
+def empty_result(variables: Sequence[Variable], instances: Sequence[str]) -> np.ndarray:
+    """A result with the recorder's columns and no row (a run that recorded nothing:
+    lost with its worker, or interrupted there)."""
+    names, _ = _layout(variables, instances)
+    return np.zeros(0, dtype=[(nm, np.float64) for nm in names])
 
 
 @functools.lru_cache(maxsize=64)
@@ -198,21 +224,8 @@ class Recorder:
         if n < 0:
             raise ValueError("n_steps must be >= 0")
         rates = [1] * len(instances) if rates is None else list(rates)
-        pos = {name: i for i, name in enumerate(instances)}
-        groups: list[list[Variable]] = [[] for _ in instances]
-        for v in variables:
-            groups[pos[v.instance]].append(v)
-
-        names = ["time"]
-        layout = []
-        for i, vs in enumerate(groups):
-            reals_out = [v for v in vs if v.type == "Real" and v.causality == "output"]
-            reals_other = [v for v in vs if v.type == "Real" and v.causality != "output"]
-            ints = [v for v in vs if v.type in ("Integer", "Enumeration")]
-            bools = [v for v in vs if v.type == "Boolean"]
-            layout.append((reals_out, reals_other, ints, bools))
-            names += [v.qualified for v in reals_out + reals_other + ints + bools]
-        self.names = tuple(names)
+        names, layout = _layout(variables, instances)
+        self.names = names
         self.n_rows = n // every + 1
         self.every = every
         self.n_steps = n

@@ -5,7 +5,12 @@ outcomes in the scenario's order. With more than one worker the variants run at 
 local worker processes (:class:`~cam_cosim.evaluators.ProcessPoolEvaluator`: started clean
 with ``spawn``, dying with their parent); a variant's run is a pure function of its system,
 so the results -- every recorded row, every metric -- are those of a serial run, whatever
-the number of workers. Only the wall times differ.
+the number of workers. Only the wall times differ (and the order of the progress lines).
+
+What finishes is kept: a worker that dies (killed, out of memory) costs the variants it
+and the pool were running, which are marked failed (:data:`WORKER_DIED`), and an interrupt
+marks the variants running ``interrupted``; either way the results folder is written with
+every finished variant.
 
 Progress: on a terminal, a bar over the variants and, when they run here one at a time, a
 bar over the simulated time of the one running; elsewhere a line per finished variant
@@ -16,19 +21,22 @@ from __future__ import annotations
 
 import os
 import pickle
+from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Mapping
 
 import numpy as np
 
-from .errors import CamCosimError, Interrupted, SimulationError
+from . import interrupts
+from .errors import Interrupted, SimulationError
 from .execution import Execution, RunResult
 from .evaluators import ProcessPoolEvaluator
+from .observer import empty_result
 from .progress import is_terminal, progress_bar
 from .resolve import ResolvedSystem
 from .results import VariantOutcome, run_outcome
 
-__all__ = ["run_variants", "VariantTask", "TimeProgress", "default_workers"]
+__all__ = ["run_variants", "VariantTask", "TimeProgress", "default_workers", "WORKER_DIED"]
 
 
 def default_workers(n_variants: int, workers: int | None = None,
@@ -101,9 +109,7 @@ class VariantTask:
 
     def evaluate(self, x, cutoff: float = float("inf")) -> tuple[str, RunResult]:
         name = self.names[int(x[0])]
-        with Execution(self.variants[name]) as execution:
-            result = execution.run()
-        return name, _picklable(result)
+        return name, _picklable(run_once(self.variants[name]))
 
     def close(self) -> None:
         pass
@@ -116,8 +122,9 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
     """Run every variant once and return the outcomes, in the order of ``variants``.
 
     An interrupt (:class:`~cam_cosim.errors.Interrupted`) is raised on; what had finished
-    is then in ``into``, with the variant running here (one at a time) marked interrupted
-    and its rows kept.
+    is then in ``into``, with the variants running marked interrupted (here, one at a time,
+    with the rows recorded; on workers without rows). A variant lost with its worker is a
+    failed outcome (:data:`WORKER_DIED`), not an error.
 
     Parameters
     ----------
@@ -168,10 +175,9 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
                                                 "{n:.3g}/{total:.3g} s simulated "
                                                 "[{elapsed}<{remaining}]")
                 try:
-                    with Execution(resolved) as execution:
-                        rows = resolved.n_steps // max(resolved.record_every, 1) + 1
-                        monitor = TimeProgress(inner, rows) if terminal else None
-                        result = execution.run(monitor=monitor)
+                    rows = resolved.n_steps // max(resolved.record_every, 1) + 1
+                    result = run_once(resolved, TimeProgress(inner, rows) if terminal
+                                      else None)
                 except Interrupted as exc:
                     if exc.result is not None:   # the variant running: kept, marked
                         into.append(run_outcome(name, labels.get(name, name), exc.result,
@@ -181,17 +187,84 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
                     inner.close()
                 finished(name, result)
         else:
-            evaluator = ProcessPoolEvaluator(VariantTask(variants), n)
-            try:
-                X = np.arange(len(names), dtype=float).reshape(-1, 1)
-                for name, result in evaluator.imap(X, [float("inf")] * len(names)):
-                    finished(name, result)
-            except BrokenProcessPool as exc:
-                raise CamCosimError(f"a worker process died while running the variants "
-                                    f"({exc}); --workers 1 runs them in this process") \
-                    from None
-            finally:
-                evaluator.close()
+            _on_workers(variants, labels, n, finished, into)
     finally:
         bar.close()
+        into.sort(key=lambda o: names.index(o.name))   # the scenario's order
     return [outcomes[name] for name in names]
+
+
+#: The error of a variant lost with its worker (killed, out of memory).
+WORKER_DIED = ("lost: the worker process running it died (killed, or out of memory), and "
+               "the pool with it; the variants that had finished are kept. --variant NAME "
+               "runs this one again, --workers 1 runs the variants in this process")
+
+
+def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str], n: int,
+                finished: Callable[[str, RunResult], None],
+                into: list[VariantOutcome]) -> None:
+    """Run the variants on ``n`` worker processes, as many at a time as there are workers
+    (so that a variant submitted is a variant running), keeping each as it finishes.
+
+    A worker that dies loses the variants running (and those not yet started): each is
+    kept as failed (:data:`WORKER_DIED`), and the run goes on to write what finished. An
+    interrupt marks the variants running ``interrupted`` (no rows: they ran elsewhere) and
+    is raised on; those not started are left out, as in a serial run.
+    """
+    names = list(variants)
+    evaluator = ProcessPoolEvaluator(VariantTask(variants), n)
+    queue = list(range(len(names)))
+    running: dict = {}
+    try:
+        while queue or running:
+            while queue and len(running) < n:
+                i = queue.pop(0)
+                running[evaluator.submit((float(i),))] = i
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in sorted(done, key=running.get):
+                i = running.pop(future)
+                try:
+                    name, result = future.result()
+                except BrokenProcessPool:
+                    signum = interrupts.received()
+                    if signum is not None:   # a SIGTERM to the group took the workers
+                        running[future] = i
+                        raise Interrupted(signum) from None
+                    lost = [i] + sorted(running.values()) + queue
+                    running.clear()
+                    queue.clear()
+                    for j in lost:
+                        finished(names[j], _lost(variants[names[j]],
+                                                 SimulationError(WORKER_DIED)))
+                    break
+                finished(name, result)
+    except Interrupted as exc:
+        evaluator.abandon()
+        for i in sorted(running.values()):
+            resolved = variants[names[i]]
+            into.append(run_outcome(names[i], labels.get(names[i], names[i]),
+                                    _lost(resolved, None), resolved.system.metrics,
+                                    interrupted=True))
+        raise exc
+    except BaseException:
+        evaluator.abandon()
+        raise
+    finally:
+        evaluator.close()
+
+
+def run_once(resolved: ResolvedSystem, monitor=None) -> RunResult:
+    """One run of a variant on its own FMU instances, freed after it. An FMU that cannot
+    be loaded (extracted, instantiated) gives a failed result, as a failure during the run
+    does: the variants that ran are kept either way."""
+    try:
+        execution = Execution(resolved)
+    except SimulationError as exc:
+        return _lost(resolved, exc)
+    with execution:
+        return execution.run(monitor=monitor)
+
+
+def _lost(resolved: ResolvedSystem, error: SimulationError | None) -> RunResult:
+    """The result of a variant that ran on a worker and came back with nothing."""
+    return RunResult(empty_result(resolved.recorded, resolved.names), False, error)
