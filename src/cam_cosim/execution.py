@@ -63,13 +63,16 @@ _log = logging.getLogger(__name__)
 #: Default maximum number of zero-time passes to settle initial values.
 DEFAULT_INIT_PASSES = 50
 
-# How often (in base steps) the wall-time limit is checked; a power of two is not needed,
-# this just keeps the check's cost far below one step's.
+# How often (in base steps) the wall-time limit is checked at most; a power of two is not
+# needed, this just keeps the check's cost far below one step's.
 _WATCHDOG_EVERY = 256
-# How often (in base steps) a deferred signal is honoured without a wall-time limit: well
-# under a second with the slowest built-in FMUs, and rare enough not to split the compiled
-# lane's runs much.
+# How often (in base steps) a deferred signal is honoured at most without a wall-time
+# limit: rare enough not to split the compiled lane's runs much.
 _INTERRUPT_EVERY = 2048
+# Wall time (s) aimed at between two such safe points: the steps between them are counted
+# from the time the last ones took, so that a Ctrl-C is answered within about this even
+# when one step takes long (a tiny h_max: up to the FMU's substep limit per step).
+_SAFE_POINT_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -124,8 +127,9 @@ class _Schedule:
         self._pos = 0
         self._deadline = deadline
         self._start, self._step = start, step
-        self._every = _WATCHDOG_EVERY if deadline is not None else _INTERRUPT_EVERY
-        self._next_watch = self._every
+        self._most = _WATCHDOG_EVERY if deadline is not None else _INTERRUPT_EVERY
+        self._next_watch = 1   # then as many steps as _SAFE_POINT_S allows (_pace)
+        self._watched = (0, _time.perf_counter())
         self._far = n_steps + 1
         self.next_k = self._compute_next()
 
@@ -133,11 +137,21 @@ class _Schedule:
         nxt = self._entries[self._pos][0] if self._pos < len(self._entries) else self._far
         return min(nxt, self._next_watch)
 
+    def _pace(self, k: int, now: float) -> int:
+        """Steps to the next safe point: what ``_SAFE_POINT_S`` held of the last ones,
+        growing at most fourfold, between 1 and ``_most``."""
+        k0, t0 = self._watched
+        self._watched = (k, now)
+        done = max(k - k0, 1)
+        fit = int(_SAFE_POINT_S * done / (now - t0)) if now > t0 else self._most
+        return max(1, min(fit, 4 * done, self._most))
+
     def apply(self, k: int) -> int:
         if k >= self._next_watch:
-            self._next_watch = k + self._every
+            now = _time.perf_counter()
+            self._next_watch = k + self._pace(k, now)
             interrupts.check()   # a safe point: between FMU calls
-            if self._deadline is not None and _time.perf_counter() > self._deadline:
+            if self._deadline is not None and now > self._deadline:
                 t = self._start + k * self._step
                 raise SimulationError(f"wall-time limit exceeded at t={t:.6g} s", time=t)
         while self._pos < len(self._entries) and self._entries[self._pos][0] <= k:
@@ -355,7 +369,9 @@ class Execution:
         wall0 = _time.perf_counter()
         sim = self.system.simulation
         overrides = dict(parameters or {})
-        problems = check_values(self.index, overrides, "<run parameters>")
+        steps = {name: sim.step * rate for name, rate in zip(self.resolved.names,
+                                                             self.resolved.rates)}
+        problems = check_values(self.index, overrides, "<run parameters>", steps=steps)
         start, h = sim.start, sim.step
         if stop is None:
             n = self.resolved.n_steps

@@ -40,7 +40,10 @@ Connections (``to = gain * from + offset``)
       a warning names it (:func:`cam_cosim.algorithm.delayed_links`).
 Parameters
     The variable exists and the value may be given to it
-    (:func:`cam_cosim.variables.value_problem`).
+    (:func:`cam_cosim.variables.value_problem`). A parameter an FMU declares is its
+    integrator's largest internal step (``h_max``) must not ask for more internal steps per
+    communication step than the FMU takes (:func:`cam_cosim.variables.substep_problem`),
+    whether it is set, left at its default, swept, drawn, tuned or set by an event.
 Events
     ``start <= time <= stop``; the target is an input or a tunable parameter and the value
     fits it. One aimed at a connected input is overwritten by the connection (warning).
@@ -75,8 +78,8 @@ from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
 from .text import clip, printable
 from .toml_writer import toml_key
-from .fmu_files import model_description, optional_inputs
-from .variables import (Variable, VariableIndex, split_name, value_problem,
+from .fmu_files import model_description, optional_inputs, substep_limits
+from .variables import (Variable, VariableIndex, split_name, substep_problem, value_problem,
                         variables_from_model_description)
 
 __all__ = [
@@ -250,6 +253,17 @@ class _Resolution:
     def file(self) -> str:
         return self.system.file
 
+    def step_of(self, instance: str) -> float | None:
+        """The communication step (s) of an instance: the base step times its rate (None
+        while either is unknown or bad)."""
+        step = self.system.simulation.step
+        inst = self.system.instances.get(instance)
+        rate = inst.rate if inst is not None else None
+        if not (_is_number(step) and math.isfinite(step) and step > 0
+                and isinstance(rate, int) and not isinstance(rate, bool) and rate >= 1):
+            return None
+        return step * rate
+
     def err(self, key: str, message: str, file: str | None = None) -> None:
         self.errors.append(Problem(file or self.file, key, message))
 
@@ -385,9 +399,10 @@ def _check_instances(r: _Resolution) -> None:
             continue
         try:
             if path not in described:
-                described[path] = (model_description(path), optional_inputs(path))
-            loaded[name] = variables_from_model_description(*described[path][:1], name,
-                                                            described[path][1])
+                described[path] = (model_description(path), optional_inputs(path),
+                                   substep_limits(path))
+            md, optional, limits = described[path]
+            loaded[name] = variables_from_model_description(md, name, optional, limits)
         except FmuFileError as e:
             for p in e.problems:
                 r.err(f"{base}.fmu", f"{path}: {p.key}: {p.message}")
@@ -466,7 +481,7 @@ def _check_parameters(r: _Resolution) -> None:
                 r.err(origin.key, f"instance '{name}' has no variable '{pname}'"
                       + _suggest(pname, variables), origin.file)
                 continue
-            msg = value_problem(var, value)
+            msg = value_problem(var, value, step=r.step_of(name))
             if msg:
                 r.err(origin.key, msg, origin.file)
                 continue
@@ -475,6 +490,17 @@ def _check_parameters(r: _Resolution) -> None:
                        "this value from the first step on", origin.file)
             plan.append(StartValue(var, value, origin))
         r.start_values[name] = tuple(plan)
+        _check_default_substeps(r, name, inst, variables)
+
+
+def _check_default_substeps(r: _Resolution, name: str, inst: Instance,
+                            variables: Mapping[str, Variable]) -> None:
+    """A largest internal step left at its default must suit the instance's step too."""
+    for var in variables.values():
+        if var.max_substeps is not None and var.name not in inst.parameters:
+            msg = substep_problem(var, var.start, r.step_of(name))
+            if msg:
+                r.err(inst.table_key, f"{msg} (its default; set {var.name})")
 
 
 def _check_events(r: _Resolution) -> None:
@@ -492,7 +518,7 @@ def _check_events(r: _Resolution) -> None:
         if var is None:
             continue
         r.event_targets.add(ev.target)
-        msg = value_problem(var, ev.value, during_run=True)
+        msg = value_problem(var, ev.value, during_run=True, step=r.step_of(var.instance))
         if msg:
             r.err(f"{base}.set" if not var.tunable else f"{base}.value", msg)
             continue
@@ -644,6 +670,10 @@ def _check_tune(r: _Resolution) -> None:
         if (var.min is not None and lo < var.min) or (var.max is not None and hi > var.max):
             r.warn(key, f"bounds [{lo!r}, {hi!r}] leave the declared range [{var.min}, "
                         f"{var.max}]; candidates outside it are penalised")
+        msg = substep_problem(var, lo, r.step_of(var.instance))
+        if msg:
+            r.err(key, f"the lower bound: {msg}")
+            continue
         r.tuned.append(var)
     _check_window(r, spec.window, "tune.window")
     if spec.conditions == "sweep":
@@ -678,13 +708,14 @@ def _check_sweep(r: _Resolution, tuning: bool = False) -> None:
     for name, values in spec.grid:
         var = variables.get(name)
         for i, value in enumerate(values if var is not None else ()):
-            msg = value_problem(var, value)
+            msg = value_problem(var, value, step=r.step_of(var.instance))
             if msg:
                 r.err(f"{_sweep_key(spec, name)}[{i}]", msg)
     for i, (_, pairs) in enumerate(spec.points):
         for name, value in pairs:
             var = variables.get(name)
-            msg = value_problem(var, value) if var is not None else None
+            msg = (value_problem(var, value, step=r.step_of(var.instance))
+                   if var is not None else None)
             if msg:
                 r.err(f"sweep.points[{i}].{toml_key(name)}", msg)
     for name, d in spec.distributions:
@@ -704,6 +735,10 @@ def _check_sweep(r: _Resolution, tuning: bool = False) -> None:
                        f"[{var.min}, {var.max}] of '{var.name}'"
                        + ("; give bounds: [\"normal\", mean, sd, lo, hi]"
                           if d.kind == "normal" else ""))
+        elif lo is not None:
+            msg = substep_problem(var, lo, r.step_of(var.instance))
+            if msg:
+                r.err(key, f"the smallest draw: {msg}")
 
 
 def _sweep_key(spec, name: str) -> str:
@@ -799,7 +834,8 @@ def resolve(system: System, *, strict: bool = False,
 
 
 def check_values(index: VariableIndex, values: Mapping[str, object], file: str,
-                 key_prefix: str = "") -> list[Problem]:
+                 key_prefix: str = "",
+                 steps: Mapping[str, float] | None = None) -> list[Problem]:
     """Check ``{"instance.variable": value}`` settings given to one run (e.g. a candidate).
 
     Parameters
@@ -811,6 +847,9 @@ def check_values(index: VariableIndex, values: Mapping[str, object], file: str,
         File name for the problems (e.g. ``"<run parameters>"``).
     key_prefix : str
         Prefix for the problem keys.
+    steps : mapping, optional
+        Instance -> its communication step (s), for the substep limit
+        (:func:`cam_cosim.variables.substep_problem`).
 
     Returns
     -------
@@ -832,7 +871,7 @@ def check_values(index: VariableIndex, values: Mapping[str, object], file: str,
             problems.append(Problem(file, key, f"instance '{parts[0]}' has no variable "
                                     f"'{parts[1]}'" + _suggest(parts[1], index.of(parts[0]))))
             continue
-        msg = value_problem(var, value)
+        msg = value_problem(var, value, step=(steps or {}).get(parts[0]))
         if msg:
             problems.append(Problem(file, key, msg))
     return problems

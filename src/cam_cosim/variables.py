@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from fnmatch import fnmatchcase
 from typing import Iterable, Mapping, Sequence
 
-from .fmu_files import model_description, optional_inputs
+from .fmu_files import model_description, optional_inputs, substep_limits
+from .models.integrators import substeps_needed
 
 __all__ = [
     "Variable",
@@ -28,6 +29,7 @@ __all__ = [
     "variables_from_model_description",
     "read_variables",
     "value_problem",
+    "substep_problem",
     "RECORDABLE_TYPES",
 ]
 
@@ -61,6 +63,10 @@ class Variable:
         Bounds, when declared.
     optional : bool
         An input the FMU declares may stay unconnected (:func:`cam_cosim.fmu_files.optional_inputs`).
+    max_substeps : int or None
+        For a parameter the FMU declares is its integrator's largest internal step (s):
+        the most internal steps one communication step may take
+        (:func:`cam_cosim.fmu_files.substep_limits`).
     """
 
     instance: str
@@ -75,6 +81,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     optional: bool = False
+    max_substeps: int | None = None
 
     @property
     def qualified(self) -> str:
@@ -135,10 +142,14 @@ def _convert(text, vtype: str):
 
 
 def variables_from_model_description(md, instance: str,
-                                     optional: frozenset = frozenset()) -> tuple[Variable, ...]:
+                                     optional: frozenset = frozenset(),
+                                     substeps: Mapping[str, int] | None = None
+                                     ) -> tuple[Variable, ...]:
     """Convert an fmpy model description's scalar variables to :class:`Variable` records.
 
-    ``optional`` names the inputs that may stay unconnected."""
+    ``optional`` names the inputs that may stay unconnected; ``substeps`` the parameters
+    that are a largest internal step, with their limits (see :class:`Variable`)."""
+    substeps = substeps or {}
     out = []
     for v in md.modelVariables:
         dt = v.declaredType
@@ -153,7 +164,8 @@ def variables_from_model_description(md, instance: str,
             initial=v.initial, unit=unit or None, start=_convert(v.start, vtype),
             min=float(vmin) if numeric and vmin is not None else None,
             max=float(vmax) if numeric and vmax is not None else None,
-            optional=v.causality == "input" and v.name in optional))
+            optional=v.causality == "input" and v.name in optional,
+            max_substeps=substeps.get(v.name) if v.causality == "parameter" else None))
     return tuple(out)
 
 
@@ -166,7 +178,8 @@ def read_variables(fmu_path: str | os.PathLike, instance: str) -> tuple[Variable
         If the FMU cannot be read, is unsafe to extract, or is not FMI 2.0 co-simulation.
     """
     return variables_from_model_description(model_description(fmu_path), instance,
-                                            optional_inputs(fmu_path))
+                                            optional_inputs(fmu_path),
+                                            substep_limits(fmu_path))
 
 
 class _Names(tuple):
@@ -281,7 +294,8 @@ def typed_value(var: Variable, value: float):
     return float(value)
 
 
-def value_problem(var: Variable, value, during_run: bool = False) -> str | None:
+def value_problem(var: Variable, value, during_run: bool = False,
+                  step: float | None = None) -> str | None:
     """Why ``value`` cannot be given to ``var``, or None if it can.
 
     Parameters
@@ -292,6 +306,10 @@ def value_problem(var: Variable, value, during_run: bool = False) -> str | None:
         False: a start value (before or during initialization: a parameter, an input, or a
         variable with ``initial`` exact/approx, not constant). True: a value set between
         steps (an event: an input or a tunable parameter).
+    step : float, optional
+        The instance's communication step (s): a largest internal step
+        (``var.max_substeps``) must not ask for more internal steps than the FMU takes
+        (:func:`substep_problem`).
 
     Returns
     -------
@@ -306,4 +324,21 @@ def value_problem(var: Variable, value, during_run: bool = False) -> str | None:
         return (f"'{var.name}' has causality {var.causality}, variability {var.variability} "
                 f"and initial {var.initial}; it cannot be set (expected a parameter, an input, "
                 "or a variable with initial exact/approx, not constant)")
-    return _type_problem(var, value)
+    return _type_problem(var, value) or substep_problem(var, value, step)
+
+
+def substep_problem(var: Variable, value, step: float | None) -> str | None:
+    """Why the largest internal step ``value`` (s) of ``var`` asks for more internal steps
+    per communication step ``step`` (s) than the FMU takes (``var.max_substeps``), or None.
+    The count is the FMU's own (:func:`cam_cosim.models.integrators.substeps_needed`)."""
+    limit = var.max_substeps
+    if limit is None or step is None or not (isinstance(value, (int, float)) and value > 0
+                                             and step > 0):
+        return None
+    n = substeps_needed(float(step), float(value))
+    if n <= limit:
+        return None
+    count = f"{n:.0f}" if math.isfinite(n) else "more than 1e308"
+    return (f"{var.name} = {value!r} s takes {count} internal steps per communication step "
+            f"of {step!r} s, more than the {limit} an FMU step may take; expected "
+            f"{var.name} >= {step / limit:.6g} s (or a shorter step)")

@@ -16,13 +16,15 @@ int substep_count(double h_comm, double h_max, long *count, char error[CAM_ERROR
                  py_repr(h_comm, r));
         return -1;
     }
-    double n = ceil(h_comm / h_max * (1.0 - PY_integrators_SLACK));
-    if (!(n < 1e15)) {
-        /* Python would go on for ever; say what the FMU refuses instead. */
-        snprintf(error, CAM_ERROR_SIZE, "communication step %s needs too many internal "
-                 "steps of h_max = %s", py_repr(h_comm, r), py_repr(h_max, r2));
+    double x = h_comm / h_max * (1.0 - PY_integrators_SLACK);
+    if (!(x <= (double)PY_integrators_MAX_SUBSTEPS)) {
+        snprintf(error, CAM_ERROR_SIZE, "communication step %s s needs more than %llu "
+                 "internal steps of h_max = %s s, the most one step may take",
+                 py_repr(h_comm, r), (unsigned long long)PY_integrators_MAX_SUBSTEPS,
+                 py_repr(h_max, r2));
         return -1;
     }
+    double n = ceil(x);
     *count = n < 1.0 ? 1 : (long)n;
     return 0;
 }

@@ -12,8 +12,9 @@ typedef void (*Derivative)(const double *x, double *dx, const void *context);
 /* Applied to the state after every internal step (may be NULL). */
 typedef void (*Projection)(double *x, const void *context);
 
-/* substep_count(h_comm, h_max): ceil(h_comm/h_max*(1 - 1e-9)), at least 1; nonzero
- * return with the message where the Python function raises ValueError. */
+/* substep_count(h_comm, h_max): ceil(h_comm/h_max*(1 - 1e-9)), at least 1 and at most
+ * MAX_SUBSTEPS; nonzero return with the message where the Python function raises
+ * ValueError. */
 int substep_count(double h_comm, double h_max, long *count, char error[CAM_ERROR_SIZE]);
 /* rk4_step(f, x, h): x is replaced by the state after the step. */
 void rk4_step(Derivative f, const void *context, double *x, int n, double h);

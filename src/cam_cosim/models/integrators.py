@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Tuple
 
-__all__ = ["substep_count", "rk4_step", "rk4_integrate"]
+__all__ = ["MAX_SUBSTEPS", "substeps_needed", "substep_count", "rk4_step", "rk4_integrate"]
 
 State = Tuple[float, ...]
 
@@ -20,6 +20,19 @@ State = Tuple[float, ...]
 # that h_comm = 3 * h_max (which is 2.9999999999999996 * h_max in floating point, or
 # 3.0000000000000004) gives 3 substeps, not 4.
 _SLACK = 1e-9
+
+#: Internal steps one communication step may take at most. It bounds the work of one
+#: ``doStep`` (a C twin's substep of the arm or the quadrotor costs about 0.2 us, so the
+#: longest native ``doStep`` is about 0.2 s): a tiny ``h_max`` or a huge step from any host
+#: is refused, never run for hours. The shipped scenarios take at most 20.
+MAX_SUBSTEPS = 1_000_000
+
+
+def substeps_needed(h_comm: float, h_max: float) -> float:
+    """``ceil(h_comm / h_max)`` with the relative slack of :func:`substep_count`, at least
+    1, as a float (``inf`` where it overflows); for ``h_comm >= 0``, ``h_max > 0``."""
+    x = h_comm / h_max * (1.0 - _SLACK)
+    return max(1.0, float(math.ceil(x))) if math.isfinite(x) else math.inf
 
 
 def substep_count(h_comm: float, h_max: float) -> int:
@@ -40,13 +53,18 @@ def substep_count(h_comm: float, h_max: float) -> int:
     Raises
     ------
     ValueError
-        If ``h_max`` is not positive or ``h_comm`` is negative or not finite.
+        If ``h_max`` is not positive, ``h_comm`` is negative or not finite, or the count
+        exceeds :data:`MAX_SUBSTEPS`.
     """
     if not h_max > 0.0:
         raise ValueError(f"h_max must be > 0, got {h_max!r}")
     if not (h_comm >= 0.0 and math.isfinite(h_comm)):
         raise ValueError(f"communication step must be finite and >= 0, got {h_comm!r}")
-    return max(1, math.ceil(h_comm / h_max * (1.0 - _SLACK)))
+    x = h_comm / h_max * (1.0 - _SLACK)
+    if not x <= MAX_SUBSTEPS:
+        raise ValueError(f"communication step {h_comm!r} s needs more than {MAX_SUBSTEPS} "
+                         f"internal steps of h_max = {h_max!r} s, the most one step may take")
+    return max(1, math.ceil(x))
 
 
 def rk4_step(f: Callable[[State], State], x: State, h: float) -> State:
