@@ -11,8 +11,9 @@ Two families:
   a parameters file, an SSP package or a command-line override), :class:`FmuFileError` (an
   FMU archive that cannot be used) and :class:`UsageError` (a command-line argument or an
   API argument: an output folder, a scheduler address, settings that contradict a
-  checkpoint). Each carries every :class:`Problem` found, not just the first. The command
-  line exits with code 2.
+  checkpoint), and its subclass :class:`CompilerError` (a ``$CC`` that cannot be run,
+  fails or writes nothing; also a :class:`BuildError`). Each carries every
+  :class:`Problem` found, not just the first. The command line exits with code 2.
 * **A failed run** -- :class:`SimulationError` and its subclasses (:class:`FmuCallError`,
   :class:`NonFiniteOutputError`, :class:`InitializationError`), :class:`BuildError`,
   :class:`TuningSetupError`. The command line exits with code 1.
@@ -40,6 +41,7 @@ __all__ = [
     "FmuFileError",
     "UsageError",
     "BuildError",
+    "CompilerError",
     "SimulationError",
     "FmuCallError",
     "NonFiniteOutputError",
@@ -143,6 +145,11 @@ class UsageError(InputError):
 
 class BuildError(CamCosimError, RuntimeError):
     """Building an FMU from its sources failed."""
+
+
+class CompilerError(UsageError, BuildError):
+    """The C compiler (``$CC``) cannot be run as given, fails, or writes nothing: a problem
+    of the environment, so bad input (the command line exits 2), and a failed build."""
 
 
 class SimulationError(CamCosimError, RuntimeError):

@@ -13,7 +13,8 @@ to its source content (``<identifier>_<hash>_lib``). Two reasons:
 The cache lives in ``$CAM_COSIM_CACHE`` (default ``~/.cache/cam-cosim``) under
 ``fmus/<key>/``, where the key hashes the adapter, every bundled file and the pythonfmu
 version, so that an edited source is rebuilt automatically and a fresh checkout never needs
-a manual build step.
+a manual build step. Each entry is stored with its digest and verified before use
+(:mod:`cam_cosim.build_cache`): a corrupt one is removed and rebuilt, never loaded.
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from . import native_build
+from .build_cache import cached, store
 from .errors import BuildError
+from .safe_io import write_file
 from .fmu_catalog import (BUILTIN_FMUS, DEFAULT_FMU_SET, FmuSpec, cache_dir, fmu_sources_dir,
                           in_set, parse_builtin)
 
@@ -120,9 +123,7 @@ def build_fmu(script: str | os.PathLike, out_dir: str | os.PathLike) -> Path:
                 sys.path.remove(str(stage))
         _check_archive(built)
         target = out_dir / f"{class_name}.fmu"
-        tmp_target = out_dir / f".{class_name}.fmu.{os.getpid()}.tmp"
-        shutil.copy2(built, tmp_target)
-        os.replace(tmp_target, target)  # atomic: readers never see a half-written FMU
+        write_file(target, Path(built).read_bytes())   # readers never see half an FMU
     return target
 
 
@@ -161,10 +162,11 @@ def ensure_built(name_or_script: str | os.PathLike, cache: Path | None = None) -
         raise BuildError(f"no FMU source {script}")
     key = _content_key(script)
     folder = (cache or cache_dir()) / "fmus" / key
-    existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
-    if existing:
-        return existing[0]
-    return build_fmu(script, folder)
+    existing = cached(folder, "*.fmu", "FMU")
+    if existing is not None:
+        return existing
+    with tempfile.TemporaryDirectory(prefix="cam_cosim_fmu_") as tmp:
+        return store(folder, build_fmu(script, tmp))
 
 
 def build_all(out_dir: str | os.PathLike | None = None,
@@ -190,9 +192,7 @@ def build_all(out_dir: str | os.PathLike | None = None,
         if out_dir is not None:
             out = Path(out_dir)
             out.mkdir(parents=True, exist_ok=True)
-            dest = out / path.name
-            shutil.copy2(path, dest)
-            path = dest
+            path = write_file(out / path.name, path.read_bytes())
         result[name] = path
     return result
 

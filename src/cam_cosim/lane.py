@@ -17,7 +17,8 @@ pythonfmu FMU gains nothing from it: its cost is inside the FMU); ``CAM_COSIM_LA
 it off, and it is off, saying nothing, where no C compiler is there to build it.
 
 The library is compiled on demand (:func:`cam_cosim.native_build.find_compiler`, the native
-FMUs' flags) into ``$CAM_COSIM_CACHE/lane/<key>/``.
+FMUs' flags) into ``$CAM_COSIM_CACHE/lane/<key>/``, stored with its digest and verified
+before it is loaded (:mod:`cam_cosim.build_cache`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
+import sys
 import tempfile
 import threading
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
@@ -34,14 +35,15 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import BuildError
+from .build_cache import cached, discard, store
+from .errors import BuildError, SimulationError
 from .fmu_catalog import cache_dir
-from .native_build import (CFLAGS, NoCompilerError, compile_shared_library, find_compiler,
+from .native_build import (NoCompilerError, cflags, compile_shared_library, find_compiler,
                            shared_library_suffix)
 from .native_interface import GENERATION_TOOL
 
 __all__ = ["LANE_OK", "LANE_FMI_ERROR", "LANE_NON_FINITE", "FUNCTION_NAMES", "lane_enabled",
-           "lane_library", "JacobiLane"]
+           "lane_library", "library_file", "JacobiLane"]
 
 LANE_OK, LANE_FMI_ERROR, LANE_NON_FINITE = 0, 1, 2
 #: FMI function names by the lane's function codes.
@@ -85,19 +87,45 @@ def lane_enabled() -> bool:
 
 
 def _build(folder: Path, cc: list[str]) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    target = folder / f"cam_cosim_lane{shared_library_suffix()}"
+    name = f"cam_cosim_lane{shared_library_suffix()}"
     with tempfile.TemporaryDirectory(prefix="cam_cosim_lane_") as tmp:
-        out = compile_shared_library(cc, [_SOURCE], [], Path(tmp) / target.name,
+        out = compile_shared_library(cc, [_SOURCE], [], Path(tmp) / name,
                                      "the stepping lane")
-        partial = folder / f".{target.name}.{os.getpid()}.tmp"
-        shutil.copy2(out, partial)
-        os.replace(partial, target)
-    return target
+        return store(folder, out)
+
+
+def _load(path: Path):
+    """The library at ``path``, its functions typed; OSError if it cannot be loaded."""
+    lib = ctypes.CDLL(str(path))
+    lib.lane_run.restype = c_int
+    lib.lane_run.argtypes = (POINTER(_LanePlan), c_int64, c_int64, c_int, c_int)
+    lib.lane_plan_size.restype = c_size_t
+    if lib.lane_plan_size() != ctypes.sizeof(_LanePlan):
+        raise BuildError("the stepping lane's plan layout differs from lane.py's")
+    return lib
+
+
+def _folder(cc: list[str]) -> Path:
+    h = hashlib.sha256(_SOURCE.read_bytes())
+    h.update(" ".join(cc + list(cflags())).encode())
+    return cache_dir() / "lane" / h.hexdigest()[:12]
+
+
+def library_file(cc: list[str]) -> Path:
+    """The lane library in the cache for the compiler ``cc``, verified, or built now."""
+    folder = _folder(cc)
+    return (cached(folder, f"cam_cosim_lane{shared_library_suffix()}", "library")
+            or _build(folder, cc))
 
 
 def lane_library():
-    """The loaded lane library, built on first use; None where no C compiler is there."""
+    """The loaded lane library, built on first use; None where no C compiler is there.
+
+    The cached library is verified against its stored digest before it is loaded
+    (:func:`cam_cosim.build_cache.cached`: a truncated or garbage file is removed and
+    rebuilt, never mapped); one that still does not load is rebuilt once. A compiler that
+    fails leaves the lane off with a warning: the Python loop gives the same results.
+    """
     with _LOCK:
         if _LIBRARY:
             return _LIBRARY[0]
@@ -106,18 +134,23 @@ def lane_library():
         except NoCompilerError:
             _LIBRARY.append(None)
             return None
-        h = hashlib.sha256(_SOURCE.read_bytes())
-        h.update(" ".join(cc + list(CFLAGS)).encode())
-        folder = cache_dir() / "lane" / h.hexdigest()[:12]
-        path = folder / f"cam_cosim_lane{shared_library_suffix()}"
-        if not path.is_file():
-            path = _build(folder, cc)
-        lib = ctypes.CDLL(str(path))
-        lib.lane_run.restype = c_int
-        lib.lane_run.argtypes = (POINTER(_LanePlan), c_int64, c_int64, c_int, c_int)
-        lib.lane_plan_size.restype = c_size_t
-        if lib.lane_plan_size() != ctypes.sizeof(_LanePlan):
-            raise BuildError("the stepping lane's plan layout differs from lane.py's")
+        folder = _folder(cc)
+        lib = None
+        try:
+            for attempt in range(2):
+                path = library_file(cc)
+                try:
+                    lib = _load(path)
+                    break
+                except OSError as exc:
+                    if attempt:
+                        raise BuildError(f"the stepping lane {path} does not load: "
+                                         f"{exc}") from None
+                    print(f"warning: cached library {path} does not load ({exc}); removed "
+                          "and rebuilt", file=sys.stderr)
+                    discard(folder)
+        except (BuildError, SimulationError) as exc:
+            print(f"warning: the compiled stepping lane is off: {exc}", file=sys.stderr)
         _LIBRARY.append(lib)
         return lib
 

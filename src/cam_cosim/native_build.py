@@ -13,13 +13,15 @@ CPython's does and the twin follows its Python model bit for bit.
 
 The cache is ``$CAM_COSIM_CACHE/native/<key>/`` (see :func:`cam_cosim.fmu_build.cache_dir`),
 the key hashing every C source, every Python source the interface is generated from, the
-compiler's identity and the flags.
+compiler's identity and the flags; each entry is stored with its digest and verified before
+use (:mod:`cam_cosim.build_cache`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shlex
 import shutil
 import subprocess
@@ -31,22 +33,50 @@ from pathlib import Path
 import fmpy
 
 from . import native_interface
-from .errors import BuildError, UsageError
+from .build_cache import cached, store
+from .errors import BuildError, CompilerError, UsageError
 from .fmu_catalog import BUILTIN_FMUS, cache_dir, fmu_sources_dir
+from .safe_io import write_file
 
-__all__ = ["NoCompilerError", "CFLAGS", "find_compiler", "native_sources_dir",
-           "native_available", "shared_library_suffix", "compile_shared_library",
-           "build_native", "ensure_native"]
+__all__ = ["NoCompilerError", "CFLAGS", "SANITIZE_ENV", "cflags", "find_compiler",
+           "native_sources_dir", "native_available", "shared_library_suffix",
+           "compile_shared_library", "build_native", "ensure_native"]
 
 #: Compiler flags of every native FMU: C99, optimised, no fused multiply-add contraction.
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared",
           "-Wall", "-Wextra", "-Wno-unused-parameter", "-Wno-unused-function")
+
+#: Environment variable naming sanitizers to build the twins and the lane with
+#: (``address,undefined``), for the sanitizer test: added as ``-fsanitize=...`` with frame
+#: pointers, debug information and no recovery (the first error stops the process). The
+#: flags are part of the cache key, so these builds never mix with the plain ones. A process
+#: loading them must have the sanitizer runtime preloaded (``LD_PRELOAD``).
+SANITIZE_ENV = "CAM_COSIM_SANITIZE"
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 
 class NoCompilerError(UsageError):
     """No C compiler was found for building the native FMUs (the command line exits 2)."""
+
+
+def cflags() -> tuple[str, ...]:
+    """:data:`CFLAGS`, plus the sanitizer flags :data:`SANITIZE_ENV` asks for.
+
+    Raises
+    ------
+    UsageError
+        If :data:`SANITIZE_ENV` is not a comma-separated list of names.
+    """
+    wanted = os.environ.get(SANITIZE_ENV, "").strip()
+    if not wanted:
+        return CFLAGS
+    if not re.fullmatch(r"[a-z]+(,[a-z]+)*", wanted):
+        raise UsageError.single(SANITIZE_ENV, f"expected sanitizer names such as "
+                                              f"'address,undefined', got {wanted!r}",
+                                file="environment")
+    return CFLAGS + (f"-fsanitize={wanted}", "-fno-sanitize-recover=all",
+                     "-fno-omit-frame-pointer", "-g")
 
 
 def native_sources_dir() -> Path:
@@ -64,8 +94,13 @@ def find_compiler() -> list[str]:
     """
     env = os.environ.get("CC", "").strip()
     if env:
-        words = shlex.split(env)
-        if shutil.which(words[0]):
+        try:
+            words = shlex.split(env)
+        except ValueError as exc:   # an unclosed quotation
+            raise CompilerError.single("CC", f"$CC is {env!r}, which cannot be read as a "
+                                             f"command ({exc}); set CC to a C compiler",
+                                       file="environment") from None
+        if words and shutil.which(words[0]):
             return words
         raise NoCompilerError.single(
             "CC", f"$CC is {env!r}, which is not an executable; install a C compiler "
@@ -118,7 +153,7 @@ def _python_sources(name: str) -> list[Path]:
 
 def _content_key(name: str, cc: list[str]) -> str:
     h = hashlib.sha256()
-    h.update(f"native {name}\n{_compiler_identity(cc)}\n{' '.join(CFLAGS)}\n".encode())
+    h.update(f"native {name}\n{_compiler_identity(cc)}\n{' '.join(cflags())}\n".encode())
     h.update(f"{fmpy.platform}\n".encode())
     root = fmu_sources_dir()
     for path in _c_sources(name) + _headers() + _python_sources(name):
@@ -137,23 +172,40 @@ def shared_library_suffix() -> str:
 
 def compile_shared_library(cc: list[str], sources, include_dirs, target: Path,
                            what: str) -> Path:
-    """Compile C sources into the shared library ``target`` with :data:`CFLAGS`.
+    """Compile C sources into the shared library ``target`` with :func:`cflags`.
 
     Raises
     ------
-    BuildError
-        Naming ``what`` and carrying the compiler's message, if it fails.
+    CompilerError
+        Naming ``what`` and the compiler: when it cannot be run, exits with an error (its
+        message quoted; that it printed none said so), or exits 0 and writes no library.
     """
-    command = (cc + list(CFLAGS) + [f"-I{d}" for d in include_dirs]
+    command = (cc + list(cflags()) + [f"-I{d}" for d in include_dirs]
                + [str(p) for p in sources] + ["-lm", "-o", str(target)])
+    who = shlex.join(cc)
     try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                              errors="replace")
     except (OSError, subprocess.SubprocessError) as exc:
-        raise BuildError(f"compiling {what} failed: {exc}") from exc
+        raise _compiler_error(f"compiling {what} with {who} failed: {exc}") from None
     if done.returncode != 0:
-        raise BuildError(f"compiling {what} failed:\n"
-                         + (done.stderr or done.stdout).strip()[-4000:])
+        said = (done.stderr or done.stdout).strip()[-4000:]
+        raise _compiler_error(f"compiling {what} with {who} failed (exit status "
+                              f"{done.returncode})"
+                              + (f":\n{said}" if said else "; it printed nothing"))
+    try:
+        size = target.stat().st_size if target.is_file() else 0
+    except OSError:
+        size = 0
+    if size == 0:
+        raise _compiler_error(f"compiling {what} with {who} wrote no library: it exited 0 "
+                              f"but {target.name} is {'empty' if target.exists() else 'missing'}"
+                              "; is $CC a C compiler?")
     return target
+
+
+def _compiler_error(message: str) -> CompilerError:
+    return CompilerError.single("CC", message, file="environment")
 
 
 def build_native(name: str, out_dir: str | os.PathLike) -> Path:
@@ -214,9 +266,7 @@ def build_native(name: str, out_dir: str | os.PathLike) -> Path:
             for header in ("cam_variables.h", "cam_constants.h"):
                 z.write(generated / header, f"sources/generated/{header}")
         target = out_dir / archive.name
-        partial = out_dir / f".{archive.name}.{os.getpid()}.tmp"
-        shutil.copy2(archive, partial)
-        os.replace(partial, target)  # atomic: readers never see a half-written FMU
+        write_file(target, archive.read_bytes())   # readers never see a half-written FMU
     return target
 
 
@@ -234,8 +284,9 @@ def ensure_native(name: str, cache: Path | None = None) -> Path:
         raise BuildError(f"{name!r} is not a built-in FMU")
     key = _content_key(name, find_compiler())
     folder = (cache or cache_dir()) / "native" / key
-    existing = sorted(folder.glob("*.fmu")) if folder.is_dir() else []
-    if existing:
-        return existing[0]
-    return build_native(name, folder)
+    existing = cached(folder, "*.fmu", "FMU")
+    if existing is not None:
+        return existing
+    with tempfile.TemporaryDirectory(prefix="cam_cosim_native_") as tmp:
+        return store(folder, build_native(name, tmp))
 
