@@ -126,6 +126,7 @@ class CamAutopilot(CamFmu):
         self._compute(0.0)
 
     def on_state_restored(self):
+        self._s = self.restored_vector("_s", len(ap.INITIAL_STATE))
         self._p = self._parameters()
 
     def do_step(self, current_time, step_size):

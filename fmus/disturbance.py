@@ -14,7 +14,7 @@ import math
 from pythonfmu import DefaultExperiment
 
 from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models.disturbance import disturbance_torque
+from cam_cosim.models.disturbance import check_interval, disturbance_torque
 
 
 class CamDisturbance(CamFmu):
@@ -64,3 +64,12 @@ class CamDisturbance(CamFmu):
         self._k += 1
         self._evaluate(current_time + step_size)
         return True
+
+    def on_state_restored(self):
+        k = self._k
+        if isinstance(k, bool) or not isinstance(k, int):
+            self.fail(f"restored state: _k = {k!r} is not an integer")
+        try:
+            check_interval(k)
+        except ValueError as exc:
+            self.fail(f"restored state: {exc}")

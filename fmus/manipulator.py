@@ -33,6 +33,7 @@ import math
 from pythonfmu import DefaultExperiment
 
 from cam_cosim.fmu_base import CamFmu
+from cam_cosim.models.integrators import MAX_SUBSTEPS
 from cam_cosim.models import arm_base
 from cam_cosim.models import cable_manipulator as arm
 
@@ -102,6 +103,10 @@ _BASE_INPUTS = (
 )
 
 
+#: Entries of the arm's state (q1, q2, dq1, dq2, qm1, qm2, dqm1, dqm2).
+ARM_STATE_SIZE = len(arm.equilibrium_state(0.0, 0.0, arm.DEFAULT_ARM))
+
+
 class CamManipulator(CamFmu):
     """Cable-driven two-link arm (Spong flexible-joint model, or rigid) integrated with RK4."""
 
@@ -115,7 +120,8 @@ class CamManipulator(CamFmu):
         defaults = arm.DEFAULT_ARM
         for name, unit, text, vmin, vmax in _PARAMETERS:
             self.add_parameter(name, getattr(defaults, name), unit, text, vmin=vmin,
-                               vmax=vmax, tunable=False)
+                               vmax=vmax, tunable=False,
+                               max_substeps=MAX_SUBSTEPS if name == "h_max" else None)
         self.add_parameter("rigid", 0, "1", "joints: 0 flexible cables, eq. (11)-(12); 1 rigid, "
                            "eq. (13) (motor and link as one body)", vmin=0, vmax=1,
                            tunable=False, integer=True)
@@ -184,6 +190,8 @@ class CamManipulator(CamFmu):
         self._publish()
 
     def on_state_restored(self):
+        self._x = self.restored_vector("_x", ARM_STATE_SIZE)
+        self._ddq = self.restored_vector("_ddq", 2)
         self._p = self._parameters()
 
     def _base(self):

@@ -14,6 +14,7 @@ parameters are ``fixed``.
 from pythonfmu import DefaultExperiment
 
 from cam_cosim.fmu_base import CamFmu
+from cam_cosim.models.integrators import MAX_SUBSTEPS
 from cam_cosim.models import quadrotor as quad
 
 # name, unit, description, min, max
@@ -81,7 +82,8 @@ class CamQuadrotor(CamFmu):
         defaults = quad.DEFAULT_QUADROTOR
         for name, unit, text, vmin, vmax in _PARAMETERS:
             self.add_parameter(name, getattr(defaults, name), unit, text, vmin=vmin,
-                               vmax=vmax, tunable=False)
+                               vmax=vmax, tunable=False,
+                               max_substeps=MAX_SUBSTEPS if name == "h_max" else None)
         self.add_parameter("x0", 0.0, "m", "initial position along inertial x", tunable=False)
         self.add_parameter("y0", 0.0, "m", "initial position along inertial y", tunable=False)
         self.add_parameter("z0", 0.0, "m", "initial altitude (0 = on the ground)", vmin=0.0,
@@ -128,6 +130,7 @@ class CamQuadrotor(CamFmu):
         self._publish()
 
     def on_state_restored(self):
+        self._x = self.restored_vector("_x", len(quad.initial_state(p=quad.DEFAULT_QUADROTOR)))
         self._p = self._parameters()
 
     def do_step(self, current_time, step_size):

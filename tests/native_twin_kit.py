@@ -12,8 +12,10 @@ every step, and the two records must be equal (NaN equal to NaN).
 
 from __future__ import annotations
 
+import json
 import math
 import re
+import struct
 import sys
 from dataclasses import dataclass, field
 from typing import Callable
@@ -26,7 +28,9 @@ from cam_cosim.models.quadrotor import DEFAULT_QUADROTOR
 from cam_cosim.native_build import ensure_native
 from cam_cosim.slave import FmuSlave
 
-__all__ = ["TwinCase", "PROFILES", "random_case", "run_twin", "compare", "first_difference"]
+__all__ = ["TwinCase", "PROFILES", "random_case", "extreme_case", "run_twin", "compare",
+           "first_difference", "state_layout", "fuzz_native_states", "fuzz_python_states",
+           "state_parity"]
 
 
 @dataclass
@@ -398,6 +402,263 @@ def _same_message(py: str, c: str) -> bool:
     # importer's "[Error] " label is dropped: a check_range error is raised, not logged, by
     # the Python FMU, so its text appears only inside pythonfmu's "FmuModelError('...')".
     return re.sub(r"^\[\w+\] ", "", c.split(" | ")[-1].strip()) in py
+
+
+# --------------------------------------------------------------------------- hostile input
+
+#: Values a hostile host or a damaged file gives a Real, and an Integer.
+EXTREME_REALS = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -5e-324, 0.0, -0.0,
+                 1e-300, 1e300, -1.0)
+EXTREME_INTEGERS = (-2**31, 2**31 - 1, -1, 0, 1, 2, 3)
+#: Communication steps a hostile host may ask for (s): tiny, huge, the FMU's limit.
+EXTREME_STEPS = (1e-9, 1e-3, 0.5, 1e3, 1e6)
+
+
+def extreme_case(name: str, seed: int) -> TwinCase:
+    """A random case of ``name`` (:func:`random_case`) with one to three parameters set to
+    extreme values (:data:`EXTREME_REALS`, :data:`EXTREME_INTEGERS`) and, sometimes, an
+    extreme step: both twins must refuse it with the same message, or run it to the same
+    bits."""
+    case = random_case(name, seed)
+    rng = np.random.default_rng(10_000 + seed)
+    params = dict(case.parameters)
+    declared = list(params)
+    for key in rng.choice(declared, size=min(len(declared), int(rng.integers(1, 4))),
+                          replace=False):
+        if isinstance(params[key], int):
+            params[key] = int(rng.choice(EXTREME_INTEGERS))
+        else:
+            params[key] = float(rng.choice(EXTREME_REALS))
+    h = float(rng.choice(EXTREME_STEPS)) if rng.uniform() < 0.3 else case.h
+    changed = {k: v for k, v in params.items() if repr(v) != repr(case.parameters[k])}
+    return TwinCase(params, h, min(case.steps, 60), case.inputs, case.start,
+                    f"{case.description} (extreme: {changed}, h = {h:g})")
+
+
+def _started(path, name: str, case: TwinCase, steps: int = 5):
+    """An instance of the FMU at ``path`` run ``steps`` steps into ``case``."""
+    slave = FmuSlave(path, name)
+    md = slave.model_description
+    by_name = {v.name: v for v in md.modelVariables}
+    slave.instantiate()
+    slave.setup_experiment(case.start)
+    _set(slave, by_name, case.parameters)
+    slave.enter_initialization_mode()
+    _set(slave, by_name, case.inputs(0))
+    slave.exit_initialization_mode()
+    for k in range(steps):
+        _set(slave, by_name, case.inputs(k))
+        slave.do_step(case.start + k * case.h, case.h)
+    return slave, by_name
+
+
+def _startable(name: str, seed: int, get) -> tuple:
+    """The first random case from ``seed`` on that the FMU accepts: ``(case, slave,
+    by_name)``, the instance five steps into it."""
+    for s in range(seed, seed + 100):
+        case = random_case(name, s)
+        try:
+            return (case, *_started(get(name), "fuzz", case))
+        except FmuCallError:
+            continue
+    raise AssertionError(f"no case of {name} from seed {seed} on starts")
+
+
+def _steps_after(slave, by_name, case: TwinCase, first: int, n: int = 10) -> str | None:
+    """Step on from a restored state: None, or the message of the call that failed."""
+    try:
+        for k in range(first, first + n):
+            _set(slave, by_name, case.inputs(k))
+            slave.do_step(case.start + k * case.h, case.h)
+    except FmuCallError as exc:
+        return " | ".join(exc.log) if exc.log else str(exc)
+    return None
+
+
+def state_layout(slave) -> dict[str, tuple[int, str]]:
+    """Where each variable lies in a native twin's serialized state: ``{name: (byte
+    offset, "d" or "i")}``, from the C layout of ``SavedState`` (fmi2_skeleton.c: a 52-byte
+    header, then ``CamVariables`` in value-reference order, doubles 8-aligned, fmi2Integer
+    4 bytes), checked against the size of ``CamVariables`` the header records."""
+    fields, offset = {}, 0
+    for v in sorted(slave.model_description.modelVariables, key=lambda v: v.valueReference):
+        kind, size = ("d", 8) if v.type == "Real" else ("i", 4)
+        offset = (offset + size - 1) // size * size
+        fields[v.name] = (offset, kind)
+        offset += size
+    struct_size = (offset + 7) // 8 * 8
+    state = slave.get_state()
+    blob = slave.serialize_state(state)
+    slave.free_state(state)
+    recorded = struct.unpack_from("<I", blob, 4)[0]
+    if recorded != struct_size:
+        raise AssertionError(f"the kit's layout gives {struct_size} bytes of variables, the "
+                             f"state says {recorded}")
+    base = 56   # the header (52 bytes) padded to CamVariables' alignment (8)
+    return {n: (base + o, k) for n, (o, k) in fields.items()}
+
+
+def _native_refusal(message: str) -> bool:
+    # fmi2Error with a message: "restored state: ...", "not a serialized state", or the
+    # model refusing the restored parameters as at initialization
+    return message.startswith("[Error] ") and len(message) > len("[Error] ")
+
+
+def fuzz_native_states(name: str, seed: int, rounds: int = 20) -> list[str]:
+    """Restore damaged serialized states into a native twin: random bytes after the header,
+    extreme values in the variables, in the internal state's doubles and 64-bit integers,
+    the phase and the start time. Each must be refused (``fmi2Error`` with a message) or
+    accepted and then step on, or fail, with a message -- never crash (run
+    under ASan and UBSan by the sanitizer test). Returns what went wrong, empty if nothing.
+    """
+    rng = np.random.default_rng(seed)
+    case, slave, by_name = _startable(name, seed, ensure_native)
+    found: list[str] = []
+    try:
+        layout = state_layout(slave)
+        state = slave.get_state()
+        good = bytearray(slave.serialize_state(state))
+        slave.free_state(state)
+        # after the variables: phase (int), start time (double), the model's state
+        internal = max(o + (8 if k == "d" else 4) for o, k in layout.values())
+        for r in range(rounds):
+            blob = bytearray(good)
+            how = int(rng.integers(0, 5))
+            if how == 0:      # a variable set to an extreme value
+                var = str(rng.choice(list(layout)))
+                off, kind = layout[var]
+                if kind == "d":
+                    struct.pack_into("<d", blob, off, float(rng.choice(EXTREME_REALS)))
+                else:
+                    struct.pack_into("<i", blob, off, int(rng.choice(EXTREME_INTEGERS)))
+            elif how == 1:    # a double of the internal state
+                off = internal + 8 * int(rng.integers(0, max(1, (len(blob) - internal) // 8)))
+                off = min(off, len(blob) - 8)
+                struct.pack_into("<d", blob, off, float(rng.choice(EXTREME_REALS)))
+            elif how == 2:    # a 64-bit integer of the internal state (counters, flags)
+                off = internal + 8 * int(rng.integers(0, max(1, (len(blob) - internal) // 8)))
+                off = min(off, len(blob) - 8)
+                struct.pack_into("<q", blob, off, int(rng.choice([2**63 - 1, -2**63, -1, 2,
+                                                                   2**53 + 1])))
+            elif how == 3:    # random bytes anywhere after the header
+                for _ in range(int(rng.integers(1, 9))):
+                    blob[int(rng.integers(52, len(blob)))] = int(rng.integers(0, 256))
+            else:             # the phase, or the start time
+                struct.pack_into("<i", blob, internal, int(rng.choice([-1, 5, 99, 2**31 - 1])))
+            try:
+                restored = slave.deserialize_state(bytes(blob))
+                try:
+                    slave.set_state(restored)
+                finally:
+                    slave.free_state(restored)
+            except FmuCallError as exc:
+                message = exc.log[-1] if exc.log else str(exc)
+                if not _native_refusal(message):
+                    found.append(f"{name} seed {seed} round {r}: refused without a message: "
+                                 f"{message!r}")
+                continue
+            failure = _steps_after(slave, by_name, case, 5)
+            if failure is not None and not failure.split(" | ")[-1].startswith("[Error] "):
+                found.append(f"{name} seed {seed} round {r}: accepted, then {failure!r}")
+            slave.reset()   # back to a usable instance (fmi2Error never kills a twin)
+            slave.close()
+            slave, by_name = _started(ensure_native(name), "fuzz", case)
+    finally:
+        slave.close()
+    return found
+
+
+def fuzz_python_states(name: str, seed: int, rounds: int = 10) -> list[str]:
+    """The same for the pythonfmu twin, whose serialized state is JSON: a variable of a
+    wrong type, non-finite or out of range, a key added or missing, an internal attribute
+    of another shape or with a NaN. Each must be refused with a "restored state" message
+    logged, or accepted and step on (or fail) with a message. Returns what went wrong."""
+    rng = np.random.default_rng(seed)
+    case, slave, by_name = _startable(name, seed, ensure_built)
+    found: list[str] = []
+    for r in range(rounds):
+        if slave is None:
+            slave, by_name = _started(ensure_built(name), "fuzz", case)
+        try:
+            state = slave.get_state()
+            doc = json.loads(slave.serialize_state(state))
+            slave.free_state(state)
+            key = str(rng.choice(list(doc)))
+            how = int(rng.integers(0, 4))
+            if how == 0:
+                doc[key] = [float(rng.choice(EXTREME_REALS)), "x", None, True,
+                            2**80][int(rng.integers(0, 5))]
+            elif how == 1:
+                doc.pop(key)
+            elif how == 2:
+                doc["check_range"] = 1   # an attribute that is no variable
+            else:
+                doc[key] = [math.nan] * int(rng.integers(0, 20))
+            text = json.dumps(doc).encode()
+            try:
+                restored = slave.deserialize_state(text)
+                slave.set_state(restored)
+                slave.free_state(restored)
+            except FmuCallError as exc:
+                if not any("restored state: " in line for line in exc.log):
+                    found.append(f"{name} seed {seed} round {r}: refused without a message: "
+                                 f"{exc.log!r}")
+                continue
+            failure = _steps_after(slave, by_name, case, 5)
+            if failure is not None and "Error" not in failure:
+                found.append(f"{name} seed {seed} round {r}: accepted, then {failure!r}")
+        finally:
+            slave.close()
+            slave = None
+    return found
+
+
+def state_parity(name: str) -> list[str]:
+    """Both twins refuse the same damaged variable of a restored state with the same
+    message: every Real set to NaN, every bounded Integer set past its maximum, in turn.
+    Returns the differences."""
+    case, native, _ = _startable(name, 0, ensure_native)
+    found: list[str] = []
+    python, _ = _started(ensure_built(name), "py", case)
+    try:
+        layout = state_layout(native)
+        state = native.get_state()
+        c_good = bytearray(native.serialize_state(state))
+        native.free_state(state)
+        state = python.get_state()
+        py_good = json.loads(python.serialize_state(state))
+        python.free_state(state)
+        for v in native.model_description.modelVariables:
+            if v.type == "Real":
+                bad = math.nan
+            elif v.max is not None:
+                bad = int(v.max) + 1
+            else:
+                continue
+            blob = bytearray(c_good)
+            off, kind = layout[v.name]
+            struct.pack_into("<d" if kind == "d" else "<i", blob, off, bad)
+            doc = dict(py_good, **{v.name: bad})
+            messages = []
+            for slave, data in ((native, bytes(blob)), (python, json.dumps(doc).encode())):
+                try:
+                    restored = slave.deserialize_state(data)
+                    slave.set_state(restored)
+                    slave.free_state(restored)
+                    messages.append(None)
+                except FmuCallError as exc:
+                    said = [line for line in exc.log if "restored state" in line]
+                    messages.append(said[-1] if said else str(exc))
+                    if slave is python:   # pythonfmu's Fatal ends the instance
+                        python.close()
+                        python, _ = _started(ensure_built(name), "py", case)
+            c, py = messages
+            if c is None or py is None or c.split("] ", 1)[-1] != py.split("] ", 1)[-1]:
+                found.append(f"{name}.{v.name}: native {c!r}, python {py!r}")
+    finally:
+        native.close()
+        python.close()
+    return found
 
 
 if __name__ == "__main__":  # pragma: no cover - a developer's tool

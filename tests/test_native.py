@@ -7,6 +7,7 @@ tests/test_native_scenarios.py; the compiled stepping lane in tests/test_lane.py
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 import textwrap
@@ -361,3 +362,130 @@ def test_a_controllers_coefficient_parameters_reach_the_header_in_order():
     lines = [line.strip() for line in header.splitlines() if "(cam_p_)[" in line]
     assert lines[0].startswith("(cam_p_)[0] = (double)(cam_c_)->v.kp;")
     assert lines[-1].startswith("(cam_p_)[6] = (double)(cam_c_)->v.use_dq;")
+
+
+# ----------------------------------------------------------------------------- hostile states
+
+
+#: Extreme-parameter cases per FMU in the suite (the kit runs more at a prompt).
+EXTREME_CASES = 4
+
+
+@needs_cc
+@pytest.mark.integration
+@pytest.mark.parametrize("name", sorted(BUILTIN_FMUS))
+def test_each_twin_survives_damaged_states_and_extreme_parameters(name):
+    problems = (kit.fuzz_native_states(name, 0, rounds=12)
+                + kit.fuzz_python_states(name, 0, rounds=3) + kit.state_parity(name))
+    for seed in range(EXTREME_CASES):
+        case = kit.extreme_case(name, seed)
+        diff = kit.compare(name, case)
+        if diff is not None:
+            problems.append(f"{case.description}: {diff}")
+    assert problems == []
+
+
+def _pid_after_steps(path, steps=3):
+    slave = FmuSlave(path, "pid")
+    vr = {v.name: v.valueReference for v in slave.model_description.modelVariables}
+    slave.instantiate()
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    for k in range(steps):
+        slave.set_real_values([vr["q_ref"], vr["q"]], [0.3, 0.01 * k])
+        slave.do_step(k * 1e-3, 1e-3)
+    return slave, vr
+
+
+@needs_cc
+@pytest.mark.integration
+def test_a_restored_state_is_checked_before_anything_changes(native_fmu):
+    import struct
+
+    slave, vr = _pid_after_steps(native_fmu("pid"))
+    reals = [v.valueReference for v in slave.model_description.modelVariables
+             if v.type == "Real"]
+    state = slave.get_state()
+    good = slave.serialize_state(state)
+    slave.free_state(state)
+    layout = kit.state_layout(slave)
+    before = slave.get_real_values(reals).copy()
+    nan = bytearray(good)
+    for name, (offset, kind) in layout.items():
+        if kind == "d":
+            struct.pack_into("<d", nan, offset, math.nan)
+    phase = bytearray(good)
+    end = max(o for o, _ in layout.values()) + 8
+    struct.pack_into("<i", phase, end, 77)
+    for blob, says in ((nan, "restored state: kp = nan is not finite"),
+                       (phase, "restored state: phase 77 is not one of an instance")):
+        with pytest.raises(FmuCallError) as info:
+            slave.deserialize_state(bytes(blob))
+        assert info.value.log[-1] == f"[Error] {says}"
+    np.testing.assert_array_equal(slave.get_real_values(reals), before)
+    slave.set_real_values([vr["q_ref"], vr["q"]], [0.3, 0.03])
+    slave.do_step(3e-3, 1e-3)   # the refusals changed nothing: the instance goes on
+    slave.close()
+
+
+@needs_cc
+@pytest.mark.integration
+def test_a_counter_at_its_end_is_refused_by_both_twins_with_the_same_message(native_fmu,
+                                                                          builtin_fmu):
+    import json
+    import struct
+
+    said = []
+    for kind, get in (("native", native_fmu), ("python", builtin_fmu)):
+        slave = FmuSlave(get("disturbance"), kind)
+        slave.instantiate()
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        slave.do_step(0.0, 1e-3)
+        state = slave.get_state()
+        blob = slave.serialize_state(state)
+        slave.free_state(state)
+        if kind == "native":   # the int64 counter is the state's last 8 bytes: k = 1
+            assert struct.unpack_from("<q", blob, len(blob) - 8)[0] == 1
+            bad = blob[:-8] + struct.pack("<q", 2**63 - 1)
+        else:
+            doc = json.loads(blob)
+            doc["___k"] = 2**63 - 1
+            bad = json.dumps(doc).encode()
+        with pytest.raises(FmuCallError) as info:
+            restored = slave.deserialize_state(bad)
+            slave.set_state(restored)
+        said.append(next(line for line in info.value.log if "restored state" in line))
+        slave.close()
+    text = "restored state: interval index 9223372036854775807 is outside [0, 9007199254740992]"
+    assert [line.split("] ", 1)[1] for line in said] == [text, text]
+
+
+@needs_cc
+@pytest.mark.integration
+def test_a_restored_coefficient_cache_is_rebuilt_from_the_parameters(native_fmu):
+    import struct
+
+    outputs = []
+    for damage in (False, True):
+        slave, vr = _pid_after_steps(native_fmu("pid"))
+        state = slave.get_state()
+        blob = bytearray(slave.serialize_state(state))
+        slave.free_state(state)
+        if damage:   # the cached kp (10.0) after the variables: the coefficients
+            end = max(o for o, _ in kit.state_layout(slave).values()) + 8
+            at = blob.index(struct.pack("<d", 10.0), end)
+            struct.pack_into("<d", blob, at, 1e6)
+        restored = slave.deserialize_state(bytes(blob))
+        slave.set_state(restored)
+        slave.free_state(restored)
+        taus = []
+        for k in range(3, 6):
+            slave.set_real_values([vr["q_ref"], vr["q"]], [0.3, 0.01 * k])
+            slave.do_step(k * 1e-3, 1e-3)
+            taus.append(slave.get_real_values([vr["tau"]])[0])
+        outputs.append(taus)
+        slave.close()
+    assert outputs[1] == outputs[0]

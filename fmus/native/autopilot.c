@@ -90,6 +90,8 @@ fmi2Status model_exit_initialization(CamInstance *c) {
 fmi2Status model_state_restored(CamInstance *c) {
     /* on_state_restored: self._p = self._parameters(), failing as Python does when the
      * restored parameters are refused. */
+    fmi2Status status = cam_check_finite(c, "_s", S->s, AUTOPILOT_N_STATE);
+    if (status != fmi2OK) return status;
     char error[CAM_ERROR_SIZE];
     AutopilotParameters p;
     if (parameters(c, &p, error) != 0) return cam_fail(c, "%s", error);

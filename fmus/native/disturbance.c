@@ -5,6 +5,8 @@
  * the cosine at t_k or noise sample k (k counts steps from the start and is the only
  * internal state). do_step(t, h) sets the output for t + h and sample k + 1;
  * initialization sets sample 0 at the start time. */
+#include <math.h>
+
 #include "cam_fmu.h"
 #include "disturbance.h"
 
@@ -48,6 +50,12 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
 }
 
 fmi2Status model_state_restored(CamInstance *c) {
-    (void)c;
+    /* on_state_restored: the counter in range (it can then never overflow) */
+    char error[CAM_ERROR_SIZE], r[PY_REPR_SIZE];
+    if (!isfinite(S->start_time))
+        return cam_fail(c, "restored state: start time %s s is not finite",
+                        py_repr(S->start_time, r));
+    if (disturbance_check_interval(S->k, error) != 0)
+        return cam_fail(c, "restored state: %s", error);
     return fmi2OK;
 }

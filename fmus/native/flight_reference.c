@@ -4,6 +4,8 @@
  * The outputs after do_step(t, h) are the reference at t + h; after initialization, at the
  * start time. The parameters are fixed: they are read into S->p at exitInitializationMode
  * (and again when an FMU state is restored), as the adapter reads them into self._p. */
+#include <math.h>
+
 #include "cam_fmu.h"
 #include "flight_reference.h"
 
@@ -63,6 +65,10 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
 /* on_state_restored: self._p = self._parameters(); a refusal fails fmi2SetFMUstate, as
  * Python's does, and S->p is left as it was (as the Python assignment leaves self._p). */
 fmi2Status model_state_restored(CamInstance *c) {
+    char r[PY_REPR_SIZE];
+    if (!isfinite(S->start))
+        return cam_fail(c, "restored state: start time %s s is not finite",
+                        py_repr(S->start, r));
     FlightReferenceParameters p;
     fmi2Status status = parameters(c, &p);
     if (status == fmi2OK) S->p = p;

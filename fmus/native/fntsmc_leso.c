@@ -50,6 +50,6 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
 }
 
 fmi2Status model_state_restored(CamInstance *c) {
-    (void)c;
-    return fmi2OK;
+    const double values[3] = {S->state.zbar.z1, S->state.zbar.z2, S->state.zbar.z3};
+    return joint_controller_state_restored(c, &S->key, S->state.started, values, 3);
 }

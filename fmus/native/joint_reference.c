@@ -3,6 +3,8 @@
  *
  * Timing: the outputs at communication point t_k are the reference at t_k: do_step(t, h)
  * sets them to the value at t + h, initialization to the value at the start time. */
+#include <math.h>
+
 #include "cam_fmu.h"
 #include "joint_reference.h"
 
@@ -41,6 +43,9 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
 }
 
 fmi2Status model_state_restored(CamInstance *c) {
-    (void)c;
+    char r[PY_REPR_SIZE];
+    if (!isfinite(S->start_time))
+        return cam_fail(c, "restored state: start time %s s is not finite",
+                        py_repr(S->start_time, r));
     return fmi2OK;
 }

@@ -189,6 +189,9 @@ fmi2Status model_exit_initialization(CamInstance *c) {
 fmi2Status model_state_restored(CamInstance *c) {
     /* on_state_restored: self._p = self._parameters(), failing as Python does when the
      * restored parameters are refused. */
+    fmi2Status status = cam_check_finite(c, "_x", S->x, ARM_STATE_SIZE);
+    if (status == fmi2OK) status = cam_check_finite(c, "_ddq", S->ddq, 2);
+    if (status != fmi2OK) return status;
     char error[CAM_ERROR_SIZE];
     ArmParameters p;
     if (parameters(c, &p, error) != 0) return cam_fail(c, "%s", error);

@@ -36,6 +36,6 @@ fmi2Status model_do_step(CamInstance *c, double current_time, double step_size) 
 }
 
 fmi2Status model_state_restored(CamInstance *c) {
-    (void)c;
-    return fmi2OK;
+    const double values[3] = {S->state.integral, S->state.q_prev, S->state.w};
+    return joint_controller_state_restored(c, &S->key, S->state.started, values, 3);
 }

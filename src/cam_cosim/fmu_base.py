@@ -98,6 +98,7 @@ class CamFmu(Fmi2Slave):
         self._real_getters: Dict[int, str] = {}
         self._real_setters: Dict[int, str] = {}
         self._optional_inputs: list = []
+        self._substep_limits: Dict[str, int] = {}
 
     # ------------------------------------------------------------------ declaration
     def _declare(self, name: str, start: Any, unit: Optional[str], description: str,
@@ -111,11 +112,13 @@ class CamFmu(Fmi2Slave):
         cls = Integer if integer else Real
         self.register_variable(cls(name, causality=causality, variability=variability,
                                    initial=initial, description=description))
-        self._meta[name] = {"unit": None if integer else unit, "min": vmin, "max": vmax}
+        self._meta[name] = {"unit": None if integer else unit, "min": vmin, "max": vmax,
+                            "integer": integer}
 
     def add_parameter(self, name: str, start: float, unit: str, description: str,
                       vmin: Optional[float] = None, vmax: Optional[float] = None,
-                      tunable: bool = True, integer: bool = False) -> None:
+                      tunable: bool = True, integer: bool = False,
+                      max_substeps: Optional[int] = None) -> None:
         """Declare a parameter (causality parameter, initial exact).
 
         Parameters
@@ -134,10 +137,18 @@ class CamFmu(Fmi2Slave):
             ``tunable`` (may change between steps) or ``fixed`` (only before initialization).
         integer : bool
             Declare an Integer instead of a Real.
+        max_substeps : int, optional
+            The parameter is the largest internal step (s) of the model's integrator: a
+            communication step ``h`` takes ``ceil(h / value)`` internal steps, at most this
+            many (``doStep`` refuses more). Listed in the model description's
+            ``VendorAnnotations`` (tool ``cam-cosim``, ``SubstepLimit``), so that a master
+            can refuse such a setting before the run.
         """
         self._declare(name, start, unit, description, Fmi2Causality.parameter,
                       Fmi2Variability.tunable if tunable else Fmi2Variability.fixed,
                       Fmi2Initial.exact, vmin, vmax, integer)
+        if max_substeps is not None:
+            self._substep_limits[name] = int(max_substeps)
 
     def add_input(self, name: str, start: float, unit: str, description: str,
                   optional: bool = False) -> None:
@@ -214,15 +225,43 @@ class CamFmu(Fmi2Slave):
         Called by subclasses in ``exit_initialization_mode`` so that a bad value set by an
         importer that ignores min/max fails loudly instead of producing garbage.
         """
-        for name, meta in self._meta.items():
-            v = getattr(self, name)
-            lo, hi = meta["min"], meta["max"]
-            if isinstance(v, float) and not math.isfinite(v):
-                raise FmuModelError(f"{name} = {v!r} is not finite")
-            if lo is not None and v < lo:
-                raise FmuModelError(f"{name} = {v!r} is below its minimum {lo}")
-            if hi is not None and v > hi:
-                raise FmuModelError(f"{name} = {v!r} is above its maximum {hi}")
+        for name in self._meta:
+            problem = self._range_problem(name, getattr(self, name))
+            if problem is not None:
+                raise FmuModelError(problem)
+
+    def _range_problem(self, name: str, v) -> Optional[str]:
+        """Why ``v`` is no value of the variable ``name`` (not finite, out of its declared
+        range), or None."""
+        meta = self._meta[name]
+        lo, hi = meta["min"], meta["max"]
+        if isinstance(v, float) and not math.isfinite(v):
+            return f"{name} = {v!r} is not finite"
+        if lo is not None and v < lo:
+            return f"{name} = {v!r} is below its minimum {lo}"
+        if hi is not None and v > hi:
+            return f"{name} = {v!r} is above its maximum {hi}"
+        return None
+
+    def restored_vector(self, name: str, *sizes: int) -> tuple:
+        """The internal attribute ``name`` just restored, checked and as a tuple of floats:
+        a list of one of ``sizes`` finite numbers (0 allowed when listed).
+
+        Called by :meth:`on_state_restored`; a bad value fails the restore (its twin in C
+        checks the same with the same message, ``cam_check_finite``).
+        """
+        value = getattr(self, name)
+        if not (isinstance(value, (list, tuple)) and len(value) in sizes
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                        for x in value)):
+            kinds = ["()" if n == 0 else f"{n} numbers" for n in sizes]
+            what = (f"not {kinds[0]}" if len(kinds) == 1
+                    else "neither " + " nor ".join(kinds))
+            self.fail(f"restored state: {name} is {what}")
+        for i, x in enumerate(value):
+            if not math.isfinite(x):
+                self.fail(f"restored state: {name}[{i}] = {float(x)!r} is not finite")
+        return tuple(float(x) for x in value)
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:  # noqa: B006 (pythonfmu API)
@@ -235,10 +274,15 @@ class CamFmu(Fmi2Slave):
         children = list(root)
         cosim_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
         root.insert(cosim_index + 1, units)
-        if self._optional_inputs:
+        if self._optional_inputs or self._substep_limits:
+            # One element per Tool: FMI 2.0's schema allows one child in a Tool element.
             vendor = Element("VendorAnnotations")
-            tool = SubElement(vendor, "Tool", {"name": VENDOR_TOOL})
-            SubElement(tool, "OptionalInputs", {"names": " ".join(self._optional_inputs)})
+            if self._optional_inputs:
+                SubElement(SubElement(vendor, "Tool", {"name": VENDOR_TOOL}),
+                           "OptionalInputs", {"names": " ".join(self._optional_inputs)})
+            for name, limit in self._substep_limits.items():
+                SubElement(SubElement(vendor, "Tool", {"name": VENDOR_TOOL}),
+                           "SubstepLimit", {"parameter": name, "maxSubsteps": str(limit)})
             children = list(root)
             root.insert(next(i for i, c in enumerate(children) if c.tag == "ModelVariables"),
                         vendor)
@@ -278,15 +322,55 @@ class CamFmu(Fmi2Slave):
         return state
 
     def _set_fmu_state(self, state: Dict[str, Any]) -> None:
+        """Restore a state (from ``fmi2SetFMUstate``; a deserialized one is JSON), checked
+        first as ``fmi2SetReal`` values are at initialization: exactly this FMU's keys,
+        every variable of its type, finite and in its declared range
+        (:meth:`check_range`'s messages), then the internal state (:meth:`on_state_restored`).
+        A bad state fails (``fmi2Error`` with the message logged) and changes nothing."""
+        problem = self._state_problem(state)
+        if problem is not None:
+            self.fail(f"restored state: {problem}")
+        backup = self._get_fmu_state()
+        self._apply_state(state)
+        try:
+            self.on_state_restored()
+        except BaseException:
+            self._apply_state(backup)
+            try:
+                self.on_state_restored()
+            except FmuModelError:   # pragma: no cover - the state it had was fine
+                pass
+            raise
+
+    def _state_problem(self, state) -> Optional[str]:
+        """Why ``state`` is no state of this FMU's variables, or None."""
+        expected = set(self._meta) | {"__" + name for name in self.state_attributes}
+        if not isinstance(state, dict) or set(state) != expected:
+            return "not a state of this FMU (other variables)"
+        for name, meta in self._meta.items():
+            value = state[name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                    meta["integer"] and not isinstance(value, int)):
+                return (f"{name} = {value!r} is not "
+                        f"{'an integer' if meta['integer'] else 'a number'}")
+            problem = self._range_problem(name, value if meta["integer"] else float(value))
+            if problem is not None:
+                return problem
+        return None
+
+    def _apply_state(self, state: Dict[str, Any]) -> None:
         for key, value in state.items():
             if key.startswith("__"):
                 setattr(self, key[2:], copy.deepcopy(value))
+            elif self._meta[key]["integer"]:
+                setattr(self, key, int(value))
             else:
-                setattr(self, key, value)
-        self.on_state_restored()
+                setattr(self, key, float(value))
 
     def on_state_restored(self) -> None:
-        """Hook for subclasses that cache values derived from their state or parameters."""
+        """Hook for subclasses: check the internal state just restored
+        (:meth:`restored_vector`; a bad one fails) and rebuild what is cached from it or
+        from the parameters."""
 
     def fail(self, message: str) -> None:
         """Log an error message (visible to the importer's logger) and raise.
@@ -366,4 +450,10 @@ class JointControllerFmu(CamFmu):
         self.check_range()
         # Validate the gains now (with the default step) rather than at the first step.
         self.coefficients(type(self).default_experiment.step_size, None)
+
+    def on_state_restored(self) -> None:
+        """The observer state is () or three numbers; the coefficients are computed again
+        from the restored parameters at the next step (a state never brings its own)."""
+        self._state = self.restored_vector("_state", 0, 3)
+        self._key = None
 

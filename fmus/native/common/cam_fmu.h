@@ -56,7 +56,10 @@ typedef struct CamInstance {
 /* Provided by each model file. */
 extern const size_t MODEL_STATE_SIZE;
 /* What the adapter's __init__ does after declaring its variables (the variables already
- * hold their start values; the state is zeroed). Also run by fmi2Reset. */
+ * hold their start values; the state is zeroed). Also run by fmi2Reset.
+ * model_state_restored (CamFmu.on_state_restored) checks the internal state just restored
+ * (fmi2Error if it is bad: the skeleton then keeps the instance as it was) and rebuilds what
+ * is cached from it or from the parameters. */
 void model_init(CamInstance *c);
 void model_setup_experiment(CamInstance *c, double start_time);
 fmi2Status model_exit_initialization(CamInstance *c);
@@ -68,5 +71,8 @@ fmi2Status model_state_restored(CamInstance *c);
 fmi2Status cam_fail(CamInstance *c, const char *format, ...);
 /* CamFmu.check_range: every variable within its declared min/max and finite. */
 fmi2Status cam_check_range(CamInstance *c);
+/* CamFmu.restored_vector's finiteness check of a restored internal vector x[0..n) called
+ * name: fmi2Error with "restored state: name[i] = ... is not finite" at the first. */
+fmi2Status cam_check_finite(CamInstance *c, const char *name, const double *x, size_t n);
 
 #endif

@@ -61,32 +61,48 @@ static void apply_starts(CamInstance *c) {
     }
 }
 
-fmi2Status cam_check_range(CamInstance *c) {
+/* CamFmu._range_problem for every variable of v (CamFmu.check_range), the message prefixed. */
+static fmi2Status check_variables(CamInstance *c, const CamVariables *v, const char *prefix) {
     char r1[PY_REPR_SIZE], r2[PY_REPR_SIZE];
     for (size_t i = 0; i < N_VARIABLES; i++) {
         const CamVariable *var = &CAM_VARIABLES[i];
-        double v;
+        const char *field = (const char *)v + var->offset;
+        double x;
         if (var->type == CAM_REAL) {
-            v = *real_field(c, var);
-            if (!isfinite(v))
-                return cam_fail(c, "%s = %s is not finite", var->name, py_repr(v, r1));
+            memcpy(&x, field, sizeof x);
+            if (!isfinite(x))
+                return cam_fail(c, "%s%s = %s is not finite", prefix, var->name,
+                                py_repr(x, r1));
         } else {
-            v = (double)*integer_field(c, var);
+            fmi2Integer n;
+            memcpy(&n, field, sizeof n);
+            x = (double)n;
         }
         /* Python prints the value with repr and the bound with str: an Integer's as an
          * integer, a Real's as a float. */
-        if (var->type == CAM_REAL) py_repr(v, r1); else snprintf(r1, sizeof r1, "%.0f", v);
-        if (var->has_min && v < var->min) {
+        if (var->type == CAM_REAL) py_repr(x, r1); else snprintf(r1, sizeof r1, "%.0f", x);
+        if (var->has_min && x < var->min) {
             if (var->type == CAM_REAL) py_repr(var->min, r2);
             else snprintf(r2, sizeof r2, "%.0f", var->min);
-            return cam_fail(c, "%s = %s is below its minimum %s", var->name, r1, r2);
+            return cam_fail(c, "%s%s = %s is below its minimum %s", prefix, var->name, r1, r2);
         }
-        if (var->has_max && v > var->max) {
+        if (var->has_max && x > var->max) {
             if (var->type == CAM_REAL) py_repr(var->max, r2);
             else snprintf(r2, sizeof r2, "%.0f", var->max);
-            return cam_fail(c, "%s = %s is above its maximum %s", var->name, r1, r2);
+            return cam_fail(c, "%s%s = %s is above its maximum %s", prefix, var->name, r1, r2);
         }
     }
+    return fmi2OK;
+}
+
+fmi2Status cam_check_range(CamInstance *c) { return check_variables(c, &c->v, ""); }
+
+fmi2Status cam_check_finite(CamInstance *c, const char *name, const double *x, size_t n) {
+    char r[PY_REPR_SIZE];
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(x[i]))
+            return cam_fail(c, "restored state: %s[%zu] = %s is not finite", name, i,
+                            py_repr(x[i], r));
     return fmi2OK;
 }
 
@@ -425,16 +441,47 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
+/* Copy a saved state into an instance (the model's caches not yet rebuilt). */
+static void put_state(CamInstance *c, const SavedState *s) {
+    c->v = s->v;
+    c->phase = s->phase;
+    c->start_time = s->start_time;
+    memcpy(c->state, (const char *)s + sizeof *s, MODEL_STATE_SIZE);
+}
+
+/* Whether a saved state (its header already checked) can be restored: the phase one of an
+ * instance's, the start time finite, every variable as fmi2ExitInitializationMode checks it
+ * (CamFmu._state_problem), and the model's internal state (model_state_restored: finite,
+ * counters in range), tried on a scratch copy of the instance, so that nothing changes. */
+static fmi2Status check_state(CamInstance *c, const SavedState *s) {
+    char r[PY_REPR_SIZE];
+    int phase;
+    memcpy(&phase, &s->phase, sizeof phase);
+    if (phase < (int)CAM_INSTANTIATED || phase > (int)CAM_TERMINATED)
+        return cam_fail(c, "restored state: phase %d is not one of an instance", phase);
+    if (!isfinite(s->start_time))
+        return cam_fail(c, "restored state: start time %s s is not finite",
+                        py_repr(s->start_time, r));
+    fmi2Status status = check_variables(c, &s->v, "restored state: ");
+    if (status != fmi2OK) return status;
+    CamInstance scratch = *c;
+    scratch.state = malloc(MODEL_STATE_SIZE ? MODEL_STATE_SIZE : 1);
+    if (!scratch.state) return cam_fail(c, "restored state: out of memory");
+    put_state(&scratch, s);
+    status = model_state_restored(&scratch);
+    free(scratch.state);
+    return status;
+}
+
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     CamInstance *c = comp;
     const SavedState *s = state;
     if (!c) return fmi2Error;
     if (!s || !header_matches(&s->header))
         return cam_fail(c, "fmi2SetFMUstate: not a state of this FMU");
-    c->v = s->v;
-    c->phase = s->phase;
-    c->start_time = s->start_time;
-    memcpy(c->state, (const char *)s + sizeof *s, MODEL_STATE_SIZE);
+    fmi2Status status = check_state(c, s);
+    if (status > fmi2Warning) return status;
+    put_state(c, s);
     return model_state_restored(c);
 }
 
@@ -469,12 +516,23 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], s
                                    fmi2FMUstate *state) {
     CamInstance *c = comp;
     if (!c || !state) return fmi2Error;
-    if (size != saved_size() || !header_matches((const StateHeader *)bytes))
+    if (!bytes || size != saved_size() || !header_matches((const StateHeader *)bytes))
         return cam_fail(c, "fmi2DeSerializeFMUstate: not a serialized state of this FMU");
     void *s = malloc(saved_size());
     if (!s) return cam_fail(c, "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(s, bytes, saved_size());
-    if (*state) free(*state);
-    *state = s;
+    memcpy(s, bytes, saved_size());   /* aligned for the checks, whatever bytes is */
+    fmi2Status status = check_state(c, s);
+    if (status > fmi2Warning) {
+        free(s);
+        return status;
+    }
+    if (*state) {
+        /* As fmi2GetFMUstate: a state this FMU returned before is overwritten in place
+         * (the host frees it once, with fmi2FreeFMUstate), never freed here. */
+        memcpy(*state, s, saved_size());
+        free(s);
+    } else {
+        *state = s;
+    }
     return fmi2OK;
 }

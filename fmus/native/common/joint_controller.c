@@ -34,6 +34,18 @@ fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key
     return fmi2OK;
 }
 
+fmi2Status joint_controller_state_restored(CamInstance *c, JointControllerKey *key,
+                                          int started, const double *values, size_t n) {
+    if (started != 0 && started != 1)
+        return cam_fail(c, "restored state: _state is neither () nor %zu numbers", n);
+    if (started) {
+        fmi2Status status = cam_check_finite(c, "_state", values, n);
+        if (status != fmi2OK) return status;
+    }
+    key->valid = 0;
+    return fmi2OK;
+}
+
 fmi2Status joint_controller_exit_initialization(CamInstance *c, JointControllerKey *key,
                                                 CoefficientFunction make,
                                                 void *coefficients) {

@@ -32,6 +32,12 @@ fmi2Status joint_controller_coefficients(CamInstance *c, JointControllerKey *key
                                          int has_time, double t, CoefficientFunction make,
                                          void *coefficients);
 
+/* JointControllerFmu.on_state_restored: the observer state is () (started = 0) or n finite
+ * numbers (values), and the coefficients are computed again at the next step (the key is
+ * invalidated: a state never brings its own). */
+fmi2Status joint_controller_state_restored(CamInstance *c, JointControllerKey *key,
+                                          int started, const double *values, size_t n);
+
 /* JointControllerFmu.exit_initialization_mode: the range check, then the coefficients at
  * the default step (the gains are validated now rather than at the first step). */
 fmi2Status joint_controller_exit_initialization(CamInstance *c, JointControllerKey *key,

@@ -93,6 +93,13 @@ int autopilot_parameters_check(const AutopilotParameters *p, char error[CAM_ERRO
             return -1;
         }
     }
+    if (!quadrotor_mixer_invertible(p->k_t, p->l)) {
+        char r2[PY_REPR_SIZE];
+        snprintf(error, CAM_ERROR_SIZE, "autopilot parameters k_t = %s and l = %s are too "
+                 "small: the inverse mixer divides by sqrt(1/2) k_t l, which is 0",
+                 py_repr(p->k_t, r), py_repr(p->l, r2));
+        return -1;
+    }
     if (!(0.0 < p->tilt_max && p->tilt_max < 0.5 * MATH_PI)) {
         snprintf(error, CAM_ERROR_SIZE, "tilt_max must lie in (0, pi/2)");
         return -1;

@@ -31,9 +31,20 @@ double gaussian_sample(int64_t seed, int64_t index) {
     return sqrt(-2.0 * log(u1)) * cos(PY_disturbance_TWO_PI * u2);
 }
 
+int disturbance_check_interval(int64_t k, char error[CAM_ERROR_SIZE]) {
+    if (k < 0 || (uint64_t)k > PY_disturbance_MAX_INTERVAL) {
+        snprintf(error, CAM_ERROR_SIZE, "interval index %lld is outside [0, %llu]",
+                 (long long)k, (unsigned long long)PY_disturbance_MAX_INTERVAL);
+        return -1;
+    }
+    return 0;
+}
+
 int disturbance_torque(double t, int64_t k, long mode, double amplitude, double omega,
                        double phase, double offset, double sigma, int64_t seed, double clip,
                        double t_on, double *tau, char error[CAM_ERROR_SIZE]) {
+    if (disturbance_check_interval(k, error) != 0)
+        return -1;
     if (mode < 0 || mode > 2) {  /* mode not in MODES = {0, 1, 2} */
         snprintf(error, CAM_ERROR_SIZE,
                  "disturbance mode must be one of [0, 1, 2], got %ld", mode);

@@ -17,6 +17,8 @@
 double uniform_sample(int64_t seed, int64_t index);
 /* gaussian_sample: N(0, 1) from uniforms 2*index and 2*index + 1 (Box-Muller). */
 double gaussian_sample(int64_t seed, int64_t index);
+/* check_interval: 0, or nonzero with the message unless 0 <= k <= MAX_INTERVAL. */
+int disturbance_check_interval(int64_t k, char error[CAM_ERROR_SIZE]);
 /* disturbance_torque: the torque (N.m) held over communication interval k, which starts at
  * t (s). Returns nonzero (message in error) on an unknown mode, where Python raises. */
 int disturbance_torque(double t, int64_t k, long mode, double amplitude, double omega,

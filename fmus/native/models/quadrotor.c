@@ -83,6 +83,10 @@ void quadrotor_mixer(double w1, double w2, double w3, double w4, double k_t, dou
     U[3] = k_m * (-s1 + s2 - s3 + s4);
 }
 
+int quadrotor_mixer_invertible(double k_t, double l) {
+    return PY_quadrotor_SQRT1_2 * k_t * l != 0.0;
+}
+
 void quadrotor_inverse_mixer(double U1, double U2, double U3, double U4, double k_t,
                              double k_m, double l, double w_min, double w_max, double w[4]) {
     double t = U1 / k_t;

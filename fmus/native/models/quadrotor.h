@@ -44,6 +44,8 @@ void quadrotor_mixer(double w1, double w2, double w3, double w4, double k_t, dou
                      double l, double U[4]);
 /* inverse_mixer: rotor speeds w (rad/s) within [w_min, w_max] that produce (U1..U4), with
  * roll/pitch first, then thrust, then yaw kept when they cannot all be met. */
+/* mixer_invertible: whether the inverse mixer can divide by sqrt(1/2) k_t l (not 0). */
+int quadrotor_mixer_invertible(double k_t, double l);
 void quadrotor_inverse_mixer(double U1, double U2, double U3, double U4, double k_t,
                              double k_m, double l, double w_min, double w_max, double w[4]);
 /* hover_speed: sqrt(m g / (4 k_t)) (rad/s). */

@@ -48,7 +48,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Tuple
 
-from .quadrotor import AIRFRAME_MASS, ARM_PAYLOAD_MASS, inverse_mixer
+from .quadrotor import AIRFRAME_MASS, ARM_PAYLOAD_MASS, inverse_mixer, mixer_invertible
 
 __all__ = ["AutopilotParameters", "DEFAULT_AUTOPILOT", "AutopilotState", "INITIAL_STATE",
            "autopilot_step", "wrap_angle"]
@@ -136,6 +136,10 @@ class AutopilotParameters:
         for name in ("m_est", "Ixx_est", "Iyy_est", "Izz_est", "k_t", "k_m", "l", "w_max"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"autopilot parameter {name} must be > 0")
+        if not mixer_invertible(self.k_t, self.l):
+            raise ValueError(f"autopilot parameters k_t = {self.k_t!r} and l = {self.l!r} "
+                             "are too small: the inverse mixer divides by sqrt(1/2) k_t l, "
+                             "which is 0")
         if not 0.0 < self.tilt_max < 0.5 * math.pi:
             raise ValueError("tilt_max must lie in (0, pi/2)")
         if self.w_min < 0.0 or self.w_min > self.w_max:

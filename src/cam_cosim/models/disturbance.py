@@ -23,10 +23,15 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["MODES", "uniform_sample", "gaussian_sample", "disturbance_torque"]
+__all__ = ["MODES", "MAX_INTERVAL", "check_interval", "uniform_sample", "gaussian_sample",
+           "disturbance_torque"]
 
 #: Values of the ``mode`` selector.
 MODES = {0: "zero", 1: "cosine", 2: "gaussian"}
+
+#: Largest interval index ``k`` (2**53, a run of more steps than any machine takes): the
+#: counter of the C twin (int64) can never overflow, and a restored state cannot ask it to.
+MAX_INTERVAL = 1 << 53
 
 _MASK64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15  # 2**64 / golden ratio: the Weyl increment of SplitMix64
@@ -81,6 +86,12 @@ def gaussian_sample(seed: int, index: int) -> float:
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
 
 
+def check_interval(k: int) -> None:
+    """Raise ValueError unless ``0 <= k <= MAX_INTERVAL``."""
+    if not 0 <= k <= MAX_INTERVAL:
+        raise ValueError(f"interval index {k} is outside [0, {MAX_INTERVAL}]")
+
+
 def disturbance_torque(t: float, k: int, mode: int, amplitude: float, omega: float,
                        phase: float, offset: float, sigma: float, seed: int, clip: float,
                        t_on: float) -> float:
@@ -119,8 +130,9 @@ def disturbance_torque(t: float, k: int, mode: int, amplitude: float, omega: flo
     Raises
     ------
     ValueError
-        On an unknown mode.
+        On an unknown mode, or an interval index outside ``[0, MAX_INTERVAL]``.
     """
+    check_interval(k)
     if mode not in MODES:
         raise ValueError(f"disturbance mode must be one of {sorted(MODES)}, got {mode!r}")
     if mode == 0 or t < t_on - _TIME_TOLERANCE:

@@ -51,7 +51,7 @@ from .integrators import rk4_integrate
 
 __all__ = [
     "QuadrotorParameters", "DEFAULT_QUADROTOR", "ARM_PAYLOAD_MASS", "AIRFRAME_MASS",
-    "mixer", "inverse_mixer", "hover_speed", "thrust_to_weight",
+    "mixer", "inverse_mixer", "mixer_invertible", "hover_speed", "thrust_to_weight",
     "derivatives", "step", "initial_state", "outputs",
 ]
 
@@ -159,6 +159,12 @@ def mixer(w1: float, w2: float, w3: float, w4: float, k_t: float, k_m: float, l:
     b = _SQRT1_2 * k_t * l
     return (k_t * (s1 + s2 + s3 + s4), b * (s1 - s2 - s3 + s4),
             b * (s1 + s2 - s3 - s4), k_m * (-s1 + s2 - s3 + s4))
+
+
+def mixer_invertible(k_t: float, l: float) -> bool:
+    """Whether :func:`inverse_mixer` can divide by ``sqrt(1/2) k_t l`` (not 0: two tiny
+    positive constants can multiply to 0, and Python then raises where C gives inf)."""
+    return _SQRT1_2 * k_t * l != 0.0
 
 
 def inverse_mixer(U1: float, U2: float, U3: float, U4: float, k_t: float, k_m: float,
