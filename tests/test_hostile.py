@@ -7,12 +7,14 @@ interpreter, where an interrupt can land inside ``do_step``).
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -279,6 +281,30 @@ def test_archives_are_checked_from_their_central_directory(tmp_path, capsys):
     assert not (root / "documentation").exists()
 
 
+def test_an_ssp_import_extracts_only_what_its_ssd_names(tmp_path):
+    from cam_cosim.fmu_files import extract_fmu
+    from cam_cosim.ssp import _package_members, read_ssp_document
+
+    ssd = ('<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
+           'SystemStructureDescription" name="s" version="1.0"><ssd:System name="s">'
+           '<ssd:Elements><ssd:Component name="a" source="resources/a.fmu"><ssd:'
+           'ParameterBindings><ssd:ParameterBinding source="./resources/a.ssv"/></ssd:'
+           'ParameterBindings></ssd:Component><ssd:Component name="b" source="../b.fmu"/>'
+           '</ssd:Elements></ssd:System></ssd:SystemStructureDescription>')
+    path = _ssp(tmp_path / "p.ssp", [("SystemStructure.ssd", ssd),
+                                     ("resources/a.fmu", b"not an FMU"),
+                                     ("resources/a.ssv", b"<p/>"),
+                                     ("resources/unused.bin", bytes(100_000)),
+                                     ("resources/other.fmu", b"x")])
+    assert _package_members(path) == {"SystemStructure.ssd", "resources/a.fmu",
+                                      "resources/a.ssv"}
+    root = extract_fmu(path, members=_package_members(path))
+    found = sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+    assert found == ["SystemStructure.ssd", "resources/a.fmu", "resources/a.ssv"]
+    doc, problems = read_ssp_document(path)   # what the reader extracts is the same
+    assert any("b.fmu" in p.message for p in problems)
+
+
 def test_a_member_holding_more_than_it_declares_is_stopped(tmp_path):
     import zipfile
 
@@ -427,6 +453,11 @@ def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
     assert "Traceback" not in done.stderr
     assert f"error: cannot write {out / 'pid_hand.csv'}: file too large" in done.stderr
     assert not (out / "pid_hand.csv").exists()
+    # the CSV is marked absent where a reader looks, and the rest is written
+    entry = json.loads((out / "metrics.json").read_text())["variants"]["pid_hand"]
+    assert entry["csv"] is None and entry["csv_error"].endswith("file too large")
+    assert entry["status"] == "complete" and entry["metrics"]["errors"]
+    assert "its CSV is absent" in (out / "report.html").read_text()
 
 
 def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_path):
@@ -440,11 +471,14 @@ def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_
                 pass
     with folder_lock(tmp_path):   # released: taken again
         pass
+    assert list(tmp_path.iterdir()) == []   # a run that ends takes its lock file away
     for name in ("pid.csv", "ladrc.csv", "metrics.json", "plots/a.png", "notes.txt"):
         (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text("x")
-    clear_previous_run(tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim.lock", "notes.txt"]
+    with folder_lock(tmp_path):
+        clear_previous_run(tmp_path)
+        assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim.lock", "notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 
 def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
@@ -466,3 +500,504 @@ def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "error: command line: --out: cannot write /proc/self/a.gif" in err
     assert "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- round three:
+# planted links, reads that leave the folder, malformed results, endless steps, dead workers,
+# corrupt caches, compiler failures, full disks
+
+
+def _run_folder(folder: Path, variants=None) -> Path:
+    """A minimal results folder of ``run``: metrics.json and one real PNG figure."""
+    from cam_cosim.plots import new_figure, save_figure
+
+    (folder / "plots").mkdir(parents=True, exist_ok=True)
+    doc = {"scenario": "s", "window_s": [0.0, 1.0], "unit": "deg",
+           "variants": variants or {"pid": {"label": "PID", "complete": True,
+                                            "status": "complete", "error": None,
+                                            "failed_at_s": None, "wall_time_s": 0.5,
+                                            "metrics": {"errors": {"joint1": {"rmse": 1.5}},
+                                                        "torques": {}}}}}
+    (folder / "metrics.json").write_text(json.dumps(doc))
+    fig, ax = new_figure()
+    ax.plot([0, 1], [1, 0])
+    save_figure(fig, folder / "plots" / "angles.png")
+    return folder
+
+
+def test_a_link_planted_where_the_report_writes_is_replaced_not_written_through(tmp_path):
+    import cam_cosim.cli
+
+    run = _run_folder(tmp_path / "run")
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    # the old fixed temporary name, and the page itself
+    (run / ".report.html.tmp").symlink_to(victim)
+    (run / "report.html").symlink_to(victim)
+    assert cam_cosim.cli.main(["report", str(run)]) == 0
+    assert victim.read_text() == "precious"
+    assert not (run / "report.html").is_symlink() and (run / "report.html").is_file()
+    assert (run / "report.html").read_text().startswith("<!DOCTYPE html>")
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp") and not p.is_symlink()]
+
+
+def test_every_writer_creates_a_new_file_never_through_a_link(tmp_path):
+    from cam_cosim.errors import SimulationError
+    from cam_cosim.safe_io import atomic_path, folder_lock, make_folder, open_log, write_file
+    from cam_cosim.errors import UsageError
+
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    for name in ("a.csv", "b.png"):
+        (tmp_path / name).symlink_to(victim)
+    write_file(tmp_path / "a.csv", "x")
+    with atomic_path(tmp_path / "b.png") as tmp:
+        tmp.write_bytes(b"y")
+    (tmp_path / "log.csv").symlink_to(victim)
+    with pytest.raises(SimulationError, match="it is a symbolic link"):
+        open_log(tmp_path / "log.csv")
+    (tmp_path / "plots").symlink_to(tmp_path / "elsewhere")
+    (tmp_path / "elsewhere").mkdir()
+    with pytest.raises(SimulationError, match="plots: it is a symbolic link"):
+        make_folder(tmp_path / "plots")
+    lock = tmp_path / "locked"
+    lock.mkdir()
+    (lock / ".cam-cosim.lock").symlink_to(victim)
+    with pytest.raises(UsageError, match="it is a symbolic link"):
+        with folder_lock(lock):
+            pass
+    assert victim.read_text() == "precious"
+    assert (tmp_path / "a.csv").read_text() == "x" and (tmp_path / "b.png").read_bytes() == b"y"
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_the_report_embeds_only_png_files_of_the_folder(tmp_path, capsys):
+    import cam_cosim.cli
+
+    run = _run_folder(tmp_path / "run")
+    secret = tmp_path / "secret.txt"
+    secret.write_text("root:x:0:0:the password file\n")
+    (run / "plots" / "zz.png").symlink_to(secret)
+    (run / "plots" / "fake.png").write_text("not a picture")
+    (run / "plots" / "same.png").symlink_to(run / "plots" / "angles.png")  # inside: fine
+    assert cam_cosim.cli.main(["report", str(run)]) == 0
+    page = (run / "report.html").read_text()
+    encoded = base64.b64encode(secret.read_bytes()).decode()
+    assert "password" not in page and encoded[:20] not in page
+    assert "(not a file of this folder: " in page and "(not a PNG: " in page
+    assert page.count("data:image/png;base64,") == 2   # angles.png and same.png
+    # metrics.json itself leading out of the folder is refused, naming it
+    (run / "metrics.json").rename(tmp_path / "metrics.json")
+    (run / "metrics.json").symlink_to(tmp_path / "metrics.json")
+    assert cam_cosim.cli.main(["report", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "metrics.json leads out of the folder" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("doc, key, says", [
+    ([1, 2], "<document>", "expected a table, got a list"),
+    ("a string", "<document>", "expected a table, got a string"),
+    ({"variants": []}, "variants", "expected a table, got a list"),
+    ({"variants": {"pid": 3}}, "variants.pid", "expected a table, got a number"),
+    ({"variants": {"pid": {"metrics": [1]}}}, "variants.pid.metrics",
+     "expected a table or null, got a list"),
+    ({"variants": {"pid": {"failed_at_s": "abc", "complete": False}}},
+     "variants.pid.failed_at_s", "expected a number or null, got a string 'abc'"),
+    ({"variants": {"pid": {"complete": "yes"}}}, "variants.pid.complete",
+     "expected true or false, got a string"),
+])
+def test_a_malformed_metrics_json_is_one_clean_message(tmp_path, capsys, doc, key, says):
+    import cam_cosim.cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text(json.dumps(doc))
+    assert cam_cosim.cli.main(["report", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"{run / 'metrics.json'}: {key}: {says}" in err, err
+    assert "Traceback" not in err and not (run / "report.html").exists()
+
+
+def test_a_metrics_json_that_is_no_json_is_named(tmp_path, capsys):
+    import cam_cosim.cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text('{"variants": {')
+    assert cam_cosim.cli.main(["report", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"{run / 'metrics.json'}: <syntax>: not JSON" in err and "Traceback" not in err
+
+
+def test_animate_says_when_a_csv_is_cut_mid_row(tmp_path, capsys):
+    import cam_cosim.cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.resolved.toml").write_text('[instances.arm]\nfmu = "manipulator"\n')
+    (run / "v.csv").write_text("time,arm.q1,arm.q2\n0.0,0.1,0.2\n0.1,0.1,0.3\n0.2,0.1,0.3\n"
+                               "0.3,0.1")
+    assert cam_cosim.cli.main(["animate", str(run), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: v.csv ends in a line cut short (7 bytes, left out)" in err
+    assert "its 3 whole rows" in err
+    # a CSV leading out of the folder is not read
+    (tmp_path / "elsewhere.csv").write_text("time,arm.q1,arm.q2\n0.0,0.1,0.2\n0.1,0.1,0.3\n")
+    (run / "v.csv").unlink()
+    (run / "v.csv").symlink_to(tmp_path / "elsewhere.csv")
+    assert cam_cosim.cli.main(["animate", str(run), "--no-progress"]) == 2
+    assert "leads out of the folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cc, says", [
+    ('"gcc', "which cannot be read as a command (No closing quotation)"),
+    ("/bin/true", "with /bin/true wrote no library: it exited 0 but Cam"),
+    ("/bin/false", "with /bin/false failed (exit status 1); it printed nothing"),
+])
+def test_every_compiler_failure_is_one_clean_message_with_exit_2(tmp_path, monkeypatch, capsys,
+                                                                 cc, says):
+    import cam_cosim.cli
+
+    if not os.path.exists("/bin/true"):
+        pytest.skip("no /bin/true")
+    monkeypatch.setenv("CC", cc)
+    monkeypatch.setenv("CAM_COSIM_CACHE", str(tmp_path / "cache"))
+    assert cam_cosim.cli.main(["build", "--native", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err, err
+    assert err.startswith("error: environment: CC: ")
+
+
+@pytest.mark.integration
+def test_a_setting_over_the_substep_limit_is_refused_at_check_time(tmp_path, cli_cache, capsys):
+    import cam_cosim.cli
+
+    path = _scenario(tmp_path, "")
+
+    out = tmp_path / "out"
+    assert cam_cosim.cli.main(["run", str(path), "--variant", "pid_hand", "--set",
+                               "arm.h_max=1e-13", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert ("command line: --set arm.h_max: h_max = 1e-13 s takes 9999999990 internal steps "
+            "per communication step of 0.001 s, more than the 1000000 an FMU step may take; "
+            "expected h_max >= 1e-09 s") in err, err
+    assert not out.exists()
+    # left at its default, the limit holds for a long step too; and for a swept value
+    text = path.read_text().replace("step = 1e-3", "step = 1000.0").replace(
+        "stop = 0.3", "stop = 1000.0").replace("window = [0.0, 0.3]", "window = [0.0, 1000.0]")
+    (tmp_path / "long.toml").write_text(text)
+    assert _check(tmp_path / "long.toml") == 2
+    err = capsys.readouterr().err
+    assert "instances.arm: h_max = 0.0005 s takes 2000000 internal steps" in err
+    assert "(its default; set h_max)" in err
+    swept = _scenario(tmp_path, '[sweep]\nvariants = ["pid_hand"]\n'
+                                'grid = { "arm.h_max" = [5e-4, 1e-12] }\n')
+    assert _check(swept) == 2
+    err = capsys.readouterr().err
+    assert 'sweep.grid."arm.h_max"[1]: (variant \'pid_hand\') h_max = 1e-12 s takes' in err
+
+
+needs_cc_here = pytest.mark.skipif(
+    not __import__("cam_cosim.native_build", fromlist=["x"]).native_available(),
+    reason="no C compiler for the native twins")
+
+
+@needs_cc_here
+@pytest.mark.integration
+def test_both_twins_refuse_a_step_over_the_limit_from_any_host_and_from_a_state(cli_cache):
+    import struct
+
+    from cam_cosim.errors import FmuCallError
+    from cam_cosim.fmu_build import ensure_built
+    from cam_cosim.native_build import ensure_native
+    from cam_cosim.slave import FmuSlave
+
+    said = {}
+    for kind, get in (("python", ensure_built), ("native", ensure_native)):
+        for name in ("manipulator", "quadrotor"):
+            s = FmuSlave(get(name), "x")
+            s.instantiate()
+            s.setup_experiment(0.0)
+            s.enter_initialization_mode()
+            s.exit_initialization_mode()
+            with pytest.raises(FmuCallError) as info:
+                s.do_step(0.0, 1e6)
+            said[kind, name] = [line for line in info.value.log if "internal steps" in line]
+            s.close()
+    for name, h_max in (("manipulator", "0.0005"), ("quadrotor", "0.002")):
+        text = (f"communication step 1000000.0 s needs more than 1000000 internal steps of "
+                f"h_max = {h_max} s, the most one step may take")
+        assert any(text in line for line in said["python", name])
+        assert said["native", name] == [f"[Error] {text}"]
+    # a restored state that carries a tiny h_max: refused at the next step, not run
+    s = FmuSlave(ensure_native("manipulator"), "x")
+    s.instantiate()
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    state = s.get_state()
+    blob = s.serialize_state(state)
+    s.free_state(state)
+    old = struct.pack("<d", 5e-4)
+    bad = blob.replace(old, struct.pack("<d", 1e-13), 1)   # the variable h_max (first)
+    restored = s.deserialize_state(bad)
+    s.set_state(restored)
+    s.free_state(restored)
+    started = time.monotonic()
+    with pytest.raises(FmuCallError, match="needs more than 1000000 internal steps of h_max "
+                                           "= 1e-13 s"):
+        s.do_step(0.0, 1e-3)
+    assert time.monotonic() - started < 1.0
+    s.close()
+
+
+@needs_signals
+@needs_cc_here
+@pytest.mark.integration
+def test_a_ctrl_c_is_answered_within_a_second_on_the_longest_native_steps(tmp_path, cli_cache):
+    # 1e-3 s over h_max = 1.0000001e-9 s: 999999 substeps a step, the most allowed (about
+    # 0.2 s a step on the native arm); the run would take hours
+    import cam_cosim
+    from cam_cosim.lane import library_file
+    from cam_cosim.native_build import find_compiler
+
+    path = _scenario(tmp_path, "", stop=5.0)
+    cam_cosim.load_scenario(path, fmus="native")   # the twins and the lane built here,
+    library_file(find_compiler())                  # before the clock starts
+    out = tmp_path / "out"
+    started = time.monotonic()
+    code, stdout, err, took = _interrupt(
+        _cli("run", path, "--fmus", "native", "--variant", "pid_hand", "--no-plots",
+             "--set", "arm.h_max=1.0000001e-9", "--out", out),
+        lambda: time.monotonic() - started > 6.0 and (out / ".cam-cosim.lock").exists())
+    assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    assert took < 2.0, f"{took:.2f} s to stop"   # the results written in it too
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["variants"]["pid_hand"]["status"] == "interrupted"
+    assert not (out / ".cam-cosim.lock").exists()
+
+
+def _slow_variant(tmp_path: Path) -> Path:
+    # pid_hand takes about a second; "slow" (the same, its arm at 50 substeps a step) a
+    # minute: a worker is surely still running it when the first prints its line
+    gains = REPO / "scenarios" / "gains" / "cable_hand_pid.toml"
+    pid = f'{{ fmu = "pid", parameters_file = "{gains}" }}'
+    return _scenario(tmp_path, f'[compare.slow]\nlabel = "slow"\n'
+                               f'instances.arm = {{ parameters = {{ h_max = 2e-5 }} }}\n'
+                               f'instances.ctrl1 = {pid}\ninstances.ctrl2 = {pid}\n',
+                     stop=3.0)
+
+
+def _workers_of(pid: int) -> list[int]:
+    """The spawned worker processes of a process (not its resource tracker)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmd = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"spawn_main" in cmd:
+            found.append(int(entry.name))
+    return found
+
+
+def _parallel_run(tmp_path: Path, act) -> tuple:
+    path = _slow_variant(tmp_path)
+    out = tmp_path / "out"
+    child = subprocess.Popen(_cli("run", path, "--out", out, "--no-plots", "--workers", "2",
+                                  "--no-progress", "--variant", "pid_hand", "--variant",
+                                  "slow"),
+                             start_new_session=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    try:
+        while not any(line.startswith("[pid_hand]") for line in lines):
+            lines.append(child.stdout.readline())
+            assert lines[-1] or child.poll() is None, child.stderr.read()
+        act(child)
+        rest, err = child.communicate(timeout=120)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+    return child.returncode, "".join(lines) + rest, err, out
+
+
+@needs_signals
+@pytest.mark.integration
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find the workers")
+def test_a_killed_worker_keeps_the_variants_that_finished(tmp_path, cli_cache):
+    def kill_a_worker(child):
+        workers = _workers_of(child.pid)
+        assert workers, "no worker process found"
+        os.kill(workers[0], signal.SIGKILL)
+
+    code, out_text, err, out = _parallel_run(tmp_path, kill_a_worker)
+    assert code == 1 and "Traceback" not in err, err
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["variants"]["pid_hand"]["status"] == "complete"
+    lost = summary["variants"]["slow"]
+    assert lost["status"] == "failed" and "worker process running it died" in lost["error"]
+    assert "evaluations" not in err + out_text
+    assert (out / "pid_hand.csv").read_text().startswith("time,")
+    assert (out / "slow.csv").read_text().startswith("# incomplete: lost: the worker")
+    assert (out / "report.html").is_file() and not (out / ".cam-cosim.lock").exists()
+
+
+@needs_signals
+@pytest.mark.integration
+def test_an_interrupted_parallel_run_marks_the_variants_running(tmp_path, cli_cache):
+    code, out_text, err, out = _parallel_run(
+        tmp_path, lambda child: os.killpg(child.pid, signal.SIGINT))
+    assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["interrupted"] is True
+    assert summary["variants"]["pid_hand"]["status"] == "complete"
+    assert summary["variants"]["slow"]["status"] == "interrupted"
+    assert (out / "slow.csv").read_text().startswith("# incomplete: interrupted")
+    assert (out / "report.html").is_file() and "FAILED" not in out_text + err
+
+
+@needs_cc_here
+@pytest.mark.integration
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_a_corrupt_cached_library_is_removed_and_rebuilt_never_loaded(tmp_path, damage):
+    from cam_cosim.lane import library_file
+    from cam_cosim.native_build import find_compiler
+
+    env = dict(os.environ, CAM_COSIM_CACHE=str(tmp_path / "cache"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CAM_COSIM_CACHE", env["CAM_COSIM_CACHE"])
+        path = library_file(find_compiler())
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2] if damage == "truncated" else b"\x7fELF garbage")
+    # loading it as it is was a SIGBUS (truncated) or an OSError (garbage)
+    done = subprocess.run([sys.executable, "-c", "from cam_cosim.lane import lane_library; "
+                                                 "print(lane_library() is not None)"],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "True", done.stderr
+    assert (f"warning: cached library {path} is corrupt (its digest differs); removed and "
+            "rebuilt") in done.stderr
+    assert path.read_bytes() == data or path.stat().st_size > len(data) // 2
+
+
+@pytest.mark.integration
+def test_a_corrupt_cached_fmu_is_removed_and_rebuilt(tmp_path, capsys):
+    from cam_cosim.fmu_build import ensure_built
+
+    path = ensure_built("pid", cache=tmp_path)
+    path.write_bytes(path.read_bytes()[:1000])
+    again = ensure_built("pid", cache=tmp_path)
+    assert f"warning: cached FMU {path} is corrupt (its digest differs); removed and rebuilt" \
+        in capsys.readouterr().err
+    assert again == path and __import__("zipfile").is_zipfile(again)
+    assert ensure_built("pid", cache=tmp_path) == path and capsys.readouterr().err == ""
+
+
+@pytest.mark.integration
+def test_a_disk_that_fills_while_an_fmu_is_extracted_is_a_clean_failure(tmp_path, cli_cache):
+    resource = pytest.importorskip("resource")
+
+    import cam_cosim
+
+    path = _scenario(tmp_path, "", stop=0.2)
+    cam_cosim.load_scenario(path)   # builds the FMUs (before the file-size limit)
+    out = tmp_path / "out"
+
+    def limit():   # ulimit -f 146: the pythonfmu runtime's library does not fit
+        resource.setrlimit(resource.RLIMIT_FSIZE, (146 * 1024, resource.RLIM_INFINITY))
+
+    done = subprocess.run(_cli("run", path, "--out", out, "--no-plots", "--variant",
+                               "pid_hand", "--workers", "1"), preexec_fn=limit,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done.stderr
+    assert "Traceback" not in done.stderr
+    said = done.stdout + done.stderr
+    assert "[pid_hand] 0 rows" in said and "FAILED: cannot extract " in said
+    assert ": file too large" in said
+    summary = json.loads((out / "metrics.json").read_text())
+    assert "cannot extract" in summary["variants"]["pid_hand"]["error"]
+    assert not (out / ".cam-cosim.lock").exists()
+    leftovers = [p for p in Path(tempfile.gettempdir()).glob("cam-cosim-fmu-*/*.partial")]
+    assert leftovers == []
+
+
+def test_every_write_of_a_run_fails_cleanly_when_the_disk_fills(tmp_path, monkeypatch):
+    """Each file of a results folder, in turn, meets a full disk: a clean error naming it
+    (or, for a CSV, the variant marked and the rest written), no temporary file left."""
+    import errno
+
+    import numpy as np
+
+    from cam_cosim import safe_io
+    from cam_cosim.errors import SimulationError
+    from cam_cosim.results import VariantOutcome, write_results
+    from cam_cosim.system import ErrorSignal, Instance, Metrics, Simulation, System
+
+    system = System(simulation=Simulation(0.0, 0.2, 0.1), name="demo",
+                    instances={"a": Instance("a", "x")},
+                    metrics=Metrics(errors=(ErrorSignal("e", "a.r", "a.y"),), unit_label="rad"))
+    data = np.zeros(3, dtype=[("time", float), ("a.r", float), ("a.y", float)])
+    data["time"] = [0.0, 0.1, 0.2]
+    data["a.r"] = 1.0
+
+    def outcome():
+        from cam_cosim.metrics import compute_metrics
+        return VariantOutcome("base", "base", data, True, None, 0.1,
+                              compute_metrics(data, system.metrics))
+
+    real = safe_io._create_temp
+    files: list[str] = []
+
+    def counting(path, suffix=".tmp"):
+        files.append(Path(path).name)
+        return real(path, suffix)
+
+    monkeypatch.setattr(safe_io, "_create_temp", counting)
+    (tmp_path / "whole").mkdir()
+    write_results(system, [outcome()], tmp_path / "whole", echo=lambda s: None)
+    assert {"scenario.resolved.toml", "base.toml", "base.csv", "metrics.json",
+            "report.html"} <= set(files) and any(f.endswith(".png") for f in files)
+    for victim in dict.fromkeys(files):
+        folder = tmp_path / f"full_{victim}"
+        folder.mkdir()
+
+        def full(path, suffix=".tmp", victim=victim):
+            if Path(path).name == victim:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real(path, suffix)
+
+        monkeypatch.setattr(safe_io, "_create_temp", full)
+        try:
+            report = write_results(system, [outcome()], folder, echo=lambda s: None)
+            assert victim == "base.csv", victim   # only a CSV lets the rest be written
+            assert [str(e) for e in report.write_errors] == \
+                [f"cannot write {folder / 'base.csv'}: no space left on the device"]
+            doc = json.loads((folder / "metrics.json").read_text())
+            assert doc["variants"]["base"]["csv"] is None
+            assert "no space left" in doc["variants"]["base"]["csv_error"]
+            assert "its CSV is absent" in (folder / "report.html").read_text()
+        except SimulationError as exc:
+            assert victim != "base.csv"
+            assert str(exc).startswith("cannot write ") and victim in str(exc)
+            assert str(exc).endswith(": no space left on the device")
+        leftovers = [p for p in folder.rglob("*") if p.name.startswith(".")]
+        assert leftovers == [], leftovers
+
+
+@needs_signals
+def test_an_interrupted_animation_leaves_no_file_behind(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.resolved.toml").write_text('[instances.arm]\nfmu = "manipulator"\n')
+    t = [i * 0.01 for i in range(6001)]   # 60 s: 1200 frames, far more than the wait
+    (run / "v.csv").write_text("time,arm.q1,arm.q2\n" + "".join(
+        f"{x!r},{0.5 * x % 1.0!r},{0.2!r}\n" for x in t))
+    # ready: the frames are being written, into a temporary file beside the target
+    code, out, err, took = _interrupt(_cli("animate", run, "--no-progress"),
+                                      lambda: any(run.glob(".animation_v.gif.*")))
+    assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
+    assert "Traceback" not in err and took < 10
+    assert sorted(p.name for p in run.iterdir()) == ["scenario.resolved.toml", "v.csv"]
