@@ -177,3 +177,40 @@ def test_instances_of_one_fmu_are_independent(fmus):
     finally:
         a.close()
         b.close()
+
+
+_LATE_LOG = """
+import gc, sys
+from cam_cosim.errors import FmuCallError
+from cam_cosim.slave import FmuSlave
+
+first = FmuSlave(sys.argv[1], "first")
+first.instantiate()
+last = FmuSlave(sys.argv[1], "last")
+last.instantiate()
+last.close()
+del last
+gc.collect()
+junk = [bytearray(96) for _ in range(20000)]   # reuse what the last slave freed
+for _ in range(3):
+    try:
+        first.get_real_values([999])
+    except FmuCallError as exc:
+        assert any("999" in line for line in exc.log), exc.log
+        if first.state == "fatal":
+            break
+print("logged")
+"""
+
+
+@pytest.mark.integration
+def test_an_fmu_logs_safely_after_the_slave_made_last_is_freed(builtin_fmu):
+    # fmpy's logger proxy keeps one process-wide pointer to the logger it saw last: with a
+    # logger per slave it dangled once that slave was freed, and the next message of any
+    # FMU jumped into freed memory (a segmentation fault, or a corrupted heap at exit).
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _LATE_LOG, str(builtin_fmu("pid"))],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "logged", done.stderr[-2000:]

@@ -55,12 +55,12 @@ __all__ = [
 
 _log = logging.getLogger("cam_cosim.fmu")
 
-# Where an FMU's log messages go, by the instance name the FMU reports. An FMU library may
-# keep one logger for all its instances (pythonfmu 0.7 calls the callback of the instance
-# created last, whichever instance logs), so messages are routed by the name passed to the
-# callback rather than by the callback they arrive through. Each slave instantiates under a
-# process-unique name (``ctrl1#7``) so that two executions with the same instance names
-# cannot take each other's messages.
+# Where an FMU's log messages go, by the instance name the FMU reports. Every message
+# arrives through the one logger of the process (fmpy's logger proxy keeps one pointer to
+# the logger it was given last, whichever instance logs: see _callbacks), so messages are
+# routed by the name passed to the callback. Each slave instantiates under a process-unique
+# name (``ctrl1#7``) so that two executions with the same instance names cannot take each
+# other's messages.
 _LOG_SINKS: dict[str, deque] = {}
 _INSTANCE_SERIAL = iter(range(1, 1 << 62))
 
@@ -102,6 +102,61 @@ class _CallbackFunctions(ctypes.Structure):
         ("stepFinished", _StepFinishedType),
         ("componentEnvironment", c_void_p),
     ]
+
+
+# Messages of an instance name no slave has registered (an instance freed meanwhile).
+_UNROUTED: deque = deque(maxlen=100)
+_LEVELS = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
+
+
+def _route_log(env, instance_name, status, category, message) -> None:
+    """The FMI logger of every instance: the message goes to the slave of the instance name
+    the FMU reports (:data:`_LOG_SINKS`) and to :mod:`logging`."""
+    # Runs inside the FMU's C code: it must never raise.
+    try:
+        reported = (instance_name or b"").decode("utf-8", "replace")
+        sink = _LOG_SINKS.get(reported, _UNROUTED)
+        text = (message or b"").decode("utf-8", "replace")
+        label = FmuCallError.STATUS_NAMES.get(status, str(status))
+        sink.append(f"[{label}] {text}")
+        _log.log(_LEVELS.get(status, logging.DEBUG), "%s: [%s] %s",
+                 reported.split("#", 1)[0], label, text)
+    except Exception:  # pragma: no cover - nothing sensible to do inside a callback
+        pass
+
+
+_CALLBACKS: list = []   # [the one fmi2CallbackFunctions], made on first use
+_CALLBACKS_LOCK = threading.Lock()
+
+
+def _callbacks() -> _CallbackFunctions:
+    """The one ``fmi2CallbackFunctions`` every instance is given, alive as long as the
+    process (never freed while an FMU could call it).
+
+    One, not one per slave: fmpy's logger proxy (which formats the FMU's printf-style
+    message) keeps a single process-wide pointer to the Python logger of the structure it
+    was given last, whichever instance logs. With a logger per slave, that pointer dangled
+    as soon as the slave made last was freed, and the next message of any other FMU jumped
+    into freed memory: a segmentation fault, or a corrupted heap ("corrupted double-linked
+    list" when the process ended). Messages are routed by the instance name the FMU passes
+    (:func:`_route_log`), so one logger serves every instance.
+    """
+    with _CALLBACKS_LOCK:
+        if not _CALLBACKS:
+            cb = _CallbackFunctions()
+            cb.logger = _LoggerType(_route_log)
+            cb.allocateMemory = _AllocateType(calloc)
+            cb.freeMemory = _FreeType(free)
+            try:
+                from fmpy.logging import addLoggerProxy
+
+                # The FMI logger is variadic (printf-style); fmpy's native proxy formats
+                # the message before our Python logger sees it.
+                addLoggerProxy(byref(cb))
+            except Exception as e:  # pragma: no cover - proxy library missing on odd platforms
+                _log.debug("no logger proxy (%s): messages arrive unformatted", e)
+            _CALLBACKS.append(cb)
+        return _CALLBACKS[0]
 
 
 # Return type and argument types of every FMI 2.0 function this module calls. Declared here
@@ -286,7 +341,7 @@ class FmuSlave:
         self._get_real_fn = f["fmi2GetReal"]
         self._set_real_fn = f["fmi2SetReal"]
         self._do_step_fn = f["fmi2DoStep"]
-        self._callbacks = self._make_callbacks()
+        self._callbacks = _callbacks()
 
     # -- capabilities -----------------------------------------------------------------------
 
@@ -327,38 +382,6 @@ class FmuSlave:
             # master cannot go on, and fmi2Reset is the way back either way.
             self.state = "error"
         raise FmuCallError(self.name, function, status, self.time, list(self.log_messages))
-
-    def _make_callbacks(self) -> _CallbackFunctions:
-        own = self.log_messages
-        levels = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
-
-        def logger(env, instance_name, status, category, message):
-            # Runs inside the FMU's C code: it must never raise.
-            try:
-                reported = (instance_name or b"").decode("utf-8", "replace")
-                sink = _LOG_SINKS.get(reported, own)
-                text = (message or b"").decode("utf-8", "replace")
-                label = FmuCallError.STATUS_NAMES.get(status, str(status))
-                sink.append(f"[{label}] {text}")
-                _log.log(levels.get(status, logging.DEBUG), "%s: [%s] %s",
-                         reported.split("#", 1)[0], label, text)
-            except Exception:  # pragma: no cover - nothing sensible to do inside a callback
-                pass
-
-        cb = _CallbackFunctions()
-        cb.logger = _LoggerType(logger)
-        cb.allocateMemory = _AllocateType(calloc)
-        cb.freeMemory = _FreeType(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            # The FMI logger is variadic (printf-style); fmpy's native proxy formats the
-            # message before our Python logger sees it.
-            addLoggerProxy(byref(cb))
-        except Exception as e:  # pragma: no cover - proxy library missing on odd platforms
-            _log.debug("no logger proxy (%s): messages arrive unformatted", e)
-        self._logger_ref = logger  # keep the Python callable alive as long as the struct
-        return cb
 
     # -- lifecycle --------------------------------------------------------------------------
 
