@@ -75,8 +75,11 @@ def cflags() -> tuple[str, ...]:
         raise UsageError.single(SANITIZE_ENV, f"expected sanitizer names such as "
                                               f"'address,undefined', got {wanted!r}",
                                 file="environment")
+    # -O1 (the last -O wins): what the sanitizers are usually run with, and several times
+    # faster to compile than -O2 with their instrumentation (the results are the same:
+    # -ffp-contract=off and no fast-math keep every rounding).
     return CFLAGS + (f"-fsanitize={wanted}", "-fno-sanitize-recover=all",
-                     "-fno-omit-frame-pointer", "-g")
+                     "-fno-omit-frame-pointer", "-g1", "-O1")
 
 
 def native_sources_dir() -> Path:
@@ -183,9 +186,14 @@ def compile_shared_library(cc: list[str], sources, include_dirs, target: Path,
     command = (cc + list(cflags()) + [f"-I{d}" for d in include_dirs]
                + [str(p) for p in sources] + ["-lm", "-o", str(target)])
     who = shlex.join(cc)
+    env = None
+    if os.environ.get(SANITIZE_ENV, "").strip():
+        # A process testing sanitized builds preloads the sanitizer runtime; the compiler
+        # must not run under it (many times slower).
+        env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONMALLOC")}
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=300,
-                              errors="replace")
+                              errors="replace", env=env)
     except (OSError, subprocess.SubprocessError) as exc:
         raise _compiler_error(f"compiling {what} with {who} failed: {exc}") from None
     if done.returncode != 0:
