@@ -1001,3 +1001,48 @@ def test_an_interrupted_animation_leaves_no_file_behind(tmp_path):
     assert code == 130 and err.strip().splitlines()[-1] == "interrupted", err
     assert "Traceback" not in err and took < 10
     assert sorted(p.name for p in run.iterdir()) == ["scenario.resolved.toml", "v.csv"]
+
+
+@pytest.mark.integration
+def test_a_run_into_a_folder_of_planted_links_writes_through_none(tmp_path, cli_cache):
+    import cam_cosim.cli
+
+    path = _scenario(tmp_path, "", stop=0.05)
+    out = tmp_path / "out"
+    out.mkdir()
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    names = (".report.html.tmp", "report.html", "pid_hand.csv", "metrics.json",
+             "scenario.resolved.toml")
+    for name in names:
+        (out / name).symlink_to(victim)
+    assert cam_cosim.cli.main(["run", str(path), "--out", str(out), "--variant", "pid_hand",
+                               "--no-plots", "--workers", "1", "--no-progress"]) == 0
+    assert victim.read_text() == "precious"
+    for name in names[1:]:
+        assert (out / name).is_file() and not (out / name).is_symlink(), name
+
+
+@pytest.mark.integration
+def test_a_full_disk_while_the_cache_is_written_is_one_clean_message(tmp_path, monkeypatch,
+                                                                     capsys):
+    import errno
+
+    import cam_cosim.cli
+    from cam_cosim import safe_io
+
+    real = safe_io._create_temp
+
+    def full(path, suffix=".tmp"):
+        if Path(path).suffix == ".fmu":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, suffix)
+
+    monkeypatch.setattr(safe_io, "_create_temp", full)
+    monkeypatch.setenv("CAM_COSIM_CACHE", str(tmp_path / "cache"))
+    assert cam_cosim.cli.main(["info", "pid"]) == 1
+    err = capsys.readouterr().err
+    assert "error: cannot write " in err and ": no space left on the device" in err
+    assert "Traceback" not in err
+    leftovers = [p for p in (tmp_path / "cache").rglob("*") if p.name.endswith(".tmp")]
+    assert leftovers == []
