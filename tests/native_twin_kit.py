@@ -323,12 +323,7 @@ def run_twin(path, case: TwinCase, *, name="twin", state_check: int | None = Non
     rows = []
     error = None
     try:
-        slave.instantiate()
-        slave.setup_experiment(case.start)
-        _set(slave, by_name, case.parameters)
-        slave.enter_initialization_mode()
-        _set(slave, by_name, case.inputs(0))
-        slave.exit_initialization_mode()
+        _initialize(slave, by_name, case)
         rows.append(slave.get_real_values(vrs).copy())
         k = 0
         saved = None
@@ -355,6 +350,16 @@ def run_twin(path, case: TwinCase, *, name="twin", state_check: int | None = Non
     finally:
         slave.close()
     return (np.array(rows) if rows else np.zeros((0, len(vrs)))), [v.name for v in reals], error
+
+
+def _initialize(slave, by_name, case: TwinCase) -> None:
+    """Instantiate and initialize with the case's parameters and first inputs."""
+    slave.instantiate()
+    slave.setup_experiment(case.start)
+    _set(slave, by_name, case.parameters)
+    slave.enter_initialization_mode()
+    _set(slave, by_name, case.inputs(0))
+    slave.exit_initialization_mode()
 
 
 def _set(slave, by_name, values: dict):
@@ -438,14 +443,8 @@ def extreme_case(name: str, seed: int) -> TwinCase:
 def _started(path, name: str, case: TwinCase, steps: int = 5):
     """An instance of the FMU at ``path`` run ``steps`` steps into ``case``."""
     slave = FmuSlave(path, name)
-    md = slave.model_description
-    by_name = {v.name: v for v in md.modelVariables}
-    slave.instantiate()
-    slave.setup_experiment(case.start)
-    _set(slave, by_name, case.parameters)
-    slave.enter_initialization_mode()
-    _set(slave, by_name, case.inputs(0))
-    slave.exit_initialization_mode()
+    by_name = {v.name: v for v in slave.model_description.modelVariables}
+    _initialize(slave, by_name, case)
     for k in range(steps):
         _set(slave, by_name, case.inputs(k))
         slave.do_step(case.start + k * case.h, case.h)

@@ -433,22 +433,29 @@ def test_a_results_file_is_whole_or_absent_when_the_disk_fills(tmp_path):
     assert list(tmp_path.iterdir()) == []   # no half file, no temporary left
 
 
-@pytest.mark.integration
-def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
+def _run_under_file_limit(tmp_path: Path, stop: float, limit: int):
+    """``run --variant pid_hand`` of the short Case B with no file larger than ``limit``
+    bytes (``ulimit -f``): ``(the finished process, the results folder)``."""
     resource = pytest.importorskip("resource")
 
     import cam_cosim
 
-    path = _scenario(tmp_path, "", stop=4.0)
+    path = _scenario(tmp_path, "", stop=stop)
     cam_cosim.load_scenario(path)   # builds the FMUs (before the file-size limit)
     out = tmp_path / "out"
 
-    def limit():
-        resource.setrlimit(resource.RLIMIT_FSIZE, (500_000, resource.RLIM_INFINITY))
+    def preexec():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
 
     done = subprocess.run(_cli("run", path, "--out", out, "--no-plots", "--variant",
-                               "pid_hand"), preexec_fn=limit, capture_output=True, text=True,
-                          timeout=120)
+                               "pid_hand", "--workers", "1"), preexec_fn=preexec,
+                          capture_output=True, text=True, timeout=120)
+    return done, out
+
+
+@pytest.mark.integration
+def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
+    done, out = _run_under_file_limit(tmp_path, 4.0, 500_000)
     assert done.returncode == 1, done.stderr
     assert "Traceback" not in done.stderr
     assert f"error: cannot write {out / 'pid_hand.csv'}: file too large" in done.stderr
@@ -898,20 +905,8 @@ def test_a_corrupt_cached_fmu_is_removed_and_rebuilt(tmp_path, capsys):
 
 @pytest.mark.integration
 def test_a_disk_that_fills_while_an_fmu_is_extracted_is_a_clean_failure(tmp_path, cli_cache):
-    resource = pytest.importorskip("resource")
-
-    import cam_cosim
-
-    path = _scenario(tmp_path, "", stop=0.2)
-    cam_cosim.load_scenario(path)   # builds the FMUs (before the file-size limit)
-    out = tmp_path / "out"
-
-    def limit():   # ulimit -f 146: the pythonfmu runtime's library does not fit
-        resource.setrlimit(resource.RLIMIT_FSIZE, (146 * 1024, resource.RLIM_INFINITY))
-
-    done = subprocess.run(_cli("run", path, "--out", out, "--no-plots", "--variant",
-                               "pid_hand", "--workers", "1"), preexec_fn=limit,
-                          capture_output=True, text=True, timeout=120)
+    # ulimit -f 146: the pythonfmu runtime's library does not fit
+    done, out = _run_under_file_limit(tmp_path, 0.2, 146 * 1024)
     assert done.returncode == 1, done.stderr
     assert "Traceback" not in done.stderr
     said = done.stdout + done.stderr

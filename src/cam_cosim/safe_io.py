@@ -293,24 +293,22 @@ def _create_temp(path: Path, suffix: str = ".tmp") -> tuple[int, Path]:
 
 
 @contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """A fresh temporary file beside ``path`` for a writer that wants a file name (the
-    animation writers, the compiler); renamed onto ``path`` when the block ends, removed
-    if it raises. Its name ends as ``path``'s does (writers choose a format by it).
+def _replacing(path: Path, suffix: str = ".tmp") -> Iterator[tuple[int, Path]]:
+    """A new temporary file beside ``path`` (:func:`_create_temp`) for the block, as ``(fd,
+    its path)`` (the block closes the fd); renamed onto ``path`` when the block ends,
+    removed if it raises.
 
     Raises
     ------
     SimulationError
         From :func:`write_failure`, if the file cannot be written (nothing is left behind).
     """
-    path = Path(path)
     try:
-        fd, tmp = _create_temp(path, path.suffix or ".tmp")
+        fd, tmp = _create_temp(path, suffix)
     except OSError as exc:
         raise write_failure(path, exc) from None
-    os.close(fd)
     try:
-        yield tmp
+        yield fd, tmp
         os.replace(tmp, path)
     except OSError as exc:
         _remove(tmp)
@@ -321,9 +319,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextmanager
-def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
-    """Write ``path`` through a temporary file beside it (:func:`_create_temp`), synced
-    and renamed into place when complete: the one writer of every result file.
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A fresh temporary file beside ``path`` for a writer that wants a file name (the
+    animation writers); renamed onto ``path`` when the block ends, removed if it raises.
+    Its name ends as ``path``'s does (writers choose a format by it).
 
     Raises
     ------
@@ -331,22 +330,26 @@ def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO
         From :func:`write_failure`, if the file cannot be written (nothing is left behind).
     """
     path = Path(path)
-    try:
-        fd, tmp = _create_temp(path)
-    except OSError as exc:
-        raise write_failure(path, exc) from None
-    try:
+    with _replacing(path, path.suffix or ".tmp") as (fd, tmp):
+        os.close(fd)
+        yield tmp
+
+
+@contextmanager
+def atomic_writer(path: str | os.PathLike, mode: str = "w", **kw) -> Iterator[IO]:
+    """Write ``path`` through a temporary file beside it, synced and renamed into place when
+    complete: the one writer of every result file (:func:`_replacing`).
+
+    Raises
+    ------
+    SimulationError
+        From :func:`write_failure`, if the file cannot be written (nothing is left behind).
+    """
+    with _replacing(Path(path)) as (fd, tmp):
         with os.fdopen(fd, mode, **kw) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        _remove(tmp)
-        raise write_failure(path, exc) from None
-    except BaseException:
-        _remove(tmp)
-        raise
 
 
 def writable_folder(folder: str | os.PathLike) -> str | None:
