@@ -245,7 +245,7 @@ def _files(out_dir: Path) -> list[str]:
             if rel == REPORT_FILE or n.startswith("."):
                 continue
             try:
-                size = path.stat().st_size
+                size = path.lstat().st_size   # a link: its own size, nothing of its target
             except OSError:
                 continue
             items.append(f"<li><a href=\"{_href(rel)}\">{_e(rel)}</a> "
