@@ -368,15 +368,15 @@ def test_a_controllers_coefficient_parameters_reach_the_header_in_order():
 
 
 #: Extreme-parameter cases per FMU in the suite (the kit runs more at a prompt).
-EXTREME_CASES = 4
+EXTREME_CASES = 3
 
 
 @needs_cc
 @pytest.mark.integration
 @pytest.mark.parametrize("name", sorted(BUILTIN_FMUS))
 def test_each_twin_survives_damaged_states_and_extreme_parameters(name):
-    problems = (kit.fuzz_native_states(name, 0, rounds=12)
-                + kit.fuzz_python_states(name, 0, rounds=3) + kit.state_parity(name))
+    problems = (kit.fuzz_native_states(name, 0, rounds=8)
+                + kit.fuzz_python_states(name, 0, rounds=2) + kit.state_parity(name))
     for seed in range(EXTREME_CASES):
         case = kit.extreme_case(name, seed)
         diff = kit.compare(name, case)

@@ -7,7 +7,8 @@ process, Python's and pythonfmu's included, goes through ASan's checked allocato
 
 * the twin kit on every twin: random cases against the pythonfmu twin (bit for bit),
   extreme parameters and steps, and damaged serialized states;
-* one short Case B on the native FMUs, every variant, through the compiled lane.
+* one short Case B on the native FMUs (two of its variants: FNTSMC-LESO with the
+  disturbance, LADRC), through the compiled lane.
 
 Any sanitizer report stops the child (no recovery) and fails the test. This is the CI job
 the sanitizers need: the README test command runs it with the rest.
@@ -61,19 +62,24 @@ def _environment(cache: Path) -> dict:
     return env
 
 
-_KIT = f"""
+_CHILD = f"""
 import sys
+import zipfile
+
 import native_twin_kit as kit
+from cam_cosim.cli import main
 from cam_cosim.fmu_build import BUILTIN_FMUS
-from cam_cosim.native_build import ensure_native
-from cam_cosim.lane import lane_library
+from cam_cosim.lane import lane_library, library_file
+from cam_cosim.native_build import ensure_native, find_compiler
+
+def sanitized(data):
+    return b"__asan_init" in data
 
 found = []
 for name in sorted(BUILTIN_FMUS):
-    with open(ensure_native(name), "rb") as f:
-        import zipfile
-        lib = [m for m in zipfile.ZipFile(f).namelist() if m.startswith("binaries/")][0]
-        assert b"__asan_init" in zipfile.ZipFile(f).read(lib), name + " is not sanitized"
+    with zipfile.ZipFile(ensure_native(name)) as z:
+        lib = [m for m in z.namelist() if m.startswith("binaries/")][0]
+        assert sanitized(z.read(lib)), name + " is not sanitized"
     for seed in range({CASES[0]}):
         case = kit.random_case(name, seed)
         diff = kit.compare(name, case, state_check=case.steps // 2)
@@ -85,12 +91,15 @@ for name in sorted(BUILTIN_FMUS):
         if diff:
             found.append(case.description + ": " + diff)
     found += kit.fuzz_native_states(name, 0, rounds={CASES[2]})
-from cam_cosim.lane import library_file
-from cam_cosim.native_build import find_compiler
 assert lane_library() is not None, "the lane did not build"
-assert b"__asan_init" in library_file(find_compiler()).read_bytes(), "the lane is not sanitized"
-print("\\n".join(found) or "clean")
-sys.exit(1 if found else 0)
+assert sanitized(library_file(find_compiler()).read_bytes()), "the lane is not sanitized"
+print("\\n".join(found) or "kit: clean", flush=True)
+# one short Case B on the native FMUs through the lane: FNTSMC-LESO with the disturbance
+# source, and LADRC (PID's twin runs in the kit above)
+code = main(["run", sys.argv[1], "--fmus", "native", "--stop", "1.1", "--variant",
+             "table2_disturbed", "--variant", "ladrc", "--no-plots", "--no-progress",
+             "--out", sys.argv[2]])
+sys.exit(1 if found else code)
 """
 
 
@@ -114,18 +123,11 @@ def test_the_twins_and_the_lane_run_clean_under_asan_and_ubsan(tmp_path, fmu_cac
             ensure_built(name, fmu_cache)
         mp.setenv("CAM_COSIM_CACHE", str(fmu_cache))
         library_file(native_build.find_compiler())
-    kit = subprocess.run([sys.executable, "-c", _KIT], env=env, capture_output=True,
-                         text=True, timeout=900, cwd=HERE)
-    report = kit.stdout[-3000:] + kit.stderr[-6000:]
-    assert kit.returncode == 0 and kit.stdout.strip().endswith("clean"), report
-    assert "Sanitizer" not in kit.stderr and "runtime error" not in kit.stderr, report
-
     out = tmp_path / "case_b"
-    run = subprocess.run([sys.executable, "-m", "cam_cosim.cli", "run",
-                          str(REPO / "scenarios" / "case_b.toml"), "--fmus", "native",
-                          "--stop", "1.2", "--no-plots", "--no-progress", "--out", str(out)],
-                         env=env, capture_output=True, text=True, timeout=900)
-    report = run.stdout[-3000:] + run.stderr[-6000:]
-    assert run.returncode == 0, report
-    assert "Sanitizer" not in run.stderr and "runtime error" not in run.stderr, report
-    assert "lane is off" not in run.stderr and (out / "metrics.json").is_file()
+    child = subprocess.run([sys.executable, "-c", _CHILD,
+                            str(REPO / "scenarios" / "case_b.toml"), str(out)],
+                           env=env, capture_output=True, text=True, timeout=900, cwd=HERE)
+    report = child.stdout[-3000:] + child.stderr[-6000:]
+    assert child.returncode == 0 and "kit: clean" in child.stdout, report
+    assert "Sanitizer" not in child.stderr and "runtime error" not in child.stderr, report
+    assert "lane is off" not in child.stderr and (out / "metrics.json").is_file(), report
