@@ -672,7 +672,7 @@ def test_every_compiler_failure_is_one_clean_message_with_exit_2(tmp_path, monke
     assert cam_cosim.cli.main(["build", "--native", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err, err
-    assert err.startswith("error: environment: CC: ")
+    assert any(line.startswith("error: environment: CC: ") for line in err.splitlines())
 
 
 @pytest.mark.integration

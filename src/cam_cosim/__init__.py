@@ -9,22 +9,32 @@ The public API (see :mod:`cam_cosim.api` for an example):
 * :func:`sweep` -- run every variant at every point of ``[sweep]`` (grid, Monte Carlo);
 * :func:`build_fmus` -- build the built-in FMUs;
 * :func:`animate` -- draw a run's vehicle and arm as a GIF or MP4;
-* :func:`export_ssp` -- write one variant as an SSP 1.0 package (``run`` reads ``.ssp``).
+* :func:`export_ssp` -- write one variant as an SSP 1.0 package (``run`` reads ``.ssp``);
+* :func:`export_container` -- write one variant as one co-simulation FMU holding every FMU.
 
 Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` for bad input
 (its subclasses :class:`ScenarioError`, :class:`FmuFileError`, :class:`UsageError`),
 :class:`SimulationError` for a failed run.
 """
 
+from importlib import metadata as _metadata
+
+# Before the imports: modules that record the version (tuning provenance, reports) import
+# it. The version pyproject.toml gives, as installed.
+try:
+    __version__ = _metadata.version("cam-cosim")
+except _metadata.PackageNotFoundError:   # pragma: no cover - a source tree not installed
+    __version__ = "0+unknown"
+
 from .api import (RunReport, Scenario, SweepReport, TuneReport, VariantOutcome, animate,
-                  build_fmus, export_ssp, load_scenario, run, run_scenario, sweep, tune)
+                  build_fmus, export_container, export_ssp, load_scenario, run, run_scenario,
+                  sweep, tune)
 from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
                      SimulationError, UsageError)
 
-__version__ = "0.1.0"
-
 __all__ = [
     "load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate", "export_ssp",
+    "export_container",
     "Scenario", "VariantOutcome", "RunReport", "TuneReport", "SweepReport",
     "CamCosimError", "InputError", "ScenarioError", "FmuFileError", "UsageError",
     "SimulationError", "Problem", "__version__",

@@ -37,10 +37,11 @@ from .system import Metrics
 
 __all__ = [
     "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",
-    "overshoot", "settling_time", "peak_abs", "step_start", "dominant_oscillation",
+    "overshoot", "settling_time", "SETTLING_HOLD_FRACTION", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
-    "torque_reversals", "torque_chatter_rms", "torque_ripple", "format_table", "ERROR_METRICS",
-    "TORQUE_METRICS",
+    "torque_reversals", "torque_chatter_rms", "torque_ripple", "saturated_fraction",
+    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "format_table", "TABLE_WIDTH",
+    "ERROR_METRICS", "TORQUE_METRICS",
 ]
 
 #: Per error signal, the keys :func:`compute_metrics` produces, with table labels.
@@ -307,7 +308,14 @@ def overshoot(y, target: float, initial: float = 0.0) -> float:
     return float(100.0 * max(0.0, beyond) / abs(size))
 
 
-def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02) -> float:
+#: :func:`settling_time`: a response counts as settled only if it stays in the band for at
+#: least this fraction of the record after its last entry; one that entered in the last
+#: samples is "not settled" (nothing says it would stay).
+SETTLING_HOLD_FRACTION = 0.05
+
+
+def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02,
+                  hold: float = SETTLING_HOLD_FRACTION) -> float:
     """Time after which a step response stays within ``band`` of the step size.
 
     Parameters
@@ -321,13 +329,16 @@ def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02)
     band : float
         Half-width of the band around ``target`` as a fraction of ``|target - initial|``
         (0.02 is the usual 2 % band).
+    hold : float
+        The least time in the band after the last entry, as a fraction of the record
+        (``t[-1] - t[0]``), for the response to count as settled.
 
     Returns
     -------
     float
         Seconds from ``t[0]`` to the last entry into the band (interpolated linearly between
-        samples); 0 if always inside; ``inf`` if outside at the last sample; NaN for a zero
-        step or no samples.
+        samples); 0 if always inside; ``inf`` ("not settled") if outside at the last sample
+        or inside for less than ``hold`` of the record; NaN for a zero step or no samples.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -343,7 +354,10 @@ def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02)
     if last == y.size - 1:
         return math.inf
     frac = (dev[last] - limit) / (dev[last] - dev[last + 1])
-    return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])
+    entry = float(t[last] + frac * (t[last + 1] - t[last]))
+    if t[-1] - entry < hold * (t[-1] - t[0]):
+        return math.inf   # only the last samples are inside: nothing says it stays
+    return entry - float(t[0])
 
 
 def dominant_oscillation(t, e, window: tuple[float, float] | None = None
@@ -413,15 +427,29 @@ def peak_abs(u) -> float:
 
 
 #: Per torque signal, the keys :func:`compute_metrics` produces, with table labels.
+#: Torques are in N m (the joint torques of every built-in controller).
 TORQUE_METRICS = {
-    "peak_abs": "peak |u|",
+    "peak_abs": "peak |u| [N m]",
     "reversals_per_s": "reversals [1/s]",
-    "chatter_rms": "chatter (2nd diff. rms)",
-    "ripple_rms": "ripple > 5 Hz (rms)",
+    "chatter_rms": "chatter (2nd diff. rms) [N m]",
+    "ripple_rms": "ripple > 5 Hz (rms) [N m]",
+    "saturated_fraction": "at the limit [fraction]",
+    "limit_cycle_hz": "limit cycle [Hz]",
 }
 
 #: The frequency (Hz) above which :func:`torque_ripple` counts a torque's content.
 RIPPLE_CUTOFF_HZ = 5.0
+
+#: :func:`limit_cycle`: the smallest ripple (the torque's unit, N m) called a limit cycle;
+#: the lag (s) at which its phase must still be coherent, and the least normalised
+#: autocorrelation there; the half-width (Hz) of the band around its frequency whose
+#: envelope is measured, and the largest coefficient of variation of that envelope (a cycle
+#: keeps its amplitude; a resonance driven by noise does not).
+LIMIT_CYCLE_MIN_RIPPLE = 0.1
+LIMIT_CYCLE_LAG_S = 0.2
+LIMIT_CYCLE_COHERENCE = 0.35
+LIMIT_CYCLE_BAND_HZ = 3.0
+LIMIT_CYCLE_ENVELOPE_CV = 0.4
 
 
 def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
@@ -559,6 +587,165 @@ def torque_ripple(t, u, window: tuple[float, float] | None = None,
     return float(np.sqrt(np.sum(weight[high] * power[high]) / (n * n)))
 
 
+def saturated_fraction(t, u, level: float | None,
+                       window: tuple[float, float] | None = None) -> float:
+    """Fraction of the window's samples at or above a saturation level, ``|u| >= level``.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s) of the samples.
+    u : array_like
+        Samples (N m for a joint torque).
+    level : float or None
+        The level (unit of ``u``, > 0), e.g. just below a controller's torque limit; None
+        gives NaN (no level known).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+
+    Returns
+    -------
+    float
+        In [0, 1]; NaN without a level or without samples in the window.
+    """
+    if level is None:
+        return math.nan
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    seg = u[window_mask(t, window)]
+    if seg.size == 0:
+        return math.nan
+    return float(np.count_nonzero(np.abs(seg) >= level)) / seg.size
+
+
+def limit_cycle(t, u, window: tuple[float, float] | None = None
+                ) -> tuple[float, float] | None:
+    """A sustained, phase-coherent oscillation of a signal over the window, if it holds one.
+
+    A limit cycle (the cable loop oscillating between the torque limits, say) is told
+    apart from a torque that merely passes on a broadband disturbance, rings at a lightly
+    damped mode that noise keeps excited, or rings down after a step, by three tests on the window's samples, all of which must hold:
+
+    1. **size**: the ripple (:func:`torque_ripple`, the RMS above
+       :data:`RIPPLE_CUTOFF_HZ`) is at least :data:`LIMIT_CYCLE_MIN_RIPPLE`;
+    2. **coherence**: the content above the cutoff keeps its phase. Its normalised
+       autocorrelation (unbiased, 1 at lag 0) reaches at least
+       :data:`LIMIT_CYCLE_COHERENCE` within one period of the strongest frequency after a
+       lag of :data:`LIMIT_CYCLE_LAG_S` (a quarter of the window if that is shorter).
+       Measured on this project's runs: the cable loop's limit cycles stay at 0.46-1.0
+       there (the lower values where noise or a slow disturbance modulates their
+       frequency by +-1 Hz); a 22 Hz mode driven by white or held Gaussian noise stays
+       below 0.16 at a damping ratio of 0.1-0.2 and below 0.34 at 0.05 (a mode that
+       lightly damped is nearly a cycle);
+    3. **constant amplitude**: the envelope (the modulus of the analytic signal) of the
+       content within :data:`LIMIT_CYCLE_BAND_HZ` of that frequency, over the window less
+       5 % at each end, has a coefficient of variation (standard deviation over mean) below
+       :data:`LIMIT_CYCLE_ENVELOPE_CV`. A narrow-band Gaussian process has a Rayleigh
+       envelope, whose coefficient of variation is ``sqrt(4/pi - 1) = 0.52``; a ringing
+       that decays over the window varies more. Measured on this project's runs: the
+       cable loop's cycles stay at 0.00-0.35 (the upper values under Case C's noise);
+       closed loops that Case C's noise keeps ringing at their lightly damped mode (and
+       that settle without it) at 0.48-0.85.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), uniformly spaced (a recording).
+    u : array_like
+        Samples (N m for a joint torque).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+
+    Returns
+    -------
+    (float, float) or None
+        ``(frequency, ripple)``: the strongest frequency above the cutoff (Hz) and the
+        ripple (unit of ``u``); None if the signal holds no limit cycle, or the window has
+        fewer than 16 samples.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    idx = np.flatnonzero(window_mask(t, window))
+    if idx.size < 16:
+        return None
+    ts, seg = t[idx[0]:idx[-1] + 1], u[idx[0]:idx[-1] + 1]
+    ripple = torque_ripple(ts, seg)
+    if not ripple >= LIMIT_CYCLE_MIN_RIPPLE:
+        return None
+    n = seg.size
+    dt = float(ts[-1] - ts[0]) / (n - 1)
+    x = seg - np.polyval(np.polyfit(ts - ts[0], seg, 1), ts - ts[0])
+    spectrum = np.fft.rfft(x)
+    freqs = np.fft.rfftfreq(n, dt)
+    spectrum[freqs <= RIPPLE_CUTOFF_HZ] = 0.0
+    peak = float(freqs[int(np.argmax(np.abs(spectrum)))])
+    high = np.fft.irfft(spectrum, n)
+    r = np.fft.irfft(np.abs(np.fft.rfft(high, 2 * n)) ** 2, 2 * n)[:n]
+    if not r[0] > 0.0:
+        return None
+    r = r / r[0] * n / (n - np.arange(n))
+    lag = int(round(min(LIMIT_CYCLE_LAG_S, 0.25 * (ts[-1] - ts[0])) / dt))
+    period = int(math.ceil(1.0 / (peak * dt))) + 1
+    if not float(np.max(r[lag:lag + period])) >= LIMIT_CYCLE_COHERENCE:
+        return None
+    band = spectrum.copy()
+    band[np.abs(freqs - peak) > LIMIT_CYCLE_BAND_HZ] = 0.0
+    analytic = np.zeros(n, dtype=complex)      # positive frequencies doubled, DC once
+    analytic[:band.size] = 2.0 * band
+    analytic[0] = band[0]
+    if n % 2 == 0:
+        analytic[band.size - 1] = band[-1]
+    envelope = np.abs(np.fft.ifft(analytic))
+    edge = n // 20
+    envelope = envelope[edge:n - edge]
+    if not float(np.std(envelope)) < LIMIT_CYCLE_ENVELOPE_CV * float(np.mean(envelope)):
+        return None
+    return peak, ripple
+
+
+#: :func:`limit_cycle_note`: the fraction of the metrics window at the torque limit from
+#: which a torque that holds no limit cycle is flagged as riding its limit (bang-bang
+#: chatter, or a saturated drift): a tenth of the window.
+SATURATED_FLAG_FRACTION = 0.1
+
+
+def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
+    """The flag of one torque's metrics, or None when it is smooth.
+
+    ``"limit cycle 22.2 Hz, ripple 4.8 N m, at the limit 40 % of the time"`` when
+    :func:`limit_cycle` saw one; ``"at the limit 86 % of the time, ripple 4.7 N m"`` when
+    the torque holds no cycle but spends at least :data:`SATURATED_FLAG_FRACTION` of the
+    window at its limit (an irregular bang-bang chatter, say).
+
+    Parameters
+    ----------
+    torque : mapping
+        One torque's entry of :func:`compute_metrics` (``limit_cycle_hz``,
+        ``ripple_rms``, ``saturated_fraction``).
+    unit : str
+        The torque's unit, for the text.
+
+    Returns
+    -------
+    str or None
+    """
+    def number(key):
+        value = torque.get(key)
+        return float(value) if isinstance(value, (int, float)) and math.isfinite(value) \
+            else None
+    hz, ripple, sat = (number(k) for k in ("limit_cycle_hz", "ripple_rms",
+                                           "saturated_fraction"))
+    rip = "" if ripple is None else f"ripple {ripple:.2g} {unit}"
+    if hz is not None:
+        text = f"limit cycle {hz:.3g} Hz" + (f", {rip}" if rip else "")
+        if sat is not None and sat > 0.0:
+            text += f", at the limit {100.0 * sat:.0f} % of the time"
+        return text
+    if sat is not None and sat >= SATURATED_FLAG_FRACTION:
+        return f"at the limit {100.0 * sat:.0f} % of the time" + (f", {rip}" if rip else "")
+    return None
+
+
 def step_start(reference) -> int | None:
     """Index at which a step reference reaches its final value, or None if not a step.
 
@@ -621,8 +808,11 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         settling time (s after the step) over the whole record from the step, NaN when
         the reference is not a step; a window without samples (a run stopped early)
         gives NaN. Peak torque is over the whole record, unscaled (N m for joint torques);
-        the chatter of a torque (:func:`torque_reversals`, :func:`torque_chatter_rms`) over
-        the window, at the recording interval.
+        the chatter of a torque (:func:`torque_reversals`, :func:`torque_chatter_rms`), its
+        ripple (:func:`torque_ripple`), the fraction of the window at the limit
+        (:func:`saturated_fraction` at ``metrics.saturation_level``, NaN without one) and
+        the fundamental of a limit cycle (:func:`limit_cycle`, Hz; NaN when there is none)
+        over the window, at the recording interval.
 
     Raises
     ------
@@ -665,10 +855,14 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     torques = {}
     for i, name in enumerate(metrics.torques):
         u = _column(data, name, f"metrics.torques[{i}]")
+        cycle = limit_cycle(t, u, metrics.window)
         torques[name] = {"peak_abs": peak_abs(u),
                          "reversals_per_s": torque_reversals(t, u, metrics.window),
                          "chatter_rms": torque_chatter_rms(t, u, metrics.window),
-                         "ripple_rms": torque_ripple(t, u, metrics.window)}
+                         "ripple_rms": torque_ripple(t, u, metrics.window),
+                         "saturated_fraction": saturated_fraction(
+                             t, u, metrics.saturation_level, metrics.window),
+                         "limit_cycle_hz": math.nan if cycle is None else cycle[0]}
     return {"unit": metrics.unit_label,
             "window": None if metrics.window is None else list(metrics.window),
             "errors": errors, "torques": torques}
@@ -682,28 +876,46 @@ def _cell(value: float) -> str:
     return f"{value:.4g}"
 
 
-def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
-    """A plain-text table comparing variants, one column per variant.
+#: The terminal table's shorter labels (it fits 100 columns); the report has the long ones.
+_SHORT_LABELS = {
+    "mean_abs_error": "mean |e| [{u}]",
+    "dominant_hz": "dominant osc. [Hz]",
+    "dominant_amplitude": "its amplitude [{u}]",
+    "chatter_rms": "chatter [N m]",
+    "ripple_rms": "ripple >5 Hz [N m]",
+    "saturated_fraction": "at limit [fraction]",
+}
 
-    Parameters
-    ----------
-    metrics_by_variant : mapping of str to dict
-        Variant label -> result of :func:`compute_metrics`.
+#: The width (characters) :func:`format_table` fits its lines to by default.
+TABLE_WIDTH = 100
 
-    Returns
-    -------
-    str
-        Rows "signal, metric", columns the variants; "-" marks a metric that does not apply
-        (e.g. overshoot of a trajectory) and "not settled" a response still outside the
-        band at the end.
-    """
-    variants = list(metrics_by_variant)
-    if not variants:
-        return "(no metrics)"
-    first = metrics_by_variant[variants[0]]
-    unit = first.get("unit", "")
-    window = first.get("window")
 
+def _wrap(text: str, width: int, indent: str = "") -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, width, subsequent_indent=indent, break_on_hyphens=False,
+                         break_long_words=True) or [""]
+
+
+def _head_lines(name: str, width: int) -> list[str]:
+    """A column heading over lines of at most ``width`` characters, broken after ``_``."""
+    parts = [p + "_" for p in name.split("_")]
+    parts[-1] = parts[-1][:-1]
+    lines = [""]
+    for part in parts:
+        while len(part) > width:               # a part too long is cut, not overflowed
+            if lines[-1]:
+                lines.append("")
+            lines[-1], part = part[:width], part[width:]
+            lines.append("")
+        if lines[-1] and len(lines[-1]) + len(part) > width:
+            lines.append("")
+        lines[-1] += part
+    return [line for line in lines if line] or [""]
+
+
+def _rows(metrics_by_variant: Mapping[str, Mapping], variants: Sequence[str]):
+    """``(signal, label, key, cells)`` per metric row, signals in the variants' order."""
     def union(section: str) -> list[str]:
         names: list[str] = []
         for result in metrics_by_variant.values():
@@ -712,31 +924,181 @@ def format_table(metrics_by_variant: Mapping[str, Mapping]) -> str:
                     names.append(name)
         return names
 
-    rows: list[list[str]] = []
+    unit = next(iter(metrics_by_variant.values())).get("unit", "")
     for name in union("errors"):
         own = next((r["errors"][name]["unit"] for r in metrics_by_variant.values()
                     if "unit" in r.get("errors", {}).get(name, {})), unit)
         for key, label in ERROR_METRICS.items():
-            cells = [_cell(metrics_by_variant[v].get("errors", {}).get(name, {}).get(key))
-                     for v in variants]
-            rows.append([name, label.format(u=own)] + cells)
+            values = [metrics_by_variant[v].get("errors", {}).get(name, {}).get(key)
+                      for v in variants]
+            yield name, _SHORT_LABELS.get(key, label).format(u=own), values
     for name in union("torques"):
         for key, label in TORQUE_METRICS.items():
-            cells = [_cell(metrics_by_variant[v].get("torques", {}).get(name, {}).get(key))
-                     for v in variants]
-            rows.append([name, label] + cells)
-    header = ["signal", "metric"] + variants
-    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+            values = [metrics_by_variant[v].get("torques", {}).get(name, {}).get(key)
+                      for v in variants]
+            yield name, _SHORT_LABELS.get(key, label), values
 
-    def line(cells: Sequence[str]) -> str:
-        left = [c.ljust(w) for c, w in zip(cells[:2], widths[:2])]
-        right = [c.rjust(w) for c, w in zip(cells[2:], widths[2:])]
-        return "  ".join(left + right).rstrip()
+
+def _is_zero(value) -> bool:
+    return isinstance(value, (int, float)) and value == 0.0
+
+
+def _is_missing(value) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _summary_lines(zero: Mapping[str, list[str]], missing: Mapping[str, list[str]],
+                   whole: Sequence[str], width: int) -> list[str]:
+    """The rows left out of the table, one line each (folded): those that are 0 in every
+    variant, and those that do not apply ("-") in any."""
+    out = []
+
+    def said(rows: Mapping[str, list[str]]) -> str:
+        # Signals with the same rows left out are named together.
+        by_rows: dict[tuple, list[str]] = {}
+        for signal, labels in rows.items():
+            by_rows.setdefault(tuple(labels), []).append(signal)
+        return "; ".join(f"{', '.join(signals)}: {', '.join(labels)}"
+                         for labels, signals in by_rows.items())
+
+    if whole:
+        out += _wrap(f"zero in every variant, every metric: {', '.join(whole)}", width,
+                     "  ")
+    if zero:
+        out += _wrap(f"zero in every variant: {said(zero)}", width, "  ")
+    if missing:
+        out += _wrap(f"does not apply (-) in any variant: {said(missing)}", width, "  ")
+    return out
+
+
+def format_table(metrics_by_variant: Mapping[str, Mapping],
+                 labels: Mapping[str, str] | None = None,
+                 flags: Mapping[str, str] | None = None,
+                 width: int = TABLE_WIDTH) -> str:
+    """A plain-text table comparing variants, one column per variant, that fits ``width``
+    columns.
+
+    Parameters
+    ----------
+    metrics_by_variant : mapping of str to dict
+        Column name (a variant's name, or its label) -> result of :func:`compute_metrics`.
+    labels : mapping, optional
+        Column name -> the variant's label, listed above the table.
+    flags : mapping, optional
+        Column name -> a flag printed under its heading (``FAILED``); a column whose
+        torques hold a limit cycle is flagged ``limit cycle``, one whose torques ride their
+        limit ``at limit``.
+    width : int
+        The most characters a line may have (default :data:`TABLE_WIDTH`).
+
+    Returns
+    -------
+    str
+        A title; the columns' labels; per signal a heading line and its metrics, one row
+        each; "-" marks a metric that does not apply (e.g. overshoot of a trajectory) and
+        "not settled" a response still outside the band at the end. Rows that are 0 in
+        every variant, or "-" in every variant, are summarised in one line each, signals
+        that are 0 throughout in one line; columns that do not fit are folded into
+        blocks, the names broken after ``_``; the limit cycles are listed below
+        (:func:`limit_cycle_lines`).
+    """
+    variants = list(metrics_by_variant)
+    if not variants:
+        return "(no metrics)"
+    labels = dict(labels or {})
+    flags = dict(flags or {})
+    for v in variants:
+        for line in limit_cycle_lines({v: metrics_by_variant[v]}):
+            what = "limit cycle" if line.startswith("LIMIT CYCLE") else "at limit"
+            flags[v] = " ".join(filter(None, (flags.get(v), what)))
+    window = next(iter(metrics_by_variant.values())).get("window")
+    shown: list[tuple[str, str, list[str]]] = []
+    zero: dict[str, list[str]] = {}
+    missing: dict[str, list[str]] = {}
+    counts: dict[str, int] = {}
+    for signal, label, values in _rows(metrics_by_variant, variants):
+        counts[signal] = counts.get(signal, 0) + 1
+        if all(_is_zero(x) or _is_missing(x) for x in values) and any(map(_is_zero, values)):
+            zero.setdefault(signal, []).append(label)
+        elif all(map(_is_missing, values)):
+            missing.setdefault(signal, []).append(label)
+        else:
+            shown.append((signal, label, [_cell(x) for x in values]))
+    whole = [s for s in counts if s not in {row[0] for row in shown}
+             and len(zero.get(s, ())) > 0]
+    for s in whole:
+        zero.pop(s, None)
+        missing.pop(s, None)
 
     title = ("metrics over the whole run" if window is None
              else f"metrics over [{window[0]:g}, {window[1]:g}] s")
-    title += (" (overshoot and settling from the step; peak |u| over the whole run; torque "
-              "reversals and chatter at the recording interval)")
-    out = [title, line(header), line(["-" * w for w in widths])]
-    out += [line(r) for r in rows]
+    title += ("; overshoot and settling from the step; peak |u| over the whole run; torque "
+              "reversals and chatter at the recording interval")
+    out = _wrap(title, width, "  ")
+    if labels:
+        out += _wrap("variants: " + "; ".join(f"{v} = {labels.get(v, v)}" for v in variants),
+                     width, "  ")
+    left = max([len(label) for _, label, _ in shown] + [len("metric")]) + 2
+    col = 11
+    heads = {v: _head_lines(v, max(col, min(len(v), 16))) for v in variants}
+    widths = {v: max([len(h) for h in heads[v]] + [len(c) for _, _, cells in shown
+                                                     for c in cells] + [len(flags.get(v, ""))])
+              for v in variants}
+    # As many columns per block as fit the width; the blocks follow each other.
+    blocks: list[list[int]] = [[]]
+    used = left
+    for i, v in enumerate(variants):
+        if blocks[-1] and used + 2 + widths[v] > width:
+            blocks.append([])
+            used = left
+        blocks[-1].append(i)
+        used += 2 + widths[v]
+    for block in blocks:
+        names = [variants[i] for i in block]
+        depth = max(len(heads[v]) for v in names)
+        for k in range(depth):
+            cells = [(heads[v][k] if k < len(heads[v]) else "").rjust(widths[v])
+                     for v in names]
+            out.append(("signal, metric" if k == depth - 1 else "").ljust(left)
+                       + "  ".join(cells).rstrip())
+        if any(v in flags for v in names):
+            out.append(" " * left + "  ".join(flags.get(v, "").rjust(widths[v])
+                                              for v in names).rstrip())
+        out.append("-" * min(width, left + sum(2 + widths[v] for v in names) - 2))
+        signal = None
+        for sig, label, cells in shown:
+            if sig != signal:
+                out.append(sig[:width])
+                signal = sig
+            out.append(("  " + label).ljust(left)
+                       + "  ".join(cells[i].rjust(widths[variants[i]]) for i in block).rstrip())
+    out += _summary_lines(zero, missing, whole, width)
+    for line in limit_cycle_lines(metrics_by_variant):
+        out += _wrap(line, width, "  ")
     return "\n".join(out)
+
+
+def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
+    """One line per variant whose torques are not smooth, for the reader to see.
+
+    Parameters
+    ----------
+    metrics_by_variant : mapping of str to dict
+        Variant label -> result of :func:`compute_metrics`.
+
+    Returns
+    -------
+    list of str
+        ``"LIMIT CYCLE  label: ctrl1.tau limit cycle 22 Hz, ripple 4.8 N m, ..."`` (or
+        ``"AT THE LIMIT  label: ..."`` for a torque that rides its limit without a cycle);
+        empty when every torque is smooth.
+    """
+    out = []
+    for label, result in metrics_by_variant.items():
+        notes = [f"{name} {note}" for name, torque in result.get("torques", {}).items()
+                 if (note := limit_cycle_note(torque)) is not None]
+        if notes:
+            head = "LIMIT CYCLE" if any("limit cycle" in n for n in notes) else "AT THE LIMIT"
+            out.append(f"{head}  {label}: " + "; ".join(notes)
+                       + " (its errors measure this, not tracking)")
+    return out

@@ -59,7 +59,6 @@ Tune
 
 from __future__ import annotations
 
-import difflib
 import functools
 import json
 import math
@@ -76,7 +75,7 @@ from .observer import select_variables
 from .safe_io import input_file
 from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
                      whole_steps)
-from .text import clip, printable
+from .text import clip, did_you_mean, printable
 from .toml_writer import toml_key
 from .fmu_files import model_description, optional_inputs, substep_limits
 from .variables import (Variable, VariableIndex, split_name, substep_problem, value_problem,
@@ -216,8 +215,7 @@ class Scenario:
 
 
 def _suggest(name: str, candidates: Iterable[str]) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=3)
-    return f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+    return did_you_mean(name, candidates, n=3)
 
 
 def _is_number(value) -> bool:
@@ -478,8 +476,12 @@ def _check_parameters(r: _Resolution) -> None:
             origin = inst.origin(pname, r.file)
             var = variables.get(pname)
             if var is None:
+                every = origin.key.startswith("--set ") and ":" not in origin.key
                 r.err(origin.key, f"instance '{name}' has no variable '{pname}'"
-                      + _suggest(pname, variables), origin.file)
+                      + _suggest(pname, variables)
+                      + ("; --set VARIANT:INST.PARAM=VALUE sets a parameter in one variant "
+                         "only" if every and r.system.variant_name is not None else ""),
+                      origin.file)
                 continue
             msg = value_problem(var, value, step=r.step_of(name))
             if msg:

@@ -44,12 +44,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Iterator
 
-from .errors import SimulationError
+from .errors import SimulationError, UsageError
 
 __all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped", "folder_file",
            "archive_problems", "extract_member", "atomic_writer", "atomic_path", "write_file",
-           "open_log", "make_folder", "writable_folder", "write_failure", "format_size",
-           "folder_lock", "LOCK_NAME"]
+           "open_log", "make_folder", "writable_folder", "export_target",
+           "export_target_problem", "write_failure", "format_size", "folder_lock",
+           "LOCK_NAME"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -417,6 +418,43 @@ def make_folder(path: str | os.PathLike) -> Path:
     return path
 
 
+def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
+    """What is wrong with ``out`` as the file of an export ending in ``suffix``, or None."""
+    out = Path(out)
+    if out.suffix.lower() != suffix:
+        return f"{out}: expected a file ending in {suffix}"
+    if not out.parent.is_dir():
+        return f"{out.parent} is not an existing folder"
+    return None
+
+
+@contextmanager
+def export_target(out: str | os.PathLike, suffix: str, key: str = "--out") -> Iterator[Path]:
+    """A new temporary file beside ``out`` to write an export into (:func:`atomic_path`),
+    renamed to ``out`` when the block ends without error.
+
+    ``out`` must end in ``suffix`` and its folder must exist. Nothing is left behind when
+    the block fails.
+
+    Raises
+    ------
+    UsageError
+        Before anything is written: the wrong suffix, no such folder, or a folder where no
+        file can be created (the command line exits with 2).
+    SimulationError
+        From :func:`write_failure`, when the write itself fails (a full disk).
+    """
+    out = Path(out)
+    problem = export_target_problem(out, suffix)
+    if problem is not None:
+        raise UsageError.single(key, problem)
+    reason = writable_folder(out.parent)   # read-only, no permission, /proc
+    if reason is not None:
+        raise UsageError.single(key, f"cannot write {out}: {reason}")
+    with atomic_path(out) as tmp:
+        yield tmp
+
+
 def _remove(path) -> None:
     try:
         os.unlink(path)
@@ -460,8 +498,6 @@ def folder_lock(folder: str | os.PathLike, key: str = "--out") -> Iterator[Path]
     UsageError
         If another live process holds the folder, or the lock cannot be created.
     """
-    from .errors import UsageError
-
     folder = Path(folder)
     path = folder / LOCK_NAME
     flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)

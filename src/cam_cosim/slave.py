@@ -41,7 +41,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from fmpy import calloc, free
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, printLogMessage
 
 from . import interrupts
 from .errors import FmuCallError, Interrupted, SimulationError
@@ -56,13 +56,16 @@ __all__ = [
 _log = logging.getLogger("cam_cosim.fmu")
 
 # Where an FMU's log messages go, by the instance name the FMU reports. Every message
-# arrives through the one logger of the process (fmpy's logger proxy keeps one pointer to
-# the logger it was given last, whichever instance logs: see _callbacks), so messages are
-# routed by the name passed to the callback. Each slave instantiates under a process-unique
-# name (``ctrl1#7``) so that two executions with the same instance names cannot take each
-# other's messages.
+# arrives through one logger (fmpy's logger proxy keeps a single pointer to the logger it
+# was given last, whichever instance logs: see _route_log), so messages are routed by the
+# name passed to the callback rather than by the callback they arrive through. Each slave instantiates under a
+# process-unique name (``ctrl1#7``) so that two executions with the same instance names
+# cannot take each other's messages.
 _LOG_SINKS: dict[str, deque] = {}
 _INSTANCE_SERIAL = iter(range(1, 1 << 62))
+# The same messages by the componentEnvironment each slave passes (its serial), for an FMU
+# that reports a name other than the one it was given (a container names its inner FMUs).
+_ENV_SINKS: dict[int, deque] = {}
 
 # Instances not freed yet. At interpreter exit they are freed while Python still works: an
 # FMU that lives inside this interpreter (pythonfmu) must release its objects, and stop
@@ -104,18 +107,26 @@ class _CallbackFunctions(ctypes.Structure):
     ]
 
 
-# Messages of an instance name no slave has registered (an instance freed meanwhile).
-_UNROUTED: deque = deque(maxlen=100)
 _LEVELS = {_OK: logging.DEBUG, _WARNING: logging.WARNING, _DISCARD: logging.WARNING}
 
 
 def _route_log(env, instance_name, status, category, message) -> None:
-    """The FMI logger of every instance: the message goes to the slave of the instance name
-    the FMU reports (:data:`_LOG_SINKS`) and to :mod:`logging`."""
+    """The FMI logger of every slave: a message goes to the slave it is about.
+
+    fmpy's logger proxy (which formats the variadic message) keeps one logger for the whole
+    process: the one registered last. So it is this function, for every slave, for the life
+    of the process, and also what FMUs instantiated elsewhere with fmpy's default callbacks
+    reach through the proxy: their messages are printed as fmpy prints them.
+    """
     # Runs inside the FMU's C code: it must never raise.
     try:
         reported = (instance_name or b"").decode("utf-8", "replace")
-        sink = _LOG_SINKS.get(reported, _UNROUTED)
+        sink = _LOG_SINKS.get(reported)
+        if sink is None:
+            sink = _ENV_SINKS.get(env or 0)
+        if sink is None:
+            printLogMessage(env, instance_name or b"", status, category or b"", message or b"")
+            return
         text = (message or b"").decode("utf-8", "replace")
         label = FmuCallError.STATUS_NAMES.get(status, str(status))
         sink.append(f"[{label}] {text}")
@@ -125,38 +136,7 @@ def _route_log(env, instance_name, status, category, message) -> None:
         pass
 
 
-_CALLBACKS: list = []   # [the one fmi2CallbackFunctions], made on first use
-_CALLBACKS_LOCK = threading.Lock()
-
-
-def _callbacks() -> _CallbackFunctions:
-    """The one ``fmi2CallbackFunctions`` every instance is given, alive as long as the
-    process (never freed while an FMU could call it).
-
-    One, not one per slave: fmpy's logger proxy (which formats the FMU's printf-style
-    message) keeps a single process-wide pointer to the Python logger of the structure it
-    was given last, whichever instance logs. With a logger per slave, that pointer dangled
-    as soon as the slave made last was freed, and the next message of any other FMU jumped
-    into freed memory: a segmentation fault, or a corrupted heap ("corrupted double-linked
-    list" when the process ended). Messages are routed by the instance name the FMU passes
-    (:func:`_route_log`), so one logger serves every instance.
-    """
-    with _CALLBACKS_LOCK:
-        if not _CALLBACKS:
-            cb = _CallbackFunctions()
-            cb.logger = _LoggerType(_route_log)
-            cb.allocateMemory = _AllocateType(calloc)
-            cb.freeMemory = _FreeType(free)
-            try:
-                from fmpy.logging import addLoggerProxy
-
-                # The FMI logger is variadic (printf-style); fmpy's native proxy formats
-                # the message before our Python logger sees it.
-                addLoggerProxy(byref(cb))
-            except Exception as e:  # pragma: no cover - proxy library missing on odd platforms
-                _log.debug("no logger proxy (%s): messages arrive unformatted", e)
-            _CALLBACKS.append(cb)
-        return _CALLBACKS[0]
+_ROUTER = _LoggerType(_route_log)
 
 
 # Return type and argument types of every FMI 2.0 function this module calls. Declared here
@@ -341,7 +321,7 @@ class FmuSlave:
         self._get_real_fn = f["fmi2GetReal"]
         self._set_real_fn = f["fmi2SetReal"]
         self._do_step_fn = f["fmi2DoStep"]
-        self._callbacks = _callbacks()
+        self._callbacks = self._make_callbacks()
 
     # -- capabilities -----------------------------------------------------------------------
 
@@ -382,6 +362,25 @@ class FmuSlave:
             # master cannot go on, and fmi2Reset is the way back either way.
             self.state = "error"
         raise FmuCallError(self.name, function, status, self.time, list(self.log_messages))
+
+    def _make_callbacks(self) -> _CallbackFunctions:
+        self._env = next(_INSTANCE_SERIAL)
+        _ENV_SINKS[self._env] = self.log_messages
+        cb = _CallbackFunctions()
+        cb.logger = _ROUTER
+        cb.allocateMemory = _AllocateType(calloc)
+        cb.freeMemory = _FreeType(free)
+        cb.componentEnvironment = self._env
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            # The FMI logger is variadic (printf-style); fmpy's native proxy formats the
+            # message before our Python logger sees it. The proxy keeps one logger for the
+            # whole process, ours from now on: a router that lives as long as the process.
+            addLoggerProxy(byref(cb))
+        except Exception as e:  # pragma: no cover - proxy library missing on odd platforms
+            _log.debug("no logger proxy (%s): messages arrive unformatted", e)
+        return cb
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -494,6 +493,8 @@ class FmuSlave:
                 self._fmu.freeLibrary()
         finally:
             _release_copy(self._digest, self._copy)
+            if not self._abandoned:   # an abandoned instance may still log
+                _ENV_SINKS.pop(getattr(self, "_env", None), None)
             self.state = "closed"
 
     def __enter__(self) -> "FmuSlave":

@@ -12,10 +12,12 @@ the Open Simulation Platform's ``osp:FixedStepAlgorithm`` (``baseStepSize``,
 ``numWorkerThreads="0"``: libcosim's serial configuration) with ``osp:StepSizeHint`` on each
 component that steps slower than the base step; and ``org.cam-cosim``'s ``cam:Algorithm``
 (``jacobi`` or ``gauss-seidel``, and the time grid when it is not the default), which
-other tools ignore. An ``org.cam-cosim.scenario`` annotation holds, as TOML text in a
-``cam:Scenario`` element, the tables SSP has no place for -- ``[record]``, ``[metrics]``,
-``[plots]`` and ``[paper]`` -- so that ``run`` of our own export records, measures and
-reports as the TOML did. Events, variants, ``[tune]`` and ``[sweep]`` are left out.
+other tools ignore; ``org.cam-cosim.run``'s ``cam:Run`` holds the exported variant's label
+and each component's ``cam:Component`` its role (plant, control...), so that the report
+of a run of the package keeps them. An ``org.cam-cosim.scenario`` annotation holds, as
+TOML text in a ``cam:Scenario`` element, the tables SSP has no place for -- ``[record]``,
+``[metrics]``, ``[plots]`` and ``[paper]`` -- so that ``run`` of our own export records,
+measures and reports as the TOML did. Events, variants, ``[tune]`` and ``[sweep]`` are left out.
 
 **Import** (``cam-cosim run FILE.ssp``, :func:`read_ssp_document`) reads an SSP 1.0 subset --
 FMU components, connectors, connections with linear transformations, parameter bindings
@@ -45,10 +47,12 @@ from typing import Any
 
 from typing import TYPE_CHECKING
 
-from .errors import FmuFileError, Problem, UsageError
-from .fmu_files import check_archive, extract_fmu, fmu_digest, model_description
+from .errors import FmuFileError, Problem
+from .fmu_files import (base_unit_attributes, check_archive, distinct_files, extract_fmu,
+                        unit_definitions)
 from .paper import paper_for_variant
-from .safe_io import CAPS, atomic_writer, writable_folder
+from .fmu_catalog import builtin_role
+from .safe_io import CAPS, export_target
 from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
@@ -71,6 +75,8 @@ OSP_TYPE = "com.opensimulationplatform"
 CAM_TYPE = "org.cam-cosim"
 #: Our annotation of the scenario tables SSP has no place for (one element per annotation).
 CAM_SCENARIO_TYPE = "org.cam-cosim.scenario"
+#: Our annotation of the exported variant's run (its label).
+CAM_RUN_TYPE = "org.cam-cosim.run"
 
 #: The scenario tables our ``cam:Scenario`` annotation carries (SSP has no place for them).
 CARRIED_TABLES = ("record", "metrics", "plots", "paper")
@@ -79,7 +85,6 @@ MAX_CARRIED_CHARS = 1 << 20
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 _PSET_TYPE = "application/x-ssp-parameter-set"
 _TYPES = ("Real", "Integer", "Boolean", "String")
-_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 for _prefix, _uri in NAMESPACES.items():
     ET.register_namespace(_prefix, _uri)
@@ -98,24 +103,12 @@ def _num(value: float) -> str:
 
 def _units(resolved: ResolvedSystem, used: set[str]) -> list[ET.Element]:
     """``ssc:Unit`` elements for the units the connectors use, from the FMUs' definitions."""
-    found: dict[str, Any] = {}
-    for path in dict.fromkeys(p for p in resolved.fmu_paths.values() if p is not None):
-        for u in model_description(path).unitDefinitions or ():
-            if u.name in used and u.name not in found:
-                found[u.name] = u
+    paths = [p for p in resolved.fmu_paths.values() if p is not None]
     out = []
-    for name in sorted(found):
-        unit = ET.Element(_q("ssc", "Unit"), {"name": name})
-        b = found[name].baseUnit
-        attrs = {}
-        if b is not None:
-            attrs = {a: str(getattr(b, a)) for a in _BASE_UNITS if getattr(b, a, 0)}
-            if getattr(b, "factor", 1.0) != 1.0:
-                attrs["factor"] = _num(b.factor)
-            if getattr(b, "offset", 0.0) != 0.0:
-                attrs["offset"] = _num(b.offset)
-        ET.SubElement(unit, _q("ssc", "BaseUnit"), attrs)
-        out.append(unit)
+    for name, unit in unit_definitions(paths, used).items():
+        element = ET.Element(_q("ssc", "Unit"), {"name": name})
+        ET.SubElement(element, _q("ssc", "BaseUnit"), base_unit_attributes(unit))
+        out.append(element)
     return out
 
 
@@ -167,10 +160,16 @@ def system_structure(resolved: ResolvedSystem, fmu_names: dict[str, str]) -> ET.
                 var = resolved.index.variable(f"{name}.{pname}")
                 param = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
                 _value_element(param, var.type, value)
-        if inst.rate != 1:
+        role = inst.role or builtin_role(inst.fmu)
+        if inst.rate != 1 or role is not None:
             notes = ET.SubElement(comp, _q("ssd", "Annotations"))
+        if inst.rate != 1:
             note = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": OSP_TYPE})
             ET.SubElement(note, _q("osp", "StepSizeHint"), {"value": _num(inst.rate * sim.step)})
+        if role is not None:
+            # The report's profile keeps the role once the FMU is a file of the package.
+            note = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": CAM_TYPE})
+            ET.SubElement(note, _q("cam", "Component"), {"role": role})
     if system.connections:
         conns = ET.SubElement(ssd_system, _q("ssd", "Connections"))
         for c in system.connections:
@@ -195,6 +194,13 @@ def system_structure(resolved: ResolvedSystem, fmu_names: dict[str, str]) -> ET.
     ET.SubElement(cam, _q("cam", "Algorithm"), {
         "name": sim.algorithm, "step": _num(sim.step),
         **({} if sim.time_grid == "float" else {"timeGrid": sim.time_grid})})
+    if sim.label is not None:
+        # The variant exported: its run is labelled as the scenario's was (an annotation
+        # of its own: SSP's holds one element).
+        run = ET.SubElement(notes, _q("ssc", "Annotation"), {"type": CAM_RUN_TYPE})
+        ET.SubElement(run, _q("cam", "Run"), {"label": sim.label,
+                                              **({"variant": system.variant_name}
+                                                 if system.variant_name else {})})
     ET.indent(root)
     # After indenting: the TOML text is kept as written, its newlines included.
     if system.paper is not None:
@@ -225,37 +231,15 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
     UsageError
         If ``out`` does not end in ``.ssp`` or its folder does not exist.
     """
-    out = Path(out)
-    if out.suffix.lower() != ".ssp":
-        raise UsageError.single("--out", f"{out}: expected a file ending in .ssp")
-    if not out.parent.is_dir():
-        raise UsageError.single("--out", f"{out.parent} is not an existing folder")
-    fmu_names: dict[str, str] = {}
-    files: dict[str, Path] = {}
-    by_digest: dict[str, str] = {}
-    for name in resolved.system.instances:
-        path = Path(resolved.fmu_paths[name])
-        digest = fmu_digest(path)
-        if digest not in by_digest:
-            stem, n = path.stem, 1
-            file_name = f"{stem}.fmu"
-            while file_name in files:
-                n += 1
-                file_name = f"{stem}_{n}.fmu"
-            by_digest[digest] = file_name
-            files[file_name] = path
-        fmu_names[name] = by_digest[digest]
+    fmu_names, files = distinct_files(resolved.fmu_paths)
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    problem = writable_folder(out.parent)   # read-only, no permission, /proc
-    if problem is not None:
-        raise UsageError.single("--out", f"cannot write {out}: {problem}")
-    with atomic_writer(out, "wb") as f:   # the disk full while writing: named, cleaned up
-        with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
+    with export_target(out, ".ssp") as tmp:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
             for file_name, path in files.items():
                 zf.write(path, f"resources/{file_name}")
-    return out
+    return Path(out)
 
 
 # --------------------------------------------------------------------------- import
@@ -494,6 +478,10 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
             elif kind == CAM_SCENARIO_TYPE:
                 for carried in note.iter(_q("cam", "Scenario")):
                     _carried_tables(r, carried, doc, keys)
+            elif kind == CAM_RUN_TYPE:
+                for run in note.iter(_q("cam", "Run")):
+                    if run.get("label"):
+                        sim["label"] = run.get("label")
             elif kind == CAM_TYPE:
                 for alg in note.iter(_q("cam", "Algorithm")):
                     algorithm = alg.get("name")
@@ -579,6 +567,9 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
             value = _float_attr(r, note, "value", f"{ckey}/osp:StepSizeHint")
             if value is not None:
                 hints[cname] = value
+        for note in comp.iter(_q("cam", "Component")):
+            if note.get("role"):
+                table["role"] = note.get("role")
         doc["instances"][cname] = table
         if keys is not None:
             keys[f"instances.{cname}"] = f"System/Elements/ssd:Component[{cname}]"

@@ -34,7 +34,7 @@ __all__ = [
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
     "DISTRIBUTIONS", "System", "ALGORITHMS",
     "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
-    "file_name_problem", "DEFAULT_PENALTY",
+    "file_name_problem", "DEFAULT_PENALTY", "MAX_DESCRIPTION",
 ]
 
 #: Master algorithms (``[simulation] algorithm``).
@@ -112,6 +112,11 @@ class Origin:
     key: str
 
 
+#: Longest ``[simulation] description`` (characters): one line, for model descriptions and
+#: reports.
+MAX_DESCRIPTION = 500
+
+
 @dataclass(frozen=True)
 class Simulation:
     """``[simulation]``: start (s), stop (s), communication step (s), algorithm, time grid.
@@ -126,6 +131,12 @@ class Simulation:
     and step sizes ``r*step``; ``"nanoseconds"``, libcosim's integer-nanosecond clock,
     ``t_k = (start_ns + k*step_ns) / 1e9`` and ``(r*step_ns) / 1e9``, so that a run can be
     compared with libcosim's bit for bit (start and step must be whole nanoseconds).
+
+    ``label`` is the label of the system's own run (a scenario without ``[compare]``, a
+    resolved variant, an SSP export): in tables and legends, ``base`` when None.
+
+    ``description`` is one line saying what the scenario is (empty when it says nothing);
+    a container FMU of the scenario carries it (:mod:`cam_cosim.container`).
     """
 
     start: float = 0.0
@@ -135,6 +146,8 @@ class Simulation:
     stop_key: str = field(default="simulation.stop", compare=False)
     time_grid: str = "float"
     fmus: str = "pythonfmu"
+    description: str = ""
+    label: str | None = field(default=None, compare=False)
 
     @property
     def n_steps(self) -> int:
@@ -165,6 +178,9 @@ class Instance:
     origins : Mapping[str, Origin]
         Per parameter, where its value was written (default: ``key.parameters.NAME`` of
         the system's file).
+    role : str or None
+        Its role in the report's profile (``plant``, ``control``...); None: that of its
+        built-in FMU (:func:`cam_cosim.fmu_catalog.builtin_role`).
     """
 
     name: str
@@ -174,6 +190,7 @@ class Instance:
     rate: int = 1
     key: str = field(default="", compare=False)
     origins: Mapping[str, Origin] = field(default_factory=dict, compare=False)
+    role: str | None = field(default=None, compare=False)
 
     @property
     def table_key(self) -> str:
@@ -253,7 +270,9 @@ class Metrics:
 
     ``settling_band`` is the fraction of the step size used for settling time (0.02 = 2 %).
     ``unit_scale`` multiplies errors before the metrics are computed (e.g. 57.29578 to
-    report in degrees); ``unit_label`` names the resulting unit.
+    report in degrees); ``unit_label`` names the resulting unit. ``saturation_level`` (the
+    torques' unit, N m; None when not given) is the level at and above which a torque
+    sample counts as at its limit.
     """
 
     errors: tuple[ErrorSignal, ...] = ()
@@ -262,6 +281,7 @@ class Metrics:
     settling_band: float = 0.02
     unit_scale: float = 1.0
     unit_label: str = "rad"
+    saturation_level: float | None = None
     torque_keys: tuple[str, ...] = field(default=(), compare=False)   # "metrics.torques[1]"
 
     def window_of(self, sig: ErrorSignal) -> tuple[float, float] | None:
@@ -546,8 +566,11 @@ class System:
         instances.update(variant.instances)
         # The paper's values of this variant are now those of the system's only one.
         paper = None if self.paper is None else paper_for_variant(self.paper, variant.name)
+        # Its label goes with it: the system's own run (resolved/<variant>.toml, an SSP
+        # export) is labelled as the variant was.
+        simulation = replace(self.simulation, label=variant.label or variant.name)
         return replace(self, instances=instances, variants={}, variant_name=variant.name,
-                       paper=paper)
+                       paper=paper, simulation=simulation)
 
     def runnable(self, names: Sequence[str] | None = None) -> list[Variant]:
         """The variants a run runs: those named, else every ``[compare]`` variant, else the
@@ -556,7 +579,7 @@ class System:
         Unknown names are not checked here (see :func:`cam_cosim.resolve.resolve_scenario`).
         """
         if not self.variants:
-            return [Variant(name="base", instances={}, label="base")]
+            return [Variant(name="base", instances={}, label=self.simulation.label or "base")]
         if not names:
             return list(self.variants.values())
         return [self.variants[n] for n in names if n in self.variants]

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import textwrap
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -36,15 +37,17 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import __version__
 from .errors import Interrupted, Problem, UsageError
 from .evaluators import Evaluator, make_evaluator
 from .objective import Condition, Evaluation, TuningObjective
 from .optimize import minimize
+from .paper import convergence_caption
 from .plots import new_figure, save_figure
 from .progress import progress_bar
 from .report import RESOLVED_FILE, tune_report
 from .resolve import ResolvedSystem, Scenario
-from .results import prepare_out_dir
+from .results import prepare_out_dir, run_stamp
 from .safe_io import folder_lock, make_folder, write_file
 from .statistics import compare_runs
 from .sweeps import sweep_points
@@ -231,7 +234,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     out_dir = Path(out_dir)
     settings = {"scenario": str(scenario.system.source), "algorithms": algorithms,
                 "population": spec.population, "iterations": spec.iterations,
-                "runs": spec.runs, "seed": spec.seed}
+                "runs": spec.runs, "seed": spec.seed,
+                "overrides": command_line_overrides(resolved.system)}
     if (out_dir / SETTINGS_FILE).exists():
         # What each run computes must not change; more runs or algorithms may be added.
         saved = read_settings(out_dir)
@@ -400,6 +404,74 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     return outcome
 
 
+def command_line_overrides(system) -> dict:
+    """The ``--set`` values a system was loaded with: ``{"instance.parameter": value}``.
+
+    Parameters
+    ----------
+    system : System
+        A system read with overrides (:func:`cam_cosim.scenario.load_scenario`).
+
+    Returns
+    -------
+    dict
+        In instance order, then parameter order; empty when nothing was overridden.
+    """
+    return {f"{inst.name}.{param}": inst.parameters[param]
+            for inst in system.instances.values()
+            for param, origin in inst.origins.items()
+            if origin.key.startswith("--set ") and param in inst.parameters}
+
+
+def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
+                      best: RunOutcome) -> dict:
+    """What produced a tuned parameters file: the ``[tuning-provenance]`` table it carries.
+
+    Parameters
+    ----------
+    system : System
+        The tuned system (the base of the conditions of a robust tuning).
+    spec : TuneSpec
+        The ``[tune]`` settings as run (budget, objective, weights, conditions).
+    algorithm : str
+        The optimizer.
+    runs : sequence of RunOutcome
+        Every run of that optimizer; ``best`` is the one whose values the file holds.
+    best : RunOutcome
+
+    Returns
+    -------
+    dict
+        ``method`` (``"tuned"``), ``scenario``, ``step_s`` (the control step of the tuned instances, s: the base step
+        times their ``rate``), ``algorithm``, ``seed`` and ``run`` of the best run,
+        ``runs`` and ``seeds`` of all, ``population``, ``iterations``,
+        ``evaluations`` (of the best run), ``objective`` and its weights, ``window_s``,
+        ``conditions``, ``aggregate``, ``value`` (the best objective), the
+        ``cam_cosim`` version and the ``overrides`` (``--set``) the system was loaded with,
+        if any.
+    """
+    tuned = sorted({n.split(".", 1)[0] for n in spec.names})
+    steps = {inst: system.simulation.step * system.instances[inst].rate for inst in tuned}
+    step = steps[tuned[0]] if len(set(steps.values())) == 1 else steps
+    doc = {"method": "tuned", "scenario": system.name, "step_s": step, "algorithm": algorithm,
+           "seed": best.seed, "run": best.run, "runs": len(runs),
+           "seeds": [r.seed for r in runs], "population": spec.population,
+           "iterations": spec.iterations, "evaluations": best.n_evaluations,
+           "objective": spec.objective, "effort_weight": spec.effort_weight,
+           "saturation_weight": spec.saturation_weight,
+           "conditions": (list(spec.conditions) if not isinstance(spec.conditions, str)
+                          else spec.conditions),
+           "aggregate": spec.aggregate, "value": best.fun, "cam_cosim": __version__}
+    overrides = command_line_overrides(system)
+    if overrides:
+        doc["overrides"] = overrides
+    if spec.saturation_level is not None:
+        doc["saturation_level"] = spec.saturation_level
+    if spec.window is not None:
+        doc["window_s"] = list(spec.window)
+    return doc
+
+
 def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                    per_condition: Mapping[str, Mapping[str, tuple[float, str]]] | None = None
                    ) -> None:
@@ -411,12 +483,20 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                "algorithms": {}}
     robust = (f" Robust: each candidate scored on {_conditions_text(spec)}, aggregated as "
               f"{spec.aggregate}." if spec.conditions != "nominal" else "")
+    stamp = run_stamp()
+    summary.update(stamp)
+    window = (f"over {spec.window[0]:g}-{spec.window[1]:g} s" if spec.window is not None
+              else "over the whole run")
     lines = [f"# Tuning report: {system.name}", "",
-             f"Objective: {spec.objective} over window {spec.window or 'whole run'};{robust} "
+             f"Finished {stamp['finished_utc'][:16].replace('T', ' ')} UTC with cam-cosim "
+             f"{stamp['cam_cosim_version']}.", "",
+             f"Objective: {spec.objective.upper()} {window};{robust} "
              f"N = {spec.population}, T = {spec.iterations}, {spec.runs} runs, "
              f"seeds {spec.seed}..{spec.seed + spec.runs - 1}.", "",
-             "| algorithm | best | median of runs | worst of runs | evaluations/run | "
-             "penalised | stopped at cutoff | simulated fraction |",
+             "## Algorithms", "",
+             f"Per run: the mean over the {spec.runs} runs.", "",
+             "| algorithm | best | median of runs | worst of runs | evaluations per run | "
+             "penalised per run | stopped at cutoff per run | simulated fraction |",
              "|---|---|---|---|---|---|---|---|"]
     warnings: list[str] = []
     for alg, runs in report.runs.items():
@@ -430,9 +510,10 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                       "n_stopped": r.n_stopped, "simulated_fraction": r.simulated_fraction,
                       "wall_time_s": r.wall_time} for r in runs]}
         fraction = float(np.mean([r.simulated_fraction for r in runs]))
+        per_run = [f"{np.mean([getattr(r, k) for r in runs]):.4g}"
+                   for k in ("n_evaluations", "n_penalised", "n_stopped")]
         lines.append(f"| {alg} | {best.fun:.6g} | {np.median(funs):.6g} | {funs.max():.6g} | "
-                     f"{best.n_evaluations} | {sum(r.n_penalised for r in runs)} | "
-                     f"{sum(r.n_stopped for r in runs)} | {fraction:.3f} |")
+                     + " | ".join(per_run) + f" | {fraction:.3f} |")
         if not best.fun < spec.penalty:
             warnings.append(f"**Warning:** every {alg} candidate was penalised; "
                             f"tuned_{alg}.toml holds no usable result (see evaluations.csv).")
@@ -442,13 +523,15 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                  for inst in tuned_instances}
         write_parameter_file(out / f"tuned_{alg}.toml", spec.names, best.x, fixed=fixed,
                              comment=f"{alg} best of {len(runs)} runs on {system.name}: "
-                                     f"{spec.objective} = {best.fun:.6g}")
+                                     f"{spec.objective} = {best.fun:.6g}",
+                             provenance=tuning_provenance(system, spec, alg, runs, best))
     if warnings:
         lines += [""] + warnings
     lines += ["", "Penalised: failed runs (error, NaN); stopped at cutoff: runs ended once "
                   "they could no longer win (their values are lower bounds; not failures). "
                   "The iteration means in summary.json are over exact values only.",
-              "", "Best parameters (like the paper's Table 2):", "",
+              "", "## Best parameters", "", "The best run's (like the paper's Table 2):",
+              "",
               "| parameter | " + " | ".join(report.runs) + " |",
               "|---|" + "---|" * len(report.runs)]
     for i, name in enumerate(spec.names):
@@ -456,7 +539,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     comparisons = compare_runs({alg: [r.fun for r in runs] for alg, runs in report.runs.items()})
     if comparisons:
-        lines += ["", f"All runs compared (final {spec.objective} of each run; two-sided "
+        lines += ["", "## Algorithms compared", "",
+                  f"All runs compared (final {spec.objective} of each run; two-sided "
                       f"rank-sum test, p adjusted by Holm over the {len(comparisons)} "
                       f"comparisons; A12 = the probability that a run of the first ends "
                       f"lower than one of the second, 0.5 for no difference):", "",
@@ -469,7 +553,8 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     if per_condition:
         # The robust score's parts: the best candidate on each condition alone.
         labels = list(next(iter(per_condition.values())))
-        lines += ["", f"Best candidate on each condition alone ({spec.objective}; the score "
+        lines += ["", "## Conditions", "",
+                  f"Best candidate on each condition alone ({spec.objective}; the score "
                       f"is their {spec.aggregate}):", "",
                   "| condition | " + " | ".join(per_condition) + " |",
                   "|---|" + "---|" * len(per_condition)]
@@ -484,7 +569,7 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
     write_file(out / "report.md", "\n".join(lines) + "\n")
     paper = system.paper
     _plot_convergence(report, out / "convergence.png",
-                      title=paper.caption("convergence.png") if paper is not None else None)
+                      title=convergence_caption(paper, list(report.runs)))
     tune_report(out)
     echo("\n".join(lines))
     echo(f"tuning results in {out} (open report.html)")
@@ -502,7 +587,7 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
         b = np.array([np.inf if h["best"] is None else h["best"] for h in run.history])
         return e, b
 
-    fig, ax = new_figure(7, 4)
+    fig, ax = new_figure(7.0, 3.9)
     for alg, runs in report.runs.items():
         # Runs of ABC record at different evaluation counts (scouts vary): put every run on
         # one grid, each value being the best found up to that evaluation.
@@ -523,7 +608,7 @@ def _plot_convergence(report: TuneReport, path: Path, title: str | None = None) 
     ax.set_ylabel(f"best objective ({report.spec.objective})")
     ax.grid(True, which="both", alpha=0.3)
     if title:
-        ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.tight_layout()
+        ax.set_title(textwrap.fill(title, 80), fontsize=10)   # a long caption on two lines
+    fig.legend(loc="outside lower center", ncols=2 if len(report.runs) > 1 else 1,
+               fontsize=8.5, frameon=False)
     save_figure(fig, path)
