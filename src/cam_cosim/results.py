@@ -52,7 +52,7 @@ import numpy as np
 
 from .errors import SimulationError, UsageError
 from .safe_io import (atomic_writer, input_file, make_folder, read_capped, writable_folder,
-                      write_failure)
+                      write_failure, write_file)
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
 from .report import write_report
@@ -294,11 +294,6 @@ def run_stamp() -> dict:
     return {"finished_utc": now, "cam_cosim_version": __version__}
 
 
-def _write_text(path: Path, text: str) -> None:
-    with atomic_writer(path, "w", encoding="utf-8") as f:
-        f.write(text)
-
-
 #: What a run writes into its folder: a new run into a folder holding an old run removes
 #: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
 RUN_FILES = ("*.csv", "metrics.json", "scenario.resolved.toml", "resolved", "plots",
@@ -372,12 +367,12 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     RunReport
     """
     out_dir = Path(out_dir)
-    _write_text(out_dir / "scenario.resolved.toml", dump_scenario(system))
+    write_file(out_dir / "scenario.resolved.toml", dump_scenario(system))
     make_folder(out_dir / "resolved")
     for o in outcomes:
         own = system.with_variant(o.name) if o.name in system.variants else system
         own = replace(own, variants={}, tune=None, sweep=None)
-        _write_text(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
+        write_file(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
     report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
     for o in report.outcomes:
         try:
@@ -399,7 +394,7 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
                    "unit": system.metrics.unit_label, **run_stamp(), "variants": summary}
     if interrupted:
         summary_doc["interrupted"] = True
-    _write_text(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
+    write_file(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
     shown = [o for o in report.outcomes if o.metrics]
     if shown:
         echo(format_table({o.name: o.metrics for o in shown},
