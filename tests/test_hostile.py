@@ -787,7 +787,7 @@ def test_a_ctrl_c_is_answered_within_a_second_on_the_longest_native_steps(tmp_pa
 def _slow_variant(tmp_path: Path) -> Path:
     # pid_hand takes under a second; "slow" (the same, its arm at 50 substeps a step) tens
     # of seconds: a worker is surely still running it when the first prints its line
-    gains = REPO / "scenarios" / "gains" / "cable_hand_pid.toml"
+    gains = REPO / "tests" / "data" / "case_b_1ms" / "gains" / "cable_hand_pid.toml"
     pid = f'{{ fmu = "pid", parameters_file = "{gains}" }}'
     return _scenario(tmp_path, f'[compare.slow]\nlabel = "slow"\n'
                                f'instances.arm = {{ parameters = {{ h_max = 2e-5 }} }}\n'
