@@ -75,10 +75,10 @@ def cflags() -> tuple[str, ...]:
         raise UsageError.single(SANITIZE_ENV, f"expected sanitizer names such as "
                                               f"'address,undefined', got {wanted!r}",
                                 file="environment")
-    # -O1 (the last -O wins): what the sanitizers are usually run with, and faster to
-    # compile with their instrumentation than -O2 (the nine twins: 23 s of CPU against 36 s,
-    # measured); the results are the same: -ffp-contract=off and no fast-math keep every
-    # rounding, and the kit compares them with the pythonfmu twins bit for bit.
+    # -O1 (the last -O wins) and line tables only (-g1): what the sanitizers are usually
+    # run with, and faster to compile with their instrumentation (the nine twins: 23 s of
+    # CPU against 36 s with -O2 -g, measured); the results are the same: -ffp-contract=off
+    # and no fast-math keep every rounding, and the kit compares them bit for bit.
     return CFLAGS + (f"-fsanitize={wanted}", "-fno-sanitize-recover=all",
                      "-fno-omit-frame-pointer", "-g1", "-O1")
 
