@@ -156,6 +156,14 @@ def test_report_rebuilds_the_page_from_the_folder(tmp_path, capsys):
     assert "no results folder" in capsys.readouterr().err
 
 
+def _resolved_copy(scenario: Path, folder: Path) -> None:
+    from cam_cosim.scenario import parse_scenario
+    from cam_cosim.toml_writer import dump_scenario
+
+    (folder / "scenario.resolved.toml").write_text(
+        dump_scenario(parse_scenario(scenario).system))
+
+
 def _tune_folder(tmp_path, algorithms) -> Path:
     from cam_cosim.plots import new_figure
 
@@ -163,6 +171,8 @@ def _tune_folder(tmp_path, algorithms) -> Path:
     tune.mkdir(parents=True)
     (tune / "tune.json").write_text(json.dumps(
         {"scenario": str(ROOT / "scenarios" / "case_a.toml"), "algorithms": algorithms}))
+    # the page reads the scenario of the folder (tune writes it), never the one named
+    _resolved_copy(ROOT / "scenarios" / "case_a.toml", tune)
     (tune / "summary.json").write_text(json.dumps(
         {"algorithms": {a: {"best": 0.026} for a in algorithms},
          "finished_utc": "2026-01-02T03:04:05+00:00", "cam_cosim_version": "0.0.9"}))
@@ -206,6 +216,7 @@ def test_a_sweep_page_has_no_empty_heading_and_captions_its_figures(tmp_path):
          "names": ["arm.m1"], "variants": ["pid"], "rank_by": "rmse"}))
     (sweep / "summary.md").write_text("# Sweep of case_b\n\nthree points\n\n## Per variant"
                                       "\n\n| a | b |\n|---|---|\n| 1 | <x> |\n")
+    _resolved_copy(ROOT / "scenarios" / "case_b.toml", sweep)
     fig, ax = new_figure()
     ax.plot([0, 1], [1, 0])
     for name in ("boxplot.png", "heatmap_points.png"):

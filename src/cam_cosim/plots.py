@@ -31,12 +31,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .metrics import RIPPLE_CUTOFF_HZ
-from .safe_io import atomic_writer
+from .safe_io import atomic_writer, make_folder
 from .system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 
-__all__ = ["plot_results", "result_figures", "new_figure", "cloud_model_figure",
-           "variant_colors", "run_figure_names", "spread", "panel_layout",
-           "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
+__all__ = ["plot_results", "save_figure", "result_figures", "new_figure",
+           "cloud_model_figure", "variant_colors", "run_figure_names", "spread",
+           "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
 
 #: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
@@ -595,15 +595,27 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     list of Path
         The figures written.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_folder(out_dir)
     written = []
     omitted: list = []
     for name, fig in result_figures(results, metrics, labels, plots, captions,
                                     omitted=omitted):
-        with atomic_writer(out_dir / name, "wb") as f:
-            fig.savefig(f, format="png")
+        save_figure(fig, out_dir / name)
         written.append(out_dir / name)
     with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
         json.dump({"omitted": omitted}, f, indent=1)
     return written
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Save a figure as PNG through the one writer of result files
+    (:func:`cam_cosim.safe_io.atomic_writer`: a new temporary file, renamed into place).
+
+    Raises
+    ------
+    SimulationError
+        If the file cannot be written (named).
+    """
+    with atomic_writer(path, "wb") as f:
+        fig.savefig(f, format="png")
+    return Path(path)

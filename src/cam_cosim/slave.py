@@ -55,10 +55,10 @@ __all__ = [
 
 _log = logging.getLogger("cam_cosim.fmu")
 
-# Where an FMU's log messages go, by the instance name the FMU reports. An FMU library may
-# keep one logger for all its instances (pythonfmu 0.7 calls the callback of the instance
-# created last, whichever instance logs), so messages are routed by the name passed to the
-# callback rather than by the callback they arrive through. Each slave instantiates under a
+# Where an FMU's log messages go, by the instance name the FMU reports. Every message
+# arrives through one logger (fmpy's logger proxy keeps a single pointer to the logger it
+# was given last, whichever instance logs: see _route_log), so messages are routed by the
+# name passed to the callback rather than by the callback they arrive through. Each slave instantiates under a
 # process-unique name (``ctrl1#7``) so that two executions with the same instance names
 # cannot take each other's messages.
 _LOG_SINKS: dict[str, deque] = {}

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import os
+import posixpath
 from dataclasses import replace
 import tomllib
 import zipfile
@@ -47,10 +48,11 @@ from typing import Any
 from typing import TYPE_CHECKING
 
 from .errors import FmuFileError, Problem
-from .fmu_files import base_unit_attributes, distinct_files, extract_fmu, unit_definitions
+from .fmu_files import (base_unit_attributes, check_archive, distinct_files, extract_fmu,
+                        unit_definitions)
 from .paper import paper_for_variant
 from .fmu_catalog import builtin_role
-from .safe_io import export_target
+from .safe_io import CAPS, export_target
 from .toml_writer import dump_document, scenario_document
 
 if TYPE_CHECKING:   # the resolver imports the scenario reader, which imports this module
@@ -355,6 +357,31 @@ def _inside(root: Path, base: Path, source: str) -> Path | None:
     return path if path == root or root in path.parents else None
 
 
+def _package_members(path: Path) -> frozenset[str]:
+    """The members of an SSP package to extract: its SSD and the files the SSD names as a
+    component's or a parameter binding's ``source`` (inside the package), nothing else.
+    An SSD that cannot be read names nothing (the reader then reports why)."""
+    wanted = {SSD_NAME}
+    infos = {info.filename: info for info in check_archive(path)}
+    info = infos.get(SSD_NAME)
+    if info is None or info.file_size > CAPS["SSD"]:
+        return frozenset(wanted)
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open(info) as f:
+            data = f.read(CAPS["SSD"] + 1)
+    except (OSError, zipfile.BadZipFile):
+        return frozenset(wanted)
+    ssd = _parse_xml(_Reader(str(path)), data, SSD_NAME)
+    for el in ssd.iter() if ssd is not None else ():
+        source = el.get("source")
+        if _short(el.tag) in ("ssd:Component", "ssd:ParameterBinding") and source \
+                and "://" not in source and not source.startswith("/"):
+            name = posixpath.normpath(source)
+            if not name.startswith("..") and name in infos:
+                wanted.add(name)
+    return frozenset(wanted)
+
+
 def _carried_tables(r: _Reader, el: ET.Element, doc: dict, keys: dict | None) -> None:
     """Our ``cam:Scenario`` annotation: the tables SSP has no place for, as TOML text."""
     key = "DefaultExperiment/cam:Scenario"
@@ -401,7 +428,8 @@ def read_ssp_document(path: str | os.PathLike, keys: dict[str, str] | None = Non
     r = _Reader(str(path))
     try:
         if path.suffix.lower() == ".ssp":
-            root_dir = extract_fmu(path)   # the same safe, once-per-content extraction
+            # The same safe, once-per-content extraction, of the SSD and what it names.
+            root_dir = extract_fmu(path, members=_package_members(path))
             ssd_path = root_dir / SSD_NAME
             if not ssd_path.is_file():
                 r.add("<archive>", f"no {SSD_NAME} at the top of the package")

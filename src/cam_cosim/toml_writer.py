@@ -24,6 +24,7 @@ import tomli_w
 from .errors import Problem, ScenarioError
 from .fmu_catalog import DEFAULT_FMU_SET, parse_builtin
 from .paper import paper_document
+from .safe_io import write_file
 from .system import UNITS, Instance, Metrics, System
 
 __all__ = ["PROVENANCE_TABLE", "toml_key", "dump_document", "dump_scenario",
@@ -314,4 +315,4 @@ def write_parameter_file(path: str | Path, names: Sequence[str], x: Sequence[flo
         by_instance.setdefault(inst, dict((fixed or {}).get(inst, {})))[param] = float(value)
     if provenance:
         by_instance[PROVENANCE_TABLE] = dict(provenance)
-    Path(path).write_text(dump_document(by_instance, comment=comment))
+    write_file(path, dump_document(by_instance, comment=comment))
