@@ -13,7 +13,7 @@ For each controller variant of the scenario, measured in the same run with
 :func:`time.perf_counter`, the three runs interleaved and the best of ``--repeat`` kept
 (the machine is shared; interleaving keeps a slow spell from favouring one of them):
 
-* **master**: a reused run of :class:`cam_cosim.execution.Execution` (``fmi2Reset``,
+* **master**: a reused run of :class:`cam_cosim.engine.execution.Execution` (``fmi2Reset``,
   parameters applied again, initialization, the steps with their NaN checks and the
   recording, ``fmi2Terminate``). *first run* is constructing the execution (loading the
   libraries, ``fmi2Instantiate``) plus its first run; the very first one in the process
@@ -25,7 +25,7 @@ For each controller variant of the scenario, measured in the same run with
   *master / bare*, is the figure to keep small (target at most 1.10x). The bare loop must
   reproduce the master's final joint angles exactly (it computes the same thing).
 * **direct**: the same system without FMI -- the arm, references, disturbances and
-  controllers as the pure functions of :mod:`cam_cosim.models` in a plain Python loop with
+  controllers as the pure functions of :mod:`cam_cosim_fmus.models` in a plain Python loop with
   the same Jacobi coupling (no per-step check, one at the end). Its ``q1``, ``q2`` must agree
   with the master's within 1e-9 rad. *master / direct* is the whole cost of co-simulating
   through pythonfmu FMUs (target 1.25x).
@@ -48,15 +48,15 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 
 ensure_importable()
 
-from cam_cosim.execution import Execution  # noqa: E402
-from cam_cosim.models import cable_manipulator as arm_model  # noqa: E402
-from cam_cosim.models.disturbance import disturbance_torque  # noqa: E402
-from cam_cosim.models.fntsmc import fntsmc_coefficients, fntsmc_step  # noqa: E402
-from cam_cosim.models.joint_reference import joint_reference  # noqa: E402
-from cam_cosim.models.ladrc import ladrc_coefficients, ladrc_step  # noqa: E402
-from cam_cosim.models.pid import pid_coefficients, pid_step  # noqa: E402
-from cam_cosim.scenario import load_scenario  # noqa: E402
-from cam_cosim.slave import RealBuffer  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
+from cam_cosim_fmus.models import cable_manipulator as arm_model  # noqa: E402
+from cam_cosim_fmus.models.disturbance import disturbance_torque  # noqa: E402
+from cam_cosim_fmus.models.fntsmc import fntsmc_coefficients, fntsmc_step  # noqa: E402
+from cam_cosim_fmus.models.joint_reference import joint_reference  # noqa: E402
+from cam_cosim_fmus.models.ladrc import ladrc_coefficients, ladrc_step  # noqa: E402
+from cam_cosim_fmus.models.pid import pid_coefficients, pid_step  # noqa: E402
+from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.fmi.slave import RealBuffer  # noqa: E402
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"
 

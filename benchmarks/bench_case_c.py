@@ -39,9 +39,9 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 
 ensure_importable()
 
-from cam_cosim.execution import Execution  # noqa: E402
-from cam_cosim.scenario import load_scenario  # noqa: E402
-from cam_cosim.slave import RealBuffer  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
+from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.fmi.slave import RealBuffer  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CASES = (("case_b", SCENARIOS / "case_b.toml"), ("case_c", SCENARIOS / "case_c.toml"),

@@ -49,7 +49,7 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 ensure_importable()
 
 import cam_cosim  # noqa: E402
-from cam_cosim.execution import Execution  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEDULINGS = ("parallel", "multithread", "sequential")

@@ -9,9 +9,9 @@ Exports one variant of ``scenarios/case_b_rigid.toml`` with :func:`cam_cosim.exp
 interleaved, ``--pairs`` times each (the machine is shared; interleaving keeps a slow spell
 from favouring one):
 
-* **ours**: :class:`cam_cosim.execution.Execution` on the imported SSP, reused (``fmi2Reset``,
-  parameters, initialization, the steps, recording every variable at every step: the
-  package without our ``cam:Scenario`` annotation, which would carry the scenario's
+* **ours**: :class:`cam_cosim.engine.execution.Execution` on the imported SSP, reused
+  (``fmi2Reset``, parameters, initialization, the steps, recording every variable at every step:
+  the package without our ``cam:Scenario`` annotation, which would carry the scenario's
   ``[record]``);
 * **ours, scenario recording**: the same system loaded from the TOML scenario, which records
   its chosen signals every 1 ms (how the product is used);
@@ -46,8 +46,8 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 ensure_importable()
 
 import cam_cosim  # noqa: E402
-from cam_cosim.execution import Execution  # noqa: E402
-from cam_cosim.ssp import SSD_NAME  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
+from cam_cosim.scenario.ssp import SSD_NAME  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

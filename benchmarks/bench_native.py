@@ -5,8 +5,8 @@ Usage::
     python benchmarks/bench_native.py [--stop 2] [--repeat 3] [--tuning] [--cli] [--json PATH]
 
 For Case B (its first variant, at 0.1 ms), Case C, the coupled Case C and one Case A tuning
-evaluation (the Case A system of tuning_fntsmc_leso.toml, 5 s at 0.1 ms), measured in the same run, best of
-``--repeat`` reused executions, interleaved:
+evaluation (the Case A system of tuning_fntsmc_leso.toml, 5 s at 0.1 ms), measured in the same
+run, best of ``--repeat`` reused executions, interleaved:
 
 * ``pythonfmu``: the pythonfmu FMUs on the Python master;
 * ``native, python master``: the native FMUs on the Python master (``use_lane = False``);
@@ -40,9 +40,9 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 
 ensure_importable()
 
-from cam_cosim import algorithm  # noqa: E402
-from cam_cosim.execution import Execution  # noqa: E402
-from cam_cosim.scenario import load_scenario  # noqa: E402
+from cam_cosim.engine import algorithm  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
+from cam_cosim.scenario.load import load_scenario# noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

@@ -30,15 +30,14 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import ranksums
 
+from benchmark_functions import (BENCHMARKS, BenchmarkFunction, random_rotation, rotated,
+                                 shifted)
+
 try:
-    from cam_cosim.optimize import minimize
-    from cam_cosim.test_functions import (BENCHMARKS, BenchmarkFunction, random_rotation,
-                                          rotated, shifted)
+    from cam_cosim.tuning.optimize import minimize
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-    from cam_cosim.optimize import minimize
-    from cam_cosim.test_functions import (BENCHMARKS, BenchmarkFunction, random_rotation,
-                                          rotated, shifted)
+    from cam_cosim.tuning.optimize import minimize
 
 ALGORITHMS = {
     "SSA": dict(algorithm="ssa"),
@@ -49,7 +48,7 @@ ALGORITHMS = {
     "ABC (limit 5)": dict(algorithm="abc", limit=5),
     "ABC (limit SN*D)": dict(algorithm="abc", limit=None),  # filled in by run()
 }
-"""Label -> keyword arguments of :func:`cam_cosim.optimize.minimize`."""
+"""Label -> keyword arguments of :func:`cam_cosim.tuning.optimize.minimize`."""
 
 SHIFT_SEED = 2024
 ROTATION_SEED = 7

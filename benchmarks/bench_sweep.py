@@ -34,9 +34,9 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 ensure_importable()
 
 import cam_cosim  # noqa: E402
-from cam_cosim.execution import Execution  # noqa: E402
-from cam_cosim.sweeps import SweepTask, sweep_points  # noqa: E402
-from cam_cosim.toml_writer import dump_document  # noqa: E402
+from cam_cosim.engine.execution import Execution  # noqa: E402
+from cam_cosim.tuning.sweeps import SweepTask, sweep_points  # noqa: E402
+from cam_cosim.scenario.toml_writer import dump_document  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

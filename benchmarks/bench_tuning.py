@@ -12,7 +12,7 @@ Measured in this run, on ``scenarios/case_a.toml`` (its own horizon and step):
    ``--workers`` worker processes, FMUs instantiated before the clock starts; the parallel
    efficiency ``E = rate(workers) / (workers * rate(1))`` (target >= 0.9 on 2 workers).
 2. **Cutoffs.** The same ISSA run (N = ``--population``, T = ``--iterations``, the
-   scenario's seed) through :func:`cam_cosim.tuning.tune` on ``--workers`` workers, once
+   scenario's seed) through :func:`cam_cosim.tuning.tuning.tune` on ``--workers`` workers, once
    with cutoffs (a candidate's simulation stops once its running objective exceeds the
    best value before its batch) and once without, start-up included. Reported: both wall
    times and the speedup, the mean fraction of the horizon simulated per evaluation, the
@@ -37,10 +37,10 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 
 ensure_importable()
 
-from cam_cosim.evaluators import ProcessPoolEvaluator, SerialEvaluator  # noqa: E402
-from cam_cosim.objective import TuningObjective  # noqa: E402
-from cam_cosim.scenario import load_scenario  # noqa: E402
-from cam_cosim.tuning import tune, tuning_spec  # noqa: E402
+from cam_cosim.engine.evaluators import ProcessPoolEvaluator, SerialEvaluator  # noqa: E402
+from cam_cosim.tuning.objective import TuningObjective  # noqa: E402
+from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.tuning.tuning import tune, tuning_spec  # noqa: E402
 
 CASE_A = Path(__file__).resolve().parents[1] / "scenarios" / "case_a.toml"
 FULL_RUN_TARGET_S = 60.0

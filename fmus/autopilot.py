@@ -1,6 +1,6 @@
 """FMU adapter: cascaded PID autopilot (position outer loop, attitude inner loop).
 
-The control law is :func:`cam_cosim.models.autopilot.autopilot_step`. Each ``do_step(t, h)``
+The control law is :func:`cam_cosim_fmus.models.autopilot.autopilot_step`. Each ``do_step(t, h)``
 is one controller sample: it reads the references and measurements set at ``t``, integrates
 the errors over ``h`` and publishes the rotor commands at once (the same timing as the joint
 controllers): with a Gauss-Seidel order autopilot-before-plant the plant gets them for
@@ -14,8 +14,8 @@ not the defaults. All parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models import autopilot as ap
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models import autopilot as ap
 
 _AXES = {"x": "x position", "y": "y position", "z": "altitude", "phi": "roll",
          "theta": "pitch", "psi": "yaw"}

@@ -1,5 +1,5 @@
 """FMU adapter "disturbance": zero / cosine / seeded Gaussian torque
-(math in :mod:`cam_cosim.models.disturbance`).
+(math in :mod:`cam_cosim_fmus.models.disturbance`).
 
 Timing: the output available at communication point ``t_k`` is the torque held over
 ``[t_k, t_k + h)``: the cosine evaluated at ``t_k``, or noise sample number ``k`` (``k`` counts
@@ -13,8 +13,8 @@ import math
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models.disturbance import check_interval, disturbance_torque
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models.disturbance import check_interval, disturbance_torque
 
 
 class CamDisturbance(CamFmu):

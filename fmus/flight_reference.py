@@ -1,6 +1,6 @@
 """FMU adapter: take-off-to-hover reference for the quadrotor autopilot (paper Case C).
 
-:func:`cam_cosim.models.flight_reference.flight_reference`: a quintic climb from ``z = 0`` to
+:func:`cam_cosim_fmus.models.flight_reference.flight_reference`: a quintic climb from ``z = 0`` to
 ``z_hover`` starting at ``t_takeoff`` and lasting ``T_climb``; ``x``, ``y`` and yaw held. The
 outputs after ``do_step(t, h)`` are the reference at ``t + h``; after initialization, at the
 start time. All parameters are ``fixed``.
@@ -8,8 +8,8 @@ start time. All parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models import flight_reference as fr
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models import flight_reference as fr
 
 # name, unit, description, min, max
 _PARAMETERS = (

@@ -1,5 +1,5 @@
 """FMU adapter "fntsmc_leso": joint FNTSMC-LESO, paper eq. (18)-(26)
-(math in :mod:`cam_cosim.models.fntsmc`).
+(math in :mod:`cam_cosim_fmus.models.fntsmc`).
 
 Shared controller interface: inputs ``q_ref``, ``dq_ref``, ``ddq_ref``, ``q``, ``dq`` (``dq``
 used only with ``use_dq = 1``); output ``tau``. ``do_step(t_k, h)`` computes ``tau`` for
@@ -15,8 +15,8 @@ joint 1 of the project's arm; ``tau_max`` its motor limit.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import JointControllerFmu
-from cam_cosim.models.fntsmc import fntsmc_coefficients, fntsmc_step
+from cam_cosim_fmus.fmu_base import JointControllerFmu
+from cam_cosim_fmus.models.fntsmc import fntsmc_coefficients, fntsmc_step
 
 
 class CamFntsmcLeso(JointControllerFmu):

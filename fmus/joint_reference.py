@@ -1,5 +1,5 @@
 """FMU adapter "joint_reference": joint step / cycloidal reference
-(math in :mod:`cam_cosim.models.joint_reference`).
+(math in :mod:`cam_cosim_fmus.models.joint_reference`).
 
 Timing: the outputs available at communication point ``t_k`` (after initialization for
 ``t_0``, after ``do_step(t_{k-1}, h)`` otherwise) are the reference *at* ``t_k``; a master
@@ -9,8 +9,8 @@ holds them over ``[t_k, t_k + h)``. So ``do_step(t, h)`` sets the outputs to the
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models.joint_reference import joint_reference
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models.joint_reference import joint_reference
 
 
 class CamJointReference(CamFmu):

@@ -1,4 +1,4 @@
-"""FMU adapter "ladrc": joint LADRC (math in :mod:`cam_cosim.models.ladrc`).
+"""FMU adapter "ladrc": joint LADRC (math in :mod:`cam_cosim_fmus.models.ladrc`).
 
 Shared controller interface: inputs ``q_ref``, ``dq_ref``, ``ddq_ref``, ``q``, ``dq`` (``dq``
 is unused: the LESO estimates the rate); output ``tau``. ``do_step(t_k, h)`` computes
@@ -9,8 +9,8 @@ the observer discretisation. Diagnostic outputs give the LESO estimate used for 
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import JointControllerFmu
-from cam_cosim.models.ladrc import ladrc_coefficients, ladrc_step
+from cam_cosim_fmus.fmu_base import JointControllerFmu
+from cam_cosim_fmus.models.ladrc import ladrc_coefficients, ladrc_step
 
 
 class CamLadrc(JointControllerFmu):

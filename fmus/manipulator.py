@@ -1,7 +1,7 @@
 """FMU adapter: cable-driven two-link arm, paper eq. (11)-(12), or rigid joints, eq. (13).
 
 The dynamics, conventions and default parameters are those of
-:mod:`cam_cosim.models.cable_manipulator` (angles from the downward vertical, positive about
+:mod:`cam_cosim_fmus.models.cable_manipulator` (angles from the downward vertical, positive about
 body +y; ``tau_ext`` on the left-hand side of eq. 11, so it opposes positive motion). The FMU
 integrates with fixed-step RK4, ``ceil(h / h_max)`` internal steps per communication step
 ``h``; the motor torques are held over the step and saturated at ``u_max``.
@@ -18,7 +18,7 @@ motor inertia and damping reflected onto the links, ``Ks`` and ``Kd`` unused) an
 angles equal the link angles; the interface is the same. All parameters are ``fixed``: they
 are read at the end of initialization.
 
-Coupled to a quadrotor (``coupled = 1``, :mod:`cam_cosim.models.arm_base`): the inputs
+Coupled to a quadrotor (``coupled = 1``, :mod:`cam_cosim_fmus.models.arm_base`): the inputs
 ``base_*`` carry the quadrotor's motion -- the inertial acceleration of its centre of mass,
 its attitude (ZYX Euler angles), body rates and body angular acceleration -- and the arm,
 mounted at ``(mount_x, mount_y, mount_z)`` in body coordinates from that centre of mass,
@@ -32,10 +32,10 @@ import math
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models.integrators import MAX_SUBSTEPS
-from cam_cosim.models import arm_base
-from cam_cosim.models import cable_manipulator as arm
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models import arm_base
+from cam_cosim_fmus.models import cable_manipulator as arm
+from cam_cosim_fmus.models.integrators import MAX_SUBSTEPS
 
 # name, unit, description, min, max
 _PARAMETERS = (

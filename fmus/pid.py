@@ -1,4 +1,4 @@
-"""FMU adapter "pid": joint PID controller (math in :mod:`cam_cosim.models.pid`).
+"""FMU adapter "pid": joint PID controller (math in :mod:`cam_cosim_fmus.models.pid`).
 
 Shared controller interface: inputs ``q_ref``, ``dq_ref``, ``ddq_ref``, ``q``, ``dq``; output
 ``tau``. ``do_step(t_k, h)`` computes ``tau`` for the interval ``[t_k, t_k + h)`` from the
@@ -9,8 +9,8 @@ sample time; coefficients are recomputed only when ``h`` or a parameter changes.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import JointControllerFmu
-from cam_cosim.models.pid import pid_coefficients, pid_step
+from cam_cosim_fmus.fmu_base import JointControllerFmu
+from cam_cosim_fmus.models.pid import pid_coefficients, pid_step
 
 
 class CamPid(JointControllerFmu):

@@ -1,6 +1,6 @@
 """FMU adapter: 6-DOF quadrotor plant with the X rotor mixer of paper eq. (8).
 
-Dynamics, frames and defaults are those of :mod:`cam_cosim.models.quadrotor` (inertial z
+Dynamics, frames and defaults are those of :mod:`cam_cosim_fmus.models.quadrotor` (inertial z
 up; body x forward, y left, z up; ZYX Euler angles; full rigid-body Euler equations; rotor
 1 rear left, 2 rear right, 3 front right, 4 front left). Fixed-step RK4 with
 ``ceil(h / h_max)`` internal steps per communication step, inputs held, and a ground
@@ -13,9 +13,9 @@ parameters are ``fixed``.
 
 from pythonfmu import DefaultExperiment
 
-from cam_cosim.fmu_base import CamFmu
-from cam_cosim.models.integrators import MAX_SUBSTEPS
-from cam_cosim.models import quadrotor as quad
+from cam_cosim_fmus.fmu_base import CamFmu
+from cam_cosim_fmus.models import quadrotor as quad
+from cam_cosim_fmus.models.integrators import MAX_SUBSTEPS
 
 # name, unit, description, min, max
 _PARAMETERS = (

@@ -18,7 +18,7 @@ def fmu_cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def builtin_fmu(fmu_cache):
     """Return a function ``name -> Path`` giving the built FMU for a built-in name."""
-    from cam_cosim.fmu_build import ensure_built
+    from cam_cosim.fmi.fmu_build import ensure_built
 
     def get(name: str):
         return ensure_built(name, cache=fmu_cache)

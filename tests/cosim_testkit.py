@@ -1,7 +1,7 @@
 """Test doubles for the co-simulation runtime: pure-Python slaves and tiny test FMUs.
 
-:class:`MockSlave` has the interface of :class:`cam_cosim.slave.FmuSlave` (lifecycle, batched
-``get_real``/``set_real`` on :class:`~cam_cosim.slave.RealBuffer`, typed setters) and enforces
+:class:`MockSlave` has the interface of :class:`cam_cosim.fmi.slave.FmuSlave` (lifecycle, batched
+``get_real``/``set_real`` on :class:`~cam_cosim.fmi.slave.RealBuffer`, typed setters) and enforces
 the FMI 2.0 rules the master must respect (what may be set in which state, stepping only after
 initialization), so the algorithms and the execution are tested without FMUs. Like a
 PythonFMU FMU, its ``reset`` forgets every value set before.
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cam_cosim.errors import FmuCallError
-from cam_cosim.variables import Variable
+from cam_cosim.scenario.variables import Variable
 
 __all__ = ["MockVar", "MockSlave", "Integrator", "Constant", "Gain", "NullSlave",
            "mock_factory", "build_test_fmus", "TEST_FMU_SCRIPTS"]
@@ -312,7 +312,8 @@ class NullSlave(MockSlave):
 
 
 def mock_factory(classes: dict[str, type]):
-    """``slave_factory`` for :class:`cam_cosim.execution.Execution`: instance name -> class."""
+    """``slave_factory`` for :class:`cam_cosim.engine.execution.Execution`: instance name ->
+    class."""
 
     def make(instance):
         return classes[instance.name](instance.name)

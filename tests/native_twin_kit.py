@@ -5,7 +5,7 @@ handy at a prompt while writing a C twin::
 
     python tests/native_twin_kit.py pid 20      # 20 random cases of the pid twin
 
-Both FMUs run through cam-cosim's own importer (:class:`cam_cosim.slave.FmuSlave`), the same
+Both FMUs run through cam-cosim's own importer (:class:`cam_cosim.fmi.slave.FmuSlave`), the same
 calls in the same order; every Real variable of both is read after initialization and after
 every step, and the two records must be equal (NaN equal to NaN).
 """
@@ -23,10 +23,10 @@ from typing import Callable
 import numpy as np
 
 from cam_cosim.errors import FmuCallError
-from cam_cosim.fmu_build import ensure_built
-from cam_cosim.models.quadrotor import DEFAULT_QUADROTOR
-from cam_cosim.native_build import ensure_native
-from cam_cosim.slave import FmuSlave
+from cam_cosim.fmi.fmu_build import ensure_built
+from cam_cosim.fmi.native_build import ensure_native
+from cam_cosim.fmi.slave import FmuSlave
+from cam_cosim_fmus.models.quadrotor import DEFAULT_QUADROTOR
 
 __all__ = ["TwinCase", "PROFILES", "random_case", "extreme_case", "run_twin", "compare",
            "first_difference", "state_layout", "fuzz_native_states", "fuzz_python_states",

@@ -73,5 +73,5 @@ def test_tune_and_build(tmp_path, cli_cache):
     assert best.n_evaluations == 6 and np.isfinite(best.fun)
     assert (tmp_path / "tune" / "tuned_issa.toml").is_file()
     built, problems = cam_cosim.build_fmus(tmp_path / "fmus", validate=True)
-    assert set(built) == set(cam_cosim.fmu_build.BUILTIN_FMUS)
+    assert set(built) == set(cam_cosim.fmi.fmu_build.BUILTIN_FMUS)
     assert all(found == [] for found in problems.values())

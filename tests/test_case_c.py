@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cam_cosim
-from cam_cosim.models import flight_reference as fr
+from cam_cosim_fmus.models import flight_reference as fr
 
 pytestmark = pytest.mark.integration
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cam_cosim.cli import main
-from cam_cosim.results import read_csv
+from cam_cosim.output.results import read_csv
 
 pytestmark = pytest.mark.integration
 
@@ -125,7 +125,7 @@ def test_out_of_range_parameter_is_bad_input(tmp_path, cli_cache, capsys):
 
 FAILING_CONTROLLER = '''
 from pythonfmu import DefaultExperiment
-from cam_cosim.fmu_base import CamFmu
+from cam_cosim_fmus.fmu_base import CamFmu
 
 
 class CliTestFailingController(CamFmu):
@@ -151,7 +151,7 @@ class CliTestFailingController(CamFmu):
 
 
 def test_failing_fmu_stops_cleanly_and_keeps_results(tmp_path, cli_cache, capsys):
-    from cam_cosim.fmu_build import build_fmu
+    from cam_cosim.fmi.fmu_build import build_fmu
 
     script = tmp_path / "failing.py"
     script.write_text(FAILING_CONTROLLER)
@@ -382,7 +382,7 @@ def test_set_reaches_the_slot_whatever_fmu_a_variant_puts_there(tmp_path, cli_ca
 
 def test_a_failed_variant_is_marked_in_the_table_the_metrics_and_the_legends(
         tmp_path, cli_cache, capsys):
-    from cam_cosim.fmu_build import build_fmu
+    from cam_cosim.fmi.fmu_build import build_fmu
 
     script = tmp_path / "failing.py"
     script.write_text(FAILING_CONTROLLER)

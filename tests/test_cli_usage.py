@@ -14,7 +14,7 @@ import pytest
 
 from cam_cosim import __version__
 from cam_cosim.cli import _parser, main
-from cam_cosim.scenario import parse_scenario
+from cam_cosim.scenario.parse import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,12 +9,15 @@ import pkgutil
 import pytest
 
 import cam_cosim
-import cam_cosim.models
+import cam_cosim_fmus.models
 
+#: Every module of cam_cosim (in its layer subpackages), the FMU-side base classes and the
+#: pure models they bundle.
 MODULES = sorted(
-    [f"cam_cosim.{m.name}" for m in pkgutil.iter_modules(cam_cosim.__path__)
-     if not m.ispkg]
-    + [f"cam_cosim.models.{m.name}" for m in pkgutil.iter_modules(cam_cosim.models.__path__)])
+    [m.name for m in pkgutil.walk_packages(cam_cosim.__path__, "cam_cosim.") if not m.ispkg]
+    + ["cam_cosim_fmus.fmu_base"]
+    + [f"cam_cosim_fmus.models.{m.name}"
+       for m in pkgutil.iter_modules(cam_cosim_fmus.models.__path__)])
 
 
 @pytest.mark.parametrize("name", MODULES)

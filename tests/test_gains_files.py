@@ -1,7 +1,7 @@
 """The shipped gains files say where they come from, and run at the step they were made at.
 
 Every parameters file under ``scenarios/gains/`` carries a ``[tuning-provenance]`` table
-(:data:`cam_cosim.toml_writer.PROVENANCE_TABLE`): ``method = "tuned"`` (written by
+(:data:`cam_cosim.scenario.toml_writer.PROVENANCE_TABLE`): ``method = "tuned"`` (written by
 ``cam-cosim tune``: the scenario, the control step, the seed and the budget), ``"hand"``
 (chosen by hand, at a step) or ``"paper"`` (the paper's Table 2, which states no step). A
 tuned or hand-set file is used only where its controllers step at the step it was made at:
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from cam_cosim.toml_writer import PROVENANCE_TABLE
+from cam_cosim.scenario.toml_writer import PROVENANCE_TABLE
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 GAINS = sorted((SCENARIOS / "gains").rglob("*.toml"))

@@ -257,7 +257,7 @@ def _ssp(path: Path, members):
 def test_archives_are_checked_from_their_central_directory(tmp_path, capsys):
     import warnings
 
-    from cam_cosim.fmu_files import check_archive, extract_fmu
+    from cam_cosim.fmi.fmu_files import check_archive, extract_fmu
     from cam_cosim.errors import FmuFileError
 
     # 64 MiB of zeros compress about 1000 to 1: refused before anything is extracted
@@ -282,8 +282,8 @@ def test_archives_are_checked_from_their_central_directory(tmp_path, capsys):
 
 
 def test_an_ssp_import_extracts_only_what_its_ssd_names(tmp_path):
-    from cam_cosim.fmu_files import extract_fmu
-    from cam_cosim.ssp import _package_members, read_ssp_document
+    from cam_cosim.fmi.fmu_files import extract_fmu
+    from cam_cosim.scenario.ssp import _package_members, read_ssp_document
 
     ssd = ('<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
            'SystemStructureDescription" name="s" version="1.0"><ssd:System name="s">'
@@ -418,7 +418,7 @@ def test_a_results_file_is_whole_or_absent_when_the_disk_fills(tmp_path):
     import numpy as np
 
     from cam_cosim.errors import SimulationError
-    from cam_cosim.results import write_csv
+    from cam_cosim.output.results import write_csv
 
     data = np.zeros(20_000, dtype=[("time", float), ("x", float)])
     data["x"] = np.pi
@@ -469,7 +469,7 @@ def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
 
 def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_path):
     from cam_cosim.errors import UsageError
-    from cam_cosim.results import clear_previous_run
+    from cam_cosim.output.results import clear_previous_run
     from cam_cosim.safe_io import folder_lock
 
     with folder_lock(tmp_path):
@@ -516,7 +516,7 @@ def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
 
 def _run_folder(folder: Path, variants=None) -> Path:
     """A minimal results folder of ``run``: metrics.json and one real PNG figure."""
-    from cam_cosim.plots import new_figure, save_figure
+    from cam_cosim.output.plots import new_figure, save_figure
 
     (folder / "plots").mkdir(parents=True, exist_ok=True)
     doc = {"scenario": "s", "window_s": [0.0, 1.0], "unit": "deg",
@@ -705,7 +705,7 @@ def test_a_setting_over_the_substep_limit_is_refused_at_check_time(tmp_path, cli
 
 
 needs_cc_here = pytest.mark.skipif(
-    not __import__("cam_cosim.native_build", fromlist=["x"]).native_available(),
+    not __import__("cam_cosim.fmi.native_build", fromlist=["x"]).native_available(),
     reason="no C compiler for the native twins")
 
 
@@ -715,9 +715,9 @@ def test_both_twins_refuse_a_step_over_the_limit_from_any_host_and_from_a_state(
     import struct
 
     from cam_cosim.errors import FmuCallError
-    from cam_cosim.fmu_build import ensure_built
-    from cam_cosim.native_build import ensure_native
-    from cam_cosim.slave import FmuSlave
+    from cam_cosim.fmi.fmu_build import ensure_built
+    from cam_cosim.fmi.native_build import ensure_native
+    from cam_cosim.fmi.slave import FmuSlave
 
     said = {}
     for kind, get in (("python", ensure_built), ("native", ensure_native)):
@@ -765,8 +765,8 @@ def test_a_ctrl_c_is_answered_within_a_second_on_the_longest_native_steps(tmp_pa
     # 1e-3 s over h_max = 1.0000001e-9 s: 999999 substeps a step, the most allowed (about
     # 0.2 s a step on the native arm); the run would take hours
     import cam_cosim
-    from cam_cosim.lane import library_file
-    from cam_cosim.native_build import find_compiler
+    from cam_cosim.engine.lane import library_file
+    from cam_cosim.fmi.native_build import find_compiler
 
     path = _scenario(tmp_path, "", stop=5.0)
     cam_cosim.load_scenario(path, fmus="native")   # the twins and the lane built here,
@@ -871,8 +871,8 @@ def test_an_interrupted_parallel_run_marks_the_variants_running(tmp_path, cli_ca
 @pytest.mark.integration
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_a_corrupt_cached_library_is_removed_and_rebuilt_never_loaded(tmp_path, damage):
-    from cam_cosim.lane import library_file
-    from cam_cosim.native_build import find_compiler
+    from cam_cosim.engine.lane import library_file
+    from cam_cosim.fmi.native_build import find_compiler
 
     env = dict(os.environ, CAM_COSIM_CACHE=str(tmp_path / "cache"))
     with pytest.MonkeyPatch.context() as mp:
@@ -881,7 +881,7 @@ def test_a_corrupt_cached_library_is_removed_and_rebuilt_never_loaded(tmp_path, 
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2] if damage == "truncated" else b"\x7fELF garbage")
     # loading it as it is was a SIGBUS (truncated) or an OSError (garbage)
-    done = subprocess.run([sys.executable, "-c", "from cam_cosim.lane import lane_library; "
+    done = subprocess.run([sys.executable, "-c", "from cam_cosim.engine.lane import lane_library; "
                                                  "print(lane_library() is not None)"],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "True", done.stderr
@@ -892,7 +892,7 @@ def test_a_corrupt_cached_library_is_removed_and_rebuilt_never_loaded(tmp_path, 
 
 @pytest.mark.integration
 def test_a_corrupt_cached_fmu_is_removed_and_rebuilt(tmp_path, capsys):
-    from cam_cosim.fmu_build import ensure_built
+    from cam_cosim.fmi.fmu_build import ensure_built
 
     path = ensure_built("pid", cache=tmp_path)
     path.write_bytes(path.read_bytes()[:1000])
@@ -928,8 +928,8 @@ def test_every_write_of_a_run_fails_cleanly_when_the_disk_fills(tmp_path, monkey
 
     from cam_cosim import safe_io
     from cam_cosim.errors import SimulationError
-    from cam_cosim.results import VariantOutcome, write_results
-    from cam_cosim.system import ErrorSignal, Instance, Metrics, Simulation, System
+    from cam_cosim.output.results import VariantOutcome, write_results
+    from cam_cosim.scenario.system import ErrorSignal, Instance, Metrics, Simulation, System
 
     system = System(simulation=Simulation(0.0, 0.2, 0.1), name="demo",
                     instances={"a": Instance("a", "x")},
@@ -939,7 +939,7 @@ def test_every_write_of_a_run_fails_cleanly_when_the_disk_fills(tmp_path, monkey
     data["a.r"] = 1.0
 
     def outcome():
-        from cam_cosim.metrics import compute_metrics
+        from cam_cosim.output.metrics import compute_metrics
         return VariantOutcome("base", "base", data, True, None, 0.1,
                               compute_metrics(data, system.metrics))
 

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import cam_cosim
-from cam_cosim import native_build
-from cam_cosim.fmu_catalog import parse_builtin
+from cam_cosim.fmi import native_build
+from cam_cosim.fmi.fmu_catalog import parse_builtin
 
 pytestmark = [
     pytest.mark.integration,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from cam_cosim.scenario import load_scenario
+from cam_cosim.scenario.load import load_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -26,9 +26,9 @@ def test_the_paper_setting_study_runs_a_point_and_scores_it_against_the_paper(cl
     """scenarios/paper_setting_study.toml: one point of the study, on the native FMUs where
     there is a compiler (its runs are what the study is), shortened."""
     import cam_cosim
-    from cam_cosim.metrics import compute_metrics
-    from cam_cosim.native_build import native_available
-    from cam_cosim.sweeps import sweep_points
+    from cam_cosim.output.metrics import compute_metrics
+    from cam_cosim.fmi.native_build import native_available
+    from cam_cosim.tuning.sweeps import sweep_points
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / "paper_setting_study.toml"
     scenario = cam_cosim.load_scenario(path, fmus="native" if native_available() else None)
@@ -61,7 +61,7 @@ def _value(resolved, qualified):
 # eq. (20), M_bar the joint-side inertia, a 0.1 ms control step. A change is deliberate.
 @pytest.mark.parametrize("case", ["case_a", "case_b", "case_c"])
 def test_the_shipped_cases_run_the_paper_profile(case, cli_cache):
-    from cam_cosim.models.cable_manipulator import ArmParameters
+    from cam_cosim_fmus.models.cable_manipulator import ArmParameters
 
     folder = SCENARIOS[0].parent
     scenario = load_scenario(folder / f"{case}.toml", tuning=None)

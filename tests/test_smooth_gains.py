@@ -7,7 +7,7 @@ For every variant of a shipped case whose controllers take a tuned gains file
   metrics window) of at most 0.1 N.m, at most 1 % of the window at the torque limit;
 * a Case C (the cycloid under noise): a ripple of at most 1.5 N.m (the noise alone brings
   0.5 N.m), at most 5 % of the window at the limit;
-* and no limit cycle flagged (:func:`cam_cosim.metrics.limit_cycle`).
+* and no limit cycle flagged (:func:`cam_cosim.output.metrics.limit_cycle`).
 
 Table 2's gains are exempt: on our arm they limit-cycle, and the flag must say so.
 """
@@ -20,9 +20,9 @@ from pathlib import Path
 import pytest
 
 import cam_cosim
-from cam_cosim import native_build
-from cam_cosim.metrics import limit_cycle_note
-from cam_cosim.toml_writer import PROVENANCE_TABLE
+from cam_cosim.fmi import native_build
+from cam_cosim.output.metrics import limit_cycle_note
+from cam_cosim.scenario.toml_writer import PROVENANCE_TABLE
 
 pytestmark = [
     pytest.mark.integration,

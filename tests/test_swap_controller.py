@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cam_cosim.execution import Execution
-from cam_cosim.scenario import load_scenario
+from cam_cosim.engine.execution import Execution
+from cam_cosim.scenario.load import load_scenario
 
 pytestmark = pytest.mark.integration
 

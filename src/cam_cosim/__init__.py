@@ -17,20 +17,12 @@ Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` fo
 :class:`SimulationError` for a failed run.
 """
 
-from importlib import metadata as _metadata
-
-# Before the imports: modules that record the version (tuning provenance, reports) import
-# it. The version pyproject.toml gives, as installed.
-try:
-    __version__ = _metadata.version("cam-cosim")
-except _metadata.PackageNotFoundError:   # pragma: no cover - a source tree not installed
-    __version__ = "0+unknown"
-
 from .api import (RunReport, Scenario, SweepReport, TuneReport, VariantOutcome, animate,
                   build_fmus, export_container, export_ssp, load_scenario, run, run_scenario,
                   sweep, tune)
 from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
                      SimulationError, UsageError)
+from .version import __version__
 
 __all__ = [
     "load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate", "export_ssp",

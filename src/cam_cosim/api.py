@@ -27,30 +27,42 @@ raise (its outcome is marked, with the rows recorded up to the fault).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 from fmpy.validation import validate_fmu
 
-from .animation import animate
-from .container import ContainerExport, export_container
-from .errors import Interrupted
-from .execution import Execution
-from .fmu_build import build_all
-from .resolve import Scenario
-from .results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
-                      prepare_out_dir, run_outcome, write_results)
-from .runner import run_variants
-from .safe_io import folder_lock
-from .scenario import load_scenario
-from .ssp import export_ssp
-from .sweeps import SweepReport, run_sweep as sweep
-from .tuning import TuneReport, tune
+from .engine.container import ContainerExport, container_info, export_container
+from .engine.execution import Execution
+from .engine.runner import run_variants
+from .errors import Interrupted, Problem, UsageError
+from .fmi.fmu_build import BUILTIN_FMUS, AnnouncedBuilds, build_all, ensure_built
+from .fmi.fmu_catalog import FMU_SETS, in_set, parse_builtin
+from .fmi.fmu_files import model_description
+from .fmi.hosting import host_environment
+from .fmi.native_interface import fmu_set_of
+from .output.animation import animate
+from .output.report import write_report
+from .output.results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
+                             prepare_out_dir, run_outcome, write_results)
+from .safe_io import export_target_problem, folder_lock
+from .scenario.load import load_scenario
+from .scenario.parse import override_values
+from .scenario.resolve import Scenario
+from .scenario.ssp import export_ssp
+from .scenario.system import OPTIMIZERS, TuneSpec
+from .text import did_you_mean
+from .tuning.sweeps import SweepReport, read_sweep_settings, run_sweep as sweep
+from .tuning.tuning import TuneReport, tune
+from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
 __all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
-           "export_ssp", "export_container",
-           "Scenario", "ContainerExport", "SweepReport",
-           "VariantOutcome", "RunReport", "TuneReport"]
+           "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
+           "tuning_arguments", "sweep_arguments", "check_export_target", "default_out_dir",
+           "AnnouncedBuilds", "Scenario", "ContainerExport", "SweepReport", "FmuInfo",
+           "TuningArguments", "VariantOutcome", "RunReport", "TuneReport",
+           "FMU_SETS", "OPTIMIZERS", "TuneSpec"]
 
 
 def run(scenario: Scenario, variant: str | None = None, *,
@@ -110,7 +122,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
         variant; 1, the default here: one after the other in this process). The files and
         numbers are the same whatever the number (only wall times differ).
     progress : bool
-        Progress bars on a terminal (:mod:`cam_cosim.runner`).
+        Progress bars on a terminal (:mod:`cam_cosim.engine.runner`).
 
     Returns
     -------
@@ -133,7 +145,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
 
 
 def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
-               fmus: str = "pythonfmu") -> tuple[dict[str, Path], dict[str, list[str]]]:
+               fmus: str = "pythonfmu", build: Callable[[str], Path] = ensure_built
+               ) -> tuple[dict[str, Path], dict[str, list[str]]]:
     """Build (or take from the cache) every built-in FMU of a set.
 
     Parameters
@@ -145,6 +158,8 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
         Run :func:`fmpy.validation.validate_fmu` on each.
     fmus : str
         ``"pythonfmu"`` (default) or ``"native"`` (the C twins; needs a C compiler).
+    build : callable
+        ``build(name) -> Path`` (default: build quietly; :class:`AnnouncedBuilds` says so).
 
     Returns
     -------
@@ -156,7 +171,193 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
     """
     if out_dir is not None:
         prepare_out_dir(out_dir)
-    built = build_all(out_dir, fmus)
+    built = build_all(out_dir, fmus, build)
     problems = {name: list(validate_fmu(str(path))) for name, path in built.items()} \
         if validate else {}
     return built, problems
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    """What ``cam-cosim info`` shows of an FMU.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.fmu`` file (a built-in's in the build cache).
+    model_description
+        fmpy's model description.
+    fmu_set : str
+        ``"native"``, ``"pythonfmu"`` or ``"foreign (<tool>)"``.
+    container : dict or None
+        For a container FMU of ``export --container``, what it holds.
+    """
+
+    path: Path
+    model_description: Any
+    fmu_set: str
+    container: dict | None
+
+
+def fmu_info(fmu: str, fmus: str | None = None,
+             build: Callable[[str], Path] = ensure_built) -> FmuInfo:
+    """Describe an FMU file or a built-in FMU (built if needed).
+
+    Parameters
+    ----------
+    fmu : str
+        A ``.fmu`` path or a built-in name (``pid``, ``native:pid``).
+    fmus : str, optional
+        The set a bare built-in name means (default: ``pythonfmu``).
+    build : callable
+        ``build(name) -> Path`` for built-ins.
+
+    Raises
+    ------
+    UsageError
+        If ``fmu`` is neither a file nor a built-in name.
+    """
+    builtin = parse_builtin(fmu)
+    if builtin is not None:
+        path = Path(build(in_set(builtin[1], fmus or builtin[0])))
+    else:
+        path = Path(fmu)
+        if not path.is_file():
+            hint = did_you_mean(fmu.rpartition(":")[2], BUILTIN_FMUS)
+            raise UsageError.single("FMU", f"{fmu!r} is no file and not a built-in FMU"
+                                           f"{hint} (built-ins: {', '.join(BUILTIN_FMUS)}, "
+                                           f"also as native:NAME)")
+    md = model_description(path)
+    return FmuInfo(path, md, fmu_set_of(md), container_info(path))
+
+
+@dataclass(frozen=True)
+class TuningArguments:
+    """A tuning as asked for, with what a resumed one was started with filled in.
+
+    Attributes
+    ----------
+    scenario : str
+        The scenario file.
+    out : Path or None
+        The output folder (None: the default, once the scenario is loaded).
+    overrides : mapping or sequence
+        The ``--set`` values.
+    settings : dict
+        ``population``, ``iterations``, ``runs`` and ``seed`` (None: the scenario's).
+    algorithms : list of str or None
+    """
+
+    scenario: str
+    out: Path | None
+    overrides: Any
+    settings: dict
+    algorithms: list[str] | None
+
+
+def tuning_arguments(scenario: str | None, *, out=None, resume=None,
+                     overrides: Sequence[str] | None = None,
+                     settings: Mapping[str, int | None] | None = None,
+                     algorithms: Sequence[str] | None = None) -> TuningArguments:
+    """Check the arguments of a tuning and, for ``resume``, complete them with those the
+    tuning was started with (which the new ones must not contradict).
+
+    Parameters
+    ----------
+    scenario : str or None
+        The scenario (None with ``resume``: the one the folder tunes).
+    out, resume : path-like, optional
+        The output folder, or the folder of the tuning to continue (not both).
+    overrides : sequence of str, optional
+        ``--set`` strings; on resume they must be exactly those of the start.
+    settings : mapping, optional
+        ``population``, ``iterations``, ``runs``, ``seed`` asked for (None: not asked).
+    algorithms : sequence of str, optional
+
+    Raises
+    ------
+    UsageError
+        For a contradiction, or no scenario.
+    """
+    requested = dict(settings or {})
+    given = list(overrides) if overrides is not None else None
+    chosen = given or ()
+    algorithms = list(algorithms) if algorithms else None
+    if resume:
+        saved = read_settings(Path(resume))
+        if out is not None and Path(out).resolve() != Path(resume).resolve():
+            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
+        if scenario is not None and Path(scenario).resolve() != Path(saved["scenario"]):
+            raise UsageError.single("--resume", f"{resume} tunes {saved['scenario']}, "
+                                                f"not {Path(scenario).resolve()}")
+        scenario = saved["scenario"]
+        check_resume_settings(saved, {k: requested.get(k) for k in ("population",
+                                                                     "iterations", "seed")},
+                              key="--resume")
+        chosen = _resume_overrides(given, saved.get("overrides") or {}, resume)
+        # What was not asked for again is what the tuning was started with.
+        requested = {k: (saved.get(k) if v is None else v) for k, v in requested.items()}
+        algorithms = algorithms or saved.get("algorithms")
+        out = Path(resume)
+    if scenario is None:
+        raise UsageError([Problem("command line", "SCENARIO",
+                                  "name a scenario with a [tune] table, or --resume DIR")])
+    if resume is None and out is not None and (Path(out) / SETTINGS_FILE).exists():
+        saved = read_settings(Path(out))
+        if Path(saved.get("scenario", "")) != Path(scenario).resolve():
+            raise UsageError.single("--out", f"{out} holds a tuning of {saved.get('scenario')}; "
+                                             "use --resume DIR to continue it or another --out")
+    return TuningArguments(str(scenario), Path(out) if out is not None else None, chosen,
+                           requested, algorithms)
+
+
+def _resume_overrides(given, saved: dict, folder) -> dict:
+    """The ``--set`` values a resumed tuning runs with: those it was started with; ``--set``
+    on resume must repeat them exactly."""
+    if given is None:
+        return saved
+    if override_values(given) != saved:
+        shown = ", ".join(f"{k}={v!r}" for k, v in saved.items()) or "none"
+        raise UsageError.single("--set", f"{folder} was tuned with --set {shown}; resume it "
+                                         "without --set (or with exactly those)")
+    return saved
+
+
+def sweep_arguments(scenario: str | None, *, out=None, resume=None) -> str:
+    """The scenario a sweep runs: ``scenario``, or for ``resume`` the one the folder
+    sweeps (which ``scenario``, when given, must be).
+
+    Raises
+    ------
+    UsageError
+        For a contradiction, or no scenario.
+    """
+    if resume:
+        saved = read_sweep_settings(Path(resume))
+        if out is not None and Path(out).resolve() != Path(resume).resolve():
+            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
+        if scenario is not None and Path(scenario).resolve() != Path(saved["scenario"]):
+            raise UsageError.single("--resume", f"{resume} sweeps {saved['scenario']}, "
+                                                f"not {Path(scenario).resolve()}")
+        scenario = saved["scenario"]
+    if scenario is None:
+        raise UsageError([Problem("command line", "SCENARIO",
+                                  "name a scenario with a [sweep] table, or --resume DIR")])
+    return str(scenario)
+
+
+def check_export_target(out, container: bool) -> None:
+    """Refuse, before anything is loaded, an export target that cannot be written: a file
+    ending in ``.ssp`` (``.fmu`` with ``container``) in an existing folder.
+
+    Raises
+    ------
+    UsageError
+    """
+    suffix, other = (".fmu", ".ssp") if container else (".ssp", ".fmu")
+    problem = export_target_problem(out, suffix)
+    if problem is not None:
+        hint = "" if Path(out).suffix.lower() != other else \
+            " (--container writes one FMU)" if container else \
+            " (or give --container to write one FMU)"
+        raise UsageError.single("--out", problem + hint)

@@ -14,25 +14,11 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 from typing import Sequence
 
-from . import __version__, api, interrupts
-from .container import container_info
-from .errors import CamCosimError, InputError, Problem, UsageError
-from .fmu_build import BUILTIN_FMUS, cached_fmu, ensure_built
-from .fmu_catalog import FMU_SETS, cache_dir, in_set, parse_builtin
-from .fmu_files import model_description
-from .native_interface import fmu_set_of
-from .hosting import host_environment
-from .native_build import NoCompilerError
-from .report import write_report
-from .safe_io import export_target_problem
-from .results import default_out_dir
-from .system import OPTIMIZERS, TuneSpec
-from .scenario import load_scenario, override_values
-from .text import did_you_mean
-from .tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
+from . import api, interrupts
+from .errors import CamCosimError, InputError, UsageError
+from .version import __version__
 
 __all__ = ["main"]
 
@@ -44,46 +30,12 @@ def _warn(problems) -> None:
         print(f"warning: {w}", file=sys.stderr)
 
 
-#: About how long one built-in FMU takes to build, by set (s; measured on a 2-core
-#: machine under load: the nine native twins in 26 s, the nine pythonfmu FMUs in 4 s).
-BUILD_SECONDS = {"native": 3.0, "pythonfmu": 0.5}
-
-
-class _Builds:
-    """``build(name) -> Path`` for the scenario loader that says, once per FMU set, before
-    the first FMU that is not in the cache is built, that FMUs are being built."""
-
-    def __init__(self):
-        self.said: set[str] = set()
-
-    def announce(self, names) -> None:
-        """Say that the FMUs among ``names`` that are not cached are about to be built."""
-        todo: dict[str, int] = {}
-        for name in names:
-            builtin = parse_builtin(name)
-            try:
-                if builtin is not None and cached_fmu(name) is None:
-                    todo[builtin[0]] = todo.get(builtin[0], 0) + 1
-            except (NoCompilerError, OSError):
-                continue   # building says what is wrong
-        for fmu_set, n in todo.items():
-            if fmu_set not in self.said:
-                self.said.add(fmu_set)
-                each = BUILD_SECONDS.get(fmu_set, 1.0)
-                print(f"building the {fmu_set} FMUs (once: they are kept in {cache_dir()}; "
-                      f"about {each:g} s each)…", file=sys.stderr, flush=True)
-
-    def __call__(self, name: str):
-        self.announce([name])
-        return ensure_built(name)
-
-
 def _cmd_run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError.single("--workers", f"expected an integer >= 1, got {args.workers}")
-    scenario = load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
-                             variants=args.variant, strict=args.strict, fmus=args.fmus,
-                             build=args.build)
+    scenario = api.load_scenario(args.scenario, overrides=args.set or (), stop=args.stop,
+                                 variants=args.variant, strict=args.strict, fmus=args.fmus,
+                                 build=args.build)
     _warn(scenario.warnings)
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
@@ -93,8 +45,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    scenario = load_scenario(args.scenario, strict=args.strict, tuning=None, fmus=args.fmus,
-                             build=args.build)
+    scenario = api.load_scenario(args.scenario, strict=args.strict, tuning=None,
+                                 fmus=args.fmus, build=args.build)
     _warn(scenario.warnings)
     system = scenario.system
     tune = ", [tune] table" if scenario.tuning is not None else ""
@@ -105,8 +57,8 @@ def _cmd_check(args) -> int:
 
 def _cmd_build(args) -> int:
     fmu_set = "native" if args.native else "pythonfmu"
-    args.build.announce(in_set(n, fmu_set) for n in BUILTIN_FMUS)
-    built, problems = api.build_fmus(args.out, validate=args.validate, fmus=fmu_set)
+    built, problems = api.build_fmus(args.out, validate=args.validate, fmus=fmu_set,
+                                     build=args.build)
     for name, path in built.items():
         print(f"{name:18s} {path}")
     if args.validate:
@@ -120,21 +72,11 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    builtin = parse_builtin(args.fmu)
-    if builtin is not None:
-        path = args.build(in_set(builtin[1], args.fmus or builtin[0]))
-    else:
-        path = Path(args.fmu)
-        if not path.is_file():
-            hint = did_you_mean(args.fmu.rpartition(":")[2], BUILTIN_FMUS)
-            raise UsageError.single("FMU", f"{args.fmu!r} is no file and not a built-in FMU"
-                                           f"{hint} (built-ins: {', '.join(BUILTIN_FMUS)}, "
-                                           f"also as native:NAME)")
-    md = model_description(path)
+    info = api.fmu_info(args.fmu, args.fmus, build=args.build)
+    path, md, held = info.path, info.model_description, info.container
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {path})")
-    held = container_info(path)
     if held is None:
-        print(f"  set: {fmu_set_of(md)}")
+        print(f"  set: {info.fmu_set}")
     else:
         print(f"  container of scenario {held.get('scenario')} ({held.get('source')}), variant "
               f"{held.get('variant')}; FMU Manipulation Toolbox {held.get('toolbox')}, "
@@ -161,83 +103,36 @@ def _cmd_info(args) -> int:
     return EXIT_OK
 
 
-def _resume_overrides(given, saved: dict, folder: str):
-    """The ``--set`` values a resumed tuning runs with: those it was started with; ``--set``
-    on resume must repeat them exactly."""
-    if given is None:
-        return saved
-    parsed = override_values(given)
-    if parsed != saved:
-        shown = ", ".join(f"{k}={v!r}" for k, v in saved.items()) or "none"
-        raise UsageError.single("--set", f"{folder} was tuned with --set {shown}; resume it "
-                                         "without --set (or with exactly those)")
-    return saved
-
-
 def _cmd_tune(args) -> int:
     algorithms = None
     if args.compare is not None:
         algorithms = [a.strip().lower() for a in args.compare.split(",") if a.strip()]
         if not algorithms:
             raise UsageError.single("--compare", "expected a comma-separated list of "
-                                                 + ", ".join(OPTIMIZERS))
+                                                 + ", ".join(api.OPTIMIZERS))
     elif args.algorithm:
         algorithms = [args.algorithm]
-    scenario_path = args.scenario
-    overrides = args.set or ()
-    requested = {"population": args.population, "iterations": args.iterations,
-                 "runs": args.runs, "seed": args.seed}
-    if args.resume:
-        saved = read_settings(Path(args.resume))
-        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
-            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
-        if scenario_path is not None and Path(scenario_path).resolve() != Path(saved["scenario"]):
-            raise UsageError.single("--resume", f"{args.resume} tunes {saved['scenario']}, "
-                                                f"not {Path(scenario_path).resolve()}")
-        scenario_path = saved["scenario"]
-        check_resume_settings(saved, {k: requested[k] for k in ("population", "iterations",
-                                                                "seed")}, key="--resume")
-        overrides = _resume_overrides(args.set, saved.get("overrides") or {}, args.resume)
-        # What was not asked for again is what the tuning was started with.
-        requested = {k: (saved.get(k) if v is None else v) for k, v in requested.items()}
-        algorithms = algorithms or saved.get("algorithms")
-    if scenario_path is None:
-        raise UsageError([Problem("command line", "SCENARIO",
-                                  "name a scenario with a [tune] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, overrides=overrides, run=False, tuning=True,
-                             fmus=args.fmus, build=args.build)
-    out = args.resume or args.out or default_out_dir(scenario.name, prefix="tune_")
-    if args.resume is None and args.out is not None and (Path(out) / SETTINGS_FILE).exists():
-        saved = read_settings(Path(out))
-        if Path(saved.get("scenario", "")) != Path(scenario_path).resolve():
-            raise UsageError.single("--out", f"{out} holds a tuning of {saved.get('scenario')}; "
-                                             "use --resume DIR to continue it or another --out")
-    api.tune(scenario, out, algorithms, workers=args.workers, scheduler=args.scheduler,
-             cutoffs=not args.no_cutoff, progress=not args.no_progress, **requested)
+    asked = api.tuning_arguments(
+        args.scenario, out=args.out, resume=args.resume, overrides=args.set,
+        settings={"population": args.population, "iterations": args.iterations,
+                  "runs": args.runs, "seed": args.seed},
+        algorithms=algorithms)
+    scenario = api.load_scenario(asked.scenario, overrides=asked.overrides, run=False,
+                                 tuning=True, fmus=args.fmus, build=args.build)
+    out = asked.out or api.default_out_dir(scenario.name, prefix="tune_")
+    api.tune(scenario, out, asked.algorithms, workers=args.workers, scheduler=args.scheduler,
+             cutoffs=not args.no_cutoff, progress=not args.no_progress, **asked.settings)
     return EXIT_OK
 
 
 def _cmd_sweep(args) -> int:
-    scenario_path = args.scenario
-    if args.resume:
-        from .sweeps import read_sweep_settings
-
-        saved = read_sweep_settings(Path(args.resume))
-        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
-            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
-        if scenario_path is not None and Path(scenario_path).resolve() != Path(saved["scenario"]):
-            raise UsageError.single("--resume", f"{args.resume} sweeps {saved['scenario']}, "
-                                                f"not {Path(scenario_path).resolve()}")
-        scenario_path = saved["scenario"]
-    if scenario_path is None:
-        raise UsageError([Problem("command line", "SCENARIO",
-                                  "name a scenario with a [sweep] table, or --resume DIR")])
-    scenario = load_scenario(scenario_path, stop=args.stop, variants=args.variant,
-                             fmus=args.fmus, build=args.build)
+    scenario_path = api.sweep_arguments(args.scenario, out=args.out, resume=args.resume)
+    scenario = api.load_scenario(scenario_path, stop=args.stop, variants=args.variant,
+                                 fmus=args.fmus, build=args.build)
     _warn(scenario.warnings)
     if scenario.system.sweep is None:
         raise UsageError.single("SCENARIO", f"{scenario_path} has no [sweep] table")
-    out = args.resume or args.out or default_out_dir(scenario.name, prefix="sweep_")
+    out = args.resume or args.out or api.default_out_dir(scenario.name, prefix="sweep_")
     report = api.sweep(scenario, out, workers=args.workers, scheduler=args.scheduler,
                        resume=args.resume is not None, progress=not args.no_progress,
                        plots=not args.no_plots, variants=args.variant,
@@ -252,17 +147,11 @@ def _cmd_animate(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    suffix, other = (".fmu", ".ssp") if args.container else (".ssp", ".fmu")
-    problem = export_target_problem(args.out, suffix)
-    if problem is not None:   # before the scenario is loaded
-        hint = "" if Path(args.out).suffix.lower() != other else \
-            " (--container writes one FMU)" if args.container else \
-            " (or give --container to write one FMU)"
-        raise UsageError.single("--out", problem + hint)
-    scenario = load_scenario(args.scenario, overrides=args.set or (),
-                             variants=[args.variant] if args.variant else None,
-                             strict=args.strict, tuning=False, fmus=args.fmus,
-                             build=args.build)
+    api.check_export_target(args.out, args.container)   # before the scenario is loaded
+    scenario = api.load_scenario(args.scenario, overrides=args.set or (),
+                                 variants=[args.variant] if args.variant else None,
+                                 strict=args.strict, tuning=False, fmus=args.fmus,
+                                 build=args.build)
     _warn(scenario.warnings)
     if args.variant is None and len(scenario.variants) > 1:
         raise UsageError.single("--variant", "the scenario has several variants ("
@@ -289,13 +178,13 @@ def _cmd_export(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    path = write_report(args.results)
+    path = api.write_report(args.results)
     print(path)
     return EXIT_OK
 
 
 def _cmd_host_env(args) -> int:
-    for key, value in host_environment().items():
+    for key, value in api.host_environment().items():
         print(f"export {key}={shlex.quote(value)}" if args.shell else f"{key}={value}")
     return EXIT_OK
 
@@ -306,7 +195,7 @@ def _fmus_option(p: argparse.ArgumentParser, scenario: bool = True) -> None:
             "[simulation] fmus (default: that, else pythonfmu)" if scenario else
             "the set a bare built-in name means: pythonfmu or native (default: pythonfmu; "
             "native:NAME names a twin whatever this says)")
-    p.add_argument("--fmus", choices=FMU_SETS, default=None, help=what)
+    p.add_argument("--fmus", choices=api.FMU_SETS, default=None, help=what)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -372,26 +261,26 @@ def _parser() -> argparse.ArgumentParser:
                        description="Tune the parameters named in the scenario's [tune] table.")
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [tune] table (not needed with --resume)")
-    p.add_argument("--algorithm", choices=OPTIMIZERS, default=None,
+    p.add_argument("--algorithm", choices=api.OPTIMIZERS, default=None,
                    help="the optimizer (default: the scenario's [tune] algorithm, else "
-                        f"{TuneSpec.algorithm})")
+                        f"{api.TuneSpec.algorithm})")
     p.add_argument("--compare", metavar="ALGS",
                    help="comma-separated algorithms run on the same seeds, e.g. "
-                        "issa,ssa,abc (one of " + ", ".join(OPTIMIZERS) + "; all on the "
+                        "issa,ssa,abc (one of " + ", ".join(api.OPTIMIZERS) + "; all on the "
                         "budget N (T + 1) but abc_cycles, which runs T ABC cycles; "
                         "default: --algorithm alone)")
     p.add_argument("--population", type=int, default=None, metavar="N",
                    help="population size N (default: the scenario's [tune] population, "
-                        f"else {TuneSpec.population})")
+                        f"else {api.TuneSpec.population})")
     p.add_argument("--iterations", type=int, default=None, metavar="T",
                    help="iterations T of each run (default: the scenario's [tune] "
-                        f"iterations, else {TuneSpec.iterations})")
+                        f"iterations, else {api.TuneSpec.iterations})")
     p.add_argument("--runs", type=int, default=None,
                    help="independent runs, run k on seed + k (default: the scenario's "
-                        f"[tune] runs, else {TuneSpec.runs})")
+                        f"[tune] runs, else {api.TuneSpec.runs})")
     p.add_argument("--seed", type=int, default=None,
                    help="base seed (default: the scenario's [tune] seed, else "
-                        f"{TuneSpec.seed})")
+                        f"{api.TuneSpec.seed})")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -509,7 +398,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
-    args.build = _Builds()   # says once per command that FMUs are being built
+    # Says once per command and FMU set that FMUs are being built (they take seconds).
+    args.build = api.AnnouncedBuilds(lambda line: print(line, file=sys.stderr, flush=True))
     try:
         with interrupts.handling():
             return args.func(args)

@@ -243,8 +243,8 @@ class Interrupted(KeyboardInterrupt):
     signum : int
         The signal number.
     result : object or None
-        Set by :meth:`cam_cosim.execution.Execution.run`: the rows recorded before the
-        interrupt (a :class:`~cam_cosim.execution.RunResult`).
+        Set by :meth:`cam_cosim.engine.execution.Execution.run`: the rows recorded before the
+        interrupt (a :class:`~cam_cosim.engine.execution.RunResult`).
     """
 
     def __init__(self, signum: int = 2):

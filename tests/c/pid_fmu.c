@@ -2,7 +2,7 @@
  *
  * The test suite builds it (tests/test_foreign_fmus.py) against the FMI 2.0 headers that
  * fmpy ships and drops it into Case B's controller slots through the scenario alone. It is
- * the same law and discretisation as cam_cosim.models.pid (see that module's docstring):
+ * the same law and discretisation as cam_cosim_fmus.models.pid (see that module's docstring):
  *
  *     w_k   = tf/(tf+h) w_{k-1} + (q_k - q_{k-1})/(tf+h)      (w_0 = 0)
  *     u_k   = kp e_k + I_k + kd (dq_ref_k - rate_k) + kff ddq_ref_k,  e = q_ref - q

@@ -3,7 +3,7 @@
 Run: ``python docs/data/cable_modes/cable_modes.py`` (prints the table of docs/models.md).
 
 Coordinates (q1, q2, qm1, qm2); mass and stiffness (cables plus the gravity gradient) from
-:func:`cam_cosim.models.cable_manipulator.linearized_matrices`; damping: the cables' ``Kd``
+:func:`cam_cosim_fmus.models.cable_manipulator.linearized_matrices`; damping: the cables' ``Kd``
 between link and motor, the gearheads' ``D`` on the motors. The motors are free (the motor
 torques held at the equilibrium's ``u = G(q)``). The two pendulum modes (below 4 rad/s,
 unstable past the horizontal) are the controller's to set; the cable modes, 30 to 150 times
@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from cam_cosim.models.cable_manipulator import DEFAULT_ARM, linearized_matrices
+from cam_cosim_fmus.models.cable_manipulator import DEFAULT_ARM, linearized_matrices
 
 HOLDS = {"q = 0 (hanging, every start)": (0.0, 0.0),
          "Case A hold (60, -60 deg)": (60.0, -60.0),

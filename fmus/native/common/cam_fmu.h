@@ -1,17 +1,17 @@
 /* The shared FMI 2.0 co-simulation layer of cam-cosim's native FMUs (the C twins).
  *
- * This is the C side of src/cam_cosim/fmu_base.py (CamFmu): one skeleton, fmi2_skeleton.c,
+ * This is the C side of fmus/fmu_base.py (CamFmu): one skeleton, fmi2_skeleton.c,
  * implements every FMI function once (the state machine, get/set by value reference, FMU
  * state save/restore/serialize, error reporting), and each model file <name>.c holds only
  * what its pythonfmu adapter in fmus/<name>.py holds: what __init__ computes beyond the
  * declarations, exit_initialization_mode, do_step, setup_experiment and on_state_restored.
  *
  * The variables are not declared here: cam_variables.h is generated at build time from the
- * pythonfmu adapter's own declarations (src/cam_cosim/native_interface.py), with
+ * pythonfmu adapter's own declarations (src/cam_cosim/fmi/native_interface.py), with
  *   - CamVariables: a struct with one field per FMU variable, named as in Python, so that
  *     the model reads c->v.kp where the adapter reads self.kp;
  *   - CAM_VARIABLES[]: value reference, name, type, causality, variability, start, min, max;
- *   - PY_<module>_<NAME>: every numeric module constant of cam_cosim.models and fmu_base,
+ *   - PY_<module>_<NAME>: every numeric module constant of cam_cosim_fmus.models and fmu_base,
  *     as an exact hex-float literal, so that no constant is kept twice.
  */
 #ifndef CAM_FMU_H

@@ -1,6 +1,6 @@
 /* The FMI 2.0 co-simulation layer every native cam-cosim FMU links (see cam_fmu.h).
  *
- * It mirrors what pythonfmu and src/cam_cosim/fmu_base.py (CamFmu) do for the Python FMUs:
+ * It mirrors what pythonfmu and fmus/fmu_base.py (CamFmu) do for the Python FMUs:
  * variables are read and written by value reference through the generated table
  * CAM_VARIABLES; parameters may be set in any phase (a tunable parameter between steps, a
  * fixed one before exitInitializationMode, where the model reads it); an unknown value

@@ -1,0 +1,586 @@
+"""PNG plots of co-simulation results, in the manner of the paper's Figs. 7-21.
+
+For every error signal of ``[metrics]`` (one per joint) the figures are: the measured angle
+of every variant overlaid on the reference, the tracking error ``e = reference - measured``
+over the whole run and, where the start transient would squash it, within its window; and
+for every torque signal, the control torque of every variant. Angles and errors are drawn
+in the error's unit (``rad``, ``deg`` or ``m``); torques in N·m; time in s. ``[plots]`` adds
+groups of signals (one panel each, like the paper's attitude and position responses, Figs.
+14-15) and a 3D trajectory (Fig. 13). A variant's legend label is what the caller gives (a
+failed run's label says so). Only reading: nothing here changes results.
+
+What a reader needs, figure by figure: PNGs :data:`FIGURE_WIDTH` inches wide at
+:data:`PNG_DPI` (1400 px, sharp when enlarged), one legend per figure above its axes in
+columns, small multiples for traces that chatter or would hide the others
+(:func:`panel_layout`), identical traces drawn once, and no figure of a signal that is zero
+in every variant (:data:`OMITTED_FILE` lists what was left out and why).
+
+Figures are made with :class:`matplotlib.figure.Figure` directly, not pyplot: no GUI backend
+is touched, so plotting works headless, in threads, and in a notebook without changing its
+backend.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+
+from ..safe_io import atomic_writer, make_folder
+from ..scenario.system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
+from .metrics import RIPPLE_CUTOFF_HZ
+
+__all__ = ["plot_results", "save_figure", "result_figures", "new_figure",
+           "variant_colors", "run_figure_names", "spread",
+           "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
+           "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
+
+#: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
+#: twice what the report shows in one column, so that an enlarged figure stays sharp.
+FIGURE_WIDTH = 7.0
+PNG_DPI = 200
+
+
+def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
+    """A figure and its axes, independent of pyplot (no GUI backend, safe in threads),
+    laid out by matplotlib's constrained layout.
+
+    Parameters
+    ----------
+    width, height : float
+        Size in inches (:data:`PNG_DPI` dots per inch).
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, matplotlib.axes.Axes)
+    """
+    fig = Figure(figsize=(width, height), dpi=PNG_DPI, layout="constrained")
+    return fig, fig.add_subplot()
+
+
+def _column(data: np.ndarray, name: str) -> np.ndarray | None:
+    return data[name] if name in (data.dtype.names or ()) else None
+
+
+#: Traces whose sizes differ by more than this factor: the small one gets a panel of its own.
+SPREAD_FOR_PANELS = 10.0
+#: A trace whose ripple (RMS above :data:`~cam_cosim.output.metrics.RIPPLE_CUTOFF_HZ`, over the
+#: metrics window) is more than this fraction of the figure's range chatters: overlaid,
+#: its band would hide the traces under it, so it gets a panel of its own.
+CHATTER_FRACTION = 0.01
+#: A trace whose ripple is more than this many times the others' (their median) gets a
+#: panel of its own too.
+RIPPLE_RATIO_FOR_PANELS = 5.0
+#: The error-window figure is drawn only where the errors inside the window span less
+#: than this fraction of their span over the whole run (the start transient would squash
+#: them); elsewhere the whole-run figure shows the window as well.
+WINDOW_ZOOM_FRACTION = 0.5
+
+
+def variant_colors(names) -> dict[str, str]:
+    """One colour per variant, the same in every figure of a run (matplotlib's ``tab10``
+    cycle, then ``tab20`` past ten variants).
+
+    Parameters
+    ----------
+    names : iterable of str
+        The variants in the run's order.
+
+    Returns
+    -------
+    dict
+        Variant name -> colour (a matplotlib colour string).
+    """
+    names = list(names)
+    cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
+    return {n: cmap(i % cmap.N) for i, n in enumerate(names)}
+
+
+def _legend_below(fig, skip=()) -> None:
+    """One legend for the whole figure, below its axes, in as many columns as fit: every
+    panel of a figure shares it, and it never covers data. Labels in ``skip`` (those
+    written in their own panel) are left out."""
+    handles, labels = [], []
+    for ax in fig.axes:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels and label not in skip:
+                handles.append(h)
+                labels.append(label)
+    if not handles:
+        return
+    ncols = _legend_columns([len(label) for label in labels], fig.get_figwidth() * 15)
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8.5,
+               frameon=False, handlelength=1.8, columnspacing=1.4)
+
+
+def _legend_columns(lengths, room: float) -> int:
+    """The most columns a legend of labels of these lengths (characters) fills within
+    ``room`` characters, columns filled top to bottom as matplotlib fills them, each as
+    wide as its longest label plus 6 (the line sample and the gap): about 15 characters
+    an inch at 8.5 pt."""
+    n = len(lengths)
+    for ncols in range(n, 1, -1):
+        rows = -(-n // ncols)
+        columns = [lengths[i:i + rows] for i in range(0, n, rows)]
+        if sum(max(c) + 6 for c in columns) <= room:
+            return ncols
+    return 1
+
+
+def _finish(fig, ax, title: str, ylabel: str) -> Figure:
+    fig.suptitle(title, fontsize=10.5)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    _legend_below(fig)
+    return fig
+
+
+def _shade(ax, window, label: bool = True) -> None:
+    if window is not None:
+        ax.axvspan(window[0], window[1], color="0.85", alpha=0.45, lw=0, zorder=0,
+                   label="metrics window" if label else "_nolegend_")
+
+
+def _size(y: np.ndarray) -> float:
+    """The size of a trace: its largest finite magnitude (0 for none)."""
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    return float(np.max(np.abs(y))) if len(y) else 0.0
+
+
+def _span(traces) -> float:
+    """The range (max - min) of the finite values of ``(label, t, y, colour)`` traces."""
+    finite = [y[np.isfinite(y)] for _, _, y, _ in traces]
+    finite = [y for y in finite if len(y)]
+    if not finite:
+        return 0.0
+    return float(max(np.max(y) for y in finite) - min(np.min(y) for y in finite))
+
+
+def spread(traces) -> float:
+    """How many times larger the largest trace is than the smallest (sizes by
+    :func:`_size`; traces that are all zero are left out). 1.0 for fewer than two."""
+    sizes = [s for s in (_size(y) for _, _, y, _ in traces) if s > 0.0]
+    return max(sizes) / min(sizes) if len(sizes) > 1 else 1.0
+
+
+def _ripple(t, y, window) -> float:
+    """A trace's ripple: the RMS of its content above
+    :data:`~cam_cosim.output.metrics.RIPPLE_CUTOFF_HZ` over the window (0 if it cannot be told).
+
+    Unlike the metric (:func:`cam_cosim.output.metrics.torque_ripple`) the samples are tapered
+    (Hann) after losing their straight line, so that a smooth transient inside the window
+    leaks nothing above the cutoff: only an oscillation counts.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if window is not None:
+        keep = (t >= window[0]) & (t <= window[1])
+        if np.count_nonzero(keep) >= 16:
+            t, y = t[keep], y[keep]
+    if len(t) < 16 or not np.all(np.isfinite(y)) or not t[-1] > t[0]:
+        return 0.0
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    x = y - np.polyval(np.polyfit(t - t[0], y, 1), t - t[0])
+    w = np.hanning(len(x))
+    power = np.abs(np.fft.rfft(x * w)) ** 2
+    high = np.fft.rfftfreq(len(x), dt) > RIPPLE_CUTOFF_HZ
+    # Parseval, one-sided, and the taper's mean square: a sine of amplitude a gives a/sqrt 2.
+    return float(np.sqrt(2.0 * np.sum(power[high]) / (len(x) * np.sum(w * w))))
+
+
+def panel_layout(traces, window=None) -> list[list[int]]:
+    """Which traces share a panel: small multiples for the traces that would hide others.
+
+    A trace gets a panel of its own when it chatters (its ripple is more than
+    :data:`CHATTER_FRACTION` of the range of all traces), when its ripple is more than
+    :data:`RIPPLE_RATIO_FOR_PANELS` times the others' (their median), or when it is more
+    than :data:`SPREAD_FOR_PANELS` times smaller than the largest (so that it is seen).
+    The others are overlaid in one panel. Panels follow the variants' order. The same rule
+    for errors and torques.
+
+    Parameters
+    ----------
+    traces : sequence of (label, t, y, colour)
+        Time (s) and values of each variant.
+    window : (float, float), optional
+        The metrics window (s), over which the ripple is measured.
+
+    Returns
+    -------
+    list of list of int
+        Indices of ``traces``, one list per panel.
+    """
+    n = len(traces)
+    if n < 2:
+        return [list(range(n))]
+    span = _span(traces)
+    sizes = [_size(y) for _, _, y, _ in traces]
+    ripples = [_ripple(t, y, window) for _, t, y, _ in traces]
+    largest = max(sizes)
+    own = []
+    for i in range(n):
+        others = [r for j, r in enumerate(ripples) if j != i]
+        chatters = span > 0 and ripples[i] > CHATTER_FRACTION * span
+        louder = ripples[i] > RIPPLE_RATIO_FOR_PANELS * float(np.median(others)) \
+            and ripples[i] > 1e-3 * CHATTER_FRACTION * span
+        small = 0.0 < sizes[i] < largest / SPREAD_FOR_PANELS
+        if chatters or louder or small:
+            own.append(i)
+    shared = [i for i in range(n) if i not in own]
+    # In the variants' order (the shared panel where its first variant is): a variant has
+    # the same place in every figure.
+    return sorted(([shared] if shared else []) + [[i] for i in own], key=min)
+
+
+def _merge_identical(traces):
+    """Traces with the same samples drawn once: ``(label, t, y, colour)`` with the label
+    naming all of them (``"all 5 variants (identical)"``, ``"A = B"``)."""
+    groups: list[list[int]] = []
+    for i, (_, t, y, _) in enumerate(traces):
+        for g in groups:
+            _, t0, y0, _ = traces[g[0]]
+            if len(t0) == len(t) and np.array_equal(t0, t) and np.array_equal(y0, y,
+                                                                             equal_nan=True):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    out = []
+    for g in groups:
+        label, t, y, color = traces[g[0]]
+        if len(g) > 1:
+            label = (f"all {len(g)} variants (identical)" if len(g) == len(traces)
+                     else " = ".join(traces[i][0] for i in g))
+        out.append((label, t, y, color))
+    return out
+
+
+def _overlay(ax, traces, lw: float) -> None:
+    """Traces in one axes; the larger ones behind the smaller (the legend keeps the order)."""
+    order = np.argsort([-_size(y) for _, _, y, _ in traces], kind="stable")
+    depth = {int(i): 2.0 + k * 0.01 for k, i in enumerate(order)}
+    for i, (label, t, y, color) in enumerate(traces):
+        ax.plot(t, y, lw=lw, color=color, label=label, zorder=depth[i])
+
+
+def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.0,
+                   metrics_window=None) -> Figure:
+    """Variants' traces of one quantity: overlaid, or in small multiples on a shared time
+    axis (:func:`panel_layout`). ``traces`` are ``(label, t, y, colour)``; ``window`` is
+    shaded, ``metrics_window`` (default ``window``) is where the ripple is measured."""
+    traces = _merge_identical(traces)
+    panels = panel_layout(traces, window if metrics_window is None else metrics_window)
+    if len(panels) == 1:
+        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
+        _overlay(ax, traces, lw)
+        _shade(ax, window)
+        return _finish(fig, ax, title, ylabel)
+    fig = Figure(figsize=(FIGURE_WIDTH, 1.1 + 1.35 * len(panels)), dpi=PNG_DPI,
+                 layout="constrained")
+    sizes = [max(_size(traces[i][2]) for i in p) for p in panels]
+    same_scale = max(sizes) <= SPREAD_FOR_PANELS * max(min(sizes), 1e-300)
+    axes = fig.subplots(len(panels), 1, sharex=True, sharey=same_scale, squeeze=False)[:, 0]
+    for k, (ax, panel) in enumerate(zip(axes, panels)):
+        _overlay(ax, [traces[i] for i in panel], lw)
+        _shade(ax, window, label=k == 0)   # said once, in the legend
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+        if len(panel) == 1:
+            ax.text(0.005, 0.96, traces[panel[0]][0], transform=ax.transAxes, fontsize=7.5,
+                    va="top", ha="left", color=traces[panel[0]][3],
+                    bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
+    fig.supylabel(ylabel, fontsize=9)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig, skip={traces[p[0]][0] for p in panels if len(p) == 1})
+    return fig
+
+
+def _zero(data: np.ndarray, names) -> bool:
+    """True when every named column that ``data`` has is exactly zero."""
+    cols = [_column(data, n) for n in names]
+    return all(c is None or not np.any(c) for c in cols)
+
+
+def _all_zero(results: Mapping[str, np.ndarray], names) -> bool:
+    """True when the signals are identically zero in every variant that records them."""
+    recorded = [d for d in results.values() if any(_column(d, n) is not None for n in names)]
+    return bool(recorded) and all(_zero(d, names) for d in recorded)
+
+
+def run_figure_names(metrics: Metrics, plots: Plots | None = None) -> list[str]:
+    """The file names :func:`result_figures` can write for these ``[metrics]`` and
+    ``[plots]`` (the error figures whatever their unit, the window figure when any)."""
+    names = []
+    for sig in metrics.errors:
+        names += [f"{sig.name}_angle.png", f"{sig.name}_value.png", f"{sig.name}_error.png",
+                  f"{sig.name}_error_window.png"]
+    names += [f"torque_{_safe(t)}.png" for t in metrics.torques]
+    if plots is not None:
+        names += [f"{g.name}.png" for g in plots.groups]
+        if plots.trajectory:
+            names.append(TRAJECTORY_FIGURE)
+    return names
+
+
+def _safe(name: str) -> str:
+    # A variable name may hold any character; the file name keeps the safe ones.
+    return re.sub(r"[^A-Za-z0-9_-]", "_", name)
+
+
+#: The file :func:`plot_results` writes beside the figures: what was not drawn, and why
+#: (``{"omitted": [{"figure": ..., "signal": ..., "reason": ...}]}``).
+OMITTED_FILE = "omitted.json"
+
+
+def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
+                   labels: Mapping[str, str] | None = None,
+                   plots: Plots | None = None,
+                   captions: Mapping[str, str] | None = None,
+                   colors: Mapping[str, object] | None = None,
+                   omitted: list | None = None) -> list[tuple[str, Figure]]:
+    """The figures of a run, by file name.
+
+    Parameters
+    ----------
+    results : mapping
+        Variant name -> recorded structured array (``time`` first, in s).
+    metrics : Metrics
+        Which reference/measured pairs and which torque signals to draw.
+    labels : mapping, optional
+        Variant name -> legend label.
+    plots : Plots, optional
+        ``[plots]``: signal groups and a 3D trajectory.
+    captions : mapping, optional
+        File name -> title (the paper's caption, ``[paper] figures``); else a plain title.
+    colors : mapping, optional
+        Variant name -> colour; default :func:`variant_colors` of ``results``' order, so
+        that a variant has the same colour in every figure.
+    omitted : list, optional
+        Filled with ``{"figure", "signal", "reason"}`` of each figure (or panel) left out.
+
+    Returns
+    -------
+    list of (str, Figure)
+        ``(file name, figure)``: ``<error>_angle.png`` (``<error>_value.png`` for an error
+        that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (where
+        the window's errors span less than :data:`WINDOW_ZOOM_FRACTION` of the whole
+        run's), ``torque_<signal>.png``; then ``<group>.png`` per ``[plots]`` group and
+        ``trajectory_3d.png``. An error whose reference and measured signal are zero in
+        every variant draws no figure, a group no panel for a signal that is zero in
+        every variant (``omitted`` says so). Traces that chatter, or would hide others,
+        get panels of their own (:func:`panel_layout`); traces that are the same sample
+        for sample are drawn once; the metrics window is shaded; one legend per figure,
+        above its axes.
+    """
+    labels = dict(labels or {})
+    captions = dict(captions or {})
+    colors = dict(colors) if colors is not None else variant_colors(results)
+    omitted = [] if omitted is None else omitted
+    out: list[tuple[str, Figure]] = []
+
+    def title(name: str, default: str) -> str:
+        return captions.get(name, default)
+
+    def pairs(sig):
+        for variant, data in results.items():
+            ref, meas = _column(data, sig.reference), _column(data, sig.measured)
+            if ref is not None and meas is not None:
+                yield labels.get(variant, variant), data["time"], ref, meas, colors.get(variant)
+
+    for sig in metrics.errors:
+        scale, unit = metrics.unit_of(sig)
+        what = "angle" if unit in ANGLE_UNITS else "value"
+        window = metrics.window_of(sig)
+        name = f"{sig.name}_{what}.png"
+        if _all_zero(results, (sig.reference, sig.measured)):
+            omitted.append({"figure": name, "signal": sig.name,
+                            "reason": "zero in every variant"})
+            continue
+        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
+        measured = [(label, t, meas * scale, color) for label, t, _, meas, color in pairs(sig)]
+        for label, t, y, color in _merge_identical(measured):
+            ax.plot(t, y, lw=1.1, label=label, color=color)
+        ref = next(pairs(sig), None)
+        if ref is not None:   # on top, where it can be seen
+            ax.plot(ref[1], ref[2] * scale, "k--", lw=1.2, label="reference", zorder=5)
+        _shade(ax, window)
+        out.append((name, _finish(fig, ax, title(name, f"{sig.name}: {what}"),
+                                  f"{what} ({unit})")))
+
+        name = f"{sig.name}_error.png"
+        traces = [(label, t, (ref - meas) * scale, color)
+                  for label, t, ref, meas, color in pairs(sig)]
+        out.append((name, _traces_figure(traces, title(name, f"{sig.name}: tracking error"),
+                                         f"error ({unit})", window)))
+
+        if window is not None:
+            lo, hi = window
+            inside = []
+            for label, t, e, color in traces:
+                keep = (t >= lo) & (t <= hi)
+                inside.append((label, t[keep], e[keep], color))
+            name = f"{sig.name}_error_window.png"
+            if _span(inside) < WINDOW_ZOOM_FRACTION * _span(traces):
+                # The metrics window on its own: the start transient would hide its scale.
+                out.append((name, _traces_figure(
+                    inside, title(name, f"{sig.name}: tracking error in the metrics window"),
+                    f"error ({unit})", metrics_window=window)))
+            else:
+                omitted.append({"figure": name, "signal": sig.name,
+                                "reason": "the whole-run figure shows the window at its "
+                                          "own scale"})
+
+    for torque in metrics.torques:
+        traces = [(labels.get(v, v), data["time"], col, colors.get(v))
+                  for v, data in results.items()
+                  if (col := _column(data, torque)) is not None]
+        name = f"torque_{_safe(torque)}.png"
+        if _all_zero(results, (torque,)):
+            omitted.append({"figure": name, "signal": torque,
+                            "reason": "zero in every variant"})
+            continue
+        out.append((name, _traces_figure(traces, title(name, f"control torque {torque}"),
+                                         "torque (N·m)", metrics.window, lw=0.8)))
+    if plots is not None:
+        for group in plots.groups:
+            name = f"{group.name}.png"
+            fig = _group_figure(results, group, labels, colors, title(name, group.name),
+                                omitted)
+            if fig is not None:
+                out.append((name, fig))
+        if plots.trajectory:
+            if _all_zero(results, plots.trajectory):
+                omitted.append({"figure": TRAJECTORY_FIGURE, "signal": "trajectory",
+                                "reason": "zero in every variant"})
+            else:
+                out.append((TRAJECTORY_FIGURE, _trajectory_figure(
+                    results, plots, labels, colors, title(TRAJECTORY_FIGURE,
+                                                          "3D trajectory"))))
+    return out
+
+
+def _group_figure(results, group: PlotGroup, labels, colors, title: str,
+                  omitted: list) -> Figure | None:
+    """One panel per signal, the variants overlaid on the reference (dashed); a signal
+    that is zero in every variant (its reference too) gets no panel, and a group of such
+    signals no figure."""
+    keep = []
+    for i, signal in enumerate(group.signals):
+        names = (signal,) + ((group.references[i],) if group.references else ())
+        if _all_zero(results, names):
+            omitted.append({"figure": f"{group.name}.png", "signal": signal,
+                            "reason": "zero in every variant"})
+        else:
+            keep.append(i)
+    if not keep:
+        return None
+    n = len(keep)
+    fig = Figure(figsize=(FIGURE_WIDTH, 1.2 + 1.55 * n), dpi=PNG_DPI, layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    scale = UNITS[group.unit] if group.unit is not None else 1.0
+    unit = f" ({group.unit})" if group.unit is not None else ""
+    for ax, i in zip(axes, keep):
+        signal = group.signals[i]
+        traces = [(labels.get(v, v), data["time"], col * scale, colors.get(v))
+                  for v, data in results.items() if (col := _column(data, signal)) is not None]
+        for label, t, y, color in _merge_identical(traces):
+            ax.plot(t, y, lw=1.1, label=label, color=color)
+        for data in results.values():
+            ref = _column(data, group.references[i]) if group.references else None
+            if ref is not None:
+                ax.plot(data["time"], ref * scale, "k--", lw=1.1, zorder=5,
+                        label=f"reference ({group.references[i]})")
+                break
+        ax.set_ylabel(f"{signal}{unit}", fontsize=8)
+        ax.tick_params(labelsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig)
+    return fig
+
+
+def _trajectory_figure(results, plots: Plots, labels, colors, title: str) -> Figure:
+    """The 3D path (m) of every variant, with its reference (dashed, drawn last so that
+    paths on it do not hide it, its start and end marked)."""
+    fig = Figure(figsize=(FIGURE_WIDTH, 5.6), dpi=PNG_DPI, layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    spans = []
+    traces, reference = [], None
+    for variant, data in results.items():
+        path = [_column(data, s) for s in plots.trajectory]
+        if any(c is None for c in path):
+            continue
+        ref = [_column(data, s) for s in plots.trajectory_reference]
+        if ref and all(c is not None for c in ref) and reference is None:
+            reference = ref
+        traces.append((labels.get(variant, variant), data["time"], np.vstack(path),
+                       colors.get(variant)))
+        spans.append([(float(np.nanmin(c)), float(np.nanmax(c))) for c in path])
+    for label, _, path, color in _merge_identical(traces):
+        ax.plot(*path, lw=2.4, alpha=0.75, label=label, color=color)
+    if reference is not None:
+        ax.plot(*reference, color="k", ls=(0, (4, 3)), lw=1.3, label="reference")
+        ax.scatter(*[[c[0], c[-1]] for c in reference], color="k", s=14, depthshade=False)
+    if spans:
+        # Equal scales on the three axes: a path is a shape, not three signals.
+        lo = [min(s[i][0] for s in spans) for i in range(3)]
+        hi = [max(s[i][1] for s in spans) for i in range(3)]
+        half = max(max(h - low for low, h in zip(lo, hi)) / 2.0, 1e-3)
+        for setter, low, h in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+            mid = (low + h) / 2.0
+            setter(mid - half, mid + half)
+    ax.set_xlabel(f"{plots.trajectory[0]} (m)", fontsize=8)
+    ax.set_ylabel(f"{plots.trajectory[1]} (m)", fontsize=8)
+    ax.set_zlabel(f"{plots.trajectory[2]} (m)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    fig.suptitle(title, fontsize=10.5)
+    _legend_below(fig)
+    return fig
+
+
+def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: Path,
+                 labels: Mapping[str, str] | None = None,
+                 plots: Plots | None = None,
+                 captions: Mapping[str, str] | None = None) -> list[Path]:
+    """Write the figures of :func:`result_figures` as PNG files into ``out_dir``, at
+    :data:`PNG_DPI` (sharp at twice the width the report shows them), and
+    :data:`OMITTED_FILE`, what was left out and why.
+
+    Returns
+    -------
+    list of Path
+        The figures written.
+    """
+    out_dir = make_folder(out_dir)
+    written = []
+    omitted: list = []
+    for name, fig in result_figures(results, metrics, labels, plots, captions,
+                                    omitted=omitted):
+        save_figure(fig, out_dir / name)
+        written.append(out_dir / name)
+    with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
+        json.dump({"omitted": omitted}, f, indent=1)
+    return written
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Save a figure as PNG through the one writer of result files
+    (:func:`cam_cosim.safe_io.atomic_writer`: a new temporary file, renamed into place).
+
+    Raises
+    ------
+    SimulationError
+        If the file cannot be written (named).
+    """
+    with atomic_writer(path, "wb") as f:
+        fig.savefig(f, format="png")
+    return Path(path)

@@ -1,0 +1,426 @@
+"""Results on disk: CSV files, the results folder of a run, output folders.
+
+A run writes, to ``results/<scenario>/<timestamp>/`` or to a chosen folder:
+
+* ``<variant>.csv``: the recorded variables, ``time`` first (an incomplete run is marked);
+* ``metrics.json``: per variant and error signal, RMSE, MAE, ITAE, overshoot, settling time,
+  and peak torque per torque signal, computed over the ``[metrics]`` window, with the
+  variant's status (``complete``, or ``failed`` with the error and its time) and its CSV
+  (``csv``: the file name, or null with ``csv_error`` when it could not be written);
+* ``scenario.resolved.toml``: the scenario as resolved (built-in FMUs, overrides, stop
+  time), which ``cam-cosim run`` accepts to reproduce the run;
+* ``resolved/<variant>.toml``: each variant's own system, complete on its own (its slots
+  applied to ``[instances]``, no ``[compare]``, ``[tune]`` or ``[sweep]``), to rebuild or
+  export one variant;
+* ``plots/*.png``: angles against the reference, tracking errors and torques; a failed
+  variant is marked in the legends;
+* ``report.html``: all of it on one self-contained page (:mod:`cam_cosim.output.report`).
+
+CSV files (:func:`write_csv`) have a header line of field names and one line per row, values
+written with Python's shortest round-trip ``repr``. An incomplete result is marked by a first
+line ``# incomplete: <error>``; :func:`read_csv` understands that line.
+
+Output folders are input too (:func:`prepare_out_dir`): a folder that cannot be created or
+written to is refused with one :class:`~cam_cosim.errors.UsageError` before anything runs,
+and leaves nothing behind. A run holds its folder under a lock
+(:func:`cam_cosim.safe_io.folder_lock`): a second run into it is refused while the first
+runs. A new run into a folder holding an earlier run replaces all of that run's files
+(:func:`clear_previous_run`, before it starts): the folder never mixes two runs.
+
+Every file is written to a temporary name and renamed into place: a reader sees the whole
+file or none. A CSV that cannot be written (no space left, a read-only filesystem, no
+permission) is absent and marked in ``metrics.json`` and the report, which are still
+written (:attr:`RunReport.write_errors`, exit 1); any other write that fails stops with a
+:class:`~cam_cosim.errors.SimulationError` naming the file (exit 1), the files written
+before it complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import io
+import json
+import os
+import shutil
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..errors import SimulationError, UsageError
+from ..safe_io import (atomic_writer, input_file, make_folder, read_capped, writable_folder,
+                       write_failure, write_file)
+from ..scenario.system import System
+from ..scenario.toml_writer import dump_scenario
+from ..version import __version__
+from .metrics import compute_metrics, format_table
+from .plots import plot_results
+from .report import write_report
+
+__all__ = [
+    "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
+    "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
+    "clear_previous_run", "RUN_FILES", "run_stamp",
+]
+
+#: First line of a CSV file holding an incomplete result.
+INCOMPLETE_PREFIX = "# incomplete: "
+
+
+@dataclass
+class VariantOutcome:
+    """What one variant's run produced.
+
+    Attributes
+    ----------
+    name, label : str
+        The variant's name (its CSV file) and its label (tables, legends).
+    data : numpy.ndarray
+        The recorded rows, ``time`` first.
+    complete : bool
+        Whether the run reached its stop time.
+    error : SimulationError or None
+        What stopped it early.
+    wall_time : float
+        Wall-clock duration (s).
+    metrics : dict
+        :func:`cam_cosim.output.metrics.compute_metrics` of the recorded rows.
+    csv : Path or None
+        The CSV file, once written.
+    interrupted : bool
+        The run was stopped by Ctrl-C or SIGTERM (not a failure).
+    csv_error : SimulationError or None
+        Why the CSV could not be written (the disk full...): it is absent, and
+        ``metrics.json`` says so.
+    """
+
+    name: str
+    label: str
+    data: np.ndarray
+    complete: bool
+    error: Exception | None
+    wall_time: float
+    metrics: dict
+    csv: Path | None = None
+    interrupted: bool = False
+    csv_error: Exception | None = None
+
+    @property
+    def status(self) -> str:
+        """``complete``, ``failed`` or ``interrupted``."""
+        if self.complete:
+            return "complete"
+        return "interrupted" if self.interrupted else "failed"
+
+    @property
+    def display_label(self) -> str:
+        """The label, marked ``(FAILED at t = ... s)`` (or ``(INTERRUPTED at t = ... s)``)
+        when the run did not complete."""
+        if self.complete:
+            return self.label
+        mark = failure_label(self.error)
+        return f"{self.label} {mark.replace('FAILED', 'INTERRUPTED') if self.interrupted else mark}"
+
+
+@dataclass
+class RunReport:
+    """All variants of a run and where their files are."""
+
+    out_dir: Path | None
+    outcomes: list[VariantOutcome] = field(default_factory=list)
+    plots: list[Path] = field(default_factory=list)
+    html: Path | None = None
+
+    @property
+    def failed(self) -> bool:
+        """True when any variant stopped before its stop time, or a file of it could not
+        be written."""
+        return any(not o.complete for o in self.outcomes) or bool(self.write_errors)
+
+    @property
+    def write_errors(self) -> list[Exception]:
+        """The result files that could not be written (each variant's CSV)."""
+        return [o.csv_error for o in self.outcomes if o.csv_error is not None]
+
+
+def failure_label(error) -> str:
+    """``(FAILED at t = 1.2 s)``, or ``(FAILED)`` when the time is unknown."""
+    t = getattr(error, "time", None)
+    return f"(FAILED at t = {t:.6g} s)" if t is not None else "(FAILED)"
+
+
+def _one_line(error) -> str:
+    text = str(error) if error is not None else "unknown error"
+    return " | ".join(part.strip() for part in text.splitlines() if part.strip()) or "error"
+
+
+def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
+              error: BaseException | str | None = None) -> None:
+    """Write a structured result array to CSV.
+
+    Parameters
+    ----------
+    path : path-like
+    array : numpy.ndarray
+        Structured array, ``time`` first (a recorder result).
+    complete : bool
+        False marks the file: its first line is ``# incomplete: <error>``.
+    error : exception or str, optional
+        What stopped the run, for the marker line (newlines become `` | ``).
+    """
+    names = array.dtype.names
+    if not names:
+        raise ValueError("expected a structured array")
+    # Through a temporary name: a reader sees the whole file or none, also when the disk
+    # fills up (then a SimulationError names the file).
+    with atomic_writer(path, "w", newline="", encoding="utf-8") as f:
+        if not complete:
+            f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
+        csv.writer(f, lineterminator="\n").writerow(names)
+        for row in array.tolist():
+            f.write(",".join(map(repr, row)) + "\n")
+
+
+def read_csv(path: str | os.PathLike, *, on_cut: Callable[[int], None] | None = None
+             ) -> tuple[np.ndarray, bool, str | None]:
+    """Read a file written by :func:`write_csv`.
+
+    A last line cut short is left out; ``on_cut``, if given, is called with its length in
+    bytes (our writer never leaves one: such a file was cut by something else).
+
+    Returns
+    -------
+    array : numpy.ndarray
+        Structured float64 array with the header's field names.
+    complete : bool
+        False when the file starts with the incomplete marker.
+    error : str or None
+        The marker's text.
+
+    Raises
+    ------
+    ValueError
+        If the file is no regular file, is over 2 GiB, or is not such a CSV.
+    """
+    checked, problem = input_file(path, "results CSV")
+    if problem is not None:
+        raise ValueError(problem)
+    text = read_capped(checked, "results CSV").decode("utf-8", "replace")
+    if text and not text.endswith("\n"):
+        # A last line cut short (the writer killed, the disk full) is not a row.
+        whole = text[: text.rfind("\n") + 1]
+        if on_cut is not None:
+            on_cut(len(text.encode("utf-8")) - len(whole.encode("utf-8")))
+        text = whole
+    lines = text.splitlines()
+    complete, error = True, None
+    if lines and lines[0].startswith(INCOMPLETE_PREFIX):
+        complete, error = False, lines[0][len(INCOMPLETE_PREFIX):]
+        lines = lines[1:]
+    if not lines:
+        raise ValueError(f"{path}: no header line")
+    names = next(csv.reader([lines[0]]))
+    body = "\n".join(lines[1:])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
+        try:
+            values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a results CSV ({str(exc)[:200]})") from None
+    if values.size == 0:
+        values = values.reshape(0, len(names))
+    if values.shape[1] != len(names):
+        raise ValueError(f"{path}: {values.shape[1]} values per line, {len(names)} names")
+    out = np.zeros(len(values), dtype=[(nm, np.float64) for nm in names])
+    out.view(np.float64).reshape(len(values), len(names))[:] = values
+    return out, complete, error
+
+
+def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Path:
+    """``results/<name>/<prefix><UTC timestamp>/`` below ``root`` (default: current folder).
+
+    ``name`` must already be checked as a file name (the resolver does).
+    """
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
+    return (root or Path.cwd()) / "results" / name / f"{prefix}{stamp}"
+
+
+def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
+    """Create an output folder and make sure it can be written to.
+
+    Parameters
+    ----------
+    path : path-like
+    key : str
+        The argument that named it, for the message.
+
+    Returns
+    -------
+    Path
+        The folder (it exists and is writable).
+
+    Raises
+    ------
+    UsageError
+        If it cannot be created (a parent is a file, no permission) or written to. Folders
+        created by this call are removed again.
+    """
+    path = Path(path)
+    created = []
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        created.append(probe)
+        probe = probe.parent
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        reason = writable_folder(path)
+    except OSError as e:
+        reason = e.strerror or str(e)
+    if reason is not None:
+        for folder in created:  # deepest first
+            shutil.rmtree(folder, ignore_errors=True)
+        raise UsageError.single(key, f"cannot write the output folder {path}: {reason}")
+    return path
+
+
+def run_stamp() -> dict:
+    """When a run, sweep or tuning finished (UTC, ISO 8601) and with which cam-cosim:
+    ``{"finished_utc": ..., "cam_cosim_version": ...}``, for its files and its report."""
+    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return {"finished_utc": now, "cam_cosim_version": __version__}
+
+
+#: What a run writes into its folder: a new run into a folder holding an old run removes
+#: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
+RUN_FILES = ("*.csv", "metrics.json", "scenario.resolved.toml", "resolved", "plots",
+             "animation_*.gif", "animation_*.mp4")
+
+
+def clear_previous_run(out_dir: Path) -> list[Path]:
+    """Remove the files of an earlier run in ``out_dir`` (:data:`RUN_FILES`), if it holds
+    one (it has a ``metrics.json`` or ``scenario.resolved.toml``); other files are left.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+
+    Raises
+    ------
+    SimulationError
+        If a file cannot be removed (named).
+    """
+    out_dir = Path(out_dir)
+    if not any((out_dir / n).exists() for n in ("metrics.json", "scenario.resolved.toml")):
+        return []
+    removed = []
+    for pattern in RUN_FILES:
+        for path in sorted(out_dir.glob(pattern)):
+            try:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                else:
+                    path.unlink()
+            except OSError as exc:
+                raise write_failure(path, exc) from None
+            removed.append(path)
+    return removed
+
+
+def _jsonable(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: Path,
+                  plots: bool = True, echo: Callable[[str], None] = print,
+                  interrupted: bool = False) -> RunReport:
+    """Write every result file of a run into ``out_dir`` (already prepared).
+
+    Parameters
+    ----------
+    system : System
+        The scenario (for its name, metrics and the resolved scenario file).
+    outcomes : sequence of VariantOutcome
+        One per variant run.
+    out_dir : Path
+        The results folder.
+    plots : bool
+        Write PNG plots.
+    echo : callable
+        Where the metrics table and the folder name go.
+    interrupted : bool
+        The run was interrupted: ``metrics.json`` says so (the variants not run are not in
+        it).
+
+    Returns
+    -------
+    RunReport
+    """
+    out_dir = Path(out_dir)
+    write_file(out_dir / "scenario.resolved.toml", dump_scenario(system))
+    make_folder(out_dir / "resolved")
+    for o in outcomes:
+        own = system.with_variant(o.name) if o.name in system.variants else system
+        own = replace(own, variants={}, tune=None, sweep=None)
+        write_file(out_dir / "resolved" / f"{o.name}.toml", dump_scenario(own))
+    report = RunReport(out_dir=out_dir, outcomes=list(outcomes))
+    for o in report.outcomes:
+        try:
+            write_csv(out_dir / f"{o.name}.csv", o.data, complete=o.complete, error=o.error)
+            o.csv, o.csv_error = out_dir / f"{o.name}.csv", None
+        except SimulationError as exc:   # absent, and marked: the rest is still written
+            o.csv, o.csv_error = None, exc
+    summary = {
+        o.name: {"label": o.label, "complete": o.complete,
+                 "status": o.status,
+                 "error": None if o.error is None else str(o.error),
+                 "failed_at_s": getattr(o.error, "time", None),
+                 "wall_time_s": o.wall_time, "metrics": o.metrics,
+                 "csv": None if o.csv is None else o.csv.name,
+                 "csv_error": None if o.csv_error is None else str(o.csv_error)}
+        for o in report.outcomes
+    }
+    summary_doc = {"scenario": system.name, "window_s": system.metrics.window,
+                   "unit": system.metrics.unit_label, **run_stamp(), "variants": summary}
+    if interrupted:
+        summary_doc["interrupted"] = True
+    write_file(out_dir / "metrics.json", json.dumps(summary_doc, indent=2, default=_jsonable))
+    shown = [o for o in report.outcomes if o.metrics]
+    if shown:
+        echo(format_table({o.name: o.metrics for o in shown},
+                          labels={o.name: o.display_label for o in shown},
+                          flags={o.name: o.status.upper() for o in shown if not o.complete}))
+    if plots:
+        report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
+                                    system.metrics, out_dir / "plots",
+                                    labels={o.name: o.display_label for o in report.outcomes},
+                                    plots=system.plots,
+                                    captions=system.paper.captions() if system.paper else None)
+    report.html = write_report(out_dir, system)
+    echo(f"results in {out_dir} (open {report.html.name})")
+    return report
+
+
+def run_outcome(name: str, label: str, result, metrics_spec,
+                interrupted: bool = False) -> VariantOutcome:
+    """A :class:`VariantOutcome` from an :class:`~cam_cosim.engine.execution.RunResult`
+    (``interrupted``: the rows recorded before Ctrl-C or SIGTERM)."""
+    metrics = compute_metrics(result.data, metrics_spec) if len(result.data) else {}
+    error = result.error
+    if interrupted:
+        t = float(result.data["time"][-1]) if len(result.data) else None
+        at = f" at t={t:.6g} s" if t is not None else ""
+        error = SimulationError(f"interrupted{at} (Ctrl-C or SIGTERM)", time=t)
+    elif not result.complete and error is None:
+        error = SimulationError(f"stopped at t={result.stopped_at!r} s", time=result.stopped_at)
+    return VariantOutcome(name, label, result.data, result.complete, error,
+                          result.wall_time, metrics, interrupted=interrupted)

@@ -1,0 +1,485 @@
+"""Tests of the tracking metrics against closed-form results."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.lib.recfunctions  # noqa: F401 (append_fields)
+import pytest
+
+from cam_cosim.errors import ScenarioError
+from cam_cosim.output import metrics as mt
+from cam_cosim.scenario.system import ErrorSignal, Metrics
+
+
+def grid(t0: float, t1: float, n: int) -> np.ndarray:
+    """Communication points t0 + k*h, k = 0..n, as the recorder produces them."""
+    return t0 + (t1 - t0) / n * np.arange(n + 1)
+
+
+# --------------------------------------------------------------------------- integrals
+
+
+def test_integrals_of_decaying_exponential():
+    T = 5.0
+    t = grid(0.0, T, 50_000)
+    e = np.exp(-t)
+    assert mt.iae(t, e) == pytest.approx(1 - math.exp(-T), rel=1e-8)
+    assert mt.ise(t, e) == pytest.approx((1 - math.exp(-2 * T)) / 2, rel=1e-8)
+    assert mt.itae(t, e) == pytest.approx(1 - (1 + T) * math.exp(-T), rel=1e-8)
+    assert mt.itse(t, e) == pytest.approx(0.25 - (2 * T + 1) / 4 * math.exp(-2 * T), rel=1e-8)
+    # |e| and e^2 do not depend on the sign of the error.
+    assert mt.itae(t, -e) == pytest.approx(mt.itae(t, e))
+    assert mt.itse(t, -e) == pytest.approx(mt.itse(t, e))
+
+
+def test_window_keeps_absolute_time_weight_and_interpolates_edges():
+    t = grid(0.0, 5.0, 20_000)
+    e = np.exp(-t)
+    # Edges deliberately off the grid (h = 2.5e-4).
+    a, b = 1.00013, 3.99991
+    expected_itae = (1 + a) * math.exp(-a) - (1 + b) * math.exp(-b)  # int_a^b t e^-t dt
+    assert mt.itae(t, e, (a, b)) == pytest.approx(expected_itae, rel=1e-7)
+    # Measured from the window start the value would differ a lot: guard the convention.
+    shifted = math.exp(-a) * (1 - (1 + (b - a)) * math.exp(-(b - a)))
+    assert abs(mt.itae(t, e, (a, b)) - shifted) > 0.1
+    assert mt.iae(t, e, (a, b)) == pytest.approx(math.exp(-a) - math.exp(-b), rel=1e-7)
+    expected_itse = ((2 * a + 1) * math.exp(-2 * a) - (2 * b + 1) * math.exp(-2 * b)) / 4
+    assert mt.itse(t, e, (a, b)) == pytest.approx(expected_itse, rel=1e-7)
+
+
+def test_window_inside_one_sample_interval_and_outside_the_record():
+    t = np.array([0.0, 1.0, 2.0])
+    e = np.array([0.0, 2.0, 2.0])
+    # Linear between samples: e = 2t on [0, 1], so int_0.25^0.75 2t dt = 0.5.
+    assert mt.iae(t, e, (0.25, 0.75)) == pytest.approx(0.5)
+    assert math.isnan(mt.iae(t, e, (3.0, 4.0)))
+    # The part of a window beyond the record is not extrapolated.
+    assert mt.iae(t, e, (1.0, 10.0)) == pytest.approx(2.0)
+
+
+def test_window_edges_tolerate_grid_rounding():
+    t = 0.1 * np.arange(11)  # t[3] = 0.30000000000000004
+    mask = mt.window_mask(t, (0.3, 0.7))
+    assert np.flatnonzero(mask).tolist() == [3, 4, 5, 6, 7]
+    assert mt.window_mask(t, None).all()
+
+
+def test_mismatched_shapes_rejected():
+    with pytest.raises(ValueError, match="one length"):
+        mt.iae([0.0, 1.0], [1.0])
+
+
+# --------------------------------------------------------------------------- sample statistics
+
+
+def test_sinusoid_statistics():
+    A, f = 0.7, 2.0
+    t = np.arange(4000) / 4000 * (3 / f)  # three whole periods, endpoint excluded
+    e = A * np.sin(2 * math.pi * f * t + 0.3)
+    assert mt.rmse(e) == pytest.approx(A / math.sqrt(2), rel=1e-10)
+    assert mt.mean_abs_error(e) == pytest.approx(2 * A / math.pi, rel=1e-5)
+    assert mt.max_abs_error(e) == pytest.approx(A, rel=1e-6)
+    assert mt.peak_abs(-3 * e) == pytest.approx(3 * A, rel=1e-6)
+    for fn in (mt.rmse, mt.mean_abs_error, mt.max_abs_error, mt.peak_abs):
+        assert math.isnan(fn([]))
+
+
+# --------------------------------------------------------------------------- step metrics
+
+
+def second_order_step(zeta: float, wn: float, t: np.ndarray) -> np.ndarray:
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    phi = math.acos(zeta)
+    return 1 - np.exp(-zeta * wn * t) / math.sqrt(1 - zeta ** 2) * np.sin(wd * t + phi)
+
+
+@pytest.mark.parametrize("zeta", [0.2, 0.5, 0.7])
+def test_second_order_overshoot(zeta):
+    t = grid(0.0, 20.0, 200_000)
+    y = second_order_step(zeta, 3.0, t)
+    expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    assert mt.overshoot(y, target=1.0, initial=0.0) == pytest.approx(expected, rel=1e-6)
+    # The same response scaled and shifted: a step down from 2 to 2 - 0.5.
+    assert mt.overshoot(2 - 0.5 * y, target=1.5, initial=2.0) == pytest.approx(expected,
+                                                                              rel=1e-6)
+
+
+def test_overshoot_of_monotone_response_is_zero():
+    t = grid(0.0, 10.0, 1000)
+    assert mt.overshoot(1 - np.exp(-t), 1.0) == 0.0
+    assert math.isnan(mt.overshoot([1.0, 1.0], 1.0, 1.0))
+
+
+@pytest.mark.parametrize("band", [0.02, 0.05])
+def test_first_order_settling_time(band):
+    tau = 0.4
+    t = grid(0.0, 5.0, 50_000)
+    y = 1 - np.exp(-t / tau)
+    expected = tau * math.log(1 / band)  # exp(-t/tau) = band
+    assert mt.settling_time(t, y, 1.0, 0.0, band) == pytest.approx(expected, rel=1e-6)
+    # Measured from the step, wherever the record starts; any direction of step.
+    ts = t + 7.0
+    assert mt.settling_time(ts, 3 - 2 * y, 1.0, 3.0, band) == pytest.approx(expected,
+                                                                          rel=1e-6)
+
+
+def test_settling_time_edge_cases():
+    t = grid(0.0, 1.0, 10)
+    assert mt.settling_time(t, np.ones_like(t), 1.0, 0.0) == 0.0
+    assert mt.settling_time(t, 0.5 * np.ones_like(t), 1.0, 0.0) == math.inf
+    assert math.isnan(mt.settling_time(t, np.ones_like(t), 1.0, 1.0))
+
+
+def test_a_response_that_enters_the_band_only_in_the_last_samples_is_not_settled():
+    # Case B's 4.997 s in a 5 s run: the last entry into the band, 3 ms before the end,
+    # says nothing about staying there.
+    t = grid(0.0, 5.0, 5001)
+    y = np.where(t < 4.997, 1.0 + 0.5 * np.sin(40 * t), 1.0)
+    assert mt.settling_time(t, y, 1.0, 0.0) == math.inf
+    # Inside for 5 % of the record (0.25 s) it counts; a shorter hold can be asked for.
+    late = np.where(t < 4.7, 1.3, 1.0)
+    assert mt.settling_time(t, late, 1.0, 0.0) == pytest.approx(4.7, abs=2e-3)
+    assert mt.settling_time(t, y, 1.0, 0.0, hold=0.0) == pytest.approx(4.997, abs=2e-3)
+    assert mt.SETTLING_HOLD_FRACTION == 0.05
+
+
+def test_step_start():
+    assert mt.step_start(np.full(5, 0.7)) == 0
+    assert mt.step_start([0.0, 0.0, 0.0, 1.0, 1.0]) == 3
+    assert mt.step_start(np.linspace(0.0, 1.0, 5)) is None
+    assert mt.step_start([0.0, 1.0, 0.0, 1.0]) is None
+    assert mt.step_start([]) is None
+
+
+# --------------------------------------------------------------------------- compute_metrics
+
+
+def recorded(t: np.ndarray, **columns) -> np.ndarray:
+    names = ["time"] + list(columns)
+    data = np.zeros(t.size, dtype=[(n, "f8") for n in names])
+    data["time"] = t
+    for name, values in columns.items():
+        data[name] = values
+    return data
+
+
+def case(zeta=0.5, step_rad=math.pi / 4):
+    t = grid(0.0, 10.0, 10_000)
+    y = step_rad * second_order_step(zeta, 4.0, t)
+    tau = 5 * np.sin(3 * t) * np.exp(-t) - 0.5
+    return t, y, tau, recorded(t, **{"ref.q1_ref": np.full(t.size, step_rad), "arm.q1": y,
+                                    "arm.tau1": tau, "ref.traj": np.sin(t)})
+
+
+def test_an_error_with_its_own_window_is_measured_there_and_the_others_in_the_common_one():
+    t, y, tau, data = case()
+    m = Metrics(errors=(ErrorSignal("a", "ref.q1_ref", "arm.q1", window=(0.5, 2.0)),
+                        ErrorSignal("b", "ref.q1_ref", "arm.q1")), window=(1.0, 5.0))
+    out = mt.compute_metrics(data, m)
+    e = math.pi / 4 - y
+    for name, (lo, hi) in (("a", (0.5, 2.0)), ("b", (1.0, 5.0))):
+        inside = (t >= lo) & (t <= hi)
+        got = out["errors"][name]
+        assert got["rmse"] == pytest.approx(math.sqrt(np.mean(e[inside] ** 2)), rel=1e-12)
+        assert got["iae"] == pytest.approx(mt.iae(t, e, (lo, hi)), rel=1e-12)
+    assert out["errors"]["a"]["window"] == [0.5, 2.0] and "window" not in out["errors"]["b"]
+    assert out["errors"]["a"]["rmse"] != out["errors"]["b"]["rmse"]
+
+
+def test_an_error_with_its_own_unit_is_reported_in_it_and_the_table_says_so():
+    t, y, tau, data = case()
+    m = Metrics(errors=(ErrorSignal("a", "ref.q1_ref", "arm.q1", unit="m"),
+                        ErrorSignal("b", "ref.q1_ref", "arm.q1")), window=(1.0, 5.0),
+                unit_scale=180 / math.pi, unit_label="deg")
+    out = mt.compute_metrics(data, m)
+    a, b = out["errors"]["a"], out["errors"]["b"]
+    assert a["unit"] == "m" and "unit" not in b
+    assert b["rmse"] == pytest.approx(a["rmse"] * 180 / math.pi, rel=1e-12)
+    table = mt.format_table({"v": out})
+    assert "RMSE [m]" in table and "RMSE [deg]" in table
+
+
+def test_compute_metrics_step_in_degrees():
+    t, y, tau, data = case()
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),), window=(1.0, 5.0),
+                torques=("arm.tau1",), settling_band=0.02, unit_scale=180 / math.pi,
+                unit_label="deg")
+    out = mt.compute_metrics(data, m)
+    assert out["unit"] == "deg" and out["window"] == [1.0, 5.0]
+    q1 = out["errors"]["q1"]
+    assert set(q1) == set(mt.ERROR_METRICS)
+    e_deg = np.degrees(math.pi / 4 - y)
+    inside = (t >= 1.0) & (t <= 5.0)
+    assert q1["rmse"] == pytest.approx(math.sqrt(np.mean(e_deg[inside] ** 2)), rel=1e-12)
+    assert q1["max_abs_error"] == pytest.approx(np.max(np.abs(e_deg[inside])), rel=1e-12)
+    assert q1["itae"] == pytest.approx(mt.itae(t, e_deg, (1.0, 5.0)), rel=1e-12)
+    expected_os = 100 * math.exp(-0.5 * math.pi / math.sqrt(1 - 0.25))
+    assert q1["overshoot_percent"] == pytest.approx(expected_os, rel=1e-4)
+    assert 0.5 < q1["settling_time"] < 3.0
+    # Torques are reported in their own unit, over the whole run (the peak is before 1 s).
+    assert out["torques"]["arm.tau1"]["peak_abs"] == pytest.approx(np.max(np.abs(tau)))
+    assert np.argmax(np.abs(tau)) < 1000
+
+
+def test_compute_metrics_radians_and_no_window():
+    t, y, _, data = case()
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),))
+    q1 = mt.compute_metrics(data, m)["errors"]["q1"]
+    assert q1["iae"] == pytest.approx(mt.iae(t, math.pi / 4 - y), rel=1e-12)
+    assert q1["rmse"] == pytest.approx(mt.rmse(math.pi / 4 - y), rel=1e-12)
+
+
+def test_compute_metrics_trajectory_has_no_step_metrics():
+    _, _, _, data = case()
+    m = Metrics(errors=(ErrorSignal("e", "ref.traj", "arm.q1"),))
+    e = mt.compute_metrics(data, m)["errors"]["e"]
+    assert math.isnan(e["overshoot_percent"]) and math.isnan(e["settling_time"])
+    assert math.isfinite(e["rmse"])
+
+
+def test_compute_metrics_late_step():
+    t = grid(0.0, 4.0, 4000)
+    ref = np.where(t >= 1.0, 2.0, 0.5)
+    y = np.where(t >= 1.0, 2.0 - 1.5 * np.exp(-(t - 1.0) / 0.2), 0.5)
+    data = recorded(t, **{"r.q": ref, "p.q": y})
+    out = mt.compute_metrics(data, Metrics(errors=(ErrorSignal("q", "r.q", "p.q"),)))
+    assert out["errors"]["q"]["settling_time"] == pytest.approx(0.2 * math.log(50), rel=1e-4)
+    assert out["errors"]["q"]["overshoot_percent"] == 0.0
+
+
+def test_compute_metrics_run_stopped_before_window():
+    t = grid(0.0, 0.5, 50)
+    data = recorded(t, **{"r.q": np.ones(t.size), "p.q": np.zeros(t.size)})
+    out = mt.compute_metrics(data, Metrics(errors=(ErrorSignal("q", "r.q", "p.q"),),
+                                           window=(1.0, 5.0)))
+    assert math.isnan(out["errors"]["q"]["rmse"]) and math.isnan(out["errors"]["q"]["itae"])
+
+
+def test_compute_metrics_missing_signal():
+    _, _, _, data = case()
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q9"),))
+    with pytest.raises(ScenarioError) as info:
+        mt.compute_metrics(data, m)
+    (p,) = info.value.problems
+    assert p.key == "metrics.errors[0].measured" and "'arm.q9'" in p.message
+
+
+def test_format_table():
+    _, _, _, data = case(zeta=0.5)
+    _, _, _, data2 = case(zeta=0.9)
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),
+                        ErrorSignal("e", "ref.traj", "arm.q1")),
+                window=(1.0, 5.0), torques=("arm.tau1",), unit_scale=180 / math.pi,
+                unit_label="deg")
+    a, b = mt.compute_metrics(data, m), mt.compute_metrics(data2, m)
+    text = mt.format_table({"PID": a, "FNTSMC-LESO": b})
+    lines = text.splitlines()
+    assert "[1, 5] s" in lines[0]
+    header = next(line for line in lines if line.startswith("signal, metric"))
+    assert header.split()[2:] == ["PID", "FNTSMC-LESO"]
+    rmse_row = lines[lines.index("q1") + 1]
+    assert rmse_row.split()[:2] == ["RMSE", "[deg]"]
+    assert rmse_row.split()[-2:] == [f"{a['errors']['q1']['rmse']:.4g}",
+                                     f"{b['errors']['q1']['rmse']:.4g}"]
+    assert any("MAE (max |e|) [deg]" in line for line in lines)
+    # The trajectory's overshoot does not apply in any variant: one line says so.
+    assert not any(line.strip().startswith("overshoot") for line in
+                   lines[lines.index("e"):lines.index("arm.tau1")])
+    assert any(line.startswith("does not apply (-) in any variant: e: overshoot [%]")
+               for line in lines)
+    assert "peak |u| [N m]" in lines[lines.index("arm.tau1") + 1]
+    assert mt.format_table({}) == "(no metrics)"
+
+
+def test_the_table_fits_100_columns_and_summarises_rows_of_zeros():
+    # Case C's shape: five variants with long names and labels, errors that are zero in
+    # every variant (the uncoupled quadrotor's x, y and attitude), one limit-cycling.
+    t, y, tau, data = case()
+    data = np.lib.recfunctions.append_fields(data, ["quad.x", "flight.x_ref"],
+                                             [np.zeros(t.size), np.zeros(t.size)],
+                                             usemask=False)
+    m = Metrics(errors=(ErrorSignal("q1", "ref.q1_ref", "arm.q1"),
+                        ErrorSignal("x", "flight.x_ref", "quad.x", unit="m"),
+                        ErrorSignal("y", "flight.x_ref", "quad.x", unit="m")),
+                window=(1.0, 5.0), torques=("arm.tau1",), saturation_level=4.9,
+                unit_scale=180 / math.pi, unit_label="deg")
+    calm = mt.compute_metrics(data, m)
+    data["arm.tau1"] = np.clip(8.0 * np.sin(2 * np.pi * 20.0 * t), -5.0, 5.0)
+    cycling = mt.compute_metrics(data, m)
+    names = ["table2", "fntsmc_leso", "ladrc", "pid", "table2_noise_1ms", "pid_robust_worst"]
+    runs = {n: (cycling if n == "table2" else calm) for n in names}
+    labels = {n: f"{n.upper()} with a long label that says a lot about it" for n in names}
+    text = mt.format_table(runs, labels=labels, flags={"pid": "FAILED"})
+    lines = text.splitlines()
+    assert max(map(len, lines)) <= 100
+    assert mt.format_table(runs, width=72).count("\n") > 0
+    assert max(map(len, mt.format_table(runs, width=72).splitlines())) <= 72
+    # x and y are zero throughout: no row of theirs, one line naming them.
+    assert "x" not in lines and "y" not in lines
+    assert "zero in every variant, every metric: x, y" in lines
+    # Six columns do not fit 100 characters beside the labels: two blocks, each headed.
+    heads = [i for i, line in enumerate(lines) if line.startswith("signal, metric")]
+    assert len(heads) == 2
+    first = lines[heads[0]].split()[2:]
+    second = lines[heads[1]].split()[2:]
+    assert first + second == names and len(first) >= 4   # every one, once
+    # Flagged beside its numbers: the limit cycle under its name, the failure too.
+    flags = lines[heads[0] + 1]
+    assert flags.split()[:2] == ["limit", "cycle"]
+    assert "FAILED" in " ".join(lines[heads[0] + 1:heads[0] + 2] + lines[heads[1] + 1:])
+    assert any(line.startswith("LIMIT CYCLE  table2: arm.tau1") for line in lines)
+    # The variants' labels are listed above, folded.
+    assert lines[2].startswith("variants: table2 = TABLE2 with a long label")
+
+
+@pytest.mark.parametrize("freq, amp", [(18.7, 0.3), (2.25, 1.5), (7.0, 1e-4)])
+def test_dominant_oscillation_finds_a_sinusoid_on_a_trend(freq, amp):
+    t = np.arange(0.0, 5.0 + 5e-4, 1e-3)
+    e = amp * np.sin(2 * np.pi * freq * t + 0.4) + 0.3 - 0.1 * t
+    hz, a = mt.dominant_oscillation(t, e, (1.0, 5.0))
+    assert hz == pytest.approx(freq, rel=0.01)
+    assert a == pytest.approx(amp, rel=0.05)
+
+
+def test_dominant_oscillation_of_nothing_is_nan():
+    t = np.linspace(0.0, 1.0, 101)
+    assert mt.dominant_oscillation(t, 2.0 * t + 1.0) == (pytest.approx(math.nan,
+                                                                         nan_ok=True), 0.0)
+    hz, a = mt.dominant_oscillation(t[:10], t[:10])
+    assert math.isnan(hz) and a == 0.0
+
+
+def test_chatter_counts_an_alternating_torque_and_not_a_smooth_one():
+    h = 1e-4
+    t = np.arange(0, 1.0 + h / 2, h)
+    alternating = 4.0 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_reversals(t, alternating) == pytest.approx(1 / h, rel=1e-3)
+    assert mt.torque_chatter_rms(t, alternating) == pytest.approx(8.0)
+    smooth = 3.0 * np.sin(2 * np.pi * 2.0 * t)          # 2 Hz: 4 reversals a second
+    assert mt.torque_reversals(t, smooth) == pytest.approx(4.0, abs=1.01)
+    assert mt.torque_chatter_rms(t, smooth) < 1e-5
+    # the same alternation recorded at every tenth step is hidden: the reason to count on a
+    # recording at the control step
+    assert mt.torque_chatter_rms(t[::10], alternating[::10]) == 0.0
+    assert mt.torque_reversals(t[::10], alternating[::10]) == 0.0
+    constant = np.full(len(t), 2.0) + 1e-13 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_reversals(t, constant) == 0.0       # rounding noise is not chatter
+    assert math.isnan(mt.torque_reversals(t[:2], smooth[:2]))
+    window = (0.5, 1.0)
+    assert mt.torque_reversals(t, smooth, window) == pytest.approx(4.0, abs=2.1)
+    # a controller at 1 ms recorded at 0.1 ms: each value held over ten samples
+    held = np.repeat(4.0 * (-1.0) ** np.arange(len(t) // 10 + 1), 10)[:len(t)]
+    assert mt.torque_reversals(t, held) == pytest.approx(1000.0, rel=1e-2)
+    assert mt.torque_chatter_rms(t, held) == pytest.approx(8.0)
+
+
+def test_ripple_sees_a_limit_cycle_that_the_chatter_counts_pass():
+    h = 1e-4
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    # a 41 Hz oscillation between the limits: smooth from sample to sample
+    cycle = 0.3 + 4.5 * np.sin(2 * np.pi * 41.0 * t)
+    assert mt.torque_chatter_rms(t, cycle, window) < 0.05
+    assert mt.torque_ripple(t, cycle, window) == pytest.approx(4.5 / math.sqrt(2), rel=1e-3)
+    # the paper's disturbance, followed, on a drift: no ripple
+    follow = -2.0 * np.cos(np.pi * t) + 0.2 * t
+    assert mt.torque_ripple(t, follow, window) < 1e-4
+    # alternation at every step: about its amplitude
+    alternating = 4.0 * (-1.0) ** np.arange(len(t))
+    assert mt.torque_ripple(t, alternating, window) == pytest.approx(4.0, rel=1e-3)
+    # below the cutoff nothing counts, above it all of it
+    assert mt.torque_ripple(t, np.sin(2 * np.pi * 3.0 * t), window) < 0.015   # ~1 % leaks
+    assert mt.torque_ripple(t, np.sin(2 * np.pi * 3.0 * t), window, cutoff=2.0) == \
+        pytest.approx(1 / math.sqrt(2), rel=0.01)
+    assert math.isnan(mt.torque_ripple(t[:3], cycle[:3]))
+
+
+def _resonance_driven_by_held_noise(t, f0=22.0, zeta=0.2, hold=0.1, seed=3):
+    """A lightly damped mode (f0 Hz, damping ratio zeta) driven by Gaussian noise held for
+    `hold` s: what a smooth controller's torque looks like under Case C's noise."""
+    from scipy.signal import lsim
+    rng = np.random.default_rng(seed)
+    steps = int(round(hold / (t[1] - t[0])))
+    noise = np.repeat(rng.normal(size=len(t) // steps + 1), steps)[:len(t)]
+    w = 2 * np.pi * f0
+    _, y, _ = lsim(([w * w], [1.0, 2 * zeta * w, w * w]), noise, t)
+    return y
+
+
+def test_limit_cycle_flags_a_sustained_narrow_band_oscillation():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    # a 22 Hz cycle clipped at the 5 N.m limit (nearly a square wave), on a slow follow
+    cycle = np.clip(8.0 * np.sin(2 * np.pi * 22.0 * t), -5.0, 5.0) - 0.5 * np.cos(np.pi * t)
+    hz, ripple = mt.limit_cycle(t, cycle, window)
+    assert hz == pytest.approx(22.0, abs=0.3)
+    assert ripple == pytest.approx(mt.torque_ripple(t, cycle, window))
+    assert mt.saturated_fraction(t, cycle, 4.9, window) > 0.3
+    # a cycle whose frequency a slow disturbance modulates (22 +- 1 Hz at 0.5 Hz) still is one
+    phase = 2 * np.pi * (22.0 * t + np.sin(np.pi * t) / np.pi)
+    assert mt.limit_cycle(t, np.clip(8.0 * np.sin(phase), -5.0, 5.0), window) is not None
+    # a small sine is a cycle too, if it is above the floor
+    assert mt.limit_cycle(t, 0.3 * np.sin(2 * np.pi * 41.0 * t), window)[0] == \
+        pytest.approx(41.0, abs=0.3)
+
+
+def test_limit_cycle_passes_smooth_noisy_and_decaying_torques():
+    h = 1e-3
+    t = np.arange(0, 25.0 + h / 2, h)
+    window = (5.0, 25.0)
+    # a step response that settles, and the paper's disturbance followed
+    assert mt.limit_cycle(t, 2.0 * (1 - np.exp(-5 * t)) - 2 * np.cos(np.pi * t), window) is None
+    # below the floor: a sustained but tiny cycle is not flagged
+    assert mt.limit_cycle(t, 0.05 * np.sin(2 * np.pi * 22.0 * t), window) is None
+    # a broadband response of a resonance to held noise: large ripple, not a cycle
+    for seed, zeta in ((3, 0.2), (4, 0.1), (5, 0.05), (6, 0.02)):
+        noisy = _resonance_driven_by_held_noise(t, zeta=zeta, seed=seed)
+        assert mt.torque_ripple(t, noisy, window) > mt.LIMIT_CYCLE_MIN_RIPPLE
+        assert mt.limit_cycle(t, noisy, window) is None
+    # a large ringing that decays over the window is a transient
+    ring = 4.0 * np.exp(-(t - 5.0) / 2.0) * np.sin(2 * np.pi * 10.0 * t)
+    assert mt.torque_ripple(t, ring, window) > 0.5
+    assert mt.limit_cycle(t, ring, window) is None
+    assert mt.limit_cycle(t[:10], ring[:10]) is None
+
+
+def test_saturated_fraction_counts_samples_at_the_level():
+    t = np.arange(10) * 0.1
+    u = np.array([0.0, 5.0, -5.0, 4.9, -4.89, 1.0, 5.0, 0.0, 0.0, 0.0])
+    assert mt.saturated_fraction(t, u, 4.9) == pytest.approx(0.4)
+    assert mt.saturated_fraction(t, u, 4.9, (0.0, 0.25)) == pytest.approx(2 / 3)
+    assert math.isnan(mt.saturated_fraction(t, u, None))
+    assert math.isnan(mt.saturated_fraction(t, u, 4.9, (2.0, 3.0)))
+
+
+def test_the_table_and_the_flag_say_which_variant_cycles():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    ref = np.full(t.size, 0.5)
+    smooth = ref - 0.5 * np.exp(-10 * t)
+    data = np.zeros(t.size, dtype=[("time", float), ("ref.q", float), ("arm.q", float),
+                                   ("c.tau", float)])
+    data["time"], data["ref.q"], data["arm.q"] = t, ref, smooth
+    m = Metrics(errors=(ErrorSignal("q", "ref.q", "arm.q"),), window=(1.0, 5.0),
+                torques=("c.tau",), saturation_level=4.9)
+    calm = mt.compute_metrics(data, m)
+    data["c.tau"] = np.clip(8.0 * np.sin(2 * np.pi * 20.0 * t), -5.0, 5.0)
+    cycling = mt.compute_metrics(data, m)
+    assert math.isnan(calm["torques"]["c.tau"]["limit_cycle_hz"])
+    assert calm["torques"]["c.tau"]["saturated_fraction"] == 0.0
+    assert cycling["torques"]["c.tau"]["limit_cycle_hz"] == pytest.approx(20.0, abs=0.3)
+    note = mt.limit_cycle_note(cycling["torques"]["c.tau"])
+    assert note.startswith("limit cycle 20 Hz, ripple 4") and "at the limit" in note
+    assert mt.limit_cycle_note(calm["torques"]["c.tau"]) is None
+    # no cycle, but at the limit a fifth of the time: flagged as such
+    assert mt.limit_cycle_note({"limit_cycle_hz": math.nan, "ripple_rms": 4.7,
+                                "saturated_fraction": 0.2}) == \
+        "at the limit 20 % of the time, ripple 4.7 N m"
+    assert mt.limit_cycle_note({"limit_cycle_hz": math.nan, "ripple_rms": 1.0,
+                                "saturated_fraction": 0.05}) is None
+    lines = mt.format_table({"calm": calm, "cycling": cycling}).splitlines()
+    flags = [line for line in lines if line.startswith("LIMIT CYCLE")]
+    assert len(flags) == 1 and "cycling: c.tau limit cycle 20 Hz" in flags[0]
