@@ -51,7 +51,9 @@ from .scenario.load import load_scenario
 from .scenario.parse import override_values
 from .scenario.resolve import Scenario
 from .scenario.ssp import export_ssp
-from .scenario.system import OPTIMIZERS, TuneSpec
+from .scenario.schema import OPTIMIZERS
+from .scenario.system import TuneSpec
+from .scenario.toml_writer import dump_scenario
 from .text import did_you_mean
 from .tuning.sweeps import SweepReport, read_sweep_settings, run_sweep as sweep
 from .tuning.tuning import TuneReport, tune
@@ -60,6 +62,7 @@ from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_sett
 __all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
            "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
            "tuning_arguments", "sweep_arguments", "check_export_target", "default_out_dir",
+           "scenario_toml",
            "AnnouncedBuilds", "Scenario", "ContainerExport", "SweepReport", "FmuInfo",
            "TuningArguments", "VariantOutcome", "RunReport", "TuneReport",
            "FMU_SETS", "OPTIMIZERS", "TuneSpec"]
@@ -344,6 +347,12 @@ def sweep_arguments(scenario: str | None, *, out=None, resume=None) -> str:
         raise UsageError([Problem("command line", "SCENARIO",
                                   "name a scenario with a [sweep] table, or --resume DIR")])
     return str(scenario)
+
+
+def scenario_toml(scenario: Scenario) -> str:
+    """The scenario as one flat TOML text: what it extends merged in, every value explicit
+    (what a run writes as ``scenario.resolved.toml``; ``cam-cosim check --show``)."""
+    return dump_scenario(scenario.system)
 
 
 def check_export_target(out, container: bool) -> None:

@@ -50,8 +50,13 @@ def _cmd_check(args) -> int:
     _warn(scenario.warnings)
     system = scenario.system
     tune = ", [tune] table" if scenario.tuning is not None else ""
+    extends = "".join(f"; extends {path}" for path in system.extends[:1]) + "".join(
+        f", which extends {path}" for path in system.extends[1:])
     print(f"{args.scenario}: OK ({len(system.instances)} instances, "
-          f"{len(system.connections)} connections, {len(scenario.variants)} variant(s){tune})")
+          f"{len(system.connections)} connections, {len(scenario.variants)} variant(s)"
+          f"{tune}){extends}")
+    if args.show:
+        print(api.scenario_toml(scenario), end="")
     return EXIT_OK
 
 
@@ -236,6 +241,9 @@ def _parser() -> argparse.ArgumentParser:
                                    "variant and the [tune] table.")
     p.add_argument("scenario", help="scenario TOML file (or an .ssp package) to check")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    p.add_argument("--show", action="store_true",
+                   help="print the scenario as one flat TOML file: what it extends merged "
+                        "in, every value explicit (as a run writes scenario.resolved.toml)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_check)
 

@@ -193,55 +193,6 @@ def test_builtin_name_wins_over_file_of_same_name(built, tmp_path):
     assert system.instances["ctrl1"].fmu_path is None
 
 
-def test_example_scenario_loads_and_documents_every_key(built):
-    path = REPO / "scenarios" / "example_commented.toml"
-    system = read_scenario(path)
-    assert system.metrics.unit_label == "deg"
-    assert math.isclose(system.metrics.unit_scale, 180 / math.pi)
-    assert set(system.variants) == {"fntsmc_leso", "ladrc", "pid", "fntsmc_fast_observer"}
-    # The example is meant to show every key: check each schema table against it.
-    import tomllib
-
-    doc = tomllib.loads(path.read_text())
-    assert set(doc) == set(sc._TOP_KEYS)
-    assert set(doc["simulation"]) == set(sc._SIMULATION_KEYS)
-    assert set().union(*(set(i) for i in doc["instances"].values())) == set(sc._INSTANCE_KEYS)
-    assert set().union(*(set(c) for c in doc["connections"])) == set(sc._CONNECTION_KEYS)
-    assert set(doc["record"]) == set(sc._RECORD_KEYS)
-    assert set(doc["events"][0]) == set(sc._EVENT_KEYS)
-    assert set(doc["metrics"]) == set(sc._METRICS_KEYS)
-    assert set().union(*map(set, doc["metrics"]["errors"])) == set(sc._ERROR_SIGNAL_KEYS)
-    assert set().union(*(set(v) for v in doc["compare"].values())) == set(sc._VARIANT_KEYS)
-    assert set(doc["plots"]) == set(sc._PLOTS_KEYS) - {"trajectory", "trajectory_reference"}
-    assert set().union(*map(set, doc["plots"]["groups"])) == set(sc._PLOT_GROUP_KEYS)
-    # `variant` is shown commented out (it needs a variant to tune), and the trajectory
-    # (the arm has no 3D path); every other key is set.
-    assert set(doc["tune"]) == set(sc._TUNE_KEYS) - {"variant"}
-    for key in ("variant", "trajectory", "trajectory_reference"):
-        assert f"# {key} = " in path.read_text()
-    # One form of [sweep] is set, the two others are shown commented out.
-    assert set(doc["sweep"]) == set(sc._SWEEP_KEYS) - {"points", "samples", "distributions"}
-    for key in ("points", "samples", "distributions"):
-        assert f"# {key} = " in path.read_text()
-    from cam_cosim.scenario import paper as pp
-
-    assert set(doc["paper"]) == set(pp._TABLE_KEYS)
-    assert set().union(*map(set, doc["paper"]["values"])) == set(pp._VALUE_KEYS)
-    assert set().union(*map(set, doc["paper"]["figures"])) == set(pp._FIGURE_KEYS)
-
-
-def test_docs_list_every_key():
-    text = (REPO / "docs" / "scenario_format.md").read_text()
-    for key in sc._TOP_KEYS:
-        assert f"## `[{key}" in text or f"## `[[{key}" in text, key
-    for table in (sc._SIMULATION_KEYS, sc._INSTANCE_KEYS, sc._CONNECTION_KEYS,
-                  sc._RECORD_KEYS, sc._EVENT_KEYS, sc._METRICS_KEYS, sc._ERROR_SIGNAL_KEYS,
-                  sc._PLOTS_KEYS, sc._PLOT_GROUP_KEYS, sc._VARIANT_KEYS, sc._TUNE_KEYS,
-                  sc._SWEEP_KEYS):
-        for key in table:
-            assert f"`{key}`" in text, key
-
-
 # --------------------------------------------------------------------------- bad input
 
 

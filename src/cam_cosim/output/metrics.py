@@ -34,7 +34,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..errors import Problem, ScenarioError
-from ..scenario.system import ERROR_METRICS, TORQUE_METRICS, Metrics
+from ..scenario.schema import ERROR_METRICS, TORQUE_METRICS
+from ..scenario.system import Metrics
 
 __all__ = [
     "window_mask", "window_tolerance", "restrict_to_window", "rmse", "mean_abs_error", "max_abs_error", "iae", "ise", "itae", "itse",

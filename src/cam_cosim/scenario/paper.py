@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from ..text import describe
+from .schema import DERIVATIONS, expected
 
 __all__ = ["PaperValue", "PaperFigure", "Paper", "parse_paper", "paper_document",
            "paper_for_variant", "derivation_text", "convergence_caption",
@@ -44,37 +45,12 @@ __all__ = ["PaperValue", "PaperFigure", "Paper", "parse_paper", "paper_document"
 CITATION = ("Li Ding, Rui Ma, Zhengtian Wu, Rongzhi Qi and Wenrui Ruan, \u201cOptimal "
             "Joint Space Control of a Cable-Driven Aerial Manipulator\u201d")
 
-#: ``derived`` of a paper value: what the paper gives instead of the value, as said.
-DERIVATIONS = {
-    "percentage": "derived from the paper's percentage",
-    "difference": "derived from the paper's difference",
-    "ratio": "derived from the paper's ratio",
-}
-
 #: A figure's file name: letters, digits, ``_``, ``-``, ``.``, ending in ``.png``.
 FIGURE_FILE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*\.png$")
 
-_TABLE_KEYS = {
-    "unit": "the unit of the paper's error values: 'rad', 'deg' or 'm' (default: ours)",
-    "values": "an array of tables { metric, value, source, variants or algorithm, "
-              "controller }",
-    "figures": "an array of tables { file, caption }, in the paper's order",
-}
-_VALUE_KEYS = {
-    "metric": "'ERROR.KEY' (e.g. 'joint1.rmse'), 'TORQUE.KEY' or 'objective'",
-    "value": "a finite number: the paper's value",
-    "source": "a non-empty string: where the paper gives it (e.g. '§5, Case B')",
-    "variants": "an array of [compare] variant names the value is set beside",
-    "algorithm": "the tuning algorithm the objective is of (e.g. 'issa')",
-    "controller": "the paper's name of the controller (e.g. 'FNTSMC-LESO')",
-    "unit": "the unit of this value: 'rad', 'deg' or 'm' (default: the table's)",
-    "derived": "what the paper gives instead of the value: "
-               + ", ".join(repr(d) for d in DERIVATIONS),
-}
-_FIGURE_KEYS = {
-    "file": "a figure file name ending in .png (e.g. 'joint1_angle.png')",
-    "caption": "a non-empty string: the paper's caption (e.g. 'Fig. 16: ...')",
-}
+_TABLE_KEYS = expected("paper")
+_VALUE_KEYS = expected("paper.values")
+_FIGURE_KEYS = expected("paper.figures")
 _UNITS = ("rad", "deg", "m")
 
 

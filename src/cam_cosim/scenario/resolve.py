@@ -73,10 +73,10 @@ from ..fmi.fmu_build import ensure_built, locate_fmu
 from ..fmi.fmu_files import model_description, optional_inputs, substep_limits
 from ..safe_io import input_file
 from ..text import clip, did_you_mean, printable
-from .system import (ALGORITHMS, Instance, Origin, System, file_name_problem,
-                     whole_steps)
-from .toml_writer import toml_key
 from .links import Link, delayed_links
+from .schema import ALGORITHMS
+from .system import Instance, Origin, System, file_name_problem, whole_steps
+from .toml_writer import toml_key
 from .variables import (Variable, VariableIndex, select_variables, split_name, substep_problem,
                         value_problem, variables_from_model_description)
 

@@ -32,59 +32,10 @@ from .paper import Paper, paper_for_variant
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
-    "DISTRIBUTIONS", "System", "ALGORITHMS",
-    "OBJECTIVES", "OPTIMIZERS", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
-    "file_name_problem", "DEFAULT_PENALTY", "MAX_DESCRIPTION", "ERROR_METRICS",
-    "TORQUE_METRICS", "MAX_SWEEP_POINTS",
+    "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
+    "file_name_problem", "DEFAULT_PENALTY",
 ]
 
-#: Master algorithms (``[simulation] algorithm``).
-ALGORITHMS = ("jacobi", "gauss-seidel")
-# How t_k is computed from k: "float", t_k = start + k h; "nanoseconds", libcosim's clock:
-# integer nanoseconds, t_k = (start_ns + k h_ns) / 1e9 (see Simulation.time_grid).
-TIME_GRIDS = ("float", "nanoseconds")
-# What a robust tuning scores a candidate on ([tune] conditions): one of these, or a list of
-# [compare] variant names.
-TUNE_CONDITIONS = ("nominal", "sweep")
-#: Tuning objectives (``[tune] objective``).
-OBJECTIVES = ("itae", "itse", "iae")
-#: Tuning algorithms (``[tune] algorithm``, ``--compare``): the optimizers of
-#: :mod:`cam_cosim.tuning.optimize` on the same budget of ``N (T + 1)`` evaluations, plus
-#: ``abc_cycles``: ABC run for ``T`` full cycles (about ``N + 2 N T`` evaluations, the
-#: paper's Table 1 setting).
-OPTIMIZERS = ("issa", "ssa", "abc", "issa_literal", "abc_cycles")
-
-#: Per error signal, the metrics :func:`cam_cosim.output.metrics.compute_metrics` computes
-#: (the names ``[paper]`` and ``[sweep]`` may use), with table labels; ``{u}`` is replaced
-#: by the unit label.
-ERROR_METRICS = {
-    "rmse": "RMSE [{u}]",
-    "max_abs_error": "MAE (max |e|) [{u}]",
-    "mean_abs_error": "mean |e| [{u}]",
-    "iae": "IAE [{u} s]",
-    "ise": "ISE [{u}^2 s]",
-    "itae": "ITAE [{u} s^2]",
-    "itse": "ITSE [{u}^2 s^2]",
-    "overshoot_percent": "overshoot [%]",
-    "settling_time": "settling time [s]",
-    "dominant_hz": "dominant oscillation [Hz]",
-    "dominant_amplitude": "its amplitude [{u}]",
-}
-
-#: Per torque signal, the metrics :func:`cam_cosim.output.metrics.compute_metrics`
-#: computes, with table labels. Torques are in N m (the joint torques of every built-in
-#: controller).
-TORQUE_METRICS = {
-    "peak_abs": "peak |u| [N m]",
-    "reversals_per_s": "reversals [1/s]",
-    "chatter_rms": "chatter (2nd diff. rms) [N m]",
-    "ripple_rms": "ripple > 5 Hz (rms) [N m]",
-    "saturated_fraction": "at the limit [fraction]",
-    "limit_cycle_hz": "limit cycle [Hz]",
-}
-
-#: Most points a sweep may have (a grid's product or a Monte Carlo sample count).
-MAX_SWEEP_POINTS = 100_000
 #: Objective value of a tuning candidate whose run fails.
 DEFAULT_PENALTY = 1.0e6
 
@@ -143,11 +94,6 @@ class Origin:
 
     file: str
     key: str
-
-
-#: Longest ``[simulation] description`` (characters): one line, for model descriptions and
-#: reports.
-MAX_DESCRIPTION = 500
 
 
 @dataclass(frozen=True)
@@ -380,10 +326,6 @@ class Variant:
     label: str | None = None
 
 
-#: Distributions of a Monte Carlo sweep (``[sweep] distributions``).
-DISTRIBUTIONS = ("uniform", "normal", "loguniform")
-
-
 @dataclass(frozen=True)
 class Distribution:
     """One parameter's distribution in a Monte Carlo sweep.
@@ -453,7 +395,7 @@ class TuneSpec:
         (an observer bandwidth of 10 to 1000 rad/s) are explored evenly; candidates are
         mapped back to values before they are evaluated, logged or reported.
     objective : str
-        One of :data:`OBJECTIVES`.
+        One of :data:`cam_cosim.scenario.schema.OBJECTIVES`.
     effort_weight : float
         Weight of the control-effort term (1/(N²·m²·s) times the objective's unit).
     saturation_weight : float
@@ -556,6 +498,9 @@ class System:
         Scenario name (file stem unless ``[simulation] name`` says otherwise).
     variant_name : str or None
         Set by :meth:`with_variant`: the variant this system is.
+    extends : tuple of Path
+        The scenarios the file extends, nearest first (``extends``; the system holds what
+        they give, merged): where it came from, not part of what it is.
     """
 
     simulation: Simulation
@@ -572,6 +517,7 @@ class System:
     source: Path | None = None
     name: str = "scenario"
     variant_name: str | None = None
+    extends: tuple[Path, ...] = field(default=(), compare=False, repr=False)
 
     @property
     def file(self) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -34,7 +35,13 @@ __all__ = ["PROVENANCE_TABLE", "toml_key", "dump_document", "dump_scenario",
 
 def toml_key(name: str) -> str:
     """A key as written: bare when it can be, else quoted (as :mod:`tomli_w` writes it)."""
+    if _BARE_KEY.match(name):
+        return name
     return tomli_w.dumps({name: 0})[: -len(" = 0\n")]
+
+
+# What TOML (and tomli-w) writes without quotes.
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 def _plain(value: Any, where: str) -> Any:
@@ -214,9 +221,9 @@ def scenario_document(system: System) -> dict[str, Any]:
 def dump_scenario(system: System) -> str:
     """Write a system as a scenario that loads back to an equal system.
 
-    Every value is written explicitly (parameters merged from files, inline tables and
-    overrides; defaults; variant slots in full), and file FMUs as absolute paths, so that
-    the text reproduces the run from any folder. Loading it gives a :class:`System` equal
+    Every value is written explicitly (what the scenario extends merged in; parameters
+    merged from files, inline tables and overrides; defaults; variant slots in full), and
+    file FMUs as absolute paths, so that the text reproduces the run from any folder. Loading it gives a :class:`System` equal
     to ``system`` except for ``source`` (the file it was read from).
 
     Parameters
@@ -236,7 +243,9 @@ def dump_scenario(system: System) -> str:
     """
     doc = scenario_document(system)
     source = system.source if system.source is not None else "(no file)"
-    comment = f"{RESOLVED_HEADER} {source}."
+    # One line (leading_comment leaves it out): what the file extends is merged in here.
+    chain = "".join(f", which extends {path}" for path in system.extends)
+    comment = f"{RESOLVED_HEADER} {source}{chain}."
     description = leading_comment(system.source) if system.source is not None else ""
     if description:
         # The scenario's own description, so that the results folder says what it ran.

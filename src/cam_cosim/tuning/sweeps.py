@@ -57,7 +57,8 @@ from ..output.report import RESOLVED_FILE, sweep_report
 from ..output.results import prepare_out_dir, run_stamp
 from ..safe_io import atomic_writer, folder_lock, make_folder, open_log, write_file
 from ..scenario.resolve import ResolvedSystem, Scenario
-from ..scenario.system import MAX_SWEEP_POINTS, Distribution, Metrics, SweepSpec
+from ..scenario.schema import MAX_SWEEP_POINTS
+from ..scenario.system import Distribution, Metrics, SweepSpec
 from ..scenario.toml_writer import dump_scenario
 from ..scenario.variables import typed_value
 from .tuning_store import system_digest

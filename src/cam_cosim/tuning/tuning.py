@@ -47,7 +47,8 @@ from ..output.results import prepare_out_dir, run_stamp
 from ..safe_io import folder_lock, make_folder, write_file
 from ..scenario.paper import convergence_caption
 from ..scenario.resolve import ResolvedSystem, Scenario
-from ..scenario.system import OPTIMIZERS, System, TuneSpec
+from ..scenario.schema import OPTIMIZERS
+from ..scenario.system import System, TuneSpec
 from ..scenario.toml_writer import dump_scenario, write_parameter_file
 from ..scenario.variables import typed_value
 from ..version import __version__

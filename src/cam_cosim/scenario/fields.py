@@ -1,0 +1,308 @@
+"""Reading a scenario's values: each checked, every problem collected with its origin.
+
+:class:`Problems` collects the problems of a scenario, each said against the file and key
+that wrote the value (a scenario that extends another hears of the other's keys there, a
+``--set`` of a ``[simulation]`` key of the command line). The ``*_of`` functions read one
+value of a table as the schema (:mod:`cam_cosim.scenario.schema`) expects it, or say what
+is wrong and give None; :func:`read_toml` reads a TOML file under its size cap. The
+section parsers (:mod:`cam_cosim.scenario.parse`, :mod:`cam_cosim.scenario.studies`) are
+built of them.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from ..errors import Problem
+from ..safe_io import input_file, read_capped
+from ..text import describe, did_you_mean
+from .schema import expected
+from .toml_writer import toml_key
+
+__all__ = ["Problems", "COMMAND_LINE", "NAME", "SIGNAL", "ABSENT", "SIZE_CAPS", "dotted",
+           "parent_key", "table_of", "is_number", "number_of", "integer_of", "string_of",
+           "signal_of", "window_of", "array_of_tables", "parameter_value", "toml_position",
+           "too_large", "read_toml"]
+
+#: The "file" of what the command line sets (``--set``).
+COMMAND_LINE = "command line"
+
+# Instance names appear in "instance.variable", so they may not contain dots.
+NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+# "instance.variable"; the variable part may itself contain dots and brackets ("x[1]").
+SIGNAL = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.(\S+)$")
+TOML_POSITION = re.compile(r"\s*\(at (line (\d+), column (\d+)|end of document)\)\s*$")
+#: A default meaning "required": absent gives None.
+ABSENT = object()
+
+_TOP = expected("")
+
+
+class Problems:
+    """Collects the problems of one scenario.
+
+    Each problem is said against the file that wrote its key: ``origins`` maps a key (as
+    :func:`dotted` writes it) to that file, a key that is not there to its table's, and so
+    on up to the scenario itself (``file``). A key the command line wrote is shown as
+    ``--set KEY`` of the file :data:`COMMAND_LINE`.
+
+    Parameters
+    ----------
+    file : str
+        The scenario (or parameters file) the problems belong to.
+    items : list of Problem, optional
+        A list to share (:meth:`for_file`).
+    origins : mapping, optional
+        Key -> the file that wrote it, resolved (:mod:`cam_cosim.scenario.inherit`).
+    source : Path, optional
+        ``file`` resolved: the folder its relative paths are relative to.
+    """
+
+    def __init__(self, file: str, items: list[Problem] | None = None,
+                 origins: Mapping[str, str] | None = None, source: Path | None = None):
+        self.file = file
+        self.items: list[Problem] = [] if items is None else items
+        self.origins: Mapping[str, str] = origins or {}
+        self.source = source
+
+    def _writer(self, key: str) -> str | None:
+        probe = key
+        while probe:
+            found = self.origins.get(probe)
+            if found is not None:
+                return found
+            probe = parent_key(probe)
+        return None
+
+    def file_of(self, key: str) -> str:
+        """The file that wrote ``key`` (or the nearest table holding it), as problems name
+        it."""
+        found = self._writer(key)
+        if found is None or (self.source is not None and found == str(self.source)):
+            return self.file
+        return found
+
+    def folder_of(self, key: str) -> Path:
+        """The folder the paths written at ``key`` are relative to: its file's."""
+        found = self._writer(key)
+        if found is None or found == COMMAND_LINE:
+            return self.source.parent if self.source is not None else Path(self.file).parent
+        return Path(found).parent
+
+    def add(self, key: str, message: str) -> None:
+        """Add a problem at ``key``, said against the file that wrote it."""
+        file = self.file_of(key)
+        shown = f"--set {key}" if file == COMMAND_LINE and not key.startswith("--") else key
+        self.items.append(Problem(file, shown, message))
+
+    def for_file(self, file: str) -> "Problems":
+        """Problems of another file (a parameters file, an extended scenario), in the same
+        list."""
+        return Problems(file, self.items)
+
+    def count(self) -> int:
+        """How many problems so far."""
+        return len(self.items)
+
+
+def parent_key(key: str) -> str:
+    """The key of the table or array holding ``key`` (``""`` at the top): the last ``.``
+    or ``[`` outside quotes cut off (``compare.pid.instances`` of
+    ``compare.pid.instances.ctrl1``, ``connections`` of ``connections[3]``)."""
+    cut, quote = -1, None
+    for i, ch in enumerate(key):
+        if quote is not None:
+            if ch == quote and key[i - 1] != "\\":
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch in ".[":
+            cut = i
+    return key[:cut] if cut > 0 else ""
+
+
+def dotted(prefix: str, name: str) -> str:
+    """Dotted key display, quoting names that are not bare TOML keys."""
+    part = toml_key(name)
+    return f"{prefix}.{part}" if prefix else part
+
+
+def table_of(p: Problems, value: Any, key: str, allowed: Mapping[str, str],
+             required: Sequence[str] = ()) -> dict | None:
+    """Check that ``value`` is a table with only ``allowed`` keys and every ``required`` one."""
+    if not isinstance(value, dict):
+        p.add(key, f"expected a table, got {describe(value)}")
+        return None
+    for name in value:
+        if name not in allowed:
+            hint = did_you_mean(name, allowed)
+            p.add(dotted(key, name),
+                  f"unknown key{hint}; allowed keys: {', '.join(allowed)}")
+    for name in required:
+        if name not in value:
+            p.add(dotted(key, name), f"missing required key: expected {allowed[name]}")
+    return value
+
+
+def is_number(value: Any) -> bool:
+    """An int or float, not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def number_of(p: Problems, tbl: dict, name: str, key: str, form: str,
+              default: Any = ABSENT) -> Any:
+    """A finite number as float; ``default`` if absent; None (and a problem) if bad."""
+    if name not in tbl:
+        return None if default is ABSENT else default
+    value = tbl[name]
+    if not is_number(value):
+        p.add(dotted(key, name), f"expected {form}, got {describe(value)}")
+        return None
+    if not math.isfinite(value):
+        p.add(dotted(key, name), f"expected a finite number ({form}), got {value!r}")
+        return None
+    return float(value)
+
+
+def integer_of(p: Problems, tbl: dict, name: str, key: str, form: str, minimum: int | None,
+               default: Any = ABSENT) -> Any:
+    """An integer (not a bool) ``>= minimum``; ``default`` if absent; None (and a problem)
+    if bad."""
+    if name not in tbl:
+        return None if default is ABSENT else default
+    value = tbl[name]
+    if (not isinstance(value, int) or isinstance(value, bool)
+            or (minimum is not None and value < minimum)):
+        p.add(dotted(key, name), f"expected {form}, got {describe(value)}")
+        return None
+    return value
+
+
+def string_of(p: Problems, tbl: dict, name: str, key: str, form: str,
+              default: Any = ABSENT, choices: Sequence[str] | None = None) -> Any:
+    """A non-empty string (one of ``choices``); ``default`` if absent; None (and a problem)
+    if bad."""
+    if name not in tbl:
+        return None if default is ABSENT else default
+    value = tbl[name]
+    if not isinstance(value, str) or not value or (choices is not None
+                                                   and value not in choices):
+        p.add(dotted(key, name), f"expected {form}, got {describe(value)}")
+        return None
+    return value
+
+
+def signal_of(p: Problems, value: Any, key: str, instances: Iterable[str],
+              what: str = "'instance.variable'") -> str | None:
+    """A variable name ``instance.variable`` whose instance exists."""
+    if not isinstance(value, str):
+        p.add(key, f"expected {what}, got {describe(value)}")
+        return None
+    match = SIGNAL.match(value)
+    if not match:
+        p.add(key, f"expected {what} (e.g. 'arm.q1'), got {value!r}")
+        return None
+    known = sorted(instances)
+    # With no instances at all, that is already reported; do not repeat it per signal.
+    if known and match.group(1) not in known:
+        p.add(key, f"unknown instance '{match.group(1)}' in {value!r}; "
+                   f"instances: {', '.join(known) or '(none)'}")
+        return None
+    return value
+
+
+def window_of(p: Problems, tbl: dict, name: str, key: str) -> tuple[float, float] | None:
+    """``[t0, t1]``: two finite numbers (their place in the horizon is the resolver's)."""
+    if name not in tbl:
+        return None
+    value = tbl[name]
+    form = "[t0, t1] in seconds with start <= t0 < t1 <= stop"
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(is_number(v) and math.isfinite(v) for v in value)):
+        p.add(dotted(key, name), f"expected {form}, got {describe(value)}")
+        return None
+    return (float(value[0]), float(value[1]))
+
+
+def array_of_tables(p: Problems, doc: dict, name: str, key: str) -> list:
+    """The array of tables ``doc[name]`` (``[]`` if absent or, with a problem, not one)."""
+    if name not in doc:
+        return []
+    value = doc[name]
+    if not isinstance(value, list):
+        p.add(key, f"expected {_TOP.get(name, 'an array of tables')}, "
+                   f"got {describe(value)}")
+        return []
+    return value
+
+
+def parameter_value(p: Problems, value: Any, key: str) -> tuple[bool, Any]:
+    """``(True, value)`` for a finite number, a boolean or a string, else ``(False, None)``
+    and a problem."""
+    if isinstance(value, (bool, str)) or (is_number(value) and math.isfinite(value)):
+        return True, value
+    p.add(key, f"expected a finite number, boolean or string, got {describe(value)}")
+    return False, None
+
+
+# --------------------------------------------------------------------------- files
+
+
+def toml_position(message: str) -> tuple[str, str]:
+    """Split tomllib's "msg (at line L, column C)" into ("msg", "line L, column C")."""
+    match = TOML_POSITION.search(message)
+    if not match:
+        return message, "unknown position"
+    where = (f"line {match.group(2)}, column {match.group(3)}" if match.group(2)
+             else "end of document")
+    return message[:match.start()], where
+
+
+#: The largest scenario checked: more is refused at once, before any FMU is looked at
+#: (checking stays well under a minute at these sizes). Keys are dotted TOML paths.
+SIZE_CAPS = {"instances": 10_000, "connections": 100_000, "record.variables": 100_000,
+             "events": 100_000, "compare": 1_000}
+
+
+def too_large(p: Problems, doc: dict) -> bool:
+    """Report the tables over :data:`SIZE_CAPS`; True if any is."""
+    over = False
+    for where, cap in SIZE_CAPS.items():
+        value = doc
+        for part in where.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if isinstance(value, (list, dict)) and len(value) > cap:
+            p.add(where, f"{len(value)} entries, more than the {cap} a scenario may have")
+            over = True
+    return over
+
+
+def read_toml(p: Problems, path: Path, key: str, kind: str = "scenario") -> dict | None:
+    """Parse a TOML file (a regular file under the cap of ``kind``, see
+    :mod:`cam_cosim.safe_io`); problems are reported against ``p.file`` at ``key``."""
+    checked, problem = input_file(path, kind)
+    if problem is not None:
+        p.add(key, problem)
+        return None
+    try:
+        text = read_capped(checked, kind).decode("utf-8")
+    except OSError as exc:
+        p.add(key, f"cannot read {path}: {exc.strerror or exc}")
+        return None
+    except UnicodeDecodeError as exc:
+        p.add("<syntax>", f"not UTF-8 text (byte {exc.start}); TOML files are UTF-8")
+        return None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message, where = toml_position(str(exc))
+        p.add("<syntax>", f"TOML syntax error at {where}: {message}")
+        return None
+    except RecursionError:
+        p.add("<syntax>", "arrays or inline tables are nested too deeply to read (more "
+                          "than Python's recursion limit); a scenario needs a few levels")
+        return None
