@@ -45,7 +45,7 @@ from cam_cosim.fmi.slave import RealBuffer  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CASES = (("case_b", SCENARIOS / "case_b.toml"), ("case_c", SCENARIOS / "case_c.toml"),
-         ("case_c_coupled", SCENARIOS / "case_c_coupled_rigid.toml"))
+         ("case_c_coupled", SCENARIOS / "rigid" / "case_c_coupled.toml"))
 
 #: Target real-time factor of Case C.
 TARGET_RTF = 20.0

@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_libcosim.py [--pairs 5] [--stop 5.0] [--variant fntsmc_leso_hand]
                                         [--json PATH]
 
-Exports one variant of ``scenarios/case_b_rigid.toml`` with :func:`cam_cosim.export_ssp` and runs,
+Exports one variant of ``scenarios/rigid/case_b.toml`` with :func:`cam_cosim.export_ssp` and runs,
 interleaved, ``--pairs`` times each (the machine is shared; interleaving keeps a slow spell
 from favouring one):
 
@@ -93,7 +93,7 @@ def _libcosim_run(ssp: Path, stop: float, refs: list[int]):
 
 def _measure(args, fmus: str, figures: Figures, prefix: str) -> None:
     """Time ours and libcosim's on the exported variant with the ``fmus`` set."""
-    scenario = cam_cosim.load_scenario(ROOT / "scenarios" / "case_b_rigid.toml",
+    scenario = cam_cosim.load_scenario(ROOT / "scenarios" / "rigid" / "case_b.toml",
                                        variants=[args.variant], fmus=fmus)
     with tempfile.TemporaryDirectory() as tmp:
         serial = cam_cosim.export_ssp(scenario.variant(), Path(tmp) / "serial.ssp")

@@ -1,6 +1,6 @@
 """Look at report.html as a person does: in headless Chromium, at a given window width.
 
-Used by tests/test_report_browser.py (no sideways scroll at 800 and 1400 px, every image
+Used by tests/output/test_report_browser.py (no sideways scroll at 800 and 1400 px, every image
 decoded, the figures' width, the contents' anchors, a figure enlarged from the keyboard)
 and to make the screenshots of docs/img from current runs::
 

@@ -1,6 +1,6 @@
 """Drive a native FMU and its pythonfmu twin side by side, and say where they differ.
 
-Used by tests/test_native.py (property tests: random parameters and inputs, many steps) and
+Used by tests/fmus/test_native.py (property tests: random parameters and inputs, many steps) and
 handy at a prompt while writing a C twin::
 
     python tests/native_twin_kit.py pid 20      # 20 random cases of the pid twin

@@ -49,7 +49,7 @@ def test_the_same_seed_gives_the_same_run_and_another_seed_another(case_c):
 
 
 def test_coupled_the_arm_weighs_on_the_quadrotor_through_its_reaction(session_cache):
-    scenario = cam_cosim.load_scenario(SCENARIOS / "case_c_coupled_rigid.toml",
+    scenario = cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_c_coupled.toml",
                                        overrides=["dist1.sigma=0", "dist2.sigma=0"])
     out = cam_cosim.run(scenario, "table2", stop=2.5)
     assert out.complete, out.error

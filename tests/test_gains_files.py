@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from cam_cosim.scenario.parse import read_scenario
 from cam_cosim.scenario.toml_writer import PROVENANCE_TABLE
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -28,27 +29,37 @@ def _provenance(path: Path) -> dict:
     return tomllib.loads(path.read_text()).get(PROVENANCE_TABLE, {})
 
 
+def _scenarios():
+    """The shipped scenarios (not the parameters files under gains/)."""
+    return sorted(p for p in SCENARIOS.rglob("*.toml") if "gains" not in p.parts
+                  and p.name != "example_gains.toml")
+
+
+def _files_of(instance) -> set[Path]:
+    """The parameters files an instance's values came from."""
+    return {Path(o.file).resolve() for o in instance.origins.values()
+            if o.file != "command line" and not o.key.startswith(("instances.", "compare."))}
+
+
 def _uses():
     """``(scenario, variant, slot, gains file, control step s)`` of every slot of every
     shipped scenario that takes a parameters file, leaving out the slots its own [tune]
-    tunes (there the tuner sets the gains)."""
+    tunes (there the tuner sets the gains). Scenarios are read as the parser reads them:
+    what they extend merged in."""
     out = []
-    for path in sorted(SCENARIOS.glob("*.toml")):
-        doc = tomllib.loads(path.read_text())
-        if "simulation" not in doc:
-            continue
-        step = doc["simulation"]["step"]
-        tuned = {name.split(".", 1)[0] for name in doc.get("tune", {}).get("parameters", {})}
-        base = doc.get("instances", {})
-        tables = [("base", name, tbl) for name, tbl in base.items()]
-        for variant, vt in doc.get("compare", {}).items():
-            tables += [(variant, name, tbl) for name, tbl in vt.get("instances", {}).items()]
-        for variant, name, tbl in tables:
-            if "parameters_file" not in tbl or name in tuned:
+    for path in _scenarios():
+        system = read_scenario(path)
+        step = system.simulation.step
+        tuned = {name.split(".", 1)[0] for name in (system.tune.names if system.tune else ())}
+        slots = [("base", name, inst) for name, inst in system.instances.items()]
+        for variant, vt in system.variants.items():
+            slots += [(variant, name, inst) for name, inst in vt.instances.items()]
+        for variant, name, inst in slots:
+            if name in tuned:
                 continue
-            rate = tbl.get("rate", base.get(name, {}).get("rate", 1))
-            out.append((path.name, variant, name,
-                        (path.parent / tbl["parameters_file"]).resolve(), step * rate))
+            for gains in _files_of(inst):
+                out.append((str(path.relative_to(SCENARIOS)), variant, name, gains,
+                            step * inst.rate))
     return out
 
 
@@ -65,15 +76,15 @@ def test_every_gains_file_says_what_made_it(path):
     # the scenario that tuned it is shipped, tunes exactly these values at this step
     source = SCENARIOS / f"{prov['scenario']}.toml"
     assert source.is_file(), f"{path}: tuned by {prov['scenario']}, which is not shipped"
-    doc = tomllib.loads(source.read_text())
-    tuned = list(doc["tune"]["parameters"])
+    system = read_scenario(source)   # as the parser reads it: what it extends merged in
+    tuned = list(system.tune.names)
     values = tomllib.loads(path.read_text())
     for name in tuned:
         inst, param = name.split(".", 1)
         assert param in values[inst], f"{path}: {name} missing"
-    rates = {doc["instances"][n.split(".", 1)[0]].get("rate", 1) for n in tuned}
+    rates = {system.instances[n.split(".", 1)[0]].rate for n in tuned}
     assert len(rates) == 1
-    assert math.isclose(prov["step_s"], doc["simulation"]["step"] * rates.pop())
+    assert math.isclose(prov["step_s"], system.simulation.step * rates.pop())
     assert prov["seed"] in prov["seeds"] and len(prov["seeds"]) == prov["runs"]
     assert prov["evaluations"] <= prov["population"] * (prov["iterations"] + 1)
 

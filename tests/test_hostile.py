@@ -388,7 +388,7 @@ def test_impossible_sizes_and_worker_counts_are_refused_up_front(tmp_path, capsy
     assert cam_cosim.cli.main(["tune", str(scenario), "--population", "1000000000000",
                                "--out", str(out)]) == 2
     assert "at most 100000 fits" in capsys.readouterr().err and not out.exists()
-    sweep = REPO / "scenarios" / "case_b_montecarlo_rigid.toml"
+    sweep = REPO / "scenarios" / "rigid" / "case_b_montecarlo.toml"
     assert cam_cosim.cli.main(["sweep", str(sweep), "--samples", "1000000000",
                                "--out", str(out)]) == 2
     assert "--samples: expected an integer from 1 to 100000" in capsys.readouterr().err

@@ -9,8 +9,8 @@ the full horizon of every scenario (a few minutes; docs/performance.md gives the
 from __future__ import annotations
 
 import csv
+import json
 import os
-import re
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ import pytest
 import cam_cosim
 from cam_cosim.fmi import native_build
 from cam_cosim.fmi.fmu_catalog import parse_builtin
+from cam_cosim.scenario.parse import read_scenario
 
 pytestmark = [
     pytest.mark.integration,
@@ -33,11 +34,13 @@ CI_HORIZON = 0.6
 
 
 def _runnable() -> list[str]:
+    """Every shipped scenario (in scenarios/ and its rigid/), as the parser reads it: a
+    file with instances, its own or those it extends (not a parameters file)."""
     names = []
-    for path in sorted(SCENARIOS.glob("*.toml")):
-        text = path.read_text()
-        if re.search(r"^\[instances\.", text, flags=re.M):
-            names.append(path.name)
+    for path in sorted(SCENARIOS.rglob("*.toml")):
+        if "gains" not in path.parts and path.name != "example_gains.toml" \
+                and read_scenario(path).instances:
+            names.append(path.relative_to(SCENARIOS).as_posix())
     return names
 
 
@@ -72,13 +75,10 @@ def test_every_variant_gives_the_same_bits_on_both_sets(scenario, session_cache)
         assert a.metrics == b.metrics
 
 
-def _trimmed(tmp_path: Path, source: str, replacements: dict[str, str]) -> Path:
-    text = (SCENARIOS / source).read_text()
-    for old, new in replacements.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = SCENARIOS / f"_test_native_{tmp_path.name}_{source}"
-    path.write_text(text)   # beside the shipped ones: its relative paths must hold
+def _trimmed(tmp_path: Path, source: str, overrides: str) -> Path:
+    """A small scenario in ``tmp_path`` that extends a shipped one with ``overrides``."""
+    path = tmp_path / f"trimmed_{Path(source).name}"
+    path.write_text(f"extends = {json.dumps(str(SCENARIOS / source))}\n{overrides}")
     return path
 
 
@@ -89,19 +89,16 @@ def _rows(path: Path, drop=("wall",)) -> list[dict]:
 
 
 def test_a_sweep_gives_the_same_points_on_both_sets(tmp_path, session_cache):
-    path = _trimmed(tmp_path, "case_b_montecarlo_rigid.toml", {"samples = 200": "samples = 2"})
-    try:
-        reports = {}
-        for fmus in ("pythonfmu", "native"):
-            scenario = cam_cosim.load_scenario(path, stop=1.2, fmus=fmus)
-            out = tmp_path / fmus
-            reports[fmus] = cam_cosim.sweep(scenario, out, workers=1, progress=False,
-                                            plots=False, echo=lambda s: None)
-        py_rows = _rows(tmp_path / "pythonfmu" / "points.csv")
-        c_rows = _rows(tmp_path / "native" / "points.csv")
-        assert py_rows and py_rows == c_rows
-    finally:
-        path.unlink()
+    path = _trimmed(tmp_path, "rigid/case_b_montecarlo.toml", "[sweep]\nsamples = 2\n")
+    reports = {}
+    for fmus in ("pythonfmu", "native"):
+        scenario = cam_cosim.load_scenario(path, stop=1.2, fmus=fmus)
+        out = tmp_path / fmus
+        reports[fmus] = cam_cosim.sweep(scenario, out, workers=1, progress=False,
+                                        plots=False, echo=lambda s: None)
+    py_rows = _rows(tmp_path / "pythonfmu" / "points.csv")
+    c_rows = _rows(tmp_path / "native" / "points.csv")
+    assert py_rows and py_rows == c_rows
 
 
 def test_a_tuning_gives_the_same_evaluations_on_both_sets(tmp_path, session_cache):

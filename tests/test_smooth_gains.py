@@ -22,6 +22,7 @@ import pytest
 import cam_cosim
 from cam_cosim.fmi import native_build
 from cam_cosim.output.metrics import limit_cycle_note
+from cam_cosim.scenario.parse import read_scenario
 from cam_cosim.scenario.toml_writer import PROVENANCE_TABLE
 
 pytestmark = [
@@ -34,26 +35,30 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 #: The contract per kind of case: (largest ripple N.m, largest fraction at the limit).
 CONTRACT = {"step": (0.1, 0.01), "cycloid": (1.5, 0.05)}
 CASES = {"case_a.toml": "step", "case_b.toml": "step", "case_c.toml": "cycloid",
-         "case_c_coupled.toml": "cycloid", "case_b_rigid.toml": "step",
-         "case_b_undisturbed_rigid.toml": "step", "case_c_rigid.toml": "cycloid"}
+         "case_c_coupled.toml": "cycloid", "rigid/case_b.toml": "step",
+         "rigid/case_b_undisturbed.toml": "step", "rigid/case_c.toml": "cycloid"}
 
 
 def _methods(path: Path) -> dict[str, set[str]]:
-    """Per variant, the provenance methods of the gains files its controller slots take."""
-    doc = tomllib.loads(path.read_text())
-    base = {n: t for n, t in doc["instances"].items() if n.startswith("ctrl")}
+    """Per variant, the provenance methods of the gains files its controller slots take
+    (the scenario as the parser reads it: what it extends merged in)."""
+    system = read_scenario(path)
     out = {}
-    for variant, vt in doc.get("compare", {}).items():
-        slots = dict(base)
-        slots.update({n: t for n, t in vt.get("instances", {}).items() if n in base})
+    for variant in system.variants:
         methods = set()
-        for tbl in slots.values():
-            if "parameters_file" in tbl:
-                gains = (path.parent / tbl["parameters_file"]).resolve()
-                methods.add(tomllib.loads(gains.read_text()).get(PROVENANCE_TABLE, {})
-                            .get("method", "none"))
+        for name, inst in system.with_variant(variant).instances.items():
+            if name.startswith("ctrl"):
+                for gains in parameter_files(inst):
+                    methods.add(tomllib.loads(gains.read_text()).get(PROVENANCE_TABLE, {})
+                                .get("method", "none"))
         out[variant] = methods
     return out
+
+
+def parameter_files(instance) -> set[Path]:
+    """The parameters files an instance's values came from."""
+    return {Path(o.file) for o in instance.origins.values() if o.file != "command line"
+            and not o.key.startswith(("instances.", "compare."))}
 
 
 @pytest.fixture(scope="module")

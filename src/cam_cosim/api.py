@@ -288,12 +288,7 @@ def tuning_arguments(scenario: str | None, *, out=None, resume=None,
     algorithms = list(algorithms) if algorithms else None
     if resume:
         saved = read_settings(Path(resume))
-        if out is not None and Path(out).resolve() != Path(resume).resolve():
-            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
-        if scenario is not None and Path(scenario).resolve() != Path(saved["scenario"]):
-            raise UsageError.single("--resume", f"{resume} tunes {saved['scenario']}, "
-                                                f"not {Path(scenario).resolve()}")
-        scenario = saved["scenario"]
+        scenario = _resumed_scenario(scenario, out, resume, saved, "tunes")
         check_resume_settings(saved, {k: requested.get(k) for k in ("population",
                                                                      "iterations", "seed")},
                               key="--resume")
@@ -302,9 +297,7 @@ def tuning_arguments(scenario: str | None, *, out=None, resume=None,
         requested = {k: (saved.get(k) if v is None else v) for k, v in requested.items()}
         algorithms = algorithms or saved.get("algorithms")
         out = Path(resume)
-    if scenario is None:
-        raise UsageError([Problem("command line", "SCENARIO",
-                                  "name a scenario with a [tune] table, or --resume DIR")])
+    _named(scenario, "[tune]")
     if resume is None and out is not None and (Path(out) / SETTINGS_FILE).exists():
         saved = read_settings(Path(out))
         if Path(saved.get("scenario", "")) != Path(scenario).resolve():
@@ -336,17 +329,27 @@ def sweep_arguments(scenario: str | None, *, out=None, resume=None) -> str:
         For a contradiction, or no scenario.
     """
     if resume:
-        saved = read_sweep_settings(Path(resume))
-        if out is not None and Path(out).resolve() != Path(resume).resolve():
-            raise UsageError.single("--out", "give either --resume DIR or --out DIR")
-        if scenario is not None and Path(scenario).resolve() != Path(saved["scenario"]):
-            raise UsageError.single("--resume", f"{resume} sweeps {saved['scenario']}, "
-                                                f"not {Path(scenario).resolve()}")
-        scenario = saved["scenario"]
+        scenario = _resumed_scenario(scenario, out, resume, read_sweep_settings(Path(resume)),
+                                     "sweeps")
+    _named(scenario, "[sweep]")
+    return str(scenario)
+
+
+def _resumed_scenario(scenario, out, resume, saved: Mapping, does: str) -> str:
+    """The scenario of the folder ``resume`` (its ``saved`` settings), which ``scenario``
+    and ``out``, when given, must not contradict."""
+    if out is not None and Path(out).resolve() != Path(resume).resolve():
+        raise UsageError.single("--out", "give either --resume DIR or --out DIR")
+    if scenario is not None and Path(scenario).resolve() != Path(saved["scenario"]):
+        raise UsageError.single("--resume", f"{resume} {does} {saved['scenario']}, "
+                                            f"not {Path(scenario).resolve()}")
+    return saved["scenario"]
+
+
+def _named(scenario, table: str) -> None:
     if scenario is None:
         raise UsageError([Problem("command line", "SCENARIO",
-                                  "name a scenario with a [sweep] table, or --resume DIR")])
-    return str(scenario)
+                                  f"name a scenario with a {table} table, or --resume DIR")])
 
 
 def scenario_toml(scenario: Scenario) -> str:

@@ -3,7 +3,7 @@
  *
  *   host FMU_DIR MODEL_IDENTIFIER GUID STEP N_STEPS "VR=VALUE,..." "VR,VR,..."
  *
- * The test suite (tests/test_foreign_fmus.py) builds it and runs one of cam-cosim's
+ * The test suite (tests/fmi/test_foreign_fmus.py) builds it and runs one of cam-cosim's
  * pythonfmu FMUs in it, with the environment `cam-cosim host-env` prints. Exit code 0 on
  * success, 1 if a call fails (the FMU's log is printed to stderr).
  */

@@ -1,6 +1,6 @@
 /* A joint PID controller as an FMI 2.0 co-simulation FMU written in C, without pythonfmu.
  *
- * The test suite builds it (tests/test_foreign_fmus.py) against the FMI 2.0 headers that
+ * The test suite builds it (tests/fmi/test_foreign_fmus.py) against the FMI 2.0 headers that
  * fmpy ships and drops it into Case B's controller slots through the scenario alone. It is
  * the same law and discretisation as cam_cosim_fmus.models.pid (see that module's docstring):
  *

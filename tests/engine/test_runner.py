@@ -21,7 +21,7 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 @pytest.mark.skipif(not native_build.native_available(),
                     reason="no C compiler: the native FMUs cannot be built here")
 def test_a_parallel_run_writes_the_files_and_numbers_of_a_serial_one(session_cache, tmp_path):
-    scenario = cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", stop=1.2, fmus="native",
+    scenario = cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_b.toml", stop=1.2, fmus="native",
                                        variants=["table2", "pid", "ladrc_hand"])
     lines = {1: [], 2: []}
     for n in (1, 2):

@@ -79,7 +79,7 @@ def test_the_c_pid_in_case_bs_slots_gives_the_python_pids_results(c_pid_fmu, fmu
                                                                   tmp_path, monkeypatch):
     monkeypatch.setenv("CAM_COSIM_CACHE", str(fmu_cache))
     stop = 1.5
-    scenario = cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", variants=["pid_hand"])
+    scenario = cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_b.toml", variants=["pid_hand"])
     python_run = cam_cosim.run(scenario, "pid_hand", stop=stop)
     # The same system with only the two controller FMUs named differently: data, not code.
     system = scenario.variant("pid_hand").system

@@ -2,7 +2,7 @@
 bit-for-bit equality with the pythonfmu FMUs, FMU behaviour on bad calls.
 
 Scenario-level equality (every shipped scenario on both sets) is in
-tests/test_native_scenarios.py; the compiled stepping lane in tests/test_lane.py.
+tests/test_native_scenarios.py; the compiled stepping lane in tests/engine/test_lane.py.
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ def case_b(fmu_cache, request):
     no Python in the process's way, and which our master runs on its compiled lane)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("CAM_COSIM_CACHE", str(fmu_cache))
-        yield cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml",
+        yield cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_b.toml",
                                       variants=["fntsmc_leso_hand", "table2"],
                                       fmus=request.param)
 

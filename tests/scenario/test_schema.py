@@ -71,7 +71,7 @@ def test_the_docs_key_tables_are_rendered_from_the_schema_and_not_stale():
     assert render_docs(text) == text, (
         "docs/scenario_format.md is stale: run python tests/scenario/test_schema.py")
     blocks = re.findall(r"<!-- schema:([a-z._]*) -->", text)
-    assert sorted(blocks) == sorted("top" if t == "" else t for t in SCHEMA)
+    assert sorted(blocks) == sorted(["builtins"] + ["top" if t == "" else t for t in SCHEMA])
     for name in SCHEMA:
         assert render_table(name) in text
 

@@ -23,7 +23,7 @@ STOP = 0.05
 
 @pytest.fixture(scope="module")
 def case_b(session_cache):
-    return cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", variants=["fntsmc_leso_hand"])
+    return cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_b.toml", variants=["fntsmc_leso_hand"])
 
 
 @pytest.fixture(scope="module")
@@ -128,10 +128,10 @@ def test_check_and_run_accept_an_ssp_and_export_wants_a_variant(exported, cli_ca
     assert "FNTSMC-LESO (hand)" in page
     capsys.readouterr()
     out = tmp_path / "x.ssp"
-    assert main(["export", str(SCENARIOS / "case_b_rigid.toml"), "-o", str(out)]) == 2
+    assert main(["export", str(SCENARIOS / "rigid" / "case_b.toml"), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--variant" in err and "fntsmc_leso_hand" in err and not out.exists()
-    assert main(["export", str(SCENARIOS / "case_b_rigid.toml"), "--variant", "pid_hand",
+    assert main(["export", str(SCENARIOS / "rigid" / "case_b.toml"), "--variant", "pid_hand",
                  "-o", str(tmp_path / "x.txt")]) == 2
     assert ".ssp" in capsys.readouterr().err
 
@@ -214,7 +214,7 @@ def test_a_component_whose_fmu_is_outside_the_package_is_refused(exported, tmp_p
 
 
 def test_each_variant_gets_a_resolved_file_complete_on_its_own(session_cache, tmp_path):
-    scenario = cam_cosim.load_scenario(SCENARIOS / "case_b_rigid.toml", stop=1.002,
+    scenario = cam_cosim.load_scenario(SCENARIOS / "rigid" / "case_b.toml", stop=1.002,
                                        variants=["ladrc_hand", "pid_hand"])
     cam_cosim.run_scenario(scenario, tmp_path / "r", plots=False, echo=lambda s: None)
     for name in ("ladrc_hand", "pid_hand"):

@@ -51,12 +51,9 @@ that would pass ``t_n`` is shortened so that every instance ends exactly at ``t_
 
 Observer and events
 -------------------
-What the algorithm asks of an observer (the recorder) and of the scenario events is written
-as the typed protocols :class:`Observer` and :class:`EventSchedule`. The observer reads the
-algorithm's values; the algorithm knows nothing else of it. An observer may end a run early:
-:meth:`Observer.commit` returning True stops the run at that communication point (the
-online tuning objective does this once a candidate can no longer win), and
-:meth:`FixedStepAlgorithm.simulate` returns that step index.
+What the algorithm asks of the recorder and the scenario events are the protocols
+:class:`Observer` and :class:`EventSchedule`; an observer may end a run early
+(:meth:`Observer.commit` returning True, as the tuning objective does).
 
 Units: times in seconds; values in the FMUs' own units (the connection's gain and offset
 convert).

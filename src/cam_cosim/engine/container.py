@@ -25,45 +25,16 @@ What the container holds
   ``documentation/`` the toolbox's description (JSON), the variant's resolved scenario and
   the toolbox's licence (its runtime is in the FMU).
 
-Scheduling and multi-rate
--------------------------
-The toolbox's runtime steps every FMU of a container with the container's own step. Its
-*parallel* mode (one thread) sets every FMU's inputs, steps them all, then reads every
-output: our Jacobi scheme, chosen for being bit for bit with our master and the fastest of
-the three modes (docs/other-tools.md measures the sequential and multi-threaded ones). The
-container's clock is ``start + step * k`` with an integer ``k``, as ours.
-
-An instance with ``rate = r > 1`` goes, with the others of its rate, into a sub-container
-(``rate_r``) of base step ``step`` and ``container.ts_multiplier = r``: it steps once every
-``r`` base steps with ``r * step`` from ``start + step * k``, as in our master. A
-sub-container takes its step in the last base step of each of its steps, with the inputs of
-that base step (our master hands them those of the first): the export refuses a connection
-into an instance of rate ``r`` from one whose rate is not a multiple of ``r`` (its value could
-change in between), and a stop time that is not a whole number of every rate's steps (our
-master shortens the last step, a container cannot).
-
-Initialization
---------------
-Our master gives every connected input, before ``fmi2ExitInitializationMode``, its source's
-output read in initialization mode. The toolbox's runtime passes the values along the links
-once, in a topological order of its FMUs, and where the links close a loop it starts with the
-first FMU of the loop in its configuration, whose inputs from the loop then hold 0.0 (its
-warning "... is initialized without the values its inputs get from the loop"). That is
-harmless only if our master gives those inputs 0.0 too. The export runs our initialization
-(:meth:`cam_cosim.engine.execution.Execution.initialization_values`) and orders each container's
-FMUs so that every loop starts with an FMU for which it is so (:func:`initialization_order`);
-where none is, it says which inputs differ. In Case C the scenario's order would start the
-flight loop with the quadrotor, whose rotors start at the autopilot's commanded speeds
-(930 rad/s in our master, 0 in the container): up to 9.8e-15 m in ``quad.z`` and 5.6e-12
-rad/s in the rotor speeds after take-off (``benchmarks/bench_container.py --agreement``).
-The autopilot first gives the same trajectory bit for bit.
-
-The toolbox's messages
-----------------------
-:data:`KNOWN_MESSAGES` lists what the toolbox logs while building and why it is harmless; any
-other warning or error is passed on as a warning of the export. What the container's runtime
-logs when instantiated ("FMUContainer 'V2.0'", "[ERROR] Solver configure....", "Container
-use PARALLEL mode with MONO thread.") is explained in docs/other-tools.md.
+Scheduling, multi-rate and initialization
+-----------------------------------------
+The toolbox's *parallel* mode (one thread) is our Jacobi scheme: every FMU's inputs set,
+all stepped, every output read, on the clock ``start + step * k``. An instance of ``rate =
+r > 1`` goes into a sub-container of step multiplier ``r``; what that cannot reproduce
+(a connection into rate ``r`` from a rate that is not a multiple of ``r``, a stop that is
+not a whole number of every rate's steps) is refused. Each container's FMUs are ordered
+(:func:`initialization_order`) so that the toolbox's initialization, which starts every
+loop of links from zeros, matches ours (``Execution.initialization_values``). docs/other-tools.md (section 8) measures the modes and the orders,
+and explains every message of the toolbox (:data:`KNOWN_MESSAGES`).
 
 Units: times in seconds; values in the FMUs' own units.
 """

@@ -43,27 +43,10 @@ class FmuSpec:
     role: str
 
 
-#: Built-in FMUs by the name scenarios use.
-BUILTIN_FMUS: dict[str, FmuSpec] = {
-    "manipulator": FmuSpec("manipulator.py", "cable-driven 2-link arm plant, eq. (11)-(12)",
-                           "manipulator", "plant"),
-    "quadrotor": FmuSpec("quadrotor.py", "6-DOF quadrotor plant with X mixer, eq. (1)-(10)",
-                         "quadrotor", "plant"),
-    "autopilot": FmuSpec("autopilot.py", "cascaded PID position/attitude autopilot",
-                         "autopilot", "control"),
-    "pid": FmuSpec("pid.py", "joint PID with derivative filter and anti-windup", "PID",
-                   "control"),
-    "ladrc": FmuSpec("ladrc.py", "joint LADRC (Gao's bandwidth parameterisation)", "LADRC",
-                     "control"),
-    "fntsmc_leso": FmuSpec("fntsmc_leso.py", "joint FNTSMC with LESO, eq. (18)-(26)",
-                           "FNTSMC-LESO", "control"),
-    "joint_reference": FmuSpec("joint_reference.py", "joint step / cycloidal reference",
-                               "joint reference", "references"),
-    "flight_reference": FmuSpec("flight_reference.py", "take-off to hover reference",
-                                "flight reference", "references"),
-    "disturbance": FmuSpec("disturbance.py", "cosine / seeded Gaussian / zero torque",
-                           "disturbance", "disturbance"),
-}
+#: Built-in FMUs by the name scenarios use, in order: the FMU side's own list
+#: (:data:`cam_cosim_fmus.CATALOG`, beside the adapters).
+BUILTIN_FMUS: dict[str, FmuSpec] = {name: FmuSpec(**entry)
+                                    for name, entry in cam_cosim_fmus.CATALOG.items()}
 
 
 def fmu_sources_dir() -> Path:

@@ -6,11 +6,15 @@ puts this file's tables on top:
 
 * tables are merged key by key, this file's values winning; keys new here come after the
   inherited ones, in this file's order;
-* arrays (``[[connections]]``, ``record.variables``, ``metrics.errors``, ``[paper]
+* ``[[connections]]`` are merged by their input (``to``; an input takes one connection):
+  this file's connection to an input the inherited scenario connects replaces that one
+  in its place, the others are added after;
+* other arrays (``[[events]]``, ``record.variables``, ``metrics.errors``, ``[paper]
   values`` ...) are values: this file's replaces the inherited one whole;
-* an instance table (``[instances.NAME]``, a variant's ``instances.NAME``) that names
-  another ``fmu`` replaces the inherited table whole, in its place: the other FMU's
-  parameters mean nothing to the new one (as in ``[compare]``);
+* an instance table (``[instances.NAME]``, a variant's ``instances.NAME``) that names an
+  ``fmu`` other than the one the inherited slot runs replaces the inherited table whole,
+  in its place: the other FMU's parameters mean nothing to the new one (as in
+  ``[compare]``);
 * ``drop = ["compare.table2", "record.interval"]`` leaves keys or tables of the inherited
   scenario out before this file's are merged (a dropped table this file declares again
   starts afresh, after the others);
@@ -61,10 +65,13 @@ class Flattened:
     chain: tuple[Path, ...] = ()
 
 
-# Who wrote what, as a tree beside the document: node[""] is the file that wrote the key,
+# Who wrote what, as a tree beside the document: node[_FILE] is the file that wrote the key,
 # node[name] the node of a key of its table. Replacing a value replaces its node (what the
-# inherited value held goes with it); the keys are written out once, at the end.
-_FILE = ""
+# inherited value held goes with it); the keys are written out once, at the end. The two
+# markers are tuples: no TOML key can be one (a key may be "").
+_FILE = ("file",)
+# The files of an array's entries, where they differ ([[connections]]).
+_ITEMS = ("items",)
 
 
 def _written(value: Any, file: str) -> dict:
@@ -77,11 +84,36 @@ def _written(value: Any, file: str) -> dict:
 
 def _keys(node: dict, key: str, out: dict[str, str]) -> dict[str, str]:
     for name, sub in node.items():
-        if name != _FILE:
+        if name == _ITEMS:
+            out.update({f"{key}[{i}]": file for i, file in enumerate(sub)})
+        elif name != _FILE:   # a TOML key
             sub_key = dotted(key, name)
             out[sub_key] = sub[_FILE]
             _keys(sub, sub_key, out)
     return out
+
+
+def _target(connection: Any) -> Any:
+    return connection.get("to") if isinstance(connection, dict) else None
+
+
+def _connections(base: list, top: list, node: dict, file: str) -> tuple[list, dict]:
+    """``[[connections]]`` merged by their input (``to``: an input has one connection):
+    one of ``top`` to an input ``base`` connects replaces that one in place, the others
+    come after."""
+    files = list(node.get(_ITEMS) or [node.get(_FILE, file)] * len(base))
+    out = list(base)
+    at = {_target(c): i for i, c in enumerate(out) if isinstance(_target(c), str)}
+    for connection in top:
+        i = at.get(_target(connection)) if isinstance(_target(connection), str) else None
+        if i is None:
+            at[_target(connection)] = len(out)
+            out.append(copy.deepcopy(connection))
+            files.append(file)
+        else:
+            out[i] = copy.deepcopy(connection)
+            files[i] = file
+    return out, {_FILE: file, _ITEMS: files}
 
 
 def _is_slot(path: tuple[str, ...]) -> bool:
@@ -90,17 +122,36 @@ def _is_slot(path: tuple[str, ...]) -> bool:
             or (len(path) == 4 and path[0] == "compare" and path[2] == "instances"))
 
 
-def _merge(base: dict, top: dict, path: tuple[str, ...], node: dict, file: str) -> dict:
+def _instance_fmu(base: dict, top: dict, name: str) -> Any:
+    """The FMU the instance ``name`` runs once ``top`` is on ``base`` (None: unknown)."""
+    for doc in (top, base):
+        table = doc.get("instances")
+        slot = table.get(name) if isinstance(table, dict) else None
+        if isinstance(slot, dict) and "fmu" in slot:
+            return slot["fmu"]
+    return None
+
+
+def _merge(base: dict, top: dict, path: tuple[str, ...], node: dict, file: str,
+           fmu_of=None) -> dict:
     out = dict(base)
+    if fmu_of is None:   # the top level: a variant's slot without fmu runs the instance's
+        def fmu_of(instance):
+            return _instance_fmu(base, top, instance)
     for name, value in top.items():
         sub_path = path + (name,)
         old = out.get(name)
-        other_fmu = (_is_slot(sub_path) and isinstance(old, dict) and isinstance(value, dict)
-                     and "fmu" in value and "fmu" in old and value["fmu"] != old["fmu"])
+        other_fmu = False
+        if _is_slot(sub_path) and isinstance(old, dict) and isinstance(value, dict) \
+                and "fmu" in value:
+            runs = old.get("fmu", fmu_of(name) if sub_path[0] == "compare" else None)
+            other_fmu = runs is not None and value["fmu"] != runs
         if isinstance(old, dict) and isinstance(value, dict) and not other_fmu:
             sub = node.setdefault(name, {_FILE: file})
             sub[_FILE] = file
-            out[name] = _merge(old, value, sub_path, sub, file)
+            out[name] = _merge(old, value, sub_path, sub, file, fmu_of)
+        elif sub_path == ("connections",) and isinstance(old, list) and isinstance(value, list):
+            out[name], node[name] = _connections(old, value, node.get(name, {}), file)
         else:
             out[name] = copy.deepcopy(value)
             node[name] = _written(value, file)

@@ -809,8 +809,10 @@ def _simulation_overrides(p: Problems, doc: dict,
             rest.remove(item)
             value = _parse_value(item.split("=", 1)[1])
         if variant.strip():
-            p.add("--set", f"{item!r}: the [simulation] table is shared by every variant; "
-                           f"drop '{variant.strip()}:'")
+            text = item if isinstance(item, str) else f"{lhs}={item!r}"
+            Problems(COMMAND_LINE, p.items).add(
+                "--set", f"{text!r}: the [simulation] table is shared by every variant; "
+                         f"drop '{variant.strip()}:'")
             continue
         key = bare.strip()[11:]
         table = doc.setdefault("simulation", {})
@@ -966,6 +968,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
         source=source,
         name=name if name is not None else path.stem,
         extends=out.chain,
+        key_files={k: f for k, f in p.origins.items() if f != str(source)},
     )
     out.problems = p.items
     return out

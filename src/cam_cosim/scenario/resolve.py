@@ -73,6 +73,7 @@ from ..fmi.fmu_build import ensure_built, locate_fmu
 from ..fmi.fmu_files import model_description, optional_inputs, substep_limits
 from ..safe_io import input_file
 from ..text import clip, did_you_mean, printable
+from .fields import COMMAND_LINE, parent_key
 from .links import Link, delayed_links
 from .schema import ALGORITHMS
 from .system import Instance, Origin, System, file_name_problem, whole_steps
@@ -261,11 +262,27 @@ class _Resolution:
             return None
         return step * rate
 
+    def _where(self, key: str, file: str | None) -> tuple[str, str]:
+        """The file that wrote ``key`` (one the scenario extends, the command line) and the
+        key as it is shown there."""
+        if file is not None:
+            return file, key
+        written = self.system.key_files
+        probe = key
+        while probe and written:
+            found = written.get(probe)
+            if found == COMMAND_LINE:
+                return found, f"--set {key}"
+            if found is not None:
+                return found, key
+            probe = parent_key(probe)
+        return self.file, key
+
     def err(self, key: str, message: str, file: str | None = None) -> None:
-        self.errors.append(Problem(file or self.file, key, message))
+        self.errors.append(Problem(*self._where(key, file), message))
 
     def warn(self, key: str, message: str, file: str | None = None) -> None:
-        self.warnings.append(Problem(file or self.file, key, message))
+        self.warnings.append(Problem(*self._where(key, file), message))
 
     def variable(self, qualified: str, key: str, role: str) -> Variable | None:
         """Resolve a name; report (once per cause) why it cannot be."""

@@ -14,9 +14,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from ..fmi.fmu_catalog import FMU_SETS
+from ..fmi.fmu_catalog import BUILTIN_FMUS, FMU_SETS
 
-__all__ = ["Key", "Table", "SCHEMA", "expected", "required", "render_table", "render_docs",
+__all__ = ["Key", "Table", "SCHEMA", "expected", "required", "render_table", "render_builtins",
+           "render_docs",
            "ALGORITHMS", "TIME_GRIDS", "TUNE_CONDITIONS", "OBJECTIVES", "OPTIMIZERS",
            "DISTRIBUTIONS", "DERIVATIONS", "ERROR_METRICS", "TORQUE_METRICS", "RANKABLE",
            "TUNE_SCALES", "MAX_DESCRIPTION", "MAX_SWEEP_POINTS", "MAX_EXTENDS"]
@@ -526,9 +527,20 @@ def render_table(table: str) -> str:
     return "\n".join(rows) + "\n"
 
 
+def render_builtins() -> str:
+    """The Markdown table of the built-in FMUs (:data:`~cam_cosim.fmi.fmu_catalog.BUILTIN_FMUS`):
+    the names ``fmu`` may take."""
+    rows = ["| built-in `fmu` | what it is | role | a variant swapping it in is labelled |",
+            "|---|---|---|---|"]
+    for name, spec in BUILTIN_FMUS.items():
+        rows.append(f"| `{name}` | {spec.summary} | `{spec.role}` | {spec.label} |")
+    return "\n".join(rows) + "\n"
+
+
 def render_docs(text: str) -> str:
     """``text`` with every block ``<!-- schema:NAME -->`` ... ``<!-- /schema -->`` holding
-    the table :func:`render_table` renders for ``NAME`` (``top`` is the top level).
+    the table :func:`render_table` renders for ``NAME`` (``top`` is the top level,
+    ``builtins`` the built-in FMUs, :func:`render_builtins`).
 
     Raises
     ------
@@ -537,5 +549,7 @@ def render_docs(text: str) -> str:
     """
     def fill(match: re.Match) -> str:
         name = match["name"]
-        return match.group(1) + render_table("" if name == "top" else name) + match.group(4)
+        table = render_builtins() if name == "builtins" else render_table(
+            "" if name == "top" else name)
+        return match.group(1) + table + match.group(4)
     return _BLOCK.sub(fill, text)

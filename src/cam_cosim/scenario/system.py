@@ -501,6 +501,10 @@ class System:
     extends : tuple of Path
         The scenarios the file extends, nearest first (``extends``; the system holds what
         they give, merged): where it came from, not part of what it is.
+    key_files : mapping
+        The keys (dotted, as problems name them) written elsewhere than in ``source``: by a
+        scenario it extends, or by the command line (``"command line"``; a ``--set`` of a
+        ``[simulation]`` key). A key not there is ``source``'s.
     """
 
     simulation: Simulation
@@ -518,6 +522,7 @@ class System:
     name: str = "scenario"
     variant_name: str | None = None
     extends: tuple[Path, ...] = field(default=(), compare=False, repr=False)
+    key_files: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def file(self) -> str:
