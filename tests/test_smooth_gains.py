@@ -35,7 +35,8 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CONTRACT = {"step": (0.1, 0.01), "cycloid": (1.5, 0.05)}
 CASES = {"case_a.toml": "step", "case_b.toml": "step", "case_c.toml": "cycloid",
          "case_c_coupled.toml": "cycloid", "case_b_rigid.toml": "step",
-         "case_b_undisturbed_rigid.toml": "step", "case_c_rigid.toml": "cycloid"}
+         "case_b_undisturbed_rigid.toml": "step", "case_c_rigid.toml": "cycloid",
+         "case_c_coupled_rigid.toml": "cycloid"}
 
 
 def _methods(path: Path) -> dict[str, set[str]]:
