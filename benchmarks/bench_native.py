@@ -20,8 +20,10 @@ speed-up over pythonfmu, and the master's share of a step on native FMUs,
 ``1 - lane / python master``: the part of a Python-master step that is the master's work
 rather than the FMUs' (a lower bound: the lane's own bookkeeping is counted as FMU time).
 
-``--tuning`` also times a full ISSA run of Case A (N = 20, T = 50, at 1 ms, 2 workers) on the
-native FMUs (target 20 s); ``--cli`` times ``cam-cosim run scenarios/case_b.toml --fmus
+``--tuning`` also times a full ISSA run of the shipped tuning procedure
+(``tuning_fntsmc_leso.toml``: N = 20, T = 50, three conditions at 0.1 ms, 2 workers) on the
+native FMUs (target 72 s: the 50 runs of the campaign of docs/cases.md within an hour on a
+2-core machine); ``--cli`` times ``cam-cosim run scenarios/case_b.toml --fmus
 native`` (all seven variants, plots included, FMUs already built; target 10 s).
 """
 
@@ -50,6 +52,8 @@ CASES = (("case_b", "case_b.toml", False), ("case_c", "case_c.toml", False),
          ("case_c_coupled", "case_c_coupled.toml", False),
          ("tuning_evaluation", "tuning_fntsmc_leso.toml", True))
 ARMS = ("pythonfmu", "native, python master", "native, lane")
+#: Wall seconds of one run of the shipped tuning procedure: the campaign's 50 runs in an hour.
+TUNING_TARGET_S = 72.0
 #: Real-time factor targets of issue 18 (native, lane).
 TARGETS = {"case_b": 50.0, "case_c": 50.0, "case_c_coupled": 20.0}
 
@@ -100,7 +104,7 @@ def main(argv=None) -> int:
                         help="simulated seconds per run of B and C (default 2)")
     parser.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
     parser.add_argument("--tuning", action="store_true",
-                        help="also time a full ISSA run of Case A on native FMUs")
+                        help="also time a full ISSA run of the shipped tuning procedure on native FMUs")
     parser.add_argument("--cli", action="store_true",
                         help="also time `cam-cosim run scenarios/case_b.toml --fmus native`")
     add_json_argument(parser)
@@ -192,9 +196,10 @@ def main(argv=None) -> int:
     if args.tuning:
         workers = min(2, os.cpu_count() or 1)
         wall = full_tuning(workers)
-        ok = wall <= 20.0
-        print(f"\nfull ISSA run of Case A (N 20, T 50, 1 ms) on native FMUs, {workers} "
-              f"workers: {wall:.1f} s, target 20 s: {'PASS' if ok else 'MISS'}")
+        ok = wall <= TUNING_TARGET_S
+        print(f"\nfull ISSA run of tuning_fntsmc_leso.toml (N 20, T 50, three conditions at "
+              f"0.1 ms) on native FMUs, {workers} workers: {wall:.1f} s, target "
+              f"{TUNING_TARGET_S:g} s: {'PASS' if ok else 'MISS'}")
         figures["full_tuning_native.wall_s"] = wall
         figures["full_tuning_native.workers"] = workers
         figures["full_tuning_native.target_met"] = bool(ok)
