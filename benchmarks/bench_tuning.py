@@ -3,9 +3,10 @@
 Usage::
 
     python benchmarks/bench_tuning.py [--population 20] [--iterations 50] [--workers 2]
-                                      [--evals 24] [--json PATH]
+                                      [--evals 24] [--fmus native|pythonfmu] [--json PATH]
 
-Measured in this run, on ``scenarios/case_a.toml`` (its own horizon and step):
+Measured in this run, on ``scenarios/case_a.toml`` (its own horizon and step, 5 s at 0.1 ms;
+its ``[tune]``, the paper's procedure on Case A alone), on the native FMUs by default:
 
 1. **Throughput.** Evaluations per second of one batch of ``--evals`` candidates (ISSA's
    initial population: uniform in the ``[tune]`` search coordinates) in this process and on
@@ -88,6 +89,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--evals", type=int, default=24,
                         help="candidates in the throughput batch (default 24)")
+    parser.add_argument("--fmus", choices=("native", "pythonfmu"), default="native",
+                        help="the set of built-in FMUs (default native)")
     add_json_argument(parser)
     args = parser.parse_args(argv)
     if args.evals < 2 or args.workers < 2 or args.population < 2 or args.iterations < 1:
@@ -95,11 +98,11 @@ def main(argv=None) -> int:
                      "--iterations at least 1")
     figures = Figures("bench_tuning")
 
-    scenario = load_scenario(CASE_A, run=False, tuning=True)
+    scenario = load_scenario(CASE_A, run=False, tuning=True, fmus=args.fmus)
     resolved = scenario.tuning
     spec = tuning_spec(scenario)
     sim = resolved.system.simulation
-    print(f"Case A: {CASE_A.name}, {sim.stop - sim.start:g} s at h = {sim.step:g} s "
+    print(f"Case A: {CASE_A.name} ({args.fmus} FMUs), {sim.stop - sim.start:g} s at h = {sim.step:g} s "
           f"({resolved.n_steps} steps), {len(resolved.names)} FMUs, {len(spec.names)} tuned "
           f"parameters, objective {spec.objective}")
     figures["steps"] = resolved.n_steps
