@@ -36,7 +36,8 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CONTRACT = {"step": (0.1, 0.01), "cycloid": (1.5, 0.05)}
 CASES = {"case_a.toml": "step", "case_b.toml": "step", "case_c.toml": "cycloid",
          "case_c_coupled.toml": "cycloid", "rigid/case_b.toml": "step",
-         "rigid/case_b_undisturbed.toml": "step", "rigid/case_c.toml": "cycloid"}
+         "rigid/case_b_undisturbed.toml": "step", "rigid/case_c.toml": "cycloid",
+         "rigid/case_c_coupled.toml": "cycloid"}
 
 
 def _methods(path: Path) -> dict[str, set[str]]:

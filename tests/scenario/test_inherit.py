@@ -3,11 +3,11 @@ overrides on top, problems said where they were written; and the shipped scenari
 inherit resolve to exactly what their old full copies resolved to.
 
 ``tests/data/resolved_before.json.gz`` holds, for every scenario shipped before the
-scenarios inherited (and the two test fixtures), the system its full copy described at
-commit 65af9ed: :func:`described` of it, written by the same function. A parameter read
-from a parameters file is held as that file and key (not its value), so that retuned gains
-do not touch the comparison, while everything the scenario itself says is compared value
-for value, key order included.
+scenarios inherited (and the two test fixtures), the system its full copy described (the
+copies of main at the merge of issue 29, 65af9ed's with the retuned gains' changes):
+:func:`described` of it, written by the same function. A parameters file is held by its
+path (its contents are the gains', retuned at will), while everything the scenario itself
+says is compared value for value, key order included.
 """
 
 from __future__ import annotations
@@ -34,23 +34,26 @@ NOW = {f"scenarios/{case}_rigid.toml": f"scenarios/rigid/{case}.toml"
 
 
 def described(system, root: Path = REPO) -> dict:
-    """The resolved description of a system (:func:`scenario_document`), with each
-    parameter that came from a parameters file written as ``<file: key>``."""
+    """The resolved description of a system (:func:`scenario_document`), each instance's
+    parameters split into those the scenario (or the command line) sets, value for value,
+    and the parameters files it reads (their contents are theirs, not the scenario's)."""
     doc = scenario_document(system)
 
     def slots(tables, instances):
         for name, table in tables.items():
             origins = instances[name].origins
-            params = {}
+            own, files = {}, []
             for param, value in table["parameters"].items():
                 origin = origins.get(param)
                 if (origin is not None and origin.file != "command line"
                         and not origin.key.startswith(("instances.", "compare."))):
                     rel = Path(origin.file).resolve().relative_to(root).as_posix()
-                    params[param] = f"<{rel}: {origin.key}>"
+                    if rel not in files:
+                        files.append(rel)
                 else:
-                    params[param] = value
-            table["parameters"] = params
+                    own[param] = value
+            table["parameters"] = own
+            table["parameters_files"] = files
 
     slots(doc["instances"], system.instances)
     for variant, entry in doc.get("compare", {}).items():
