@@ -8,6 +8,7 @@ scenario's, to show what the order changes.
 
 from __future__ import annotations
 
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -102,7 +103,9 @@ def test_the_container_is_a_valid_fmu_that_says_what_it_holds(built, capsys):
     assert {v.unit for v in md.modelVariables if v.name == "arm.q1"} == {"rad"}
     # Every parameter of every instance, at the scenario's value; the free inputs too.
     values = {v.name: v.start for v in md.modelVariables}
-    assert values["ctrl1.k1"] == "100.0" and values["ctrl2.wo"] == "417.9847057861019"
+    gains = tomllib.loads((REPO / "scenarios" / "gains" / "tuned_fntsmc_leso.toml").read_text())
+    assert values["ctrl1.k1"] == repr(gains["ctrl1"]["k1"])
+    assert values["ctrl2.wo"] == repr(gains["ctrl2"]["wo"])
     assert values["ref1.qf"] == "0.7853981633974483" and values["arm.rigid"] == "0"
     assert {"arm.tau_m1", "arm.base_ax"} <= by_causality["input"]
     assert all(n.startswith("link.") for n in by_causality["local"])

@@ -204,7 +204,8 @@ def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str
                 finished: Callable[[str, RunResult], None],
                 into: list[VariantOutcome]) -> None:
     """Run the variants on ``n`` worker processes, as many at a time as there are workers
-    (so that a variant submitted is a variant running), keeping each as it finishes.
+    (so that a variant submitted is a variant running), keeping each as it finishes and
+    handing the results on in the scenario's order.
 
     A worker that dies loses the variants running (and those not yet started): each is
     kept as failed (:data:`WORKER_DIED`), and the run goes on to write what finished. An
@@ -215,6 +216,19 @@ def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str
     evaluator = ProcessPoolEvaluator(VariantTask(variants), n)
     queue = list(range(len(names)))
     running: dict = {}
+    # Results are handed on in the scenario's order, as in a serial run: one that finishes
+    # before an earlier variant waits for it.
+    done_early: dict[int, RunResult] = {}
+    handed = 0
+
+    def hand_on(final: bool = False) -> None:
+        nonlocal handed
+        for i in sorted(done_early):
+            if not final and i != handed:
+                break
+            finished(names[i], done_early.pop(i))
+            handed = i + 1
+
     try:
         while queue or running:
             while queue and len(running) < n:
@@ -224,21 +238,21 @@ def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str
             for future in sorted(done, key=running.get):
                 i = running.pop(future)
                 try:
-                    name, result = future.result()
+                    _, done_early[i] = future.result()
                 except BrokenProcessPool:
                     signum = interrupts.received()
                     if signum is not None:   # a SIGTERM to the group took the workers
                         running[future] = i
                         raise Interrupted(signum) from None
-                    lost = [i] + sorted(running.values()) + queue
+                    for j in [i] + sorted(running.values()) + queue:
+                        done_early[j] = _lost(variants[names[j]], SimulationError(WORKER_DIED))
                     running.clear()
                     queue.clear()
-                    for j in lost:
-                        finished(names[j], _lost(variants[names[j]],
-                                                 SimulationError(WORKER_DIED)))
                     break
-                finished(name, result)
+            hand_on()
+        hand_on(final=True)
     except Interrupted as exc:
+        hand_on(final=True)   # what finished is kept
         evaluator.abandon()
         for i in sorted(running.values()):
             resolved = variants[names[i]]
