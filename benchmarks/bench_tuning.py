@@ -3,19 +3,22 @@
 Usage::
 
     python benchmarks/bench_tuning.py [--population 20] [--iterations 50] [--workers 2]
-                                      [--evals 24] [--fmus native|pythonfmu] [--json PATH]
+                                      [--evals 120] [--repeat 2] [--fmus native|pythonfmu]
+                                      [--json PATH]
 
 Measured in this run, on ``scenarios/case_a.toml`` (its own horizon and step, 5 s at 0.1 ms;
 its ``[tune]``, the paper's procedure on Case A alone), on the native FMUs by default:
 
-1. **Throughput.** Evaluations per second of one batch of ``--evals`` candidates (ISSA's
-   initial population: uniform in the ``[tune]`` search coordinates) in this process and on
-   ``--workers`` worker processes, FMUs instantiated before the clock starts; the parallel
+1. **Throughput.** Evaluations per second of one batch of ``--evals`` candidates (uniform
+   in the ``[tune]`` search coordinates) in this process and on ``--workers`` worker
+   processes, at the steady state: the FMUs instantiated and the batch run once before the
+   clock starts; the parallel
    efficiency ``E = rate(workers) / (workers * rate(1))`` (target >= 0.9 on 2 workers).
 2. **Cutoffs.** The same ISSA run (N = ``--population``, T = ``--iterations``, the
-   scenario's seed) through :func:`cam_cosim.tuning.tuning.tune` on ``--workers`` workers, once
-   with cutoffs (a candidate's simulation stops once its running objective exceeds the
-   best value before its batch) and once without, start-up included. Reported: both wall
+   scenario's seed) through :func:`cam_cosim.tuning.tuning.tune` on ``--workers`` workers, with
+   cutoffs (a candidate's simulation stops once its running objective exceeds the best
+   value before its batch) and without, start-up included, ``--repeat`` times each,
+   interleaved; the best time of each is compared. Reported: both wall
    times and the speedup, the mean fraction of the horizon simulated per evaluation, the
    evaluations stopped, and whether the results are identical: the same best point and
    value, the same food source after every iteration, the same tuned TOML.
@@ -56,7 +59,9 @@ def throughput(objective: TuningObjective, X: np.ndarray, workers: int):
     """``(eval/s, start-up s, evaluations)`` of ``workers`` processes on ``X``.
 
     Start-up (worker processes, FMU instantiation) is one warm-up evaluation per worker,
-    outside the timed batch.
+    outside the timed batch; then the batch runs once untimed, so that every worker has
+    evaluated (a worker still starting may leave both warm-up evaluations to the other), and
+    the timed batch is the second: the steady-state rate a tuning's iterations see.
     """
     t0 = time.perf_counter()
     pool = SerialEvaluator(objective) if workers == 1 else \
@@ -65,6 +70,7 @@ def throughput(objective: TuningObjective, X: np.ndarray, workers: int):
     try:
         list(pool.imap(np.repeat(X[:1], workers, axis=0), inf[:workers]))
         startup = time.perf_counter() - t0
+        list(pool.imap(X, inf))
         t1 = time.perf_counter()
         results = list(pool.imap(X, inf))
         elapsed = time.perf_counter() - t1
@@ -87,15 +93,20 @@ def main(argv=None) -> int:
     parser.add_argument("--population", type=int, default=20)
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--evals", type=int, default=24,
-                        help="candidates in the throughput batch (default 24)")
+    parser.add_argument("--evals", type=int, default=120,
+                        help="candidates in the throughput batch (default 120: a native "
+                             "evaluation is about 40 ms, and a shorter batch measures noise)")
+    parser.add_argument("--repeat", type=int, default=2,
+                        help="ISSA runs with and without cutoffs, interleaved; the best of "
+                             "each is compared (default 2)")
     parser.add_argument("--fmus", choices=("native", "pythonfmu"), default="native",
                         help="the set of built-in FMUs (default native)")
     add_json_argument(parser)
     args = parser.parse_args(argv)
-    if args.evals < 2 or args.workers < 2 or args.population < 2 or args.iterations < 1:
+    if (args.evals < 2 or args.workers < 2 or args.population < 2 or args.iterations < 1
+            or args.repeat < 1):
         parser.error("--evals, --workers and --population must be at least 2, "
-                     "--iterations at least 1")
+                     "--iterations and --repeat at least 1")
     figures = Figures("bench_tuning")
 
     scenario = load_scenario(CASE_A, run=False, tuning=True, fmus=args.fmus)
@@ -133,19 +144,29 @@ def main(argv=None) -> int:
           f"{args.workers} workers (start-up included):")
     with tempfile.TemporaryDirectory(prefix="bench_tuning_") as tmp:
         tmp = Path(tmp)
-        with_s, cut = timed_tuning(scenario, tmp / "cut", True, args.population,
-                                   args.iterations, args.workers)
-        without_s, full = timed_tuning(scenario, tmp / "full", False, args.population,
-                                       args.iterations, args.workers)
-        same_toml = ((tmp / "cut" / "tuned_issa.toml").read_text()
-                     == (tmp / "full" / "tuned_issa.toml").read_text())
+        times = {True: [], False: []}
+        for r in range(args.repeat):   # interleaved, so that a slow spell hits both
+            for cutoffs in (True, False):
+                s, result = timed_tuning(scenario, tmp / f"{cutoffs}_{r}", cutoffs,
+                                         args.population, args.iterations, args.workers)
+                times[cutoffs].append(s)
+                if cutoffs:
+                    cut = result
+                else:
+                    full = result
+        with_s, without_s = min(times[True]), min(times[False])
+        same_toml = ((tmp / f"True_{args.repeat - 1}" / "tuned_issa.toml").read_text()
+                     == (tmp / f"False_{args.repeat - 1}" / "tuned_issa.toml").read_text())
     same_sources = ([h["food_source"] for h in cut.history]
                     == [h["food_source"] for h in full.history])
     identical = (cut.x == full.x and cut.fun == full.fun and same_sources and same_toml)
-    print(f"  without cutoffs: {without_s:7.1f} s, {full.n_evaluations} evaluations, mean "
-          f"simulated fraction {full.simulated_fraction:.3f}")
-    print(f"  with cutoffs   : {with_s:7.1f} s, {cut.n_stopped} of {cut.n_evaluations} "
-          f"stopped early, mean simulated fraction {cut.simulated_fraction:.3f}")
+    each = {c: ", ".join(f"{t:.1f}" for t in times[c]) for c in times}
+    print(f"  without cutoffs: {without_s:7.1f} s (best of {each[False]}), "
+          f"{full.n_evaluations} evaluations, mean simulated fraction "
+          f"{full.simulated_fraction:.3f}")
+    print(f"  with cutoffs   : {with_s:7.1f} s (best of {each[True]}), {cut.n_stopped} of "
+          f"{cut.n_evaluations} stopped early, mean simulated fraction "
+          f"{cut.simulated_fraction:.3f}")
     print(f"  speedup {without_s / with_s:.2f}x; best {cut.fun:.9g} vs {full.fun:.9g}; "
           f"identical results (best point and value, food sources, tuned TOML): {identical}")
     ok = with_s <= FULL_RUN_TARGET_S
@@ -157,6 +178,7 @@ def main(argv=None) -> int:
     figures.values.update({
         "cutoffs.population": args.population, "cutoffs.iterations": args.iterations,
         "cutoffs.workers": args.workers, "cutoffs.with_s": with_s,
+        "cutoffs.with_s_each": times[True], "cutoffs.without_s_each": times[False],
         "cutoffs.without_s": without_s, "cutoffs.speedup": without_s / with_s,
         "cutoffs.evaluations": cut.n_evaluations, "cutoffs.stopped": cut.n_stopped,
         "cutoffs.simulated_fraction_with": cut.simulated_fraction,
