@@ -75,3 +75,19 @@ def test_tune_and_build(tmp_path, cli_cache):
     built, problems = cam_cosim.build_fmus(tmp_path / "fmus", validate=True)
     assert set(built) == set(cam_cosim.fmi.fmu_build.BUILTIN_FMUS)
     assert all(found == [] for found in problems.values())
+
+
+def test_fmu_info_keeps_an_explicit_set_and_maps_a_bare_name(cli_cache):
+    """``info native:pid --fmus pythonfmu`` describes the native pid; ``--fmus`` sets what
+    a bare name means."""
+    from cam_cosim.fmi.fmu_build import ensure_built
+    asked = []
+
+    def build(name):
+        asked.append(name)
+        return ensure_built(name)
+
+    assert cam_cosim.api.fmu_info("native:pid", fmus="pythonfmu", build=build).fmu_set == "native"
+    assert cam_cosim.api.fmu_info("pid", fmus="native", build=build).fmu_set == "native"
+    assert cam_cosim.api.fmu_info("pid", build=build).fmu_set == "pythonfmu"
+    assert asked == ["native:pid", "native:pid", "pid"]

@@ -38,7 +38,7 @@ from .engine.execution import Execution
 from .engine.runner import run_variants
 from .errors import Interrupted, Problem, UsageError
 from .fmi.fmu_build import BUILTIN_FMUS, AnnouncedBuilds, build_all, ensure_built
-from .fmi.fmu_catalog import FMU_SETS, in_set, parse_builtin
+from .fmi.fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from .fmi.fmu_files import model_description
 from .fmi.hosting import host_environment
 from .fmi.native_interface import fmu_set_of
@@ -222,7 +222,7 @@ def fmu_info(fmu: str, fmus: str | None = None,
     """
     builtin = parse_builtin(fmu)
     if builtin is not None:
-        path = Path(build(in_set(builtin[1], fmus or builtin[0])))
+        path = Path(build(in_set(fmu, fmus or DEFAULT_FMU_SET)))   # SET:NAME stays
     else:
         path = Path(fmu)
         if not path.is_file():

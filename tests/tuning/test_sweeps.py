@@ -367,3 +367,9 @@ def test_a_run_that_is_not_smooth_ranks_after_the_smooth_ones_and_is_marked():
     # at point 2 the smooth run is first although the others' errors are smaller
     assert "| smooth, cycling*, saturated* |" in text
     assert data["scores"][2, 0] == pytest.approx(0.1)
+    # a failed run (no metrics, so no flag either) ranks after a cycling one, never first
+    rows = [row(0, "failed", math.nan, status="error: boom"), row(0, "cycling", 0.1,
+                                                                   cycle_hz=22.0)]
+    text, _ = sw.summarize(header, rows, ["failed", "cycling"], {}, ["arm.Kd1"], metrics,
+                           "rmse", "test")
+    assert "Most common ranking (best first): cycling, failed, at 1 of 1" in text

@@ -882,3 +882,24 @@ def test_cli_tune_set_is_recorded_and_resumed_with_the_same_values(case, tmp_pat
     assert json.loads((out / "summary.json").read_text())["runs"] == 2
     assert main(["tune", "--resume", str(out), "--set", "arm.m2=0.1", "--no-progress"]) == 2
     assert "was tuned with --set arm.m2=0.09" in capsys.readouterr().err
+
+
+@pytest.mark.integration
+def test_cli_tune_records_a_simulation_override_as_given_and_resumes_with_it(case, tmp_path,
+                                                                            cli_cache, capsys):
+    """``tune --set simulation.stop=...``: a ``[simulation]`` override is recorded as given
+    (in tune.json and the provenance), a resume without ``--set`` keeps it and one that
+    repeats it is accepted."""
+    import tomllib
+    from cam_cosim.scenario.toml_writer import PROVENANCE_TABLE
+    scenario, out = case[0], tmp_path / "sim"
+    assert main(_cli_args(scenario, out, "--set", "simulation.stop=0.2")) == 0
+    assert json.loads((out / "tune.json").read_text())["overrides"] == {"simulation.stop": 0.2}
+    prov = tomllib.loads((out / "tuned_issa.toml").read_text())[PROVENANCE_TABLE]
+    assert prov["overrides"] == {"simulation.stop": 0.2}
+    capsys.readouterr()
+    assert main(["tune", "--resume", str(out), "--runs", "2", "--workers", "1",
+                 "--no-progress"]) == 0
+    assert main(["tune", "--resume", str(out), "--runs", "3", "--workers", "1",
+                 "--set", "simulation.stop=0.2", "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["runs"] == 3

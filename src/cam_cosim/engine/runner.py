@@ -190,7 +190,6 @@ def run_variants(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, st
             _on_workers(variants, labels, n, finished, into)
     finally:
         bar.close()
-        into.sort(key=lambda o: names.index(o.name))   # the scenario's order
     return [outcomes[name] for name in names]
 
 
@@ -217,17 +216,15 @@ def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str
     queue = list(range(len(names)))
     running: dict = {}
     # Results are handed on in the scenario's order, as in a serial run: one that finishes
-    # before an earlier variant waits for it.
-    done_early: dict[int, RunResult] = {}
+    # before an earlier variant waits for it here.
+    results: dict[int, RunResult] = {}
     handed = 0
 
-    def hand_on(final: bool = False) -> None:
+    def hand_on() -> None:
         nonlocal handed
-        for i in sorted(done_early):
-            if not final and i != handed:
-                break
-            finished(names[i], done_early.pop(i))
-            handed = i + 1
+        while handed in results:
+            finished(names[handed], results.pop(handed))
+            handed += 1
 
     try:
         while queue or running:
@@ -235,31 +232,43 @@ def _on_workers(variants: Mapping[str, ResolvedSystem], labels: Mapping[str, str
                 i = queue.pop(0)
                 running[evaluator.submit((float(i),))] = i
             done, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=running.get):
+            for future in done:
                 i = running.pop(future)
                 try:
-                    _, done_early[i] = future.result()
+                    _, results[i] = future.result()
                 except BrokenProcessPool:
                     signum = interrupts.received()
                     if signum is not None:   # a SIGTERM to the group took the workers
                         running[future] = i
                         raise Interrupted(signum) from None
-                    for j in [i] + sorted(running.values()) + queue:
-                        done_early[j] = _lost(variants[names[j]], SimulationError(WORKER_DIED))
+                    # The pool is gone: a variant that finished before it is kept (its
+                    # future holds its result), the others are lost with it.
+                    lost = _lost(variants[names[i]], SimulationError(WORKER_DIED))
+                    results[i] = lost
+                    for other, j in running.items():
+                        results[j] = (other.result()[1] if other.done()
+                                      and other.exception() is None else
+                                      _lost(variants[names[j]], SimulationError(WORKER_DIED)))
+                    for j in queue:
+                        results[j] = _lost(variants[names[j]], SimulationError(WORKER_DIED))
                     running.clear()
                     queue.clear()
                     break
             hand_on()
-        hand_on(final=True)
-    except Interrupted as exc:
-        hand_on(final=True)   # what finished is kept
+    except Interrupted:
         evaluator.abandon()
-        for i in sorted(running.values()):
-            resolved = variants[names[i]]
-            into.append(run_outcome(names[i], labels.get(names[i], names[i]),
-                                    _lost(resolved, None), resolved.system.metrics,
-                                    interrupted=True))
-        raise exc
+        # In the scenario's order: what finished is kept, what ran is marked interrupted
+        # (no rows: it ran elsewhere), what had not started is left out.
+        was_running = set(running.values())
+        for i in range(handed, len(names)):
+            if i in results:
+                finished(names[i], results.pop(i))
+            elif i in was_running:
+                resolved = variants[names[i]]
+                into.append(run_outcome(names[i], labels.get(names[i], names[i]),
+                                        _lost(resolved, None), resolved.system.metrics,
+                                        interrupted=True))
+        raise
     except BaseException:
         evaluator.abandon()
         raise

@@ -914,6 +914,9 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
             hint = did_you_mean(name, _TOP_KEYS)
             p.add(dotted("", name), f"unknown top-level key{hint}; allowed: "
                                   f"{', '.join(_TOP_KEYS)}")
+    given = ({str(k): v for k, v in overrides.items()} if isinstance(overrides, Mapping)
+             else override_values([overrides] if isinstance(overrides, str)
+                                  else overrides or ()))
     overrides = _simulation_overrides(p, doc, overrides)
     sim, name = _simulation(p, doc, stop, out, fmus)
     slots, names = _instances(p, doc, out, sim.fmus)
@@ -969,6 +972,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
         name=name if name is not None else path.stem,
         extends=out.chain,
         key_files={k: f for k, f in p.origins.items() if f != str(source)},
+        overrides=given,
     )
     out.problems = p.items
     return out

@@ -23,7 +23,7 @@ import math
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -505,6 +505,10 @@ class System:
         The keys (dotted, as problems name them) written elsewhere than in ``source``: by a
         scenario it extends, or by the command line (``"command line"``; a ``--set`` of a
         ``[simulation]`` key). A key not there is ``source``'s.
+    overrides : mapping
+        The ``--set`` values the system was loaded with, as given:
+        ``{"[VARIANT:]instance.parameter" or "simulation.KEY": value}`` (what a tuning
+        records, and must be resumed with).
     """
 
     simulation: Simulation
@@ -523,6 +527,7 @@ class System:
     variant_name: str | None = None
     extends: tuple[Path, ...] = field(default=(), compare=False, repr=False)
     key_files: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
+    overrides: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def file(self) -> str:

@@ -411,6 +411,7 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
     rows = list(rows[: n_points * n_var])
     scores = _scores(rows, header, metrics, rank_by).reshape(n_points, n_var)
     smooth = _smooth(rows, header, metrics).reshape(n_points, n_var)
+    did_fail = np.array([r[3] != STATUS_OK for r in rows]).reshape(n_points, n_var)
     point_labels = [rows[i * n_var][1] for i in range(n_points)]
     values = np.array([[float(rows[i * n_var][len(_FIXED) + j]) for j in range(len(names))]
                        for i in range(n_points)]).reshape(n_points, len(names))
@@ -447,8 +448,9 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
                 lines.append(f"| {labels.get(v, v)} | {t} peak abs | {_fmt(np.mean(x))} | "
                              f"{_fmt(np.median(x))} | {_fmt(np.percentile(x, 90))} | "
                              f"{_fmt(np.max(x))} | {failed} |")
-    # The ranking at each point (the smooth runs first), and where it is not the usual one.
-    orders = [tuple(np.lexsort((scores[i], ~smooth[i]))) for i in range(n_points)]
+    # The ranking at each point (the smooth runs first, a failed run last), and where it
+    # is not the usual one.
+    orders = [tuple(np.lexsort((scores[i], ~smooth[i], did_fail[i]))) for i in range(n_points)]
     wins = np.bincount([o[0] for o in orders], minlength=n_var)
     usual = max(set(orders), key=orders.count) if orders else ()
 

@@ -407,7 +407,8 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
 
 
 def command_line_overrides(system) -> dict:
-    """The ``--set`` values a system was loaded with: ``{"instance.parameter": value}``.
+    """The ``--set`` values a system was loaded with, as given:
+    ``{"[VARIANT:]instance.parameter" or "simulation.KEY": value}``.
 
     Parameters
     ----------
@@ -417,12 +418,9 @@ def command_line_overrides(system) -> dict:
     Returns
     -------
     dict
-        In instance order, then parameter order; empty when nothing was overridden.
+        In the order given; empty when nothing was overridden.
     """
-    return {f"{inst.name}.{param}": inst.parameters[param]
-            for inst in system.instances.values()
-            for param, origin in inst.origins.items()
-            if origin.key.startswith("--set ") and param in inst.parameters}
+    return dict(system.overrides)
 
 
 def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
