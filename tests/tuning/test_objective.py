@@ -58,6 +58,23 @@ def test_the_running_value_never_exceeds_the_final_value(window):
             previous = monitor.value
 
 
+@pytest.mark.parametrize("window", [None, (0.2, 0.7005), (0.1234, 0.5), (0.0, 0.25)])
+def test_the_running_value_is_that_of_the_rows_so_far_however_often_it_is_checked(window):
+    """Checked every few rows (incrementally, and once the rows pass the window's end
+    without recomputing), the value equals, bit for bit, that of a monitor checked once."""
+    spec = TuneSpec(objective="itae", window=window, effort_weight=0.25,
+                    saturation_weight=1.0, saturation_level=0.5)
+    names = ["time"] + list(_data(1).dtype.names[1:])
+    d = _data(1001, 3)
+    rows = d.view(np.float64).reshape(len(d), len(names))
+    monitor = ObjectiveMonitor(names, METRICS, spec, cutoff=math.inf)
+    for n in range(2, len(d) + 1, 3):
+        monitor.check(rows, n)
+        once = ObjectiveMonitor(names, METRICS, spec, cutoff=math.inf)
+        once.check(rows, n)
+        assert monitor.value == once.value, n
+
+
 def test_the_monitor_stops_once_the_running_value_passes_the_cutoff():
     d = _data(1001)
     spec = TuneSpec(objective="itae")

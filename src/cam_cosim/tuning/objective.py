@@ -263,17 +263,17 @@ class ObjectiveMonitor:
         if not self._running:
             spec = self._spec
             self._running = (
-                [_RunningIntegral(spec.objective, spec.window, 1.0, (a, b), False)
+                [_RunningIntegral(spec.objective, spec.window, 1.0, (a, b))
                  for a, b in self._pairs]
-                + ([_RunningIntegral("ise", spec.window, spec.effort_weight, (c,), True)
+                + ([_RunningIntegral("ise", spec.window, spec.effort_weight, (c,))
                     for c in self._torques] if spec.effort_weight > 0.0 else [])
                 + ([_RunningIntegral("saturated", spec.window, spec.saturation_weight, (c,),
-                                     True, float(spec.saturation_level))
+                                     float(spec.saturation_level))
                     for c in self._torques] if spec.saturation_weight > 0.0 else []))
         total = 0.0
         for r in self._running:
             part = r.advance(rows, n, self._t)
-            total += part * r.weight if r.weighted else part
+            total += part * r.weight   # 1.0 for the error terms: exact
         self.value = total
         return self.value > self.cutoff
 
@@ -289,28 +289,33 @@ class _RunningIntegral:
     full computation is done instead.
     """
 
-    __slots__ = ("kind", "window", "weight", "weighted", "columns", "level", "blocks",
-                 "sum", "first", "lead")
+    __slots__ = ("kind", "window", "weight", "columns", "level", "blocks",
+                 "sum", "first", "lead", "end", "tol", "closed")
 
-    def __init__(self, kind: str, window, weight: float, columns, weighted: bool,
-                 level: float = 0.0):
-        self.kind, self.window, self.weight, self.weighted = kind, window, weight, weighted
+    def __init__(self, kind: str, window, weight: float, columns, level: float = 0.0):
+        self.kind, self.window, self.weight = kind, window, weight
         self.columns, self.level = columns, level
         self.blocks = 0          # whole blocks summed so far
         self.sum = 0.0
         self.first = None        # index of the first row inside the window
         self.lead = 0            # 1: the restricted samples start with an interpolated t0
+        self.end = window[1] if window is not None else math.inf
+        self.tol = window_tolerance(window) if window is not None else 0.0
+        self.closed = False      # the rows have passed the window: the sum is final
 
     def _signal(self, rows, lo, hi):
         c = self.columns
         return rows[lo:hi, c[0]] - rows[lo:hi, c[1]] if len(c) == 2 else rows[lo:hi, c[0]]
 
     def advance(self, rows: np.ndarray, n: int, tcol: int) -> float:
+        if self.closed:
+            return self.sum
         t = rows[:n, tcol]
-        end = self.window[1] if self.window is not None else math.inf
-        tol = window_tolerance(self.window) if self.window is not None else 0.0
-        if self.first is None or not t[n - 1] < end - tol:
-            return self._full(rows, n, t)
+        if self.first is None or not t[n - 1] < self.end - self.tol:
+            value = self._full(rows, n, t)
+            # Past t1 (and its tolerance) the restricted samples, and so the sum, are final.
+            self.closed = bool(t[n - 1] > self.end + self.tol)
+            return value
         m = n - self.first + self.lead          # restricted samples
         whole = (m - 1) // BLOCK
         for j in range(self.blocks, whole):
