@@ -154,7 +154,7 @@ def read_capped(path: Path, kind: str) -> bytes:
     fd = os.open(path, flags)
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise OSError(errno.EINVAL, f"not a regular file")
+            raise OSError(errno.EINVAL, "not a regular file")
         data = f.read(cap + 1)
     if len(data) > cap:
         raise OSError(errno.EFBIG, f"larger than the {format_size(cap)} cap")
@@ -460,18 +460,6 @@ def _remove(path) -> None:
         os.unlink(path)
     except OSError:
         pass
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def new_file_mode() -> int:
-    """The mode ``open()`` gives a new file under the process's umask (``0o666 & ~umask``,
-    usually ``0o644``)."""
-    return 0o666 & ~_umask()
 
 
 try:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import shutil
 import subprocess
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ from pythonfmu import DefaultExperiment
 from cam_cosim.cli import main
 from cam_cosim.errors import BuildError, FmuCallError
 from cam_cosim.fmi import native_build, native_interface
-from cam_cosim.fmi.fmu_build import BUILTIN_FMUS, ensure_built
+from cam_cosim.fmi.fmu_build import BUILTIN_FMUS
 from cam_cosim.fmi.fmu_catalog import in_set, parse_builtin
 from cam_cosim.fmi.fmu_files import model_description
 from cam_cosim.fmi.slave import FmuSlave

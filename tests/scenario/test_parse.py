@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 
 from cam_cosim.errors import Problem, ScenarioError, UsageError
-from cam_cosim.scenario import parse as sc
 from cam_cosim.scenario.load import load_scenario
 from cam_cosim.scenario.parse import parse_scenario, read_scenario
 from cam_cosim.scenario.resolve import resolve_scenario

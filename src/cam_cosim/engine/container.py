@@ -613,7 +613,7 @@ class _Collector(logging.Handler):
         self.records.append(record)
 
 
-def _classify(records, plan: ContainerPlan) -> tuple[list[tuple[str, str, str]], list[str]]:
+def _classify(records) -> tuple[list[tuple[str, str, str]], list[str]]:
     messages, unknown = [], []
     for record in records:
         text = record.getMessage()
@@ -784,7 +784,7 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
         finally:
             logger.removeHandler(collector)
             logger.propagate = propagate
-        messages, unknown = _classify(collector.records, plan)
+        messages, unknown = _classify(collector.records)
         warnings += unknown
         built = work / f"{identifier}.fmu"
         scenario = dump_scenario(resolved.system)

@@ -36,7 +36,7 @@ from ..scenario.system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, Pl
 from .metrics import RIPPLE_CUTOFF_HZ
 
 __all__ = ["plot_results", "save_figure", "result_figures", "new_figure",
-           "variant_colors", "run_figure_names", "spread",
+           "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
 
@@ -161,13 +161,6 @@ def _span(traces) -> float:
     if not finite:
         return 0.0
     return float(max(np.max(y) for y in finite) - min(np.min(y) for y in finite))
-
-
-def spread(traces) -> float:
-    """How many times larger the largest trace is than the smallest (sizes by
-    :func:`_size`; traces that are all zero are left out). 1.0 for fewer than two."""
-    sizes = [s for s in (_size(y) for _, _, y, _ in traces) if s > 0.0]
-    return max(sizes) / min(sizes) if len(sizes) > 1 else 1.0
 
 
 def _ripple(t, y, window) -> float:

@@ -34,14 +34,14 @@ from .fields import (COMMAND_LINE, NAME, SIGNAL, Problems, array_of_tables, dott
 from .inherit import flatten
 from .paper import Paper, parse_paper
 from .schema import (ALGORITHMS, ERROR_METRICS, MAX_DESCRIPTION, OPTIMIZERS, TIME_GRIDS,
-                     TORQUE_METRICS, TUNE_SCALES, expected, required)
+                     TORQUE_METRICS, expected, required)
 from .ssp import SSP_SUFFIXES, read_ssp_document
 from .studies import sweep_table, tune_table
 from .system import (TRAJECTORY_FIGURE, UNITS, Connection, ErrorSignal, Event, Instance,
                      Metrics, Origin, PlotGroup, Plots, Record, Simulation, System, Variant)
 
 __all__ = ["parse_scenario", "read_scenario", "override_values", "ParsedScenario",
-           "swapped_label", "TUNE_SCALES"]
+           "swapped_label"]
 
 _INT_TEXT = re.compile(r"^[+-]?\d+$")
 _FLOAT_TEXT = re.compile(r"^[+-]?(\d+\.\d*|\.\d+|\d+)([eE][+-]?\d+)?$")

@@ -301,7 +301,7 @@ def sweep_table(p: Problems, doc: dict, names: set[str], variant_names: Iterable
             k = dotted("sweep.target", name)
             signal, _, metric = name.rpartition(".")
             if signal not in errors or metric not in _ERROR_METRIC_KEYS:
-                p.add(k, f"expected \"<error>.<metric>\" with an error of [metrics] ("
+                p.add(k, "expected \"<error>.<metric>\" with an error of [metrics] ("
                          + (", ".join(sorted(errors)) or "none") + ") and a metric of "
                          + ", ".join(_ERROR_METRIC_KEYS) + f", got {name!r}")
             elif not is_number(v) or not (v > 0 and math.isfinite(v)):
