@@ -63,6 +63,7 @@ from ..fmi.fmu_files import (VENDOR_TOOL, base_unit_attributes, distinct_files, 
                              unit_definitions)
 from ..fmi.native_interface import fmu_set_of
 from ..safe_io import export_target, export_target_problem
+from ..scenario.links import components
 from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
 from .execution import Execution
@@ -231,36 +232,9 @@ def _sweep(order: Sequence[str], edges: Sequence[tuple[str, str, str]]) -> list[
 
 def _components(nodes: Sequence[str], edges: Sequence[tuple[str, str, str]]) -> list[list[str]]:
     """Strongly connected components of the link graph, sources first (ties: node order)."""
-    succ: dict[str, list[str]] = {n: [] for n in nodes}
-    for a, b, _ in edges:
-        if b not in succ[a]:
-            succ[a].append(b)
-    reach = {n: {n} for n in nodes}
-    for n in nodes:   # a few dozen nodes: plain reachability is clear and fast enough
-        stack = [n]
-        while stack:
-            for m in succ[stack.pop()]:
-                if m not in reach[n]:
-                    reach[n].add(m)
-                    stack.append(m)
-    comps: list[list[str]] = []
-    seen: set[str] = set()
-    for n in nodes:
-        if n not in seen:
-            comp = [m for m in nodes if m in reach[n] and n in reach[m]]
-            seen.update(comp)
-            comps.append(comp)
-    # Topological order of the components: a component before every one it reaches.
-    ordered: list[list[str]] = []
-    pending = list(comps)
-    while pending:
-        for comp in pending:
-            others = [c for c in pending if c is not comp]
-            if not any(comp[0] in reach[c[0]] for c in others):
-                ordered.append(comp)
-                pending.remove(comp)
-                break
-    return ordered
+    index = {n: i for i, n in enumerate(nodes)}
+    return [[nodes[i] for i in comp]
+            for comp in components(len(nodes), [(index[a], index[b]) for a, b, _ in edges])]
 
 
 def initialization_order(nodes: Sequence[str], first: Collection[str],

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Iterable, Sequence
 
-__all__ = ["Link", "gauss_seidel_order", "delayed_links"]
+__all__ = ["Link", "gauss_seidel_order", "delayed_links", "components"]
 
 
 @dataclass(frozen=True)
@@ -63,10 +63,33 @@ def gauss_seidel_order(n: int, links: Sequence[Link]) -> list[int]:
     list of int
         A permutation of ``range(n)``.
     """
+    return [i for comp in components(n, [(ln.source, ln.target) for ln in links])
+            for i in comp]
+
+
+def components(n: int, edges: Iterable[tuple[int, int]]) -> list[list[int]]:
+    """The strongly connected components of a graph, in topological order.
+
+    Found with Tarjan's algorithm (iterative) and ordered by Kahn's over the condensation:
+    a component before every one it reaches; when several are ready, the one holding the
+    lowest node first. Each component's nodes are in increasing order.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes, ``0..n-1``.
+    edges : iterable of (int, int)
+        ``(source, target)``; an edge of a node to itself changes nothing.
+
+    Returns
+    -------
+    list of list of int
+        Every node once.
+    """
     succ: list[set[int]] = [set() for _ in range(n)]
-    for ln in links:
-        if ln.source != ln.target:
-            succ[ln.source].add(ln.target)
+    for a, b in edges:
+        if a != b:
+            succ[a].add(b)
 
     # Tarjan, iterative (no recursion limit on big systems).
     index = [-1] * n
@@ -126,10 +149,10 @@ def gauss_seidel_order(n: int, links: Sequence[Link]) -> list[int]:
                 indeg[b] += 1
     ready = [(comps[c][0], c) for c in range(nc) if indeg[c] == 0]
     heapq.heapify(ready)
-    order: list[int] = []
+    order: list[list[int]] = []
     while ready:
         _, c = heapq.heappop(ready)
-        order.extend(comps[c])
+        order.append(comps[c])
         for d in csucc[c]:
             indeg[d] -= 1
             if indeg[d] == 0:
