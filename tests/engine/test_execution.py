@@ -157,6 +157,21 @@ def test_initial_values_settle_through_feedthrough_or_fail():
     assert len(result.data) == 0 and result.data.dtype.names[0] == "time"
 
 
+def test_initialization_values_are_what_the_master_gives_the_inputs():
+    """Where every link is an identity the master passes each source as it is (a -0.0
+    stays -0.0); otherwise it gives gain * source + offset."""
+    classes = {"src": Constant, "a": Integrator, "b": Integrator}
+    identity = (Connection("src.y", "a.u"), Connection("src.y", "b.u"))
+    with mock_execution(classes, identity, parameters={"src": {"c": -0.0}}) as ex:
+        values = ex.initialization_values()
+        assert [math.copysign(1.0, v) for v in values.values()] == [-1.0, -1.0]
+    scaled = (Connection("src.y", "a.u"), Connection("src.y", "b.u", gain=2.0, offset=1.0))
+    with mock_execution(classes, scaled, parameters={"src": {"c": 0.75}}) as ex:
+        values = ex.initialization_values()
+        assert values == {"a.u": 0.75, "b.u": 2.5}
+        assert list(values) == ["a.u", "b.u"]   # in the order of the connections
+
+
 def test_wall_time_limit_stops_a_long_run():
     sim = Simulation(0.0, 1e4, 0.01)
     with mock_execution(CHAIN, CHAIN_LINKS, simulation=sim, record=("a.y",),

@@ -319,7 +319,9 @@ class FixedStepAlgorithm(ABC):
         self._take = self.outputs.take
 
         # Inputs: grouped by target instance, so each instance's inputs are one slice.
-        ordered = sorted(self.links, key=lambda ln: ln.target)
+        by_target = sorted(range(len(self.links)), key=lambda k: self.links[k].target)
+        ordered = [self.links[k] for k in by_target]
+        self._in_pos = {k: j for j, k in enumerate(by_target)}
         self.inputs = np.zeros(len(ordered))
         self._src_index = np.array([out_pos[(ln.source, ln.source_vr)] for ln in ordered],
                                    dtype=np.intp)
@@ -405,6 +407,11 @@ class FixedStepAlgorithm(ABC):
             If that output is neither connected nor observed.
         """
         return self._out_pos[(instance, value_reference)]
+
+    def input_position(self, link: int) -> int:
+        """Index in :attr:`inputs` of the input ``links[link]`` sets (what the master last
+        gave it: ``gain * source + offset``, or the source itself for an identity link)."""
+        return self._in_pos[link]
 
     def _attach(self, observer, start: float, at_commit: bool) -> None:
         """Make the observer's outputs part of the reads and tell it where they are.

@@ -445,12 +445,10 @@ class Execution:
         sim = self.system.simulation
         with interrupts.deferred():
             self._initialize(self._settings(overrides), sim.start, sim.stop)
-        outputs = self.algorithm.outputs
-        names = self._names
+        inputs, names = self.algorithm.inputs, self._names
         return {f"{names[ln.target]}.{ln.target_name}":
-                ln.gain * float(outputs[self.algorithm.output_position(ln.source,
-                                                                       ln.source_vr)])
-                + ln.offset for ln in self.links}
+                float(inputs[self.algorithm.input_position(k)])
+                for k, ln in enumerate(self.links)}
 
     def _initialize(self, plan, start, stop) -> None:
         """A run up to the end of the initialization passes (still in initialization
