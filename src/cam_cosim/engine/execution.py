@@ -284,6 +284,10 @@ class Execution:
         self.system = resolved.system
         self.warnings = resolved.warnings
         self.index = resolved.index
+        # Each instance's communication step (s): what a setting's substep limit is
+        # checked against (check_values).
+        self._steps = {name: resolved.system.simulation.step * rate
+                       for name, rate in zip(resolved.names, resolved.rates)}
         for name in resolved.names:
             if name not in self.slaves:
                 self.slaves[name] = FmuSlave(resolved.fmu_paths[name], name,
@@ -370,9 +374,7 @@ class Execution:
         wall0 = _time.perf_counter()
         sim = self.system.simulation
         overrides = dict(parameters or {})
-        steps = {name: sim.step * rate for name, rate in zip(self.resolved.names,
-                                                             self.resolved.rates)}
-        problems = check_values(self.index, overrides, "<run parameters>", steps=steps)
+        problems = check_values(self.index, overrides, "<run parameters>", steps=self._steps)
         start, h = sim.start, sim.step
         if stop is None:
             n = self.resolved.n_steps
@@ -439,7 +441,7 @@ class Execution:
         if self._closed:
             raise SimulationError("the execution is closed")
         overrides = dict(parameters or {})
-        problems = check_values(self.index, overrides, "<run parameters>")
+        problems = check_values(self.index, overrides, "<run parameters>", steps=self._steps)
         if problems:
             raise ScenarioError(problems)
         sim = self.system.simulation
