@@ -595,8 +595,8 @@ def saturated_fraction(t, u, level: float | None,
     return float(np.count_nonzero(np.abs(seg) >= level)) / seg.size
 
 
-def limit_cycle(t, u, window: tuple[float, float] | None = None
-                ) -> tuple[float, float] | None:
+def limit_cycle(t, u, window: tuple[float, float] | None = None,
+                ripple: float | None = None) -> tuple[float, float] | None:
     """A sustained, phase-coherent oscillation of a signal over the window, if it holds one.
 
     A limit cycle (the cable loop oscillating between the torque limits, say) is told apart from
@@ -633,6 +633,9 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None
         Samples (N m for a joint torque).
     window : (float, float), optional
         The samples inside ``[t0, t1]``.
+    ripple : float, optional
+        :func:`torque_ripple` of ``u`` over the window, where the caller has it already
+        (None: computed here).
 
     Returns
     -------
@@ -647,7 +650,8 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None
     if idx.size < 16:
         return None
     ts, seg = t[idx[0]:idx[-1] + 1], u[idx[0]:idx[-1] + 1]
-    ripple = torque_ripple(ts, seg)
+    if ripple is None:
+        ripple = torque_ripple(ts, seg)
     if not ripple >= LIMIT_CYCLE_MIN_RIPPLE:
         return None
     n = seg.size
@@ -833,11 +837,12 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     torques = {}
     for i, name in enumerate(metrics.torques):
         u = _column(data, name, f"metrics.torques[{i}]")
-        cycle = limit_cycle(t, u, metrics.window)
+        ripple = torque_ripple(t, u, metrics.window)
+        cycle = limit_cycle(t, u, metrics.window, ripple)
         torques[name] = {"peak_abs": peak_abs(u),
                          "reversals_per_s": torque_reversals(t, u, metrics.window),
                          "chatter_rms": torque_chatter_rms(t, u, metrics.window),
-                         "ripple_rms": torque_ripple(t, u, metrics.window),
+                         "ripple_rms": ripple,
                          "saturated_fraction": saturated_fraction(
                              t, u, metrics.saturation_level, metrics.window),
                          "limit_cycle_hz": math.nan if cycle is None else cycle[0]}
