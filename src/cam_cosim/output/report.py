@@ -828,18 +828,19 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None,
         for name in v.variants:
             paper_at[(name, v.metric)] = v
     quiet: list[str] = []   # the tables of signals that are zero throughout
+    quiet_names: list[str] = []
     for section in ("errors", "torques"):
         what = "error" if section == "errors" else "torque, N m"
         for s in signals[section]:
             table = _metrics_table(summary, section, s, paper_at)
             if _all_zero(summary, section, s):
                 quiet += [f"<h4>{_e(s)} ({what})</h4>"] + table
+                quiet_names.append(f"{s} ({what})")
                 continue
             out.append(sections.heading(f"{s} ({what})", level=3, anchor=f"metrics-{s}"))
             out += table
     if quiet:
-        names = [re.sub(r"<.*?>", "", h) for h in quiet if h.startswith("<h4>")]
-        out += [f"<details class=\"quiet\"><summary>{_e(', '.join(names))}: every metric "
+        out += [f"<details class=\"quiet\"><summary>{_e(', '.join(quiet_names))}: every metric "
                 "is 0 (or does not apply) in every variant; their tables</summary>"] \
             + quiet + ["</details>"]
     if not out:
