@@ -41,6 +41,7 @@ from ..safe_io import (atomic_path, folder_file, read_capped, writable_folder,
                        write_failure)
 from ..scenario.system import file_name_problem
 from .progress import progress_bar
+from .report import RESOLVED_FILE
 from .results import read_csv
 
 __all__ = ["Geometry", "vehicle_points", "animate", "FORMATS"]
@@ -50,7 +51,6 @@ FORMATS = (".gif", ".mp4")
 
 _POSE = ("x", "y", "z", "phi", "theta", "psi")
 _JOINTS = ("q1", "q2")
-_RESOLVED = "scenario.resolved.toml"
 
 
 @dataclass(frozen=True)
@@ -104,11 +104,11 @@ def vehicle_points(pose: Sequence[float], q: Sequence[float], geometry: Geometry
 
 
 def _read_resolved(results_dir: Path) -> dict:
-    path = results_dir / _RESOLVED
+    path = results_dir / RESOLVED_FILE
     if not os.path.lexists(path):
-        raise UsageError.single("RESULTS_DIR", f"{results_dir} holds no {_RESOLVED}: name a "
+        raise UsageError.single("RESULTS_DIR", f"{results_dir} holds no {RESOLVED_FILE}: name a "
                                                "folder written by `cam-cosim run`")
-    checked, problem = folder_file(results_dir, _RESOLVED, "resolved scenario")
+    checked, problem = folder_file(results_dir, RESOLVED_FILE, "resolved scenario")
     if problem is not None:
         raise UsageError.single("RESULTS_DIR", problem)
     try:

@@ -58,7 +58,7 @@ from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
 from .metrics import compute_metrics, format_table
 from .plots import plot_results
-from .report import write_report
+from .report import RESOLVED_FILE, write_report
 
 __all__ = [
     "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
@@ -295,7 +295,7 @@ def run_stamp() -> dict:
 
 #: What a run writes into its folder: a new run into a folder holding an old run removes
 #: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
-RUN_FILES = ("*.csv", "metrics.json", "scenario.resolved.toml", "resolved", "plots",
+RUN_FILES = ("*.csv", "metrics.json", RESOLVED_FILE, "resolved", "plots",
              "animation_*.gif", "animation_*.mp4")
 
 
@@ -314,7 +314,7 @@ def clear_previous_run(out_dir: Path) -> list[Path]:
         If a file cannot be removed (named).
     """
     out_dir = Path(out_dir)
-    if not any((out_dir / n).exists() for n in ("metrics.json", "scenario.resolved.toml")):
+    if not any((out_dir / n).exists() for n in ("metrics.json", RESOLVED_FILE)):
         return []
     removed = []
     for pattern in RUN_FILES:
@@ -366,7 +366,7 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
     RunReport
     """
     out_dir = Path(out_dir)
-    write_file(out_dir / "scenario.resolved.toml", dump_scenario(system))
+    write_file(out_dir / RESOLVED_FILE, dump_scenario(system))
     make_folder(out_dir / "resolved")
     for o in outcomes:
         own = system.with_variant(o.name) if o.name in system.variants else system
