@@ -35,8 +35,9 @@ from pathlib import Path
 from typing import Any
 
 from ..safe_io import input_file
+from ..text import describe
 from .fields import Problems, dotted, read_toml
-from .schema import MAX_EXTENDS
+from .schema import MAX_EXTENDS, expected
 
 __all__ = ["Flattened", "flatten", "drop_path", "NOT_INHERITED"]
 
@@ -176,8 +177,7 @@ def drop_path(text: Any) -> tuple[str, ...] | None:
 
 def _drop(p: Problems, doc: dict, node: dict, items: Any, parent: Path) -> None:
     if not isinstance(items, list):
-        p.add("drop", "expected an array of dotted keys of the extended scenario "
-                      f"('compare.NAME', 'record.interval', ...), got {items!r}")
+        p.add("drop", f"expected {expected('')['drop']}, got {describe(items)}")
         return
     for i, item in enumerate(items):
         path = drop_path(item)
@@ -230,8 +230,7 @@ def _flatten(p: Problems, path: Path, doc: dict, seen: tuple[Path, ...]):
         return own, _written(own, str(path)), ()
     ref = doc["extends"]
     if not isinstance(ref, str) or not ref.strip():
-        p.add("extends", f"expected the path (relative to this file) of a TOML scenario "
-                         f"this one extends, got {ref!r}")
+        p.add("extends", f"expected {expected('')['extends']}, got {describe(ref)}")
         return None, {}, ()
     target = path.parent / ref
     if target.suffix.lower() != ".toml":
