@@ -73,7 +73,7 @@ from ..fmi.fmu_build import ensure_built, locate_fmu
 from ..fmi.fmu_files import model_description, optional_inputs, substep_limits
 from ..safe_io import input_file
 from ..text import clip, did_you_mean, printable
-from .fields import COMMAND_LINE, parent_key
+from .fields import COMMAND_LINE, is_number, parent_key
 from .links import Link, delayed_links
 from .schema import ALGORITHMS
 from .system import Instance, Origin, System, file_name_problem, whole_steps
@@ -218,10 +218,6 @@ def _suggest(name: str, candidates: Iterable[str]) -> str:
     return did_you_mean(name, candidates, n=3)
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 @dataclass
 class _Resolution:
     """Everything the checks share while one system is resolved."""
@@ -257,7 +253,7 @@ class _Resolution:
         step = self.system.simulation.step
         inst = self.system.instances.get(instance)
         rate = inst.rate if inst is not None else None
-        if not (_is_number(step) and math.isfinite(step) and step > 0
+        if not (is_number(step) and math.isfinite(step) and step > 0
                 and isinstance(rate, int) and not isinstance(rate, bool) and rate >= 1):
             return None
         return step * rate
@@ -322,11 +318,11 @@ def _check_simulation(r: _Resolution) -> None:
         return
     sim = r.system.simulation
     ok = True
-    if not (_is_number(sim.step) and math.isfinite(sim.step) and sim.step > 0):
+    if not (is_number(sim.step) and math.isfinite(sim.step) and sim.step > 0):
         r.err("simulation.step", f"expected a positive number of seconds, got {sim.step!r}")
         ok = False
     for name, value in (("start", sim.start), ("stop", sim.stop)):
-        if not (_is_number(value) and math.isfinite(value)):
+        if not (is_number(value) and math.isfinite(value)):
             r.err(sim.stop_key if name == "stop" else "simulation.start",
                   f"expected a finite number of seconds, got {value!r}")
             ok = False
@@ -437,7 +433,7 @@ def _check_connections(r: _Resolution) -> None:
         good = src is not None and dst is not None
         for attr in ("gain", "offset"):
             val = getattr(c, attr)
-            if not (_is_number(val) and math.isfinite(val)):
+            if not (is_number(val) and math.isfinite(val)):
                 r.err(f"{base}.{attr}", f"expected a finite number, got {val!r}")
                 good = False
         if src is not None and src.causality not in ("output", "parameter",
@@ -592,7 +588,7 @@ def _check_record(r: _Resolution) -> None:
     if interval is None:
         r.every = 1
     else:
-        every = whole_steps(interval, sim.step) if _is_number(interval) else None
+        every = whole_steps(interval, sim.step) if is_number(interval) else None
         if every is None:
             r.err("record.interval", f"expected a positive whole multiple of the step "
                   f"{sim.step!r} s, got {interval!r} s")
