@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from cam_cosim import interrupts
-from cam_cosim.errors import Interrupted
+from cam_cosim.errors import Interrupted, UsageError
 from cosim_testkit import short_case_b
 
 REPO = Path(__file__).resolve().parents[1]
@@ -507,6 +507,10 @@ def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "error: command line: --out: cannot write /proc/self/a.gif" in err
     assert "Traceback" not in err
+    # the check made before the scenario is loaded (and a container is built) sees it too
+    for out, container in (("/proc/self/x.fmu", True), ("/proc/self/x.ssp", False)):
+        with pytest.raises(UsageError, match="cannot write /proc/self/x"):
+            cam_cosim.api.check_export_target(out, container)
 
 
 # --------------------------------------------------------------------------- round three:

@@ -419,12 +419,16 @@ def make_folder(path: str | os.PathLike) -> Path:
 
 
 def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
-    """What is wrong with ``out`` as the file of an export ending in ``suffix``, or None."""
+    """What is wrong with ``out`` as the file of an export ending in ``suffix`` (the
+    suffix, no such folder, a folder where no file can be created), or None."""
     out = Path(out)
     if out.suffix.lower() != suffix:
         return f"{out}: expected a file ending in {suffix}"
     if not out.parent.is_dir():
         return f"{out.parent} is not an existing folder"
+    reason = writable_folder(out.parent)   # read-only, no permission, /proc
+    if reason is not None:
+        return f"cannot write {out}: {reason}"
     return None
 
 
@@ -448,9 +452,6 @@ def export_target(out: str | os.PathLike, suffix: str, key: str = "--out") -> It
     problem = export_target_problem(out, suffix)
     if problem is not None:
         raise UsageError.single(key, problem)
-    reason = writable_folder(out.parent)   # read-only, no permission, /proc
-    if reason is not None:
-        raise UsageError.single(key, f"cannot write {out}: {reason}")
     with atomic_path(out) as tmp:
         yield tmp
 
