@@ -483,3 +483,22 @@ def test_the_table_and_the_flag_say_which_variant_cycles():
     lines = mt.format_table({"calm": calm, "cycling": cycling}).splitlines()
     flags = [line for line in lines if line.startswith("LIMIT CYCLE")]
     assert len(flags) == 1 and "cycling: c.tau limit cycle 20 Hz" in flags[0]
+
+
+def test_torque_and_variant_flags_name_what_is_not_smooth():
+    """A cycle outranks riding the limit; a tenth of the window at the limit is the edge;
+    NaN metrics (a failed run) flag nothing."""
+    cycle = {"limit_cycle_hz": 22.0, "ripple_rms": 4.8, "saturated_fraction": 0.0}
+    riding = {"limit_cycle_hz": math.nan, "ripple_rms": 4.7,
+              "saturated_fraction": mt.SATURATED_FLAG_FRACTION}
+    almost = dict(riding, saturated_fraction=0.99 * mt.SATURATED_FLAG_FRACTION)
+    nan = {k: math.nan for k in cycle}
+    assert [mt.torque_flag(t) for t in (cycle, riding, almost, nan)] == [
+        "limit cycle", "at the limit", None, None]
+    assert mt.variant_flag({"torques": {"a": riding, "b": cycle}}) == "limit cycle"
+    assert mt.variant_flag({"torques": {"a": riding, "b": almost}}) == "at the limit"
+    assert mt.variant_flag({"torques": {"a": almost}}) is None
+    assert mt.variant_flag({}) is None
+    # the note says the same as the flag
+    assert mt.limit_cycle_note(riding).startswith("at the limit 10 %")
+    assert mt.limit_cycle_note(almost) is None

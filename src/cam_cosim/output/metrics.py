@@ -42,7 +42,7 @@ __all__ = [
     "overshoot", "settling_time", "SETTLING_HOLD_FRACTION", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
     "torque_reversals", "torque_chatter_rms", "torque_ripple", "saturated_fraction",
-    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "format_table", "TABLE_WIDTH",
+    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "torque_flag", "variant_flag", "format_table", "TABLE_WIDTH",
     "ERROR_METRICS", "TORQUE_METRICS",
 ]
 
@@ -691,6 +691,38 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None,
 SATURATED_FLAG_FRACTION = 0.1
 
 
+def _number(torque: Mapping, key: str) -> float | None:
+    value = torque.get(key)
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+
+
+def torque_flag(torque: Mapping) -> str | None:
+    """What is not smooth about one torque: ``"limit cycle"`` (:func:`limit_cycle` saw one),
+    ``"at the limit"`` (no cycle, but at the limit for at least
+    :data:`SATURATED_FLAG_FRACTION` of the window), or None (smooth).
+
+    Parameters
+    ----------
+    torque : mapping
+        One torque's entry of :func:`compute_metrics` (``limit_cycle_hz``,
+        ``saturated_fraction``).
+    """
+    if _number(torque, "limit_cycle_hz") is not None:
+        return "limit cycle"
+    sat = _number(torque, "saturated_fraction")
+    if sat is not None and sat >= SATURATED_FLAG_FRACTION:
+        return "at the limit"
+    return None
+
+
+def variant_flag(result: Mapping) -> str | None:
+    """The flag of a variant's metrics (:func:`compute_metrics`): ``"limit cycle"`` if a
+    torque limit-cycles, else ``"at the limit"`` if one rides its limit, else None."""
+    flags = {torque_flag(t) for t in (result.get("torques") or {}).values()
+             if isinstance(t, Mapping)}
+    return next((f for f in ("limit cycle", "at the limit") if f in flags), None)
+
+
 def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
     """The flag of one torque's metrics, or None when it is smooth.
 
@@ -711,21 +743,18 @@ def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
     -------
     str or None
     """
-    def number(key):
-        value = torque.get(key)
-        return float(value) if isinstance(value, (int, float)) and math.isfinite(value) \
-            else None
-    hz, ripple, sat = (number(k) for k in ("limit_cycle_hz", "ripple_rms",
-                                           "saturated_fraction"))
+    flag = torque_flag(torque)
+    if flag is None:
+        return None
+    hz, ripple, sat = (_number(torque, k) for k in ("limit_cycle_hz", "ripple_rms",
+                                                    "saturated_fraction"))
     rip = "" if ripple is None else f"ripple {ripple:.2g} {unit}"
-    if hz is not None:
+    if flag == "limit cycle":
         text = f"limit cycle {hz:.3g} Hz" + (f", {rip}" if rip else "")
         if sat is not None and sat > 0.0:
             text += f", at the limit {100.0 * sat:.0f} % of the time"
         return text
-    if sat is not None and sat >= SATURATED_FLAG_FRACTION:
-        return f"at the limit {100.0 * sat:.0f} % of the time" + (f", {rip}" if rip else "")
-    return None
+    return f"at the limit {100.0 * sat:.0f} % of the time" + (f", {rip}" if rip else "")
 
 
 def step_start(reference) -> int | None:
@@ -990,8 +1019,9 @@ def format_table(metrics_by_variant: Mapping[str, Mapping],
     labels = dict(labels or {})
     flags = dict(flags or {})
     for v in variants:
-        for line in limit_cycle_lines({v: metrics_by_variant[v]}):
-            what = "limit cycle" if line.startswith("LIMIT CYCLE") else "at limit"
+        what = {"limit cycle": "limit cycle", "at the limit": "at limit"}.get(
+            variant_flag(metrics_by_variant[v]))
+        if what is not None:
             flags[v] = " ".join(filter(None, (flags.get(v), what)))
     window = next(iter(metrics_by_variant.values())).get("window")
     shown: list[tuple[str, str, list[str]]] = []
@@ -1080,7 +1110,7 @@ def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
         notes = [f"{name} {note}" for name, torque in result.get("torques", {}).items()
                  if (note := limit_cycle_note(torque)) is not None]
         if notes:
-            head = "LIMIT CYCLE" if any("limit cycle" in n for n in notes) else "AT THE LIMIT"
+            head = variant_flag(result).upper()
             out.append(f"{head}  {label}: " + "; ".join(notes)
                        + " (its errors measure this, not tracking)")
     return out

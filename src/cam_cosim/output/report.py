@@ -58,7 +58,7 @@ from ..scenario.system import UNITS, System
 from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
-from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note
+from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
 from .plots import OMITTED_FILE, run_figure_names
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
@@ -618,10 +618,10 @@ def _flags(entry: Mapping) -> str:
     """Badges beside a variant's name: it limit-cycles (or rides its torque limit), it
     failed."""
     out = ""
-    notes = _cycling(entry)
-    if notes:
-        what = "limit cycle" if any("limit cycle" in n for n in notes) else "at the limit"
-        out += f"<span class=\"flag\" title=\"{_e('; '.join(notes))}\">{what}</span>"
+    what = variant_flag(entry.get("metrics") or {})
+    if what is not None:
+        out += (f"<span class=\"flag\" title=\"{_e('; '.join(_cycling(entry)))}\">{what}"
+                "</span>")
     if not entry.get("complete", True):
         out += f"<span class=\"flag\">{_e(entry.get('status', 'failed'))}</span>"
     return out

@@ -50,7 +50,7 @@ from scipy.special import ndtr, ndtri
 from ..engine.evaluators import make_evaluator
 from ..engine.execution import Execution
 from ..errors import CamCosimError, Interrupted, UsageError
-from ..output.metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics, limit_cycle_note
+from ..output.metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics, torque_flag
 from ..output.plots import new_figure, save_figure
 from ..output.progress import progress_bar
 from ..output.report import RESOLVED_FILE, sweep_report
@@ -317,14 +317,14 @@ def _scores(rows, header, metrics: Metrics, rank_by: str) -> np.ndarray:
 
 def _smooth(rows, header, metrics: Metrics) -> np.ndarray:
     """Per row, whether every torque of the run is smooth: no limit cycle, and not at its
-    limit for a tenth of the window (:func:`cam_cosim.output.metrics.limit_cycle_note`)."""
+    limit for a tenth of the window (:func:`cam_cosim.output.metrics.torque_flag`)."""
     keys = ("limit_cycle_hz", "ripple_rms", "saturated_fraction")
     cols = [{k: header.index(f"{t}.{k}") for k in keys if f"{t}.{k}" in header}
             for t in metrics.torques]
     out = np.ones(len(rows), dtype=bool)
     for i, row in enumerate(rows):
         for c in cols:
-            if limit_cycle_note({k: float(row[j]) for k, j in c.items()}) is not None:
+            if torque_flag({k: float(row[j]) for k, j in c.items()}) is not None:
                 out[i] = False
     return out
 
