@@ -723,6 +723,17 @@ def override_values(items: Iterable[str]) -> dict[str, Any]:
     return out
 
 
+def _variant_and_target(lhs: str) -> tuple[str, str]:
+    """The left-hand side of a ``--set``: ``"VARIANT:inst.param"`` as ``("VARIANT",
+    "inst.param")``, no prefix as ``("", lhs)`` (a colon after the first dot is the
+    target's)."""
+    lhs = lhs.strip()
+    if ":" in lhs.split(".", 1)[0]:
+        variant, _, target = lhs.partition(":")
+        return variant.strip(), target.strip()
+    return "", lhs
+
+
 def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str],
                variants: Iterable[str] = ()):
     """``--set [VARIANT:]inst.param=value`` strings (or a mapping) as ``[(variant, inst,
@@ -754,10 +765,9 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
                 p.add("--set", f"missing value in {text!r}")
                 continue
             value = _parse_value(rhs)
-        variant, _, target = lhs.partition(":") if ":" in lhs.split(".", 1)[0] \
-            else ("", "", lhs)
-        variant = variant.strip() or None
-        match = SIGNAL.match(target.strip())
+        variant, target = _variant_and_target(lhs)
+        variant = variant or None
+        match = SIGNAL.match(target)
         if not match:
             p.add("--set", f"expected {form}, got {text!r}")
             continue
@@ -798,23 +808,21 @@ def _simulation_overrides(p: Problems, doc: dict,
              else [(t.split("=", 1)[0], t) for t in overrides if isinstance(t, str) and "=" in t])
     rest = dict(overrides) if isinstance(overrides, Mapping) else list(overrides)
     for lhs, item in pairs:
-        target = str(lhs).strip()
-        variant, _, bare = target.partition(":") if ":" in target.split(".", 1)[0] \
-            else ("", "", target)
-        if not bare.strip().startswith("simulation.") or not bare.strip()[11:]:
+        variant, bare = _variant_and_target(str(lhs))
+        key = bare.removeprefix("simulation.")
+        if key == bare or not key:
             continue
         if isinstance(overrides, Mapping):
             value = rest.pop(lhs)
         else:
             rest.remove(item)
             value = _parse_value(item.split("=", 1)[1])
-        if variant.strip():
+        if variant:
             text = item if isinstance(item, str) else f"{lhs}={item!r}"
-            Problems(COMMAND_LINE, p.items).add(
+            p.for_file(COMMAND_LINE).add(
                 "--set", f"{text!r}: the [simulation] table is shared by every variant; "
-                         f"drop '{variant.strip()}:'")
+                         f"drop '{variant}:'")
             continue
-        key = bare.strip()[11:]
         table = doc.setdefault("simulation", {})
         if isinstance(table, dict):
             table[key] = value
