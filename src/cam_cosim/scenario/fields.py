@@ -24,7 +24,7 @@ from .schema import expected
 from .toml_writer import toml_key
 
 __all__ = ["Problems", "COMMAND_LINE", "NAME", "SIGNAL", "ABSENT", "SIZE_CAPS", "dotted",
-           "parent_key", "table_of", "is_number", "number_of", "integer_of", "string_of",
+           "parent_key", "written_by", "table_of", "is_number", "number_of", "integer_of", "string_of",
            "signal_of", "window_of", "array_of_tables", "parameter_value", "toml_position",
            "too_large", "read_toml"]
 
@@ -40,6 +40,18 @@ TOML_POSITION = re.compile(r"\s*\(at (line (\d+), column (\d+)|end of document)\
 ABSENT = object()
 
 _TOP = expected("")
+
+
+def written_by(origins: Mapping[str, str], key: str) -> str | None:
+    """The file that wrote ``key``, or the nearest table holding it, in ``origins`` (key ->
+    file, :mod:`cam_cosim.scenario.inherit`); None where ``origins`` does not say."""
+    probe = key
+    while probe:
+        found = origins.get(probe)
+        if found is not None:
+            return found
+        probe = parent_key(probe)
+    return None
 
 
 class Problems:
@@ -70,13 +82,7 @@ class Problems:
         self.source = source
 
     def _writer(self, key: str) -> str | None:
-        probe = key
-        while probe:
-            found = self.origins.get(probe)
-            if found is not None:
-                return found
-            probe = parent_key(probe)
-        return None
+        return written_by(self.origins, key)
 
     def file_of(self, key: str) -> str:
         """The file that wrote ``key`` (or the nearest table holding it), as problems name

@@ -73,7 +73,7 @@ from ..fmi.fmu_build import ensure_built, locate_fmu
 from ..fmi.fmu_files import model_description, optional_inputs, substep_limits
 from ..safe_io import input_file
 from ..text import clip, did_you_mean, printable
-from .fields import COMMAND_LINE, is_number, parent_key
+from .fields import COMMAND_LINE, is_number, written_by
 from .links import Link, delayed_links
 from .schema import ALGORITHMS
 from .system import Instance, Origin, System, file_name_problem, whole_steps
@@ -263,16 +263,10 @@ class _Resolution:
         key as it is shown there."""
         if file is not None:
             return file, key
-        written = self.system.key_files
-        probe = key
-        while probe and written:
-            found = written.get(probe)
-            if found == COMMAND_LINE:
-                return found, f"--set {key}"
-            if found is not None:
-                return found, key
-            probe = parent_key(probe)
-        return self.file, key
+        found = written_by(self.system.key_files, key)
+        if found == COMMAND_LINE:
+            return found, f"--set {key}"
+        return (found, key) if found is not None else (self.file, key)
 
     def err(self, key: str, message: str, file: str | None = None) -> None:
         self.errors.append(Problem(*self._where(key, file), message))
