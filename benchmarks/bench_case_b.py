@@ -55,7 +55,7 @@ from cam_cosim_fmus.models.fntsmc import fntsmc_coefficients, fntsmc_step  # noq
 from cam_cosim_fmus.models.joint_reference import joint_reference  # noqa: E402
 from cam_cosim_fmus.models.ladrc import ladrc_coefficients, ladrc_step  # noqa: E402
 from cam_cosim_fmus.models.pid import pid_coefficients, pid_step  # noqa: E402
-from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.scenario.load import load_scenario  # noqa: E402
 from cam_cosim.fmi.slave import RealBuffer  # noqa: E402
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "case_b_1ms" / "case_b_cable.toml"

@@ -40,7 +40,7 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 ensure_importable()
 
 from cam_cosim.engine.execution import Execution  # noqa: E402
-from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.scenario.load import load_scenario  # noqa: E402
 from cam_cosim.fmi.slave import RealBuffer  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

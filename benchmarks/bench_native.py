@@ -44,7 +44,7 @@ ensure_importable()
 
 from cam_cosim.engine import algorithm  # noqa: E402
 from cam_cosim.engine.execution import Execution  # noqa: E402
-from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.scenario.load import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

@@ -43,7 +43,7 @@ ensure_importable()
 
 from cam_cosim.engine.evaluators import ProcessPoolEvaluator, SerialEvaluator  # noqa: E402
 from cam_cosim.tuning.objective import TuningObjective  # noqa: E402
-from cam_cosim.scenario.load import load_scenario# noqa: E402
+from cam_cosim.scenario.load import load_scenario  # noqa: E402
 from cam_cosim.tuning.tuning import tune, tuning_spec  # noqa: E402
 
 CASE_A = Path(__file__).resolve().parents[1] / "scenarios" / "case_a.toml"

@@ -834,12 +834,12 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     if spec.target:
         data["distances"] = target_distances(rows, header, spec.target).reshape(
             len(data["points"]), len(wanted))
+    failed = sum(r[3] != STATUS_OK for r in rows)
     write_file(out_dir / SUMMARY_FILE, text)
     write_file(out_dir / "summary.json", json.dumps(
-        {**run_stamp(), "runs": len(jobs), "failed": sum(r[3] != STATUS_OK for r in rows)},
-        indent=2))
-    report = SweepReport(out_dir=out_dir, jobs=len(jobs), done_before=done,
-                         failed=sum(r[3] != STATUS_OK for r in rows), summary=text)
+        {**run_stamp(), "runs": len(jobs), "failed": failed}, indent=2))
+    report = SweepReport(out_dir=out_dir, jobs=len(jobs), done_before=done, failed=failed,
+                         summary=text)
     if plots:
         report.plots = _plots(spec, data, wanted, scenario.labels, names,
                               scenario.system.metrics.unit_label, out_dir / "plots")

@@ -324,8 +324,7 @@ def _run_all(resolved: ResolvedSystem, spec: TuneSpec, out_dir: Path,
 
 def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cutoffs,
              horizon) -> RunOutcome:
-    run_dir = out_dir / algorithm / f"run_{run:02d}"
-    make_folder(make_folder(out_dir / algorithm) / f"run_{run:02d}")
+    run_dir = make_folder(make_folder(out_dir / algorithm) / f"run_{run:02d}")
     done_file, ckpt_file = run_dir / "result.json", run_dir / "checkpoint.json"
     if done_file.exists():
         outcome = RunOutcome(**json.loads(done_file.read_text()))
