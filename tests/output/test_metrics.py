@@ -502,3 +502,145 @@ def test_torque_and_variant_flags_name_what_is_not_smooth():
     # the note says the same as the flag
     assert mt.limit_cycle_note(riding).startswith("at the limit 10 %")
     assert mt.limit_cycle_note(almost) is None
+
+
+# --------------------------------------------------------------------------- growth, decay
+
+def _ring(t, amplitude, rate, hz=22.0, t0=1.0):
+    """A sine of ``hz`` whose envelope is ``amplitude * exp(rate (t - t0))``, clipped at
+    the 5 N.m limit."""
+    return np.clip(amplitude * np.exp(rate * (t - t0)) * np.sin(2 * np.pi * hz * t),
+                   -5.0, 5.0)
+
+
+def test_a_growing_oscillation_is_a_limit_cycle_whatever_its_amplitude():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    for amplitude, rate in ((0.6, 0.47), (1e-3, 0.5), (0.02, 0.1), (0.5, 1.2)):
+        u = _ring(t, amplitude, rate) - 0.5 * np.cos(np.pi * t)
+        trend = mt.oscillation_trend(t, u, window)
+        assert trend.kind == "growing", (amplitude, rate)
+        if amplitude * math.exp(4 * rate) < 5.0:       # not clipped: the rate is measured
+            assert trend.rate == pytest.approx(rate, rel=0.05)
+        hz, ripple = mt.limit_cycle(t, u, window)
+        assert hz == pytest.approx(22.0, abs=0.3)
+    # tiny and growing: below the old size floor, flagged all the same
+    assert mt.torque_ripple(t, _ring(t, 1e-3, 0.5), window) < mt.LIMIT_CYCLE_MIN_RIPPLE
+    # a growth that reaches the limit at 2.5 s and then holds it is one too
+    assert mt.limit_cycle(t, _ring(t, 0.3, 2.0), window) is not None
+
+
+def test_ringing_that_decays_is_not_a_limit_cycle_and_its_rate_is_reported():
+    h = 1e-3
+    t = np.arange(0, 5.0 + h / 2, h)
+    window = (1.0, 5.0)
+    for amplitude, rate in ((0.7, -0.17), (0.9, -0.04), (2.0, -0.35), (4.0, -1.2)):
+        u = _ring(t, amplitude, rate)
+        assert mt.torque_ripple(t, u, window) > mt.LIMIT_CYCLE_MIN_RIPPLE
+        trend = mt.oscillation_trend(t, u, window)
+        assert trend.kind == "decaying" and trend.rate == pytest.approx(rate, rel=0.05)
+        assert mt.limit_cycle(t, u, window) is None
+    data = np.zeros(t.size, dtype=[("time", float), ("c.tau", float)])
+    data["time"], data["c.tau"] = t, _ring(t, 0.7, -0.17)
+    m = Metrics(window=window, torques=("c.tau",), saturation_level=4.9)
+    torque = mt.compute_metrics(data, m)["torques"]["c.tau"]
+    assert math.isnan(torque["limit_cycle_hz"]) and mt.torque_flag(torque) is None
+    assert torque["oscillation_hz"] == pytest.approx(22.0, abs=0.3)
+    assert torque["oscillation_rate_per_s"] == pytest.approx(-0.17, rel=0.05)
+    assert mt.ringing_note(torque) == ("ringing 22 Hz decaying at 0.17 /s (half-life 4.1 s)"
+                                       ", ripple 0.37 N m")   # 0.7 sqrt((1 - e^-1.36) / 2.72)
+    lines = mt.limit_cycle_lines({"ringing": {"torques": {"c.tau": torque}}})
+    assert lines == ["DECAYING  ringing: c.tau " + mt.ringing_note(torque)
+                     + " (not a limit cycle)"]
+    # a smooth loop's residue rings down too, and is said nothing of
+    small = dict(torque, ripple_rms=0.5 * mt.LIMIT_CYCLE_MIN_RIPPLE)
+    assert mt.ringing_note(small) is None
+
+
+def test_a_constant_cycle_is_steady_and_noise_has_no_trend():
+    h = 1e-3
+    t = np.arange(0, 25.0 + h / 2, h)
+    window = (5.0, 25.0)
+    cycle = np.clip(8.0 * np.sin(2 * np.pi * 22.0 * t), -5.0, 5.0)
+    trend = mt.oscillation_trend(t, cycle, window)
+    assert trend.kind == "steady" and abs(trend.rate) < mt.TREND_MIN_RATE
+    assert mt.limit_cycle(t, cycle, window) is not None
+    data = np.zeros(t.size, dtype=[("time", float), ("c.tau", float)])
+    data["time"], data["c.tau"] = t, cycle
+    torque = mt.compute_metrics(data, Metrics(window=window, torques=("c.tau",)))
+    torque = torque["torques"]["c.tau"]
+    assert math.isnan(torque["oscillation_rate_per_s"]) and math.isnan(torque["oscillation_hz"])
+    assert mt.limit_cycle_note(torque).startswith("limit cycle 22 Hz, ripple")
+    # a resonance driven by held noise: neither growing nor decaying, and no cycle
+    for seed, zeta in ((3, 0.2), (4, 0.1), (5, 0.05), (6, 0.02)):
+        noisy = _resonance_driven_by_held_noise(t, zeta=zeta, seed=seed)
+        trend = mt.oscillation_trend(t, noisy, window)
+        assert trend.kind == "steady", (seed, zeta, trend)
+        assert mt.limit_cycle(t, noisy, window) is None
+    # nothing above the cutoff: nothing to judge
+    assert mt.oscillation_trend(t, 2.0 * (1 - np.exp(-5 * t)), window) is None
+    assert mt.oscillation_trend(t[:10], cycle[:10]) is None
+
+
+def test_a_growing_cycle_says_so_in_its_note():
+    torque = {"limit_cycle_hz": 24.7, "ripple_rms": 2.2, "saturated_fraction": 0.03,
+              "oscillation_hz": 24.7, "oscillation_rate_per_s": 0.47}
+    assert mt.limit_cycle_note(torque) == ("limit cycle 24.7 Hz, growing at 0.47 /s, "
+                                           "ripple 2.2 N m, at the limit 3 % of the time")
+    assert mt.ringing_note(torque) is None
+
+
+# --------------------------------------------------------------------------- the Monte Carlo arms
+
+#: Arms of ``scenarios/case_b_montecarlo.toml`` (the draw's row) whose flag a 5 s window
+#: misjudged before the envelope's trend decided it, replayed to 20 s (docs/cases.md,
+#: "Margin"): PID on arms 104 and 199 grows from 0.6 N.m at 1 s to a cycle between the
+#: limits at 4.5 s (ripple 2.2 N.m in the 1-5 s window), and holds it; these LADRC and
+#: PID arms ring at 17-23 Hz and decay (at 0.16-0.35 /s) to below 0.06 N.m by 20 s.
+GROWING = [("pid", 104), ("pid", 199)]
+DECAYING = [("ladrc", i) for i in (12, 50, 70, 122, 150, 157, 173)] + \
+    [("pid", i) for i in (36, 63, 69, 167)]
+
+
+@pytest.fixture(scope="module")
+def montecarlo_arm(session_cache):
+    from cam_cosim.fmi import native_build
+    if not native_build.native_available():
+        pytest.skip("no C compiler: the native FMUs cannot be built here")
+    import cam_cosim
+    from cam_cosim.tuning.sweeps import sweep_points
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "case_b_montecarlo.toml"
+    scenario = cam_cosim.load_scenario(path, fmus="native", variants=["ladrc", "pid"])
+    names, _, values = sweep_points(scenario.system.sweep)
+
+    def run(variant: str, arm: int):
+        return cam_cosim.run(scenario, variant, parameters=dict(zip(names, values[arm])))
+    return run
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("variant, arm", GROWING, ids=[f"{v}-{i}" for v, i in GROWING])
+def test_a_monte_carlo_arm_that_grows_into_a_cycle_is_flagged(montecarlo_arm, variant, arm):
+    out = montecarlo_arm(variant, arm)
+    assert out.complete, out.error
+    for name, torque in out.metrics["torques"].items():
+        assert torque["ripple_rms"] > 1.0, name
+        assert mt.torque_flag(torque) == "limit cycle", name
+        assert torque["oscillation_rate_per_s"] > 0.3, name
+        assert "growing at" in mt.limit_cycle_note(torque), name
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("variant, arm", DECAYING, ids=[f"{v}-{i}" for v, i in DECAYING])
+def test_a_monte_carlo_arm_that_rings_down_is_decaying_not_a_cycle(montecarlo_arm,
+                                                                    variant, arm):
+    out = montecarlo_arm(variant, arm)
+    assert out.complete, out.error
+    assert mt.variant_flag(out.metrics) is None
+    notes = [mt.ringing_note(torque) for torque in out.metrics["torques"].values()]
+    assert any(notes), "the ringing is not reported"
+    for torque in out.metrics["torques"].values():
+        rate = torque["oscillation_rate_per_s"]
+        assert -0.4 < rate < -0.14, rate

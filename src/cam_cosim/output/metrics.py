@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import textwrap
-from typing import Mapping, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -42,7 +42,8 @@ __all__ = [
     "overshoot", "settling_time", "SETTLING_HOLD_FRACTION", "peak_abs", "step_start", "dominant_oscillation",
     "compute_metrics",
     "torque_reversals", "torque_chatter_rms", "torque_ripple", "saturated_fraction",
-    "limit_cycle", "limit_cycle_note", "limit_cycle_lines", "torque_flag", "variant_flag", "format_table", "TABLE_WIDTH",
+    "limit_cycle", "oscillation_trend", "OscillationTrend", "ringing_note",
+    "limit_cycle_note", "limit_cycle_lines", "torque_flag", "variant_flag", "format_table", "TABLE_WIDTH",
     "ERROR_METRICS", "TORQUE_METRICS",
 ]
 
@@ -428,6 +429,20 @@ LIMIT_CYCLE_COHERENCE = 0.35
 LIMIT_CYCLE_BAND_HZ = 3.0
 LIMIT_CYCLE_ENVELOPE_CV = 0.4
 
+#: :func:`oscillation_trend`: the smallest RMS (the torque's unit) of the content above
+#: :data:`RIPPLE_CUTOFF_HZ` whose trend is judged (below it, rounding); the least growth
+#: or decay rate (1/s) that counts as one; how many standard errors of the fitted rate it
+#: must stand clear of zero; the largest scatter (standard deviation, in nepers) of the
+#: log-envelope about its fitted line for the fit to count (a noise-driven envelope,
+#: Rayleigh-distributed, scatters by about 0.6); and the ratio of the envelope's mean over
+#: the last and the first fifth of the window beyond which it grew or decayed whatever the
+#: fit (a growth that reaches the torque limit inside the window, then holds).
+TREND_MIN_RMS = 1e-6
+TREND_MIN_RATE = 0.02
+TREND_SIGNIFICANCE = 3.0
+TREND_FIT_SCATTER = 0.25
+TREND_RATIO = 2.0
+
 
 def torque_reversals(t, u, window: tuple[float, float] | None = None) -> float:
     """How often a signal reverses direction, per second: the chatter count of a torque.
@@ -595,35 +610,167 @@ def saturated_fraction(t, u, level: float | None,
     return float(np.count_nonzero(np.abs(seg) >= level)) / seg.size
 
 
+class OscillationTrend(NamedTuple):
+    """What the envelope of a torque's oscillation does over a window
+    (:func:`oscillation_trend`).
+
+    Attributes
+    ----------
+    frequency : float
+        The strongest frequency above :data:`RIPPLE_CUTOFF_HZ` (Hz).
+    rate : float
+        The slope of the log-envelope (1/s): the oscillation grows as ``exp(rate t)``;
+        negative when it decays.
+    kind : str
+        ``"growing"``, ``"decaying"`` or ``"steady"`` (neither shown: it keeps its
+        amplitude, or its envelope is too irregular to tell).
+    coherent : bool
+        Whether it keeps its phase over :data:`LIMIT_CYCLE_LAG_S` (test 2 of
+        :func:`limit_cycle`).
+    envelope_cv : float
+        The envelope's coefficient of variation over the window (test 3 of
+        :func:`limit_cycle`).
+    """
+
+    frequency: float
+    rate: float
+    kind: str
+    coherent: bool
+    envelope_cv: float
+
+
+def oscillation_trend(t, u, window: tuple[float, float] | None = None
+                      ) -> OscillationTrend | None:
+    """Whether a signal's oscillation above :data:`RIPPLE_CUTOFF_HZ` grows, decays or holds
+    its amplitude over the window.
+
+    The content above the cutoff is found as :func:`torque_ripple` finds it (the window's
+    samples less their straight line, transformed); its strongest frequency gives the band
+    of :data:`LIMIT_CYCLE_BAND_HZ` whose envelope (the modulus of the analytic signal, the
+    window less 5 % at each end) is measured. A straight line fitted to the envelope's
+    logarithm gives the rate ``r`` (1/s), ``envelope ~ exp(r t)``. The oscillation is
+
+    * **growing** when it keeps its phase (the coherence test of :func:`limit_cycle`) and
+      either the fit is clean (log-envelope scatter at most :data:`TREND_FIT_SCATTER`) with
+      ``r`` at least :data:`TREND_MIN_RATE` and :data:`TREND_SIGNIFICANCE` standard errors
+      above zero, or the envelope's mean over the window's last fifth is at least
+      :data:`TREND_RATIO` times that over its first fifth;
+    * **decaying** by the same tests with the signs reversed;
+    * **steady** otherwise.
+
+    Measured on the 600 Monte Carlo runs of ``case_b_montecarlo.toml`` replayed to 20 s
+    (docs/cases.md, "Margin"): over the 1-5 s window, the loops that ring down have
+    ``r`` = -0.04 to -1.2 /s, the cycles at the torque limit -0.000 to +0.013 /s, and the
+    loops that grow into a cycle later +0.004 to +0.48 /s.
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s), uniformly spaced (a recording).
+    u : array_like
+        Samples (N m for a joint torque).
+    window : (float, float), optional
+        The samples inside ``[t0, t1]``.
+
+    Returns
+    -------
+    OscillationTrend or None
+        None with fewer than 16 samples in the window, or no content above the cutoff
+        larger than :data:`TREND_MIN_RMS`.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    idx = np.flatnonzero(window_mask(t, window))
+    if idx.size < 16:
+        return None
+    ts, seg = t[idx[0]:idx[-1] + 1], u[idx[0]:idx[-1] + 1]
+    n = seg.size
+    dt = float(ts[-1] - ts[0]) / (n - 1)
+    if not dt > 0.0:
+        return None
+    x = seg - np.polyval(np.polyfit(ts - ts[0], seg, 1), ts - ts[0])
+    spectrum = np.fft.rfft(x)
+    freqs = np.fft.rfftfreq(n, dt)
+    spectrum[freqs <= RIPPLE_CUTOFF_HZ] = 0.0
+    high = np.fft.irfft(spectrum, n)
+    if not float(np.sqrt(np.mean(high * high))) > TREND_MIN_RMS:
+        return None
+    peak = float(freqs[int(np.argmax(np.abs(spectrum)))])
+    r = np.fft.irfft(np.abs(np.fft.rfft(high, 2 * n)) ** 2, 2 * n)[:n]
+    r = r / r[0] * n / (n - np.arange(n))
+    lag = int(round(min(LIMIT_CYCLE_LAG_S, 0.25 * (ts[-1] - ts[0])) / dt))
+    period = int(math.ceil(1.0 / (peak * dt))) + 1
+    coherent = float(np.max(r[lag:lag + period])) >= LIMIT_CYCLE_COHERENCE
+    band = spectrum.copy()
+    band[np.abs(freqs - peak) > LIMIT_CYCLE_BAND_HZ] = 0.0
+    analytic = np.zeros(n, dtype=complex)      # positive frequencies doubled, DC once
+    analytic[:band.size] = 2.0 * band
+    analytic[0] = band[0]
+    if n % 2 == 0:
+        analytic[band.size - 1] = band[-1]
+    envelope = np.abs(np.fft.ifft(analytic))
+    edge = n // 20
+    envelope, te = envelope[edge:n - edge], ts[edge:n - edge]
+    cv = float(np.std(envelope)) / float(np.mean(envelope))
+    # The log-envelope's straight line, its scatter and the rate's standard error (the
+    # envelope's samples are correlated over about 1 / (2 band) s, which sets how many
+    # of them are independent).
+    tc = te - te.mean()
+    log_env = np.log(np.maximum(envelope, 1e-300))
+    rate, offset = np.polyfit(tc, log_env, 1)
+    scatter = float(np.std(log_env - (rate * tc + offset)))
+    independent = max(3.0, (te[-1] - te[0]) * 2.0 * LIMIT_CYCLE_BAND_HZ)
+    stderr = scatter / (float(np.std(tc)) * math.sqrt(independent))
+    fifth = max(1, envelope.size // 5)
+    ratio = float(np.mean(envelope[-fifth:])) / max(float(np.mean(envelope[:fifth])), 1e-300)
+    clean = scatter <= TREND_FIT_SCATTER and abs(rate) >= max(TREND_MIN_RATE,
+                                                              TREND_SIGNIFICANCE * stderr)
+    kind = "steady"
+    if coherent and rate > 0.0 and (clean or ratio >= TREND_RATIO):
+        kind = "growing"
+    elif coherent and rate < 0.0 and (clean or ratio <= 1.0 / TREND_RATIO):
+        kind = "decaying"
+    return OscillationTrend(peak, float(rate), kind, coherent, cv)
+
+
 def limit_cycle(t, u, window: tuple[float, float] | None = None,
-                ripple: float | None = None) -> tuple[float, float] | None:
-    """A sustained, phase-coherent oscillation of a signal over the window, if it holds one.
+                ripple: float | None = None,
+                trend: OscillationTrend | None = None) -> tuple[float, float] | None:
+    """A limit cycle of a signal over the window -- a sustained, phase-coherent oscillation,
+    or one that grows -- if it holds one.
 
-    A limit cycle (the cable loop oscillating between the torque limits, say) is told apart from
-    a torque that merely passes on a broadband disturbance, rings at a lightly damped mode that
-    noise keeps excited, or rings down after a step, by three tests on the window's samples, all
-    of which must hold:
+    A limit cycle (the cable loop oscillating between the torque limits, say) is told apart
+    from a torque that merely passes on a broadband disturbance, rings at a lightly damped
+    mode that noise keeps excited, or rings down after a step, by what its envelope does
+    (:func:`oscillation_trend`):
 
-    1. **size**: the ripple (:func:`torque_ripple`, the RMS above
-       :data:`RIPPLE_CUTOFF_HZ`) is at least :data:`LIMIT_CYCLE_MIN_RIPPLE`;
-    2. **coherence**: the content above the cutoff keeps its phase. Its normalised
-       autocorrelation (unbiased, 1 at lag 0) reaches at least
-       :data:`LIMIT_CYCLE_COHERENCE` within one period of the strongest frequency after a
-       lag of :data:`LIMIT_CYCLE_LAG_S` (a quarter of the window if that is shorter).
-       Measured on this project's runs: the cable loop's limit cycles stay at 0.46-1.0
-       there (the lower values where noise or a slow disturbance modulates their
-       frequency by +-1 Hz); a 22 Hz mode driven by white or held Gaussian noise stays
-       below 0.16 at a damping ratio of 0.1-0.2 and below 0.34 at 0.05 (a mode that
-       lightly damped is nearly a cycle);
-    3. **constant amplitude**: the envelope (the modulus of the analytic signal) of the
-       content within :data:`LIMIT_CYCLE_BAND_HZ` of that frequency, over the window less
-       5 % at each end, has a coefficient of variation (standard deviation over mean) below
-       :data:`LIMIT_CYCLE_ENVELOPE_CV`. A narrow-band Gaussian process has a Rayleigh
-       envelope, whose coefficient of variation is ``sqrt(4/pi - 1) = 0.52``; a ringing
-       that decays over the window varies more. Measured on this project's runs: the
-       cable loop's cycles stay at 0.00-0.35 (the upper values under Case C's noise);
-       closed loops that Case C's noise keeps ringing at their lightly damped mode (and
-       that settle without it) at 0.48-0.85.
+    * an oscillation that **grows** over the window is flagged, whatever its amplitude
+      there: the loop is unstable and the torque limit will bound it (the Monte Carlo arms
+      104 and 199 of ``case_b_montecarlo.toml`` under PID grow from 0.6 N m at 1 s to a
+      cycle between the limits at 4.5 s);
+    * one that **decays** is not a limit cycle, however large (it is reported as ringing,
+      with its rate: :func:`ringing_note`);
+    * one whose amplitude is **steady** is a limit cycle when the three tests hold:
+
+      1. **size**: the ripple (:func:`torque_ripple`, the RMS above
+         :data:`RIPPLE_CUTOFF_HZ`) is at least :data:`LIMIT_CYCLE_MIN_RIPPLE`;
+      2. **coherence**: the content above the cutoff keeps its phase. Its normalised
+         autocorrelation (unbiased, 1 at lag 0) reaches at least
+         :data:`LIMIT_CYCLE_COHERENCE` within one period of the strongest frequency after a
+         lag of :data:`LIMIT_CYCLE_LAG_S` (a quarter of the window if that is shorter).
+         Measured on this project's runs: the cable loop's limit cycles stay at 0.46-1.0
+         there (the lower values where noise or a slow disturbance modulates their
+         frequency by +-1 Hz); a 22 Hz mode driven by white or held Gaussian noise stays
+         below 0.16 at a damping ratio of 0.1-0.2 and below 0.34 at 0.05 (a mode that
+         lightly damped is nearly a cycle);
+      3. **constant amplitude**: the envelope of the content within
+         :data:`LIMIT_CYCLE_BAND_HZ` of that frequency, over the window less 5 % at each
+         end, has a coefficient of variation (standard deviation over mean) below
+         :data:`LIMIT_CYCLE_ENVELOPE_CV`. A narrow-band Gaussian process has a Rayleigh
+         envelope, whose coefficient of variation is ``sqrt(4/pi - 1) = 0.52``. Measured on
+         this project's runs: the cable loop's cycles stay at 0.00-0.35 (the upper values
+         under Case C's noise); closed loops that Case C's noise keeps ringing at their
+         lightly damped mode (and that settle without it) at 0.48-0.85.
 
     Parameters
     ----------
@@ -635,6 +782,9 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None,
         The samples inside ``[t0, t1]``.
     ripple : float, optional
         :func:`torque_ripple` of ``u`` over the window, where the caller has it already
+        (None: computed here).
+    trend : OscillationTrend, optional
+        :func:`oscillation_trend` of ``u`` over the window, where the caller has it already
         (None: computed here).
 
     Returns
@@ -652,37 +802,17 @@ def limit_cycle(t, u, window: tuple[float, float] | None = None,
     ts, seg = t[idx[0]:idx[-1] + 1], u[idx[0]:idx[-1] + 1]
     if ripple is None:
         ripple = torque_ripple(ts, seg)
-    if not ripple >= LIMIT_CYCLE_MIN_RIPPLE:
+    if trend is None:
+        trend = oscillation_trend(ts, seg)
+    if trend is None:
         return None
-    n = seg.size
-    dt = float(ts[-1] - ts[0]) / (n - 1)
-    x = seg - np.polyval(np.polyfit(ts - ts[0], seg, 1), ts - ts[0])
-    spectrum = np.fft.rfft(x)
-    freqs = np.fft.rfftfreq(n, dt)
-    spectrum[freqs <= RIPPLE_CUTOFF_HZ] = 0.0
-    peak = float(freqs[int(np.argmax(np.abs(spectrum)))])
-    high = np.fft.irfft(spectrum, n)
-    r = np.fft.irfft(np.abs(np.fft.rfft(high, 2 * n)) ** 2, 2 * n)[:n]
-    if not r[0] > 0.0:
+    if trend.kind == "growing":
+        return trend.frequency, ripple
+    if trend.kind == "decaying" or not ripple >= LIMIT_CYCLE_MIN_RIPPLE:
         return None
-    r = r / r[0] * n / (n - np.arange(n))
-    lag = int(round(min(LIMIT_CYCLE_LAG_S, 0.25 * (ts[-1] - ts[0])) / dt))
-    period = int(math.ceil(1.0 / (peak * dt))) + 1
-    if not float(np.max(r[lag:lag + period])) >= LIMIT_CYCLE_COHERENCE:
+    if not (trend.coherent and trend.envelope_cv < LIMIT_CYCLE_ENVELOPE_CV):
         return None
-    band = spectrum.copy()
-    band[np.abs(freqs - peak) > LIMIT_CYCLE_BAND_HZ] = 0.0
-    analytic = np.zeros(n, dtype=complex)      # positive frequencies doubled, DC once
-    analytic[:band.size] = 2.0 * band
-    analytic[0] = band[0]
-    if n % 2 == 0:
-        analytic[band.size - 1] = band[-1]
-    envelope = np.abs(np.fft.ifft(analytic))
-    edge = n // 20
-    envelope = envelope[edge:n - edge]
-    if not float(np.std(envelope)) < LIMIT_CYCLE_ENVELOPE_CV * float(np.mean(envelope)):
-        return None
-    return peak, ripple
+    return trend.frequency, ripple
 
 
 #: :func:`limit_cycle_note`: the fraction of the metrics window at the torque limit from
@@ -750,11 +880,43 @@ def limit_cycle_note(torque: Mapping, unit: str = "N m") -> str | None:
                                                     "saturated_fraction"))
     rip = "" if ripple is None else f"ripple {ripple:.2g} {unit}"
     if flag == "limit cycle":
-        text = f"limit cycle {hz:.3g} Hz" + (f", {rip}" if rip else "")
+        text = f"limit cycle {hz:.3g} Hz"
+        rate = _number(torque, "oscillation_rate_per_s")
+        if rate is not None and rate > 0.0:
+            text += f", growing at {rate:.2g} /s"
+        text += f", {rip}" if rip else ""
         if sat is not None and sat > 0.0:
             text += f", at the limit {100.0 * sat:.0f} % of the time"
         return text
     return f"at the limit {100.0 * sat:.0f} % of the time" + (f", {rip}" if rip else "")
+
+
+def ringing_note(torque: Mapping, unit: str = "N m") -> str | None:
+    """What a torque's decaying oscillation is, or None when it holds none.
+
+    ``"ringing 21.5 Hz decaying at 0.17 /s (half-life 4.1 s), ripple 0.69 N m"``: an
+    oscillation whose envelope decays over the window (:func:`oscillation_trend`) is no
+    limit cycle, however large; this says how fast it dies out. Said of a ringing whose
+    ripple is at least :data:`LIMIT_CYCLE_MIN_RIPPLE` (the size a cycle is flagged from):
+    a smooth loop's residue rings down too.
+
+    Parameters
+    ----------
+    torque : mapping
+        One torque's entry of :func:`compute_metrics` (``oscillation_hz``,
+        ``oscillation_rate_per_s``, ``ripple_rms``).
+    unit : str
+        The torque's unit, for the text.
+    """
+    hz, rate, ripple = (_number(torque, k) for k in ("oscillation_hz",
+                                                     "oscillation_rate_per_s",
+                                                     "ripple_rms"))
+    if (hz is None or rate is None or not rate < 0.0 or ripple is None
+            or not ripple >= LIMIT_CYCLE_MIN_RIPPLE or torque_flag(torque) is not None):
+        return None
+    text = (f"ringing {hz:.3g} Hz decaying at {-rate:.2g} /s "
+            f"(half-life {math.log(2.0) / -rate:.2g} s)")
+    return text + (f", ripple {ripple:.2g} {unit}" if ripple is not None else "")
 
 
 def step_start(reference) -> int | None:
@@ -823,7 +985,9 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
         (:func:`torque_ripple`), the fraction of the window at the limit
         (:func:`saturated_fraction` at ``metrics.saturation_level``, NaN without one) and the
         fundamental of a limit cycle (:func:`limit_cycle`, Hz; NaN when there is none) over the
-        window, at the recording interval.
+        window, at the recording interval; the frequency (Hz) and the envelope's rate (1/s,
+        > 0 growing, < 0 decaying) of an oscillation that grows or decays over the window
+        (:func:`oscillation_trend`; NaN for one that holds its amplitude, or none).
 
     Raises
     ------
@@ -867,14 +1031,18 @@ def compute_metrics(data: np.ndarray, metrics: Metrics) -> dict:
     for i, name in enumerate(metrics.torques):
         u = _column(data, name, f"metrics.torques[{i}]")
         ripple = torque_ripple(t, u, metrics.window)
-        cycle = limit_cycle(t, u, metrics.window, ripple)
+        trend = oscillation_trend(t, u, metrics.window)
+        cycle = limit_cycle(t, u, metrics.window, ripple, trend)
+        judged = trend is not None and trend.kind != "steady"
         torques[name] = {"peak_abs": peak_abs(u),
                          "reversals_per_s": torque_reversals(t, u, metrics.window),
                          "chatter_rms": torque_chatter_rms(t, u, metrics.window),
                          "ripple_rms": ripple,
                          "saturated_fraction": saturated_fraction(
                              t, u, metrics.saturation_level, metrics.window),
-                         "limit_cycle_hz": math.nan if cycle is None else cycle[0]}
+                         "limit_cycle_hz": math.nan if cycle is None else cycle[0],
+                         "oscillation_hz": trend.frequency if judged else math.nan,
+                         "oscillation_rate_per_s": trend.rate if judged else math.nan}
     return {"unit": metrics.unit_label,
             "window": None if metrics.window is None else list(metrics.window),
             "errors": errors, "torques": torques}
@@ -1103,14 +1271,21 @@ def limit_cycle_lines(metrics_by_variant: Mapping[str, Mapping]) -> list[str]:
     list of str
         ``"LIMIT CYCLE  label: ctrl1.tau limit cycle 22 Hz, ripple 4.8 N m, ..."`` (or
         ``"AT THE LIMIT  label: ..."`` for a torque that rides its limit without a cycle);
-        empty when every torque is smooth.
+        then ``"DECAYING  label: ctrl1.tau ringing 21 Hz decaying at 0.17 /s ..."`` for a
+        variant whose torques ring down over the window (:func:`ringing_note`: no limit
+        cycle); empty when every torque is smooth and none rings.
     """
-    out = []
+    out, ringing = [], []
     for label, result in metrics_by_variant.items():
-        notes = [f"{name} {note}" for name, torque in result.get("torques", {}).items()
+        torques = result.get("torques", {})
+        notes = [f"{name} {note}" for name, torque in torques.items()
                  if (note := limit_cycle_note(torque)) is not None]
         if notes:
             head = variant_flag(result).upper()
             out.append(f"{head}  {label}: " + "; ".join(notes)
                        + " (its errors measure this, not tracking)")
-    return out
+        rings = [f"{name} {note}" for name, torque in torques.items()
+                 if (note := ringing_note(torque)) is not None]
+        if rings:
+            ringing.append(f"DECAYING  {label}: " + "; ".join(rings) + " (not a limit cycle)")
+    return out + ringing

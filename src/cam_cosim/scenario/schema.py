@@ -75,6 +75,8 @@ TORQUE_METRICS = {
     "ripple_rms": "ripple > 5 Hz (rms) [N m]",
     "saturated_fraction": "at the limit [fraction]",
     "limit_cycle_hz": "limit cycle [Hz]",
+    "oscillation_hz": "growing or decaying oscillation [Hz]",
+    "oscillation_rate_per_s": "its envelope's rate [1/s]",
 }
 #: Error metrics a sweep can rank by (those of :data:`ERROR_METRICS` measured over a window).
 RANKABLE = ("rmse", "max_abs_error", "mean_abs_error", "iae", "ise", "itae", "itse")

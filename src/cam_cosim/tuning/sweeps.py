@@ -50,7 +50,8 @@ from scipy.special import ndtr, ndtri
 from ..engine.evaluators import make_evaluator
 from ..engine.execution import Execution
 from ..errors import CamCosimError, Interrupted, UsageError
-from ..output.metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics, torque_flag
+from ..output.metrics import (ERROR_METRICS, TORQUE_METRICS, compute_metrics, ringing_note,
+                              torque_flag)
 from ..output.plots import new_figure, save_figure
 from ..output.progress import progress_bar
 from ..output.report import RESOLVED_FILE, sweep_report
@@ -329,6 +330,21 @@ def _smooth(rows, header, metrics: Metrics) -> np.ndarray:
     return out
 
 
+def _ringing(rows, header, metrics: Metrics) -> np.ndarray:
+    """Per row, whether a torque of the run rings down over the window, as
+    :func:`cam_cosim.output.metrics.ringing_note` says: an oscillation that decays, of a
+    ripple a cycle would be flagged at, and no limit cycle."""
+    keys = ("limit_cycle_hz", "ripple_rms", "saturated_fraction", "oscillation_hz",
+            "oscillation_rate_per_s")
+    cols = [{k: header.index(f"{t}.{k}") for k in keys if f"{t}.{k}" in header}
+            for t in metrics.torques]
+    out = np.zeros(len(rows), dtype=bool)
+    for i, row in enumerate(rows):
+        out[i] = any(ringing_note({k: float(row[j]) for k, j in c.items()}) is not None
+                     for c in cols)
+    return out
+
+
 def _fmt(v: float) -> str:
     return "-" if not math.isfinite(v) else f"{v:.4g}"
 
@@ -466,6 +482,12 @@ def summarize(header: Sequence[str], rows: Sequence[Sequence[str]], variants: Se
         failed = sum(r[3] != STATUS_OK for r in rows[j::n_var])
         rough = int(np.sum(~smooth[:, j]))
         lines.append(f"| {labels.get(v, v)} | {wins[j]} | {rough} | {failed} |")
+    ringing = (_ringing(rows, header, metrics).reshape(n_points, n_var) & smooth)
+    if ringing.any():
+        lines += ["", "Runs whose torques ring down over the window (an oscillation that "
+                  "decays: no limit cycle, counted smooth): "
+                  + ", ".join(f"{labels.get(v, v)} {int(np.sum(ringing[:, j]))}"
+                              for j, v in enumerate(variants)) + "."]
     changed = [i for i, o in enumerate(orders) if o != usual]
     lines += ["", f"The ranking differs from that at {len(changed)} point(s)"
               + (":" if changed else "."), ""]
