@@ -99,3 +99,55 @@ def test_every_tuned_or_hand_set_file_runs_at_the_step_it_was_made_at():
                          f"{prov['step_s']} s, run at {step} s")
     assert not wrong, "\n".join(wrong)
     assert len(_uses()) > 20   # the walk finds the shipped slots
+
+
+#: A tuned gain this close to a bound of the search that made it (a fraction of the bound's
+#: value) is on the bound: the search wanted to go further. The issue's 0.1 % leaves out the
+#: rigid profile's PID ctrl2.kd, 29.74 against 30 (0.86 %), which is as much on it.
+ON_BOUND = 0.01
+#: The table of a gains file that says, per ``instance.parameter`` on a bound, why the
+#: bound is physical (or numerical), so that the search could not go further.
+BOUND_NOTES = "bound-notes"
+
+
+def gains_on_bounds(values: dict, names, bounds) -> list[tuple[str, float, float]]:
+    """``(name, value, bound)`` of each tuned gain within :data:`ON_BOUND` of a bound of
+    its search that the gains file's :data:`BOUND_NOTES` table does not explain."""
+    notes = values.get(BOUND_NOTES, {})
+    out = []
+    for name, (lo, hi) in zip(names, bounds):
+        inst, param = name.split(".", 1)
+        v = float(values[inst][param])
+        for bound in (lo, hi):
+            if abs(v - bound) <= ON_BOUND * abs(bound) and not (
+                    isinstance(notes.get(name), str) and notes[name].strip()):
+                out.append((name, v, bound))
+    return out
+
+
+def test_a_gain_on_a_bound_is_found_unless_a_note_says_why():
+    names, bounds = ["c.k2", "c.wo"], [(0.1, 500.0), (10.0, 3000.0)]
+    on = {"c": {"k2": 499.9998, "wo": 2976.1}}
+    assert gains_on_bounds(on, names, bounds) == [("c.k2", 499.9998, 500.0),
+                                                  ("c.wo", 2976.1, 3000.0)]
+    off = {"c": {"k2": 494.0, "wo": 10.05}}
+    assert gains_on_bounds(off, names, bounds) == [("c.wo", 10.05, 10.0)]
+    noted = dict(on, **{BOUND_NOTES: {"c.k2": "the torque limit: above it ...",
+                                      "c.wo": " "}})
+    assert gains_on_bounds(noted, names, bounds) == [("c.wo", 2976.1, 3000.0)]
+
+
+@pytest.mark.parametrize("path", GAINS, ids=[str(p.relative_to(SCENARIOS)) for p in GAINS])
+def test_no_tuned_gain_sits_on_a_bound_of_its_search_without_a_reason(path):
+    """docs/cases.md, "No tuned gain on a bound": a shipped tuned gain within 1 % of a
+    ``[tune]`` bound of the scenario its provenance names is a search that wanted more,
+    unless the gains file's ``[bound-notes]`` says why the bound is physical."""
+    prov = _provenance(path)
+    if prov.get("method") != "tuned":
+        return
+    tune = read_scenario(SCENARIOS / f"{prov['scenario']}.toml").tune
+    values = tomllib.loads(path.read_text())
+    on = gains_on_bounds(values, tune.names, tune.bounds)
+    assert not on, "\n".join(f"{path.name}: {n} = {v:g} on the bound {b:g} of "
+                             f"{prov['scenario']} with no [{BOUND_NOTES}] entry"
+                             for n, v, b in on)
