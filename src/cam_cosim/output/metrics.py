@@ -1064,6 +1064,8 @@ _SHORT_LABELS = {
     "chatter_rms": "chatter [N m]",
     "ripple_rms": "ripple >5 Hz [N m]",
     "saturated_fraction": "at limit [fraction]",
+    "oscillation_hz": "ringing/growth [Hz]",
+    "oscillation_rate_per_s": "envelope rate [1/s]",
 }
 
 #: The width (characters) :func:`format_table` fits its lines to by default.
