@@ -660,8 +660,9 @@ def oscillation_trend(t, u, window: tuple[float, float] | None = None
 
     Measured on the 600 Monte Carlo runs of ``case_b_montecarlo.toml`` replayed to 20 s
     (docs/cases.md, "Margin"): over the 1-5 s window, the loops that ring down have
-    ``r`` = -0.04 to -1.2 /s, the cycles at the torque limit -0.000 to +0.013 /s, and the
-    loops that grow into a cycle later +0.004 to +0.48 /s.
+    ``r`` = -0.04 to -1.2 /s; those that cycle -0.000 to +0.07 /s where the cycle holds the
+    torque limit over the window (the larger values where it reaches the limit early in
+    it) and +0.004 to +0.48 /s where it is still growing.
 
     Parameters
     ----------
