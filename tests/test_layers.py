@@ -8,6 +8,7 @@ import inside a function is there only for an optional or heavy dependency, and 
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import pytest
@@ -31,8 +32,15 @@ LAYERS = (
 )
 
 #: The imports allowed inside a function: optional or heavy dependencies, each with a
-#: comment there saying so.
+#: comment there saying so. The API (and so the command line) imports its heavy half when
+#: a function needs it, so that ``--version``, ``--help`` and ``check`` start at once
+#: (tests/test_startup.py); its re-exported names come the same way (``api._ELSEWHERE``).
 FUNCTION_IMPORTS = {
+    "cam_cosim.api": {".engine.container", ".engine.execution", ".engine.runner",
+                      ".fmi.fmu_build", ".fmi.fmu_files", ".fmi.native_interface",
+                      ".output.results", ".scenario.parse", ".scenario.toml_writer",
+                      ".tuning.sweeps", ".tuning.tuning_store", "fmpy.validation"},
+    "cam_cosim.cli": {".version"},
     "cam_cosim.engine.evaluators": {"distributed"},
     "cam_cosim.engine.container": {"fmu_manipulation_toolbox.assembly",
                                    "fmu_manipulation_toolbox.container",
@@ -79,3 +87,16 @@ def test_imports_inside_functions_are_only_optional_or_heavy_ones(house):
         for line, _ in house.imports_inside_functions[module]:
             said = "\n".join(lines[max(0, line - 4):line])
             assert "#" in said, f"{module}:{line}: an import inside a function, with no comment"
+
+
+def test_the_api_names_it_imports_on_first_use_are_below_it():
+    import cam_cosim
+    from cam_cosim import api
+
+    for name, (module, attr) in api._ELSEWHERE.items():
+        assert name in api.__all__, name
+        assert _layer(f"cam_cosim.{module}") < _layer("cam_cosim.api"), name
+        assert getattr(api, name) is getattr(importlib.import_module(f"cam_cosim.{module}"),
+                                             attr)
+    for name in cam_cosim.__all__:
+        assert getattr(cam_cosim, name) is not None, name

@@ -17,12 +17,7 @@ Errors are in :mod:`cam_cosim.errors` (re-exported here): :class:`InputError` fo
 :class:`SimulationError` for a failed run.
 """
 
-from .api import (RunReport, Scenario, SweepReport, TuneReport, VariantOutcome, animate,
-                  build_fmus, export_container, export_ssp, load_scenario, run, run_scenario,
-                  sweep, tune)
-from .errors import (CamCosimError, FmuFileError, InputError, Problem, ScenarioError,
-                     SimulationError, UsageError)
-from .version import __version__
+import importlib
 
 __all__ = [
     "load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate", "export_ssp",
@@ -31,3 +26,24 @@ __all__ = [
     "CamCosimError", "InputError", "ScenarioError", "FmuFileError", "UsageError",
     "SimulationError", "Problem", "__version__",
 ]
+
+#: Where each public name is defined, imported on first use (PEP 562): importing the
+#: package, and so starting the command line, costs nothing of the API's imports (numpy,
+#: fmpy, the engine, the tuner), which a command loads only when it runs.
+_MODULE_OF = dict.fromkeys(["CamCosimError", "InputError", "ScenarioError", "FmuFileError",
+                            "UsageError", "SimulationError", "Problem"], "errors")
+_MODULE_OF["__version__"] = "version"
+
+
+def __getattr__(name: str):
+    if name not in __all__ and name != "api":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    # importlib, not ``from . import``: that looks the name up here first, and so again.
+    module = importlib.import_module(f"{__name__}.{_MODULE_OF.get(name, 'api')}")
+    value = module if name == "api" else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

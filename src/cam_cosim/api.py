@@ -27,37 +27,30 @@ raise (its outcome is marked, with the rows recorded up to the fault).
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
-from fmpy.validation import validate_fmu
-
-from .engine.container import ContainerExport, container_info, export_container
-from .engine.execution import Execution
-from .engine.runner import run_variants
 from .errors import Interrupted, Problem, UsageError
-from .fmi.fmu_build import BUILTIN_FMUS, AnnouncedBuilds, build_all, ensure_built
-from .fmi.fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
-from .fmi.fmu_files import model_description
-from .fmi.hosting import host_environment
-from .fmi.native_interface import fmu_set_of
-from .output.animation import animate
-from .output.report import write_report
-from .output.results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
-                             prepare_out_dir, run_outcome, write_results)
+from .fmi.fmu_catalog import BUILTIN_FMUS, DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from .safe_io import export_target_problem, folder_lock
-from .scenario.load import load_scenario
-from .scenario.parse import override_values
-from .scenario.resolve import Scenario
-from .scenario.ssp import export_ssp
-from .scenario.schema import OPTIMIZERS
-from .scenario.system import TuneSpec
-from .scenario.toml_writer import dump_scenario
+from .scenario.schema import OPTIMIZERS, TUNE_DEFAULTS
 from .text import did_you_mean
-from .tuning.sweeps import SweepReport, read_sweep_settings, run_sweep as sweep
-from .tuning.tuning import TuneReport, tune
-from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
+
+if TYPE_CHECKING:   # the names of _ELSEWHERE, for type checkers and readers
+    from .engine.container import ContainerExport, export_container
+    from .fmi.fmu_build import AnnouncedBuilds
+    from .fmi.hosting import host_environment
+    from .output.animation import animate
+    from .output.report import write_report
+    from .output.results import RunReport, VariantOutcome, default_out_dir
+    from .scenario.load import load_scenario
+    from .scenario.resolve import Scenario
+    from .scenario.ssp import export_ssp
+    from .scenario.system import TuneSpec
+    from .tuning.sweeps import SweepReport, run_sweep as sweep
+    from .tuning.tuning import TuneReport, tune
 
 __all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
            "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
@@ -65,7 +58,46 @@ __all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus"
            "scenario_toml",
            "AnnouncedBuilds", "Scenario", "ContainerExport", "SweepReport", "FmuInfo",
            "TuningArguments", "VariantOutcome", "RunReport", "TuneReport",
-           "FMU_SETS", "OPTIMIZERS", "TuneSpec"]
+           "FMU_SETS", "OPTIMIZERS", "TUNE_DEFAULTS", "TuneSpec"]
+
+#: The public names defined in other modules: name -> (module, its name there). They are
+#: imported on first use (:func:`__getattr__`), so that importing the API -- and the
+#: command line's ``--version``, ``--help`` and usage errors -- loads none of numpy, fmpy,
+#: matplotlib, scipy, dask or the tuner; a command loads what it calls.
+_ELSEWHERE = {
+    "load_scenario": ("scenario.load", "load_scenario"),
+    "Scenario": ("scenario.resolve", "Scenario"),
+    "export_ssp": ("scenario.ssp", "export_ssp"),
+    "TuneSpec": ("scenario.system", "TuneSpec"),
+    "AnnouncedBuilds": ("fmi.fmu_build", "AnnouncedBuilds"),
+    "host_environment": ("fmi.hosting", "host_environment"),
+    "export_container": ("engine.container", "export_container"),
+    "ContainerExport": ("engine.container", "ContainerExport"),
+    "animate": ("output.animation", "animate"),
+    "write_report": ("output.report", "write_report"),
+    "RunReport": ("output.results", "RunReport"),
+    "VariantOutcome": ("output.results", "VariantOutcome"),
+    "default_out_dir": ("output.results", "default_out_dir"),
+    "tune": ("tuning.tuning", "tune"),
+    "TuneReport": ("tuning.tuning", "TuneReport"),
+    "sweep": ("tuning.sweeps", "run_sweep"),
+    "SweepReport": ("tuning.sweeps", "SweepReport"),
+}
+
+
+def __getattr__(name: str):
+    """A public name of :data:`_ELSEWHERE`, imported on first use (PEP 562)."""
+    where = _ELSEWHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module, attr = where
+    value = getattr(importlib.import_module(f"{__package__}.{module}"), attr)
+    globals()[name] = value      # once: later lookups are plain module attributes
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_ELSEWHERE))
 
 
 def run(scenario: Scenario, variant: str | None = None, *,
@@ -97,6 +129,10 @@ def run(scenario: Scenario, variant: str | None = None, *,
     ScenarioError
         For bad ``parameters`` or ``stop``.
     """
+    # The engine and the results (numpy, fmpy, matplotlib) load when a run is asked for.
+    from .engine.execution import Execution
+    from .output.results import run_outcome
+
     name = variant or next(iter(scenario.variants))
     resolved = scenario.variant(name)
     with Execution(resolved) as execution:
@@ -132,6 +168,11 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     RunReport
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
+    # Heavy (numpy, fmpy, matplotlib, worker pools): loaded when a run is asked for.
+    from .engine.runner import run_variants
+    from .output.results import (clear_previous_run, default_out_dir, prepare_out_dir,
+                                 write_results)
+
     out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
     with folder_lock(out):
         clear_previous_run(out)
@@ -148,7 +189,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
 
 
 def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
-               fmus: str = "pythonfmu", build: Callable[[str], Path] = ensure_built
+               fmus: str = "pythonfmu", build: Callable[[str], Path] | None = None
                ) -> tuple[dict[str, Path], dict[str, list[str]]]:
     """Build (or take from the cache) every built-in FMU of a set.
 
@@ -161,7 +202,7 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
         Run :func:`fmpy.validation.validate_fmu` on each.
     fmus : str
         ``"pythonfmu"`` (default) or ``"native"`` (the C twins; needs a C compiler).
-    build : callable
+    build : callable, optional
         ``build(name) -> Path`` (default: build quietly; :class:`AnnouncedBuilds` says so).
 
     Returns
@@ -172,11 +213,18 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
         Built-in name -> validation problems (empty lists when valid; empty dict when not
         validated).
     """
+    # The builders (pythonfmu, fmpy) and the results folder load when a build is asked for.
+    from .fmi.fmu_build import build_all, ensure_built
+    from .output.results import prepare_out_dir
+
     if out_dir is not None:
         prepare_out_dir(out_dir)
-    built = build_all(out_dir, fmus, build)
-    problems = {name: list(validate_fmu(str(path))) for name, path in built.items()} \
-        if validate else {}
+    built = build_all(out_dir, fmus, build or ensure_built)
+    problems: dict[str, list[str]] = {}
+    if validate:
+        from fmpy.validation import validate_fmu   # only when asked for
+
+        problems = {name: list(validate_fmu(str(path))) for name, path in built.items()}
     return built, problems
 
 
@@ -203,7 +251,7 @@ class FmuInfo:
 
 
 def fmu_info(fmu: str, fmus: str | None = None,
-             build: Callable[[str], Path] = ensure_built) -> FmuInfo:
+             build: Callable[[str], Path] | None = None) -> FmuInfo:
     """Describe an FMU file or a built-in FMU (built if needed).
 
     Parameters
@@ -212,17 +260,23 @@ def fmu_info(fmu: str, fmus: str | None = None,
         A ``.fmu`` path or a built-in name (``pid``, ``native:pid``).
     fmus : str, optional
         The set a bare built-in name means (default: ``pythonfmu``).
-    build : callable
-        ``build(name) -> Path`` for built-ins.
+    build : callable, optional
+        ``build(name) -> Path`` for built-ins (default: build quietly).
 
     Raises
     ------
     UsageError
         If ``fmu`` is neither a file nor a built-in name.
     """
+    # FMU files and builds (fmpy, pythonfmu) load when an FMU is asked about.
+    from .engine.container import container_info
+    from .fmi.fmu_build import ensure_built
+    from .fmi.fmu_files import model_description
+    from .fmi.native_interface import fmu_set_of   # (pythonfmu) as the three above
+
     builtin = parse_builtin(fmu)
     if builtin is not None:
-        path = Path(build(in_set(fmu, fmus or DEFAULT_FMU_SET)))   # SET:NAME stays
+        path = Path((build or ensure_built)(in_set(fmu, fmus or DEFAULT_FMU_SET)))   # SET:NAME stays
     else:
         path = Path(fmu)
         if not path.is_file():
@@ -282,6 +336,9 @@ def tuning_arguments(scenario: str | None, *, out=None, resume=None,
     UsageError
         For a contradiction, or no scenario.
     """
+    # The tuning's files (numpy, fmpy through the resolved system) load when one is asked for.
+    from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
+
     requested = dict(settings or {})
     given = list(overrides) if overrides is not None else None
     chosen = given or ()
@@ -310,6 +367,8 @@ def tuning_arguments(scenario: str | None, *, out=None, resume=None,
 def _resume_overrides(given, saved: dict, folder) -> dict:
     """The ``--set`` values a resumed tuning runs with: those it was started with; ``--set``
     on resume must repeat them exactly."""
+    from .scenario.parse import override_values   # numpy, fmpy: on resume only
+
     if given is None:
         return saved
     if override_values(given) != saved:
@@ -329,6 +388,8 @@ def sweep_arguments(scenario: str | None, *, out=None, resume=None) -> str:
         For a contradiction, or no scenario.
     """
     if resume:
+        from .tuning.sweeps import read_sweep_settings   # heavy (scipy): on resume only
+
         scenario = _resumed_scenario(scenario, out, resume, read_sweep_settings(Path(resume)),
                                      "sweeps")
     _named(scenario, "[sweep]")
@@ -355,6 +416,8 @@ def _named(scenario, table: str) -> None:
 def scenario_toml(scenario: Scenario) -> str:
     """The scenario as one flat TOML text: what it extends merged in, every value explicit
     (what a run writes as ``scenario.resolved.toml``; ``cam-cosim check --show``)."""
+    from .scenario.toml_writer import dump_scenario   # numpy: only for --show
+
     return dump_scenario(scenario.system)
 
 

@@ -1,24 +1,28 @@
 """The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
-Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep``, ``animate``,
-``export``, ``report`` and ``host-env``;
-``--help`` on each.
+``cam-cosim SCENARIO.toml [run options]`` runs a scenario (``run``'s short form);
+subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep``, ``animate``,
+``export``, ``report`` and ``host-env``; ``--help`` on each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
 written; 2 bad input (scenario, FMU file, arguments), reported as one message listing every
-problem, without a traceback, and with nothing written.
+problem, without a traceback, and with nothing written; 130 (143) interrupted by Ctrl-C
+(SIGTERM), at any moment, in one line.
+
+A command imports what it uses when it runs (:mod:`cam_cosim.api` loads its heavy half on
+first use): ``--version``, ``--help`` and a usage error load neither numpy nor fmpy.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 from typing import Sequence
 
 from . import api, interrupts
 from .errors import CamCosimError, InputError, UsageError
-from .version import __version__
 
 __all__ = ["main"]
 
@@ -203,12 +207,48 @@ def _fmus_option(p: argparse.ArgumentParser, scenario: bool = True) -> None:
     p.add_argument("--fmus", choices=api.FMU_SETS, default=None, help=what)
 
 
+#: The short form: a first argument that is no command but a scenario runs it.
+SHORT_FORM = "cam-cosim SCENARIO.toml [run options]"
+
+#: Where ``--no-progress`` applies (the top-level ``--help`` says it).
+PROGRESS_COMMANDS = ("run", "sweep", "tune", "build", "export", "animate")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose "invalid choice" of a command mentions the short form."""
+
+    def error(self, message: str):
+        if message.startswith("argument COMMAND: invalid choice"):
+            message += (f"; or a scenario file to run: {SHORT_FORM} (a first argument "
+                        "naming an existing file, or ending in .toml)")
+        super().error(message)
+
+
+class _Version(argparse._VersionAction):
+    """``--version``, whose version is read only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .version import __version__   # importlib.metadata: only for --version
+
+        self.version = f"cam-cosim {__version__}"
+        super().__call__(parser, namespace, values, option_string)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="cam-cosim",
-        description="FMI 2.0 co-simulation of a cable-driven aerial manipulator.")
-    parser.add_argument("--version", action="version", version=f"cam-cosim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+        usage=f"{SHORT_FORM}\n       cam-cosim COMMAND [options]   (cam-cosim COMMAND --help)",
+        description="FMI 2.0 co-simulation of a cable-driven aerial manipulator. "
+                    f"`{SHORT_FORM}` runs a scenario as `cam-cosim run SCENARIO.toml` "
+                    "does, with every run option after the file "
+                    "(e.g. cam-cosim scenarios/case_b.toml --fmus native --variant pid).",
+        epilog="Progress: on a terminal, "
+               + ", ".join(PROGRESS_COMMANDS[:-1]) + " and " + PROGRESS_COMMANDS[-1]
+               + " draw progress bars on standard error, and each ends with a one-line "
+                 "summary; --no-progress (an option of each of them) turns the bars off. "
+                 "Without a terminal (a pipe, a file, CI) there are no bars.")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", prog="cam-cosim")
 
     p = sub.add_parser("run", help="run a scenario and write CSV, metrics and plots",
                        description="Run every variant of a scenario (or those named) and write "
@@ -269,9 +309,10 @@ def _parser() -> argparse.ArgumentParser:
                        description="Tune the parameters named in the scenario's [tune] table.")
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [tune] table (not needed with --resume)")
+    tune = api.TUNE_DEFAULTS
     p.add_argument("--algorithm", choices=api.OPTIMIZERS, default=None,
                    help="the optimizer (default: the scenario's [tune] algorithm, else "
-                        f"{api.TuneSpec.algorithm})")
+                        f"{tune['algorithm']})")
     p.add_argument("--compare", metavar="ALGS",
                    help="comma-separated algorithms run on the same seeds, e.g. "
                         "issa,ssa,abc (one of " + ", ".join(api.OPTIMIZERS) + "; all on the "
@@ -279,16 +320,16 @@ def _parser() -> argparse.ArgumentParser:
                         "default: --algorithm alone)")
     p.add_argument("--population", type=int, default=None, metavar="N",
                    help="population size N (default: the scenario's [tune] population, "
-                        f"else {api.TuneSpec.population})")
+                        f"else {tune['population']})")
     p.add_argument("--iterations", type=int, default=None, metavar="T",
                    help="iterations T of each run (default: the scenario's [tune] "
-                        f"iterations, else {api.TuneSpec.iterations})")
+                        f"iterations, else {tune['iterations']})")
     p.add_argument("--runs", type=int, default=None,
                    help="independent runs, run k on seed + k (default: the scenario's "
-                        f"[tune] runs, else {api.TuneSpec.runs})")
+                        f"[tune] runs, else {tune['runs']})")
     p.add_argument("--seed", type=int, default=None,
                    help="base seed (default: the scenario's [tune] seed, else "
-                        f"{api.TuneSpec.seed})")
+                        f"{tune['seed']})")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -402,25 +443,59 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
+def _commands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The subcommands of ``parser``, by name."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _names_scenario(arg: str) -> bool:
+    """Whether a first argument that is no command is a scenario file: an existing file,
+    or a name ending in ``.toml`` (a missing one is then ``run``'s "not found")."""
+    return arg.lower().endswith(".toml") or os.path.isfile(arg)
+
+
+def with_command(argv: Sequence[str], commands) -> list[str]:
+    """``argv`` with ``run`` put before a scenario given as the first argument.
+
+    A first argument naming a command is that command; one starting with ``-`` is an
+    option of ``cam-cosim`` itself; one naming a scenario (:func:`_names_scenario`) is
+    ``run``'s; anything else is left for argparse to refuse.
+    """
+    argv = list(argv)
+    if argv and argv[0] not in commands and not argv[0].startswith("-") \
+            and _names_scenario(argv[0]):
+        return ["run", *argv]
+    return argv
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return EXIT_OK
+    args = parser.parse_args(with_command(argv, _commands(parser)))
     # Says once per command and FMU set that FMUs are being built (they take seconds).
     args.build = api.AnnouncedBuilds(lambda line: print(line, file=sys.stderr, flush=True))
     try:
-        with interrupts.handling():
-            return args.func(args)
+        return args.func(args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt as exc:
-        # Ctrl-C (or SIGTERM): what had finished is on disk, marked; never a failure.
-        print("interrupted", file=sys.stderr)
-        return interrupts.exit_code(exc)
     except CamCosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code.
+
+    Ctrl-C (or SIGTERM) at any moment, while the command's modules are imported too, is
+    exit 130 (143) and the one line ``interrupted``: what had finished is on disk, marked;
+    never a failure (:func:`cam_cosim.interrupts.command`).
+    """
+    return interrupts.command(lambda: _main(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

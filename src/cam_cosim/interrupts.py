@@ -10,8 +10,9 @@ returns ``fmi2Fatal`` and the interrupt would read as a model failure. Here:
   checks once more when it ends, raising :class:`~cam_cosim.errors.Interrupted` there.
   The handlers are installed for the block when the caller has not installed them (an API
   user in a notebook gets the same behaviour as the command line).
-* :func:`handling` installs the handlers for a whole command (the CLI): outside a deferred
-  block a signal raises :class:`~cam_cosim.errors.Interrupted` at once.
+* :func:`handling` installs the handlers for a whole command: outside a deferred block a
+  signal raises :class:`~cam_cosim.errors.Interrupted` at once. :func:`command` is the
+  command line's: a signal at any moment of it, imports included, is one line and 130/143.
 * A second signal while the first is still pending raises at once even inside an FMU call
   (a model stuck in a loop can still be stopped); the FMU then reports ``fmi2Fatal``, and
   :func:`pending` tells the slave's chokepoint that this fatal status is the interrupt, not
@@ -25,13 +26,14 @@ Signals reach only the main thread; in other threads :func:`deferred` does nothi
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 from .errors import Interrupted
 
-__all__ = ["deferred", "handling", "check", "pending", "received", "ignore_in_worker",
+__all__ = ["command", "deferred", "handling", "check", "pending", "received", "ignore_in_worker",
            "workers_start_deaf", "exit_code", "Interrupted"]
 
 _SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None))
@@ -44,6 +46,8 @@ class _State:
     received: int | None = None  # the last signal received while our handler was installed
     installed = 0        # nesting of installations of our handler
     worker = False       # a worker process: signals are its parent's business
+    closing = False      # the command has been interrupted and is saying so: record only
+    closing_code = 130   # and the exit code it gave
 
 
 _state = _State()
@@ -51,6 +55,8 @@ _state = _State()
 
 def _handler(signum, frame) -> None:
     _state.received = signum
+    if _state.closing:
+        return
     if _state.depth > 0 and _state.pending is None:
         _state.pending = signum
         return
@@ -72,6 +78,7 @@ def _installed() -> Iterator[None]:
         return
     previous = {}
     if _state.installed == 0:
+        _state.closing = False     # a new command (or API call) listens again
         for s in _SIGNALS:
             try:
                 previous[s] = signal.signal(s, _handler)
@@ -94,8 +101,53 @@ def handling() -> Iterator[None]:
     at once outside FMU calls and at the next safe point inside them.
     """
     _state.received = None
+    _state.closing = False
     with _installed():
         yield
+
+
+def command(body: Callable[[], int], say: Callable[[str], None] | None = None) -> int:
+    """Run a command line's ``body`` with the handlers installed and return its exit code;
+    an interrupt at any moment of it is ``128 + signal`` and the one line ``interrupted``.
+
+    "Any moment" includes the imports a command does when it starts (a signal there
+    aborts the import: nothing of a half-imported module is kept), the handlers being
+    installed and taken down, and the line being printed: once one interrupt has been
+    caught, later ones are only recorded, so that no second one escapes as a traceback.
+
+    Parameters
+    ----------
+    body : callable
+        ``body() -> int``: the command.
+    say : callable, optional
+        Where the line goes (default: standard error).
+
+    Returns
+    -------
+    int
+        ``body()``'s code, or 130 (SIGINT) or 143 (SIGTERM).
+    """
+    try:   # first: a signal before the handlers are in is Python's KeyboardInterrupt
+        with handling():
+            try:
+                return body()
+            except KeyboardInterrupt as exc:
+                return _interrupted(exc, say)
+    except KeyboardInterrupt as exc:   # before the handlers were in, or as they came out
+        return _interrupted(exc, say)
+
+
+def _interrupted(exc: BaseException, say: Callable[[str], None] | None) -> int:
+    """The command's end after an interrupt: said once, its code kept for a later one."""
+    if not _state.closing:
+        _state.closing = True      # first, so that a signal from now on is only recorded
+        _state.closing_code = exit_code(exc)
+        (say or _to_stderr)("interrupted")
+    return _state.closing_code
+
+
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 @contextmanager

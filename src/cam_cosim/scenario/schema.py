@@ -19,6 +19,7 @@ from ..fmi.fmu_catalog import BUILTIN_FMUS, FMU_SETS
 __all__ = ["Key", "Table", "SCHEMA", "expected", "required", "render_table", "render_builtins",
            "render_docs",
            "ALGORITHMS", "TIME_GRIDS", "TUNE_CONDITIONS", "OBJECTIVES", "OPTIMIZERS",
+           "TUNE_DEFAULTS",
            "DISTRIBUTIONS", "DERIVATIONS", "ERROR_METRICS", "TORQUE_METRICS", "RANKABLE",
            "TUNE_SCALES", "MAX_DESCRIPTION", "MAX_SWEEP_POINTS", "MAX_EXTENDS"]
 
@@ -39,6 +40,10 @@ OBJECTIVES = ("itae", "itse", "iae")
 #: ``abc_cycles``: ABC run for ``T`` full cycles (about ``N + 2 N T`` evaluations, the
 #: paper's Table 1 setting).
 OPTIMIZERS = ("issa", "ssa", "abc", "issa_literal", "abc_cycles")
+#: The ``[tune]`` search settings a scenario (or the command line) may leave out:
+#: :class:`cam_cosim.scenario.system.TuneSpec`'s defaults, the docs' and ``--help``'s.
+TUNE_DEFAULTS = {"algorithm": "issa", "population": 20, "iterations": 50, "runs": 10,
+                 "seed": 0}
 #: Distributions of a Monte Carlo sweep (``[sweep] distributions``).
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
 #: Search scales of a tuned parameter (``[lo, hi, "log"]``): uniform in the value or its log.
@@ -382,13 +387,16 @@ _TUNE = _t(
     Key("window", "`[t0, t1]` (s)", "whole run", "integration window of the objective",
         "[t0, t1] in seconds, start <= t0 < t1 <= stop"),
     Key("algorithm", "`\"issa\"`, `\"ssa\"`, `\"abc\"`, `\"issa_literal\"` or "
-        "`\"abc_cycles\"`", "`\"issa\"`", "optimiser",
+        "`\"abc_cycles\"`", f"`\"{TUNE_DEFAULTS['algorithm']}\"`", "optimiser",
         "one of " + ", ".join(repr(a) for a in OPTIMIZERS)),
-    Key("population", "integer `>= 2`", "`20`", "swarm / colony size", "an integer >= 2"),
-    Key("iterations", "integer `>= 1`", "`50`", "iterations per run", "an integer >= 1"),
-    Key("runs", "integer `>= 1`", "`10`", "independent runs, best kept", "an integer >= 1"),
-    Key("seed", "integer `>= 0`", "`0`", "random seed (run `k` on `seed + k`)",
-        "an integer >= 0"),
+    Key("population", "integer `>= 2`", f"`{TUNE_DEFAULTS['population']}`",
+        "swarm / colony size", "an integer >= 2"),
+    Key("iterations", "integer `>= 1`", f"`{TUNE_DEFAULTS['iterations']}`",
+        "iterations per run", "an integer >= 1"),
+    Key("runs", "integer `>= 1`", f"`{TUNE_DEFAULTS['runs']}`", "independent runs, best kept",
+        "an integer >= 1"),
+    Key("seed", "integer `>= 0`", f"`{TUNE_DEFAULTS['seed']}`",
+        "random seed (run `k` on `seed + k`)", "an integer >= 0"),
     Key("penalty", "number `> 0`", "`1e6`",
         "objective value of a candidate whose simulation fails", "a positive number"),
     Key("time_limit", "number `> 0` (s)", "none",

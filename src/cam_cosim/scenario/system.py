@@ -28,6 +28,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .paper import Paper, paper_for_variant
+from .schema import TUNE_DEFAULTS
 
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
@@ -440,11 +441,11 @@ class TuneSpec:
     window: tuple[float, float] | None = None
     penalty: float = DEFAULT_PENALTY
     time_limit: float | None = None
-    algorithm: str = "issa"
-    population: int = 20
-    iterations: int = 50
-    runs: int = 10
-    seed: int = 0
+    algorithm: str = TUNE_DEFAULTS["algorithm"]
+    population: int = TUNE_DEFAULTS["population"]
+    iterations: int = TUNE_DEFAULTS["iterations"]
+    runs: int = TUNE_DEFAULTS["runs"]
+    seed: int = TUNE_DEFAULTS["seed"]
     variant: str | None = None
     conditions: str | tuple[str, ...] = "nominal"
     aggregate: str = "mean"
