@@ -449,3 +449,73 @@ class _Factory:
         path = self.root / name
         path.mkdir(exist_ok=True)
         return path
+
+
+# --------------------------------------------------------------------------- the short form
+# `cam-cosim SCENARIO.toml [run options]` is `cam-cosim run SCENARIO.toml [run options]`.
+
+
+def test_a_scenario_given_first_runs_as_run_does(tmp_path, cli_cache):
+    options = ["--variant", "pid", "--stop", "1.2", "--no-plots", "--no-progress"]
+    assert main([str(CASE_B), *options, "--out", str(tmp_path / "short")]) == 0
+    assert main(["run", str(CASE_B), *options, "--out", str(tmp_path / "long")]) == 0
+    short, complete, _ = read_csv(tmp_path / "short" / "pid.csv")
+    long, _, _ = read_csv(tmp_path / "long" / "pid.csv")
+    assert complete and short.dtype.names == long.dtype.names
+    for name in short.dtype.names:
+        np.testing.assert_array_equal(short[name], long[name])
+
+
+def test_a_first_argument_naming_an_existing_file_is_a_scenario(tmp_path, capsys):
+    odd = tmp_path / "scenario.cfg"          # any name: it exists
+    odd.write_text("[simulation\n")
+    assert main([str(odd), "--fmus", "native", "--variant", "pid"]) == 2   # run's options
+    err = capsys.readouterr().err
+    assert "scenario.cfg" in err and "invalid choice" not in err and "Traceback" not in err
+
+
+def test_a_first_argument_ending_in_toml_is_a_scenario_even_when_missing(tmp_path, capsys):
+    assert main([str(tmp_path / "missing.TOML"), "--stop", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "missing.TOML" in err and "not found" in err and "invalid choice" not in err
+
+
+def test_a_first_argument_naming_a_command_is_that_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "check").write_text("[simulation]\n")   # a file of that name too
+    with pytest.raises(SystemExit) as exc:
+        main(["check", "--help"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith("usage: cam-cosim check")
+
+
+def test_anything_else_is_an_invalid_choice_that_mentions_the_short_form(tmp_path, capsys):
+    for first in ("rnu", str(tmp_path / "no_such_folder" / "case_b")):
+        with pytest.raises(SystemExit) as exc:
+            main([first, "--fmus", "native"])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert f"invalid choice: {first!r}" in err, err
+        assert "cam-cosim SCENARIO.toml [run options]" in err and "Traceback" not in err
+
+
+def test_cam_cosim_alone_prints_the_help(capsys):
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: cam-cosim SCENARIO.toml [run options]\n")
+    assert "COMMAND" in out and "--no-progress" in out
+
+
+def test_help_and_the_readme_show_the_short_form_first(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    help_text = capsys.readouterr().out
+    assert help_text.splitlines()[0] == "usage: cam-cosim SCENARIO.toml [run options]"
+    readme = (ROOT / "README.md").read_text()
+    quickstart = readme[readme.index("## Quickstart"):readme.index("## Commands")]
+    commands = re.findall(r"```bash\n(.*?)\n```", quickstart, flags=re.S)
+    assert len(commands) == 2, commands       # install and run; install and test
+    assert commands[0].split("&&")[-1].strip() == "cam-cosim scenarios/case_b.toml"
+    table = readme[readme.index("## Commands"):]
+    first = re.search(r"^\| `(cam-cosim [^`]*)` \|", table, flags=re.M).group(1)
+    assert first == "cam-cosim SCENARIO.toml"

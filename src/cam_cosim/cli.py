@@ -236,17 +236,20 @@ class _Version(argparse._VersionAction):
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
-        prog="cam-cosim",
+        prog="cam-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         usage=f"{SHORT_FORM}\n       cam-cosim COMMAND [options]   (cam-cosim COMMAND --help)",
-        description="FMI 2.0 co-simulation of a cable-driven aerial manipulator. "
-                    f"`{SHORT_FORM}` runs a scenario as `cam-cosim run SCENARIO.toml` "
-                    "does, with every run option after the file "
-                    "(e.g. cam-cosim scenarios/case_b.toml --fmus native --variant pid).",
-        epilog="Progress: on a terminal, "
-               + ", ".join(PROGRESS_COMMANDS[:-1]) + " and " + PROGRESS_COMMANDS[-1]
-               + " draw progress bars on standard error, and each ends with a one-line "
-                 "summary; --no-progress (an option of each of them) turns the bars off. "
-                 "Without a terminal (a pipe, a file, CI) there are no bars.")
+        description="""\
+FMI 2.0 co-simulation of a cable-driven aerial manipulator.
+
+`cam-cosim SCENARIO.toml [run options]` runs a scenario as `cam-cosim run`
+does, with every run option after the file, e.g.
+  cam-cosim scenarios/case_b.toml --fmus native --variant pid""",
+        epilog="""\
+progress:
+  On a terminal, run, sweep, tune, build, export --container and animate show
+  progress bars on standard error, and each ends with a one-line summary.
+  --no-progress (an option of each of them) turns the bars off; without a
+  terminal (a pipe, a file, CI) there are none.""")
     parser.add_argument("--version", action=_Version, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", prog="cam-cosim")
 
