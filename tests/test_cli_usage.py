@@ -107,3 +107,19 @@ def test_a_scenario_copied_elsewhere_is_told_its_paths_are_relative_to_it(tmp_pa
     path.write_text(text)
     (problem,) = [p for p in parse_scenario(path).problems if p.key == "instances.arm.fmu"]
     assert f"relative to the scenario file's folder, {tmp_path}" in problem.message
+
+
+def test_help_says_where_no_progress_applies():
+    from cam_cosim.cli import PROGRESS_COMMANDS
+
+    commands = _subcommands()
+    for name in PROGRESS_COMMANDS:
+        options = {o for a in commands[name]._actions for o in a.option_strings}
+        assert "--no-progress" in options, name
+    without = [name for name, parser in commands.items() if name not in PROGRESS_COMMANDS
+               and any("--no-progress" in a.option_strings for a in parser._actions)]
+    assert not without, without
+    epilog = " ".join(_parser().format_help().split("progress:")[-1].split())
+    for name in PROGRESS_COMMANDS:
+        assert re.search(rf"\b{name}\b", epilog), name
+    assert "--no-progress" in epilog and "without a terminal" in epilog

@@ -27,6 +27,10 @@ CASE_B = ROOT / "scenarios" / "case_b.toml"
 HEAVY = ("matplotlib", "scipy", "dask", "distributed", "cam_cosim.tuning",
          "cam_cosim.engine.container", "cam_cosim.output.plots")
 
+#: What a command's start must not pay for either: --version, --help and a usage error
+#: need neither numpy, nor fmpy, nor the progress bars.
+LIGHT_START = ("numpy", "fmpy", "pythonfmu", "tqdm")
+
 _LOADED = r"""
 import json, sys
 {body}
@@ -63,14 +67,14 @@ def _main(*args: str) -> str:
 def test_importing_the_command_line_loads_nothing_heavy():
     modules = _loaded("import cam_cosim.cli")
     # Not even numpy or fmpy: the package and the API load their heavy half on first use.
-    assert not _heavy(modules, HEAVY + ("numpy", "fmpy", "pythonfmu")), _heavy(modules)
+    assert not _heavy(modules, HEAVY + LIGHT_START), _heavy(modules, HEAVY + LIGHT_START)
 
 
 @pytest.mark.parametrize("args", [["--help"], ["--version"], ["run", "--help"],
                                   ["tune", "--help"], ["nosuchcommand"], []])
 def test_help_version_and_a_usage_error_load_nothing_heavy(args):
     modules = _loaded(_main(*args))
-    assert not _heavy(modules, HEAVY + ("numpy", "fmpy", "pythonfmu")), _heavy(modules)
+    assert not _heavy(modules, HEAVY + LIGHT_START), _heavy(modules, HEAVY + LIGHT_START)
 
 
 def test_the_public_api_still_imports_as_before():

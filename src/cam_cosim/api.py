@@ -189,8 +189,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
 
 
 def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
-               fmus: str = "pythonfmu", build: Callable[[str], Path] | None = None
-               ) -> tuple[dict[str, Path], dict[str, list[str]]]:
+               fmus: str = "pythonfmu", build: Callable[[str], Path] | None = None,
+               progress: bool = False) -> tuple[dict[str, Path], dict[str, list[str]]]:
     """Build (or take from the cache) every built-in FMU of a set.
 
     Parameters
@@ -204,6 +204,9 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
         ``"pythonfmu"`` (default) or ``"native"`` (the C twins; needs a C compiler).
     build : callable, optional
         ``build(name) -> Path`` (default: build quietly; :class:`AnnouncedBuilds` says so).
+    progress : bool
+        A bar over the FMUs (built or taken from the cache), and one over their validation,
+        on a terminal (:mod:`cam_cosim.output.progress`).
 
     Returns
     -------
@@ -213,18 +216,33 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
         Built-in name -> validation problems (empty lists when valid; empty dict when not
         validated).
     """
-    # The builders (pythonfmu, fmpy) and the results folder load when a build is asked for.
+    # The builders (pythonfmu, fmpy), tqdm and the results folder load when a build is
+    # asked for.
     from .fmi.fmu_build import build_all, ensure_built
+    from .output.progress import progress_bar
     from .output.results import prepare_out_dir
 
     if out_dir is not None:
         prepare_out_dir(out_dir)
-    built = build_all(out_dir, fmus, build or ensure_built)
+    build = build or ensure_built
+    with progress_bar(len(BUILTIN_FMUS), f"build {fmus}", "FMU", enabled=progress,
+                      lines=False) as bar:
+        def counted(name: str) -> Path:
+            bar.set_postfix_str(name)
+            path = build(name)
+            bar.update(1)
+            return path
+
+        built = build_all(out_dir, fmus, counted)
     problems: dict[str, list[str]] = {}
     if validate:
         from fmpy.validation import validate_fmu   # only when asked for
 
-        problems = {name: list(validate_fmu(str(path))) for name, path in built.items()}
+        with progress_bar(len(built), "validate", "FMU", enabled=progress, lines=False) as bar:
+            for name, path in built.items():
+                bar.set_postfix_str(name)
+                problems[name] = list(validate_fmu(str(path)))
+                bar.update(1)
     return built, problems
 
 

@@ -19,6 +19,7 @@ import argparse
 import os
 import shlex
 import sys
+import time
 from typing import Sequence
 
 from . import api, interrupts
@@ -66,17 +67,23 @@ def _cmd_check(args) -> int:
 
 def _cmd_build(args) -> int:
     fmu_set = "native" if args.native else "pythonfmu"
+    started = time.monotonic()
     built, problems = api.build_fmus(args.out, validate=args.validate, fmus=fmu_set,
-                                     build=args.build)
+                                     build=args.build, progress=not args.no_progress)
     for name, path in built.items():
         print(f"{name:18s} {path}")
+    where = f"copied to {args.out}" if args.out else "in the build cache"
+    summary = f"{len(built)} {fmu_set} FMUs {where}, in {time.monotonic() - started:.1f} s"
     if args.validate:
         for name, found in problems.items():
             for p in found:
                 print(f"{name}: {p}", file=sys.stderr)
         if any(problems.values()):
+            failed = sum(bool(found) for found in problems.values())
+            print(f"{summary}; {failed} fail fmpy.validation.validate_fmu")
             return EXIT_FAILED
-        print(f"all {len(built)} FMUs pass fmpy.validation.validate_fmu")
+        summary += f"; all {len(built)} FMUs pass fmpy.validation.validate_fmu"
+    print(summary)
     return EXIT_OK
 
 
@@ -172,7 +179,9 @@ def _cmd_export(args) -> int:
               f"{len(resolved.system.connections)} connections")
         return EXIT_OK
     name = args.variant or next(iter(scenario.variants))
-    done = api.export_container(resolved, args.out, label=scenario.labels.get(name))
+    started = time.monotonic()
+    done = api.export_container(resolved, args.out, label=scenario.labels.get(name),
+                                progress=not args.no_progress)
     _warn(done.warnings)
     plan, sim = done.plan, resolved.system.simulation
     held = "; ".join(f"{', '.join(m)} " + ("at the base step" if r == 1 else
@@ -182,7 +191,8 @@ def _cmd_export(args) -> int:
           f"({held}), {len(resolved.system.connections)} connections; "
           f"{len(plan.outputs)} outputs, {len(plan.inputs)} inputs, "
           f"{len(plan.parameters)} parameters; step {sim.step!r} s, stop {sim.stop!r} s "
-          f"(FMU Manipulation Toolbox {done.toolbox_version}, parallel scheduling)")
+          f"(FMU Manipulation Toolbox {done.toolbox_version}, parallel scheduling), "
+          f"in {time.monotonic() - started:.1f} s")
     return EXIT_OK
 
 
@@ -273,8 +283,8 @@ progress:
                         "they run faster than a worker starts; 1: one after the other); "
                         "same files and numbers whatever N")
     p.add_argument("--no-progress", action="store_true",
-                   help="no progress bars (without a terminal there are none anyway: a "
-                        "line per finished variant)")
+                   help="no progress bars over the variants and the simulated time (there "
+                        "are none without a terminal: a line per finished variant)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_run)
 
@@ -300,6 +310,8 @@ progress:
                    help="build the native (C) twins instead of the pythonfmu FMUs")
     p.add_argument("--validate", action="store_true",
                    help="run fmpy.validation.validate_fmu on each")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the FMUs (there is none without a terminal)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("info", help="list an FMU's variables, units and causality",
@@ -347,7 +359,9 @@ progress:
     p.add_argument("--out", help="output folder (default results/<scenario>/tune_<time>/)")
     p.add_argument("--no-cutoff", action="store_true",
                    help="run every candidate to the end (same result, slower)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the iterations (without a terminal: a line "
+                        "per iteration)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_tune)
 
@@ -365,7 +379,9 @@ progress:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on this Dask distributed scheduler (tcp://HOST:PORT; "
                         "default: local workers)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the runs (without a terminal: a line per "
+                        "finished run)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--stop", type=float, metavar="T",
                    help="override the stop time (s) of every run, windows clipped "
@@ -423,6 +439,9 @@ progress:
     p.add_argument("--container", action="store_true",
                    help="write one co-simulation FMU holding the whole system (native FMUs "
                         "only: --fmus native; needs pip install 'cam-cosim[container]')")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the stages of --container (there is none "
+                        "without a terminal)")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
     p.set_defaults(func=_cmd_export)

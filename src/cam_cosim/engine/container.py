@@ -62,6 +62,7 @@ from ..fmi.fmu_catalog import parse_builtin
 from ..fmi.fmu_files import (VENDOR_TOOL, base_unit_attributes, distinct_files, model_description,
                              unit_definitions)
 from ..fmi.native_interface import fmu_set_of
+from ..output.progress import stages
 from ..safe_io import export_target, export_target_problem
 from ..scenario.links import components
 from ..scenario.toml_writer import dump_scenario
@@ -74,7 +75,8 @@ if TYPE_CHECKING:
 
 __all__ = ["export_container", "container_problems", "plan_container", "ContainerPlan",
            "ContainerExport", "initialization_order", "container_info",
-           "TOOLBOX_REQUIREMENT", "KNOWN_MESSAGES", "CONTAINER_TOOL", "SCHEDULINGS"]
+           "TOOLBOX_REQUIREMENT", "KNOWN_MESSAGES", "CONTAINER_TOOL", "SCHEDULINGS",
+           "EXPORT_STAGES"]
 
 #: The toolbox versions the export is built and tested with (its runtime's initialization
 #: rule, local variable names and ``ts_multiplier`` are what the export relies on).
@@ -684,9 +686,13 @@ def _identifier(out: Path) -> str:
     return name if _IDENTIFIER.match(name) else f"_{name}"
 
 
+#: The stages of an export, as its progress bar names them.
+EXPORT_STAGES = ("initialization", "assembly", "validation")
+
+
 def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
-                     scheduling: str = "parallel", order: Callable = initialization_order
-                     ) -> ContainerExport:
+                     scheduling: str = "parallel", order: Callable = initialization_order,
+                     progress: bool = False) -> ContainerExport:
     """Write a resolved system (one variant) as one co-simulation FMU, a container.
 
     Parameters
@@ -703,6 +709,9 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
     order : callable
         How each container's FMUs are ordered (:func:`initialization_order`; a stand-in
         measures what it changes).
+    progress : bool
+        A bar over the :data:`EXPORT_STAGES` on a terminal
+        (:func:`cam_cosim.output.progress.stages`).
 
     Returns
     -------
@@ -721,6 +730,13 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
     BuildError
         If the toolbox fails, or the FMU it builds does not pass ``fmpy.validation``.
     """
+    with stages(EXPORT_STAGES, "export --container", enabled=progress) as bar:
+        return _export_container(resolved, out, label, scheduling, order, bar.start)
+
+
+def _export_container(resolved: ResolvedSystem, out, label: str | None, scheduling: str,
+                      order: Callable, stage: Callable[[str], None]) -> ContainerExport:
+    """:func:`export_container`, saying each of its stages to ``stage``."""
     out = Path(out)
     problem = export_target_problem(out, ".fmu")
     if problem is not None:   # before the build: it takes a few seconds
@@ -729,6 +745,7 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
     if problems:
         raise ScenarioError(problems)
     version, assembly, errors = _toolbox()
+    stage("initialization")
     with Execution(resolved) as execution:
         init_values = execution.initialization_values()
     identifier = _identifier(out)
@@ -750,6 +767,7 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
         collector, propagate = _Collector(), logger.propagate
         logger.addHandler(collector)
         logger.propagate = False
+        stage("assembly")
         try:
             assembly(description.name, fmu_directory=work).make_fmu()
         except errors as exc:
@@ -773,6 +791,7 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
                 zout.writestr("documentation/scenario.toml", scenario)
                 zout.writestr("documentation/licenses/fmu-manipulation-toolbox.txt",
                               _licence())
+            stage("validation")
             found = [str(p) for p in validate_fmu(str(target))]
             if found:
                 raise BuildError("the container FMU does not pass fmpy.validation: "
