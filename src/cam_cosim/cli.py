@@ -477,7 +477,7 @@ def _names_scenario(arg: str) -> bool:
     return arg.lower().endswith(".toml") or os.path.isfile(arg)
 
 
-def with_command(argv: Sequence[str], commands) -> list[str]:
+def _with_command(argv: Sequence[str], commands) -> list[str]:
     """``argv`` with ``run`` put before a scenario given as the first argument.
 
     A first argument naming a command is that command; one starting with ``-`` is an
@@ -497,7 +497,7 @@ def _main(argv: Sequence[str] | None) -> int:
     if not argv:
         parser.print_help()
         return EXIT_OK
-    args = parser.parse_args(with_command(argv, _commands(parser)))
+    args = parser.parse_args(_with_command(argv, _commands(parser)))
     # Says once per command and FMU set that FMUs are being built (they take seconds).
     args.build = api.AnnouncedBuilds(lambda line: print(line, file=sys.stderr, flush=True))
     try:
