@@ -161,7 +161,7 @@ def test_sigterm_while_a_command_imports_its_modules_is_exit_143(tmp_path):
 @pytest.mark.integration   # the run's FMUs, from the session's cache
 def test_ctrl_c_while_a_run_imports_its_engine_is_exit_130(tmp_path, cli_cache):
     done = _interrupted_while_importing(
-        "cam_cosim.engine.runner", ["run", str(CASE_B), "--variant", "pid", "--stop", "0.1",
+        "cam_cosim.engine.runner", ["run", str(CASE_B), "--variant", "pid", "--stop", "1.2",
                                     "--no-plots", "--out", str(tmp_path / "out")],
         tmp_path, env=dict(os.environ))
     assert done.returncode == 130 and done.stderr.splitlines()[-1] == "interrupted", \
