@@ -42,10 +42,15 @@ def _cmd_run(args) -> int:
                                  variants=args.variant, strict=args.strict, fmus=args.fmus,
                                  build=args.build)
     _warn(scenario.warnings)
+    started = time.monotonic()
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
+    n = len(report.outcomes)
+    stopped = sum(not o.complete for o in report.outcomes)
+    print(f"{n} variant{'s' if n != 1 else ''} run in {time.monotonic() - started:.1f} s: "
+          + (f"{stopped} stopped early (FAILED)" if stopped else "all complete"))
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
