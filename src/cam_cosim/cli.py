@@ -266,7 +266,8 @@ progress:
   --no-progress (an option of each of them) turns the bars off; without a
   terminal (a pipe, a file, CI) there are none.""")
     parser.add_argument("--version", action=_Version, help="show the version and exit")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", prog="cam-cosim")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                prog="cam-cosim")
 
     p = sub.add_parser("run", help="run a scenario and write CSV, metrics and plots",
                        description="Run every variant of a scenario (or those named) and write "
