@@ -38,8 +38,9 @@ LAYERS = (
 FUNCTION_IMPORTS = {
     "cam_cosim.api": {".engine.container", ".engine.execution", ".engine.runner",
                       ".fmi.fmu_build", ".fmi.fmu_files", ".fmi.native_interface",
-                      ".output.progress", ".output.results", ".scenario.parse", ".scenario.toml_writer",
-                      ".tuning.sweeps", ".tuning.tuning_store", "fmpy.validation"},
+                      ".output.progress", ".output.results", ".scenario.parse",
+                      ".scenario.toml_writer", ".tuning.sweeps", ".tuning.tuning_store",
+                      "fmpy.validation"},
     "cam_cosim.cli": {".version"},
     "cam_cosim.engine.evaluators": {"distributed"},
     "cam_cosim.engine.container": {"fmu_manipulation_toolbox.assembly",

@@ -294,7 +294,8 @@ def fmu_info(fmu: str, fmus: str | None = None,
 
     builtin = parse_builtin(fmu)
     if builtin is not None:
-        path = Path((build or ensure_built)(in_set(fmu, fmus or DEFAULT_FMU_SET)))   # SET:NAME stays
+        build = build or ensure_built
+        path = Path(build(in_set(fmu, fmus or DEFAULT_FMU_SET)))   # SET:NAME stays
     else:
         path = Path(fmu)
         if not path.is_file():

@@ -33,8 +33,8 @@ from typing import Callable, Iterator
 
 from .errors import Interrupted
 
-__all__ = ["command", "deferred", "handling", "check", "pending", "received", "ignore_in_worker",
-           "workers_start_deaf", "exit_code", "Interrupted"]
+__all__ = ["command", "deferred", "handling", "check", "pending", "received",
+           "ignore_in_worker", "workers_start_deaf", "exit_code", "Interrupted"]
 
 _SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None))
                  if s is not None)
@@ -128,6 +128,7 @@ def command(body: Callable[[], int], say: Callable[[str], None] | None = None) -
         ``body()``'s code, or 130 (SIGINT) or 143 (SIGTERM).
     """
     try:   # first: a signal before the handlers are in is Python's KeyboardInterrupt
+        _state.closing = False
         with handling():
             try:
                 return body()
