@@ -1,24 +1,29 @@
 """The ``cam-cosim`` command line: a thin layer over :mod:`cam_cosim.api`.
 
-Subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep``, ``animate``,
-``export``, ``report`` and ``host-env``;
-``--help`` on each.
+``cam-cosim SCENARIO.toml [run options]`` runs a scenario (``run``'s short form);
+subcommands: ``run``, ``check``, ``build``, ``info``, ``tune``, ``sweep``, ``animate``,
+``export``, ``report`` and ``host-env``; ``--help`` on each.
 
 Exit codes: 0 success; 1 a simulation (or build) failed, with the results recorded so far
 written; 2 bad input (scenario, FMU file, arguments), reported as one message listing every
-problem, without a traceback, and with nothing written.
+problem, without a traceback, and with nothing written; 130 (143) interrupted by Ctrl-C
+(SIGTERM), at any moment, in one line.
+
+A command imports what it uses when it runs (:mod:`cam_cosim.api` loads its heavy half on
+first use): ``--version``, ``--help`` and a usage error load neither numpy nor fmpy.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
+import time
 from typing import Sequence
 
 from . import api, interrupts
 from .errors import CamCosimError, InputError, UsageError
-from .version import __version__
 
 __all__ = ["main"]
 
@@ -37,10 +42,15 @@ def _cmd_run(args) -> int:
                                  variants=args.variant, strict=args.strict, fmus=args.fmus,
                                  build=args.build)
     _warn(scenario.warnings)
+    started = time.monotonic()
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
+    n = len(report.outcomes)
+    stopped = sum(not o.complete for o in report.outcomes)
+    print(f"{n} variant{'s' if n != 1 else ''} run in {time.monotonic() - started:.1f} s: "
+          + (f"{stopped} stopped early (FAILED)" if stopped else "all complete"))
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
@@ -62,17 +72,23 @@ def _cmd_check(args) -> int:
 
 def _cmd_build(args) -> int:
     fmu_set = "native" if args.native else "pythonfmu"
+    started = time.monotonic()
     built, problems = api.build_fmus(args.out, validate=args.validate, fmus=fmu_set,
-                                     build=args.build)
+                                     build=args.build, progress=not args.no_progress)
     for name, path in built.items():
         print(f"{name:18s} {path}")
+    where = f"copied to {args.out}" if args.out else "in the build cache"
+    summary = f"{len(built)} {fmu_set} FMUs {where}, in {time.monotonic() - started:.1f} s"
     if args.validate:
         for name, found in problems.items():
             for p in found:
                 print(f"{name}: {p}", file=sys.stderr)
         if any(problems.values()):
+            failed = sum(bool(found) for found in problems.values())
+            print(f"{summary}; {failed} fail fmpy.validation.validate_fmu")
             return EXIT_FAILED
-        print(f"all {len(built)} FMUs pass fmpy.validation.validate_fmu")
+        summary += f"; all {len(built)} FMUs pass fmpy.validation.validate_fmu"
+    print(summary)
     return EXIT_OK
 
 
@@ -168,7 +184,9 @@ def _cmd_export(args) -> int:
               f"{len(resolved.system.connections)} connections")
         return EXIT_OK
     name = args.variant or next(iter(scenario.variants))
-    done = api.export_container(resolved, args.out, label=scenario.labels.get(name))
+    started = time.monotonic()
+    done = api.export_container(resolved, args.out, label=scenario.labels.get(name),
+                                progress=not args.no_progress)
     _warn(done.warnings)
     plan, sim = done.plan, resolved.system.simulation
     held = "; ".join(f"{', '.join(m)} " + ("at the base step" if r == 1 else
@@ -178,7 +196,8 @@ def _cmd_export(args) -> int:
           f"({held}), {len(resolved.system.connections)} connections; "
           f"{len(plan.outputs)} outputs, {len(plan.inputs)} inputs, "
           f"{len(plan.parameters)} parameters; step {sim.step!r} s, stop {sim.stop!r} s "
-          f"(FMU Manipulation Toolbox {done.toolbox_version}, parallel scheduling)")
+          f"(FMU Manipulation Toolbox {done.toolbox_version}, parallel scheduling), "
+          f"in {time.monotonic() - started:.1f} s")
     return EXIT_OK
 
 
@@ -203,12 +222,52 @@ def _fmus_option(p: argparse.ArgumentParser, scenario: bool = True) -> None:
     p.add_argument("--fmus", choices=api.FMU_SETS, default=None, help=what)
 
 
+#: The short form: a first argument that is no command but a scenario runs it.
+SHORT_FORM = "cam-cosim SCENARIO.toml [run options]"
+
+#: Where ``--no-progress`` applies (the top-level ``--help`` says it).
+PROGRESS_COMMANDS = ("run", "sweep", "tune", "build", "export", "animate")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose "invalid choice" of a command mentions the short form."""
+
+    def error(self, message: str):
+        if message.startswith("argument COMMAND: invalid choice"):
+            message += (f"; or a scenario file to run: {SHORT_FORM} (a first argument "
+                        "naming an existing file, or ending in .toml)")
+        super().error(message)
+
+
+class _Version(argparse._VersionAction):
+    """``--version``, whose version is read only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .version import __version__   # importlib.metadata: only for --version
+
+        self.version = f"cam-cosim {__version__}"
+        super().__call__(parser, namespace, values, option_string)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="cam-cosim",
-        description="FMI 2.0 co-simulation of a cable-driven aerial manipulator.")
-    parser.add_argument("--version", action="version", version=f"cam-cosim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = _Parser(
+        prog="cam-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
+        usage=f"{SHORT_FORM}\n       cam-cosim COMMAND [options]   (cam-cosim COMMAND --help)",
+        description="""\
+FMI 2.0 co-simulation of a cable-driven aerial manipulator.
+
+`cam-cosim SCENARIO.toml [run options]` runs a scenario as `cam-cosim run`
+does, with every run option after the file, e.g.
+  cam-cosim scenarios/case_b.toml --fmus native --variant pid""",
+        epilog="""\
+progress:
+  On a terminal, run, sweep, tune, build, export --container and animate show
+  progress bars on standard error, and each ends with a one-line summary.
+  --no-progress (an option of each of them) turns the bars off; without a
+  terminal (a pipe, a file, CI) there are none.""")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                prog="cam-cosim")
 
     p = sub.add_parser("run", help="run a scenario and write CSV, metrics and plots",
                        description="Run every variant of a scenario (or those named) and write "
@@ -230,8 +289,8 @@ def _parser() -> argparse.ArgumentParser:
                         "they run faster than a worker starts; 1: one after the other); "
                         "same files and numbers whatever N")
     p.add_argument("--no-progress", action="store_true",
-                   help="no progress bars (without a terminal there are none anyway: a "
-                        "line per finished variant)")
+                   help="no progress bars over the variants and the simulated time (there "
+                        "are none without a terminal: a line per finished variant)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_run)
 
@@ -257,6 +316,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="build the native (C) twins instead of the pythonfmu FMUs")
     p.add_argument("--validate", action="store_true",
                    help="run fmpy.validation.validate_fmu on each")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the FMUs (there is none without a terminal)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("info", help="list an FMU's variables, units and causality",
@@ -269,9 +330,10 @@ def _parser() -> argparse.ArgumentParser:
                        description="Tune the parameters named in the scenario's [tune] table.")
     p.add_argument("scenario", nargs="?",
                    help="scenario TOML with a [tune] table (not needed with --resume)")
+    tune = api.TUNE_DEFAULTS
     p.add_argument("--algorithm", choices=api.OPTIMIZERS, default=None,
                    help="the optimizer (default: the scenario's [tune] algorithm, else "
-                        f"{api.TuneSpec.algorithm})")
+                        f"{tune['algorithm']})")
     p.add_argument("--compare", metavar="ALGS",
                    help="comma-separated algorithms run on the same seeds, e.g. "
                         "issa,ssa,abc (one of " + ", ".join(api.OPTIMIZERS) + "; all on the "
@@ -279,16 +341,16 @@ def _parser() -> argparse.ArgumentParser:
                         "default: --algorithm alone)")
     p.add_argument("--population", type=int, default=None, metavar="N",
                    help="population size N (default: the scenario's [tune] population, "
-                        f"else {api.TuneSpec.population})")
+                        f"else {tune['population']})")
     p.add_argument("--iterations", type=int, default=None, metavar="T",
                    help="iterations T of each run (default: the scenario's [tune] "
-                        f"iterations, else {api.TuneSpec.iterations})")
+                        f"iterations, else {tune['iterations']})")
     p.add_argument("--runs", type=int, default=None,
                    help="independent runs, run k on seed + k (default: the scenario's "
-                        f"[tune] runs, else {api.TuneSpec.runs})")
+                        f"[tune] runs, else {tune['runs']})")
     p.add_argument("--seed", type=int, default=None,
                    help="base seed (default: the scenario's [tune] seed, else "
-                        f"{api.TuneSpec.seed})")
+                        f"{tune['seed']})")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -303,7 +365,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default results/<scenario>/tune_<time>/)")
     p.add_argument("--no-cutoff", action="store_true",
                    help="run every candidate to the end (same result, slower)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the iterations (without a terminal: a line "
+                        "per iteration)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_tune)
 
@@ -321,7 +385,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on this Dask distributed scheduler (tcp://HOST:PORT; "
                         "default: local workers)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the runs (without a terminal: a line per "
+                        "finished run)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--stop", type=float, metavar="T",
                    help="override the stop time (s) of every run, windows clipped "
@@ -379,6 +445,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--container", action="store_true",
                    help="write one co-simulation FMU holding the whole system (native FMUs "
                         "only: --fmus native; needs pip install 'cam-cosim[container]')")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the stages of --container (there is none "
+                        "without a terminal)")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
     _fmus_option(p)
     p.set_defaults(func=_cmd_export)
@@ -402,25 +471,59 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
+def _commands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The subcommands of ``parser``, by name."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _names_scenario(arg: str) -> bool:
+    """Whether a first argument that is no command is a scenario file: an existing file,
+    or a name ending in ``.toml`` (a missing one is then ``run``'s "not found")."""
+    return arg.lower().endswith(".toml") or os.path.isfile(arg)
+
+
+def _with_command(argv: Sequence[str], commands) -> list[str]:
+    """``argv`` with ``run`` put before a scenario given as the first argument.
+
+    A first argument naming a command is that command; one starting with ``-`` is an
+    option of ``cam-cosim`` itself; one naming a scenario (:func:`_names_scenario`) is
+    ``run``'s; anything else is left for argparse to refuse.
+    """
+    argv = list(argv)
+    if argv and argv[0] not in commands and not argv[0].startswith("-") \
+            and _names_scenario(argv[0]):
+        return ["run", *argv]
+    return argv
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return EXIT_OK
+    args = parser.parse_args(_with_command(argv, _commands(parser)))
     # Says once per command and FMU set that FMUs are being built (they take seconds).
     args.build = api.AnnouncedBuilds(lambda line: print(line, file=sys.stderr, flush=True))
     try:
-        with interrupts.handling():
-            return args.func(args)
+        return args.func(args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt as exc:
-        # Ctrl-C (or SIGTERM): what had finished is on disk, marked; never a failure.
-        print("interrupted", file=sys.stderr)
-        return interrupts.exit_code(exc)
     except CamCosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: parse ``argv`` (default ``sys.argv[1:]``) and return the exit code.
+
+    Ctrl-C (or SIGTERM) at any moment, while the command's modules are imported too, is
+    exit 130 (143) and the one line ``interrupted``: what had finished is on disk, marked;
+    never a failure (:func:`cam_cosim.interrupts.command`).
+    """
+    return interrupts.command(lambda: _main(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover
