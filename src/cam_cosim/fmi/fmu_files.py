@@ -7,7 +7,14 @@ An FMU is a ZIP archive holding code, so it is treated as input:
   an archive, in :func:`model_description` (so ``cam-cosim check`` refuses what ``run``
   would refuse) and in :func:`extract_fmu`.
 * :func:`model_description` reads and validates the model description once per file
-  content (SHA-256, :func:`fmu_digest`) and requires FMI 2.0 co-simulation.
+  content (SHA-256, :func:`fmu_digest`) and requires FMI 2.0 co-simulation. Every name of
+  the model description that becomes part of a path is checked there against the
+  standard's syntax (:func:`path_name_problems`): the ``modelIdentifier`` of each interface
+  (FMI 2.0, section 2.2.1: "the attribute must be a valid C identifier"; it names the
+  shared library ``binaries/<platform>/<modelIdentifier>.so``).
+  An FMU whose ``modelIdentifier`` is ``/tmp/evil``, ``../x`` or ``a/b`` is refused there,
+  before any library is opened, by ``check``, ``run``, ``export``, ``info`` alike. The
+  platform folder (``fmpy.platform``) and ``resources/`` are our own names, never the FMU's.
 * :func:`extract_fmu` extracts only the members used (``modelDescription.xml``,
   ``binaries/``, ``resources/``; for an SSP its ``.ssd`` and the files the SSD references,
   named by :mod:`cam_cosim.scenario.ssp`), counting bytes as it copies, once per file content per
@@ -26,6 +33,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -49,7 +57,8 @@ from ..safe_io import archive_problems, extract_member, input_file, write_failur
 
 __all__ = ["fmu_digest", "check_archive", "model_description", "optional_inputs",
            "substep_limits", "extract_fmu", "remove_stale_folders", "distinct_files",
-           "unit_definitions", "base_unit_attributes", "FOLDER_PREFIX", "VENDOR_TOOL"]
+           "unit_definitions", "base_unit_attributes", "path_name_problems",
+           "FOLDER_PREFIX", "VENDOR_TOOL"]
 
 #: The tool name of the vendor annotation that lists inputs which may stay unconnected
 #: (``<Tool name="cam-cosim"><OptionalInputs names="a b"/></Tool>``).
@@ -69,6 +78,41 @@ _annotations: dict[str, tuple] = {}
 _extracted: dict[tuple[str, int], Path] = {}
 _folder: Path | None = None
 _folder_lock_fd: int | None = None
+
+
+#: FMI 2.0's syntax of a ``modelIdentifier``: a C identifier (ASCII), at most this long.
+_C_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,199}")
+
+
+def path_name_problems(md) -> list[tuple[str, str]]:
+    """The names of a model description that would become part of a path and break the
+    standard's syntax: ``[(key, message)]``, empty when all are fine.
+
+    Checked: each interface's ``modelIdentifier`` (a C identifier, FMI 2.0 section 2.2.1;
+    the shared library's file name). Source files are never extracted (:func:`_used`).
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+    """
+    problems = []
+    for kind in ("coSimulation", "modelExchange"):
+        interface = getattr(md, kind, None)
+        if interface is None:
+            continue
+        element = "CoSimulation" if kind == "coSimulation" else "ModelExchange"
+        identifier = interface.modelIdentifier
+        if not isinstance(identifier, str) or not _C_IDENTIFIER.fullmatch(identifier):
+            problems.append((f"{element}@modelIdentifier",
+                             f"{_quoted(identifier)} is not a C identifier (FMI 2.0: letters, "
+                             "digits and '_', not starting with a digit, at most 200); it "
+                             "names the FMU's shared library, so it must not hold a path"))
+    return problems
+
+
+def _quoted(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _bad_fmu(path, key: str, message: str) -> FmuFileError:
@@ -207,6 +251,10 @@ def model_description(path: str | os.PathLike):
     if md.coSimulation is None:
         raise _bad_fmu(path, "modelDescription.xml",
                        "the FMU does not support co-simulation (no <CoSimulation> element)")
+    bad_names = path_name_problems(md)
+    if bad_names:   # before anything is extracted or a library opened
+        raise FmuFileError([Problem(str(path), f"modelDescription.xml: {key}", message)
+                            for key, message in bad_names])
     with _lock:
         _descriptions[digest] = md
     return md
