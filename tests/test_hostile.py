@@ -469,7 +469,7 @@ def test_a_run_whose_disk_fills_stops_cleanly_with_exit_1(tmp_path, cli_cache):
 
 def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_path):
     from cam_cosim.errors import UsageError
-    from cam_cosim.output.results import clear_previous_run
+    from cam_cosim.output.results_folder import MARKER, ResultsFolder
     from cam_cosim.safe_io import folder_lock
 
     with folder_lock(tmp_path):
@@ -481,11 +481,19 @@ def test_a_results_folder_is_held_by_one_run_and_a_new_run_replaces_the_old(tmp_
     assert list(tmp_path.iterdir()) == []   # a run that ends takes its lock file away
     for name in ("pid.csv", "ladrc.csv", "metrics.json", "plots/a.png", "notes.txt"):
         (tmp_path / name).parent.mkdir(exist_ok=True)
-        (tmp_path / name).write_text("x")
-    with folder_lock(tmp_path):
-        clear_previous_run(tmp_path)
-        assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim.lock", "notes.txt"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+        (tmp_path / name).write_text("time,x\n" if name.endswith(".csv") else "x")
+    # A file no run wrote (notes.txt) makes the folder another's: refused, nothing touched.
+    with pytest.raises(UsageError, match=r"holds files that no run of cam-cosim wrote "
+                                         r"\(notes.txt\)"):
+        with ResultsFolder(tmp_path, "run").held(clear=True):
+            pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ladrc.csv", "metrics.json",
+                                                         "notes.txt", "pid.csv", "plots"]
+    (tmp_path / "notes.txt").unlink()
+    with ResultsFolder(tmp_path, "run").held(clear=True):
+        assert sorted(p.name for p in tmp_path.iterdir()) == [".cam-cosim-folder.json",
+                                                             ".cam-cosim.lock"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MARKER]
 
 
 def test_export_into_a_folder_that_cannot_be_written(tmp_path, capsys):

@@ -100,3 +100,193 @@ def test_check_run_info_and_export_refuse_a_model_identifier_holding_a_path(
     with pytest.raises(FmuFileError):
         FmuSlave(fmu, "a")
     assert not marker.exists()
+
+
+# --------------------------------------------------------------------------- folders of others
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+def _tuning_folder(folder: Path) -> Path:
+    """A tuning's folder as an earlier cam-cosim left it, plus a user's own file."""
+    folder.mkdir(parents=True)
+    (folder / "tune.json").write_text('{"scenario": "s.toml", "algorithms": ["issa"], '
+                                      '"population": 4, "iterations": 1, "runs": 1, '
+                                      '"seed": 1, "overrides": {}}')
+    (folder / "fingerprint.json").write_text('{"settings": {}, "system_sha256": "' + "0" * 64
+                                             + '"}')
+    (folder / "evaluations.csv").write_text("algorithm,run,iteration,kp,objective,status,"
+                                            "wall_time_s,simulated_s\n")
+    (folder / "mydata.csv").write_text("my,own\n1,2\n")
+    return folder
+
+
+def _run_folder(folder: Path) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "scenario.resolved.toml").write_text("# the run's scenario\n")
+    (folder / "report.html").write_text("<p>the run's report</p>")
+    (folder / "metrics.json").write_text('{"variants": {}}')
+    (folder / "pid.csv").write_text("time,arm.q1\n0.0,0.0\n")
+    return folder
+
+
+def test_the_owner_of_a_folder_refuses_another_kind_and_foreign_files(tmp_path):
+    from cam_cosim.errors import UsageError
+    from cam_cosim.output.results_folder import MARKER, ResultsFolder
+
+    tuning = _tuning_folder(tmp_path / "tuning")
+    before = _snapshot(tuning)
+    for kind in ("run", "sweep"):
+        with pytest.raises(UsageError, match="holds the results of a tune, not of a " + kind):
+            with ResultsFolder(tuning, kind).held(clear=True):
+                pass
+    with pytest.raises(UsageError, match=r"no tune of cam-cosim wrote \(mydata.csv\)"):
+        ResultsFolder(tuning, "tune").check()
+    assert _snapshot(tuning) == before and not (tuning / MARKER).exists()
+
+    run = _run_folder(tmp_path / "run")
+    before = _snapshot(run)
+    with pytest.raises(UsageError, match="holds the results of a run, not of a tune"):
+        ResultsFolder(run, "tune").check()
+    assert _snapshot(run) == before
+    # a folder of an earlier cam-cosim (no marker) that holds only a run's files: a new run
+    # replaces them and marks the folder
+    with ResultsFolder(run, "run").held(clear=True) as out:
+        assert sorted(p.name for p in out.iterdir()) == [MARKER, ".cam-cosim.lock"]
+        (out / "pid.csv").write_text("time\n")   # not through the writers: not listed
+    # ... but a CSV that is no results CSV is the user's: refused, never removed
+    (run / "mydata.csv").write_text("my,own\n")
+    with pytest.raises(UsageError, match=r"mydata.csv"):
+        ResultsFolder(run, "run").check()
+    # a user's folder that is no results folder at all
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "thesis.tex").write_text("x")
+    with pytest.raises(UsageError, match="not empty and no cam-cosim results folder"):
+        ResultsFolder(own, "run").check()
+    assert (own / "thesis.tex").read_text() == "x" and len(list(own.iterdir())) == 1
+    # a file where the folder should be
+    with pytest.raises(UsageError, match="exists and is not a folder"):
+        ResultsFolder(own / "thesis.tex", "run").check()
+
+
+def test_the_marker_lists_what_the_command_wrote_and_only_that_is_cleared(tmp_path):
+    from cam_cosim.output.results_folder import MARKER, ResultsFolder
+    from cam_cosim.safe_io import make_folder, write_file
+
+    out = tmp_path / "out"
+    with ResultsFolder(out, "run").held(clear=True):
+        write_file(out / "a.csv", "time,x\n")
+        write_file(make_folder(out / "plots") / "angles.png", b"png")
+        # the marker is kept up to date as the command writes (a killed run leaves it true)
+        assert json.loads((out / MARKER).read_text())["files"] == ["a.csv", "plots",
+                                                                   "plots/angles.png"]
+        write_file(tmp_path / "elsewhere.txt", "x")   # outside the folder: not its file
+    marker = json.loads((out / MARKER).read_text())
+    assert marker["kind"] == "run" and "elsewhere.txt" not in str(marker["files"])
+    with ResultsFolder(out, "run").held(clear=True):
+        assert sorted(p.name for p in out.iterdir()) == [MARKER, ".cam-cosim.lock"]
+
+
+def test_a_folder_holding_an_input_is_refused(tmp_path):
+    from cam_cosim.errors import UsageError
+    from cam_cosim.output.results_folder import ResultsFolder
+
+    run = _run_folder(tmp_path / "run")
+    scenario = run / "scenario.resolved.toml"
+    with pytest.raises(UsageError, match="is one of the command's inputs"):
+        ResultsFolder(run, "run", inputs=[scenario]).check()
+    with pytest.raises(UsageError, match="is one of the command's inputs"):
+        ResultsFolder(scenario, "run", inputs=[scenario]).check()
+    assert scenario.read_text() == "# the run's scenario\n"
+
+
+def test_a_marker_that_lies_is_named(tmp_path):
+    from cam_cosim.errors import StateFileError
+    from cam_cosim.output.results_folder import MARKER, ResultsFolder
+
+    (tmp_path / MARKER).write_text('{"kind": "rm -rf", "files": []}')
+    with pytest.raises(StateFileError, match=r"\.cam-cosim-folder\.json: kind: input should be"):
+        ResultsFolder(tmp_path, "run").check()
+
+
+def test_export_never_replaces_a_folder_an_input_or_a_file_it_did_not_write(tmp_path,
+                                                                          capsys):
+    from cam_cosim.errors import UsageError
+    from cam_cosim.safe_io import check_export_output
+
+    scenario = short_case_b(tmp_path)
+    folder = tmp_path / "d.fmu"
+    folder.mkdir()
+    (folder / "keep").write_text("x")
+    mine = tmp_path / "controller.fmu"
+    mine.write_bytes(b"my controller")
+    for out, extra in ((folder, ["--container"]), (tmp_path, ["--container"]),
+                       (mine, ["--container"]), (tmp_path / "d.ssp", [])):
+        if out.suffix == ".ssp":
+            out.mkdir()
+        code, err = _main(capsys, "export", scenario, "--variant", "pid_hand", "-o", out,
+                          *extra)
+        assert code == 2, (out, err)
+    assert (folder / "keep").read_text() == "x" and mine.read_bytes() == b"my controller"
+    # the slot's FMU (even one an export wrote) is refused as a target once loaded
+    with pytest.raises(UsageError, match="one of the command's inputs"):
+        check_export_output(mine, [tmp_path / "x.toml", mine])
+
+
+def _case_a(tmp_path: Path) -> Path:
+    """Case A cut to 0.2 s, its gains addressed where they are: a fast scenario to tune."""
+    text = (REPO / "scenarios" / "case_a.toml").read_text()
+    text = text.replace("stop = 5.0", "stop = 0.2").replace(
+        "window = [1.0, 5.0]", "window = [0.0, 0.2]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
+    path = tmp_path / "a.toml"
+    path.write_text(text)
+    return path
+
+
+_BUDGET = ["--population", "3", "--iterations", "1", "--runs", "1", "--no-progress",
+           "--workers", "1"]
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory, session_cache):
+    """A finished tuning's folder (Case A, 3 candidates, 1 iteration) and its scenario."""
+    folder = tmp_path_factory.mktemp("tuned")
+    scenario = _case_a(folder)
+    assert cam_cosim.cli.main(["tune", str(scenario), "--out", str(folder / "t"),
+                               *_BUDGET]) == 0
+    return folder / "t", scenario
+
+
+@pytest.mark.integration
+def test_run_and_tune_into_a_folder_of_another_kind_touch_nothing(tmp_path, cli_cache, capsys,
+                                                                  tuned):
+    scenario = short_case_b(tmp_path, stop=0.02)
+    tuning = tmp_path / "tuning"
+    shutil.copytree(tuned[0], tuning)
+    (tuning / "mydata.csv").write_text("my,own\n1,2\n")
+    before = _snapshot(tuning)
+    code, err = _main(capsys, "run", scenario, "--variant", "pid_hand", "--out", tuning,
+                      "--no-plots", "--no-progress", "--workers", "1")
+    assert code == 2 and "holds the results of a tune, not of a run" in err, err
+    assert _snapshot(tuning) == before
+    # its own kind, but a file it did not write: refused too
+    code, err = _main(capsys, "tune", "--resume", tuning, "--workers", "1", "--no-progress")
+    assert code == 2 and "mydata.csv" in err, err
+    assert _snapshot(tuning) == before
+    run = tmp_path / "run"
+    code, err = _main(capsys, "run", scenario, "--variant", "pid_hand", "--out", run,
+                      "--no-plots", "--no-progress", "--workers", "1")
+    assert code == 0, err
+    before = _snapshot(run)
+    code, err = _main(capsys, "tune", _case_a(tmp_path), "--out", run, *_BUDGET)
+    assert code == 2 and "holds the results of a run, not of a tune" in err, err
+    assert _snapshot(run) == before
+    # a run's own resolved scenario as the scenario of a run into its folder
+    code, err = _main(capsys, "run", run / "scenario.resolved.toml", "--out", run,
+                      "--no-plots", "--no-progress", "--workers", "1")
+    assert code == 2 and "inputs" in err, err
+    assert _snapshot(run) == before

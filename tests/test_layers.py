@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
     ("cam_cosim_fmus",),
     ("cam_cosim.text", "cam_cosim.errors", "cam_cosim.safe_io", "cam_cosim.interrupts",
+     "cam_cosim.state_files",
      "cam_cosim.version"),
     ("cam_cosim.fmi",),
     ("cam_cosim.scenario",),

@@ -44,9 +44,9 @@ from .fmi.hosting import host_environment
 from .fmi.native_interface import fmu_set_of
 from .output.animation import animate
 from .output.report import write_report
-from .output.results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
-                             prepare_out_dir, run_outcome, write_results)
-from .safe_io import export_target_problem, folder_lock
+from .output.results import RunReport, VariantOutcome, run_outcome, write_results
+from .output.results_folder import ResultsFolder, default_out_dir, prepare_out_dir
+from .safe_io import command_inputs, export_target_problem
 from .scenario.load import load_scenario
 from .scenario.parse import override_values
 from .scenario.resolve import Scenario
@@ -132,9 +132,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     RunReport
         Outcomes per variant; ``report.failed`` tells whether any stopped early.
     """
-    out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
-    with folder_lock(out):
-        clear_previous_run(out)
+    folder = ResultsFolder(out_dir if out_dir is not None else default_out_dir(scenario.name),
+                           "run", inputs=command_inputs(scenario.system))
+    with folder.held(clear=True) as out:
         outcomes: list[VariantOutcome] = []
         try:
             run_variants(scenario.variants, scenario.labels, workers=workers,

@@ -40,6 +40,7 @@ __all__ = [
     "ScenarioError",
     "FmuFileError",
     "UsageError",
+    "StateFileError",
     "BuildError",
     "CompilerError",
     "SimulationError",
@@ -141,6 +142,14 @@ class UsageError(InputError):
     def single(cls, key: str, message: str, file: str = "command line") -> "UsageError":
         """A usage error with one problem."""
         return cls([Problem(file, key, message)])
+
+
+class StateFileError(UsageError):
+    """A file read back from a results folder (a checkpoint, a tuning's settings, a
+    folder's marker, ``metrics.json``) is not what the product writes there: not a regular
+    file, too large, not JSON, or not of its schema (:mod:`cam_cosim.state_files`)."""
+
+    what = "state file"
 
 
 class BuildError(CamCosimError, RuntimeError):

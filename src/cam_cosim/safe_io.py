@@ -42,7 +42,7 @@ import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Iterable, Iterator
 
 from .errors import SimulationError, UsageError
 
@@ -50,7 +50,8 @@ __all__ = ["CAPS", "ARCHIVE_CAPS", "ArchiveCaps", "input_file", "read_capped", "
            "archive_problems", "extract_member", "atomic_writer", "atomic_path", "write_file",
            "open_log", "make_folder", "writable_folder", "export_target",
            "export_target_problem", "write_failure", "format_size", "folder_lock",
-           "LOCK_NAME"]
+           "LOCK_NAME", "watching_writes", "check_export_output", "command_inputs",
+           "same_file"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -65,6 +66,7 @@ CAPS = {
     "results CSV": 2 * GiB,
     "resolved scenario": 16 * MiB,
     "results file": 64 * MiB,
+    "state": 64 * MiB,
     "figure": 64 * MiB,
 }
 
@@ -311,6 +313,7 @@ def _replacing(path: Path, suffix: str = ".tmp") -> Iterator[tuple[int, Path]]:
     try:
         yield fd, tmp
         os.replace(tmp, path)
+        _written(path)
     except OSError as exc:
         _remove(tmp)
         raise write_failure(path, exc) from None
@@ -395,6 +398,7 @@ def open_log(path: str | os.PathLike, **kw) -> IO:
             raise OSError(errno.EINVAL, "not a regular file")
     except OSError as exc:
         raise write_failure(path, exc) from None
+    _written(Path(path))
     return os.fdopen(fd, "a", **kw)
 
 
@@ -415,7 +419,30 @@ def make_folder(path: str | os.PathLike) -> Path:
                           "not a folder")
     except OSError as exc:
         raise write_failure(path, exc) from None
+    _written(path)
     return path
+
+
+#: Who is told of every file and folder the writers here create or replace
+#: (:func:`watching_writes`): the owner of a results folder, which records what it wrote.
+_watchers: list = []
+
+
+@contextmanager
+def watching_writes(callback) -> Iterator[None]:
+    """Call ``callback(path)`` for every file or folder the writers of this module create or
+    replace while the block runs (:class:`cam_cosim.output.results_folder.ResultsFolder`
+    records so what its command wrote)."""
+    _watchers.append(callback)
+    try:
+        yield
+    finally:
+        _watchers.remove(callback)
+
+
+def _written(path: Path) -> None:
+    for callback in tuple(_watchers):
+        callback(path)
 
 
 def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
@@ -424,6 +451,11 @@ def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
     out = Path(out)
     if out.suffix.lower() != suffix:
         return f"{out}: expected a file ending in {suffix}"
+    if os.path.lexists(out) and not out.is_file():
+        return f"{out} exists and is not a file (a folder?); name a new {suffix} file"
+    if out.is_file() and not out.is_symlink() and not _export_of_ours(out):
+        return (f"{out} exists and is not an export of cam-cosim; it is left as it is: "
+                "name a new file or remove it first")
     if not out.parent.is_dir():
         return f"{out.parent} is not an existing folder"
     reason = writable_folder(out.parent)   # read-only, no permission, /proc
@@ -432,13 +464,94 @@ def export_target_problem(out: str | os.PathLike, suffix: str) -> str | None:
     return None
 
 
+def command_inputs(system) -> list[Path]:
+    """The files a command reads for a system: the scenario and those it extends, each
+    instance's (and each variant's slot's) FMU, the parameters files.
+
+    Parameters
+    ----------
+    system : cam_cosim.scenario.system.System
+        (Read by its attributes only: this module sits below the scenario layer.)
+    """
+    found: list[Path] = []
+    if system is None:
+        return found
+    found += [p for p in (system.source, *system.extends) if p is not None]
+    instances = list(system.instances.values())
+    for variant in system.variants.values():
+        instances += list(variant.instances.values())
+    for instance in instances:
+        if instance.fmu_path is not None:
+            found.append(Path(instance.fmu_path))
+        for origin in instance.origins.values():
+            if origin.file and origin.file not in ("command line", "<scenario>"):
+                found.append(Path(origin.file))
+    return found
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (or, when either cannot be looked at, one path)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def _export_of_ours(path: Path) -> bool:
+    """Whether an existing ``.fmu`` / ``.ssp`` is one ``export`` wrote: a container FMU's
+    ``generationTool`` is ``cam-cosim <version> with FMUContainer-<version>``, an exported
+    SSD holds ``org.cam-cosim`` annotations."""
+    member, mark = ("SystemStructure.ssd", b'"org.cam-cosim') if path.suffix.lower() == ".ssp" \
+        else ("modelDescription.xml", b' with FMUContainer-')
+    try:
+        with zipfile.ZipFile(path) as zf:
+            info = zf.getinfo(member)
+            if info.file_size > 64 << 20:
+                return False
+            return mark in zf.read(member)
+    except (KeyError, zipfile.BadZipFile, OSError, ValueError):
+        return False
+
+
+def check_export_output(out: str | os.PathLike, inputs: Iterable[str | os.PathLike],
+                        key: str = "--out") -> None:
+    """Refuse an export target that is not export's to write, before anything is built.
+
+    Refused: one of the command's inputs (the scenario, a slot's FMU, a parameters file),
+    anything but a file (a folder), and an existing file that no ``export`` of cam-cosim
+    wrote (replacing it would lose it).
+
+    Raises
+    ------
+    UsageError
+    """
+    out = Path(out)
+    for item in inputs:
+        if same_file(out, Path(item)):
+            raise UsageError.single(key, f"{out} is one of the command's inputs (the scenario,"
+                                         " an FMU of a slot, a parameters file); name a new "
+                                         "file")
+    if not os.path.lexists(out):
+        return
+    if out.is_symlink():
+        return   # replaced, never written through (safe_io.export_target)
+    if not out.is_file():
+        raise UsageError.single(key, f"{out} exists and is not a file; name a new "
+                                     f"{out.suffix or 'export'} file")
+    if not _export_of_ours(out):
+        raise UsageError.single(key, f"{out} exists and is not an export of cam-cosim; it is "
+                                     "left as it is: name a new file or remove it first")
+
+
 @contextmanager
-def export_target(out: str | os.PathLike, suffix: str, key: str = "--out") -> Iterator[Path]:
+def export_target(out: str | os.PathLike, suffix: str, key: str = "--out",
+                  inputs: Iterable[str | os.PathLike] = ()) -> Iterator[Path]:
     """A new temporary file beside ``out`` to write an export into (:func:`atomic_path`),
     renamed to ``out`` when the block ends without error.
 
-    ``out`` must end in ``suffix`` and its folder must exist. Nothing is left behind when
-    the block fails.
+    ``out`` must end in ``suffix``, its folder must exist, and it must not be one of the
+    ``inputs`` nor an existing file that no export wrote (:func:`check_export_output`).
+    Nothing is left behind when the block fails.
 
     Raises
     ------
@@ -452,6 +565,7 @@ def export_target(out: str | os.PathLike, suffix: str, key: str = "--out") -> It
     problem = export_target_problem(out, suffix)
     if problem is not None:
         raise UsageError.single(key, problem)
+    check_export_output(out, inputs, key)
     with atomic_path(out) as tmp:
         yield tmp
 

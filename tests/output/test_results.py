@@ -10,9 +10,9 @@ import pytest
 
 from cam_cosim.engine.execution import RunResult
 from cam_cosim.errors import FmuCallError, SimulationError, UsageError
-from cam_cosim.output.results import (INCOMPLETE_PREFIX, failure_label,
-                                      prepare_out_dir, read_csv, run_outcome, write_csv,
-                                      write_results)
+from cam_cosim.output.results import (INCOMPLETE_PREFIX, failure_label, read_csv,
+                                      run_outcome, write_csv, write_results)
+from cam_cosim.output.results_folder import prepare_out_dir
 from cam_cosim.scenario.system import ErrorSignal, Instance, Metrics, Simulation, System
 
 

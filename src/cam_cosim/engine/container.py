@@ -62,7 +62,8 @@ from ..fmi.fmu_catalog import parse_builtin
 from ..fmi.fmu_files import (VENDOR_TOOL, base_unit_attributes, distinct_files, model_description,
                              unit_definitions)
 from ..fmi.native_interface import fmu_set_of
-from ..safe_io import export_target, export_target_problem
+from ..safe_io import (check_export_output, command_inputs, export_target,
+                       export_target_problem)
 from ..scenario.links import components
 from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
@@ -725,6 +726,8 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
     problem = export_target_problem(out, ".fmu")
     if problem is not None:   # before the build: it takes a few seconds
         raise UsageError.single("--out", problem)
+    inputs = command_inputs(resolved.system) + [p for p in resolved.fmu_paths.values() if p]
+    check_export_output(out, inputs)   # never replaces its own input
     problems = container_problems(resolved)
     if problems:
         raise ScenarioError(problems)
@@ -762,7 +765,7 @@ def export_container(resolved: ResolvedSystem, out, *, label: str | None = None,
         warnings += unknown
         built = work / f"{identifier}.fmu"
         scenario = dump_scenario(resolved.system)
-        with export_target(out, ".fmu") as target:
+        with export_target(out, ".fmu", inputs=inputs) as target:
             with zipfile.ZipFile(built) as zin, \
                     zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
                 for info in zin.infolist():

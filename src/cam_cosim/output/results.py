@@ -20,12 +20,12 @@ CSV files (:func:`write_csv`) have a header line of field names and one line per
 written with Python's shortest round-trip ``repr``. An incomplete result is marked by a first
 line ``# incomplete: <error>``; :func:`read_csv` understands that line.
 
-Output folders are input too (:func:`prepare_out_dir`): a folder that cannot be created or
-written to is refused with one :class:`~cam_cosim.errors.UsageError` before anything runs,
-and leaves nothing behind. A run holds its folder under a lock
-(:func:`cam_cosim.safe_io.folder_lock`): a second run into it is refused while the first
-runs. A new run into a folder holding an earlier run replaces all of that run's files
-(:func:`clear_previous_run`, before it starts): the folder never mixes two runs.
+A run's folder has one owner (:class:`cam_cosim.output.results_folder.ResultsFolder`): it
+creates, checks, locks and marks the folder, refuses one of another kind or holding files
+no run wrote, and removes the earlier run's files (only those) before a new run starts: the
+folder never mixes two runs. Its
+:func:`~cam_cosim.output.results_folder.prepare_out_dir` makes a plain output folder too
+(``fmus --out``).
 
 Every file is written to a temporary name and renamed into place: a reader sees the whole
 file or none. A CSV that cannot be written (no space left, a read-only filesystem, no
@@ -42,7 +42,6 @@ import datetime as _dt
 import io
 import json
 import os
-import shutil
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -51,8 +50,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..errors import SimulationError, UsageError
-from ..safe_io import (atomic_writer, input_file, make_folder, read_capped, writable_folder,
-                       write_failure, write_file)
+from ..safe_io import atomic_writer, input_file, make_folder, read_capped, write_failure, \
+    write_file
 from ..scenario.system import System
 from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
@@ -62,8 +61,7 @@ from .report import RESOLVED_FILE, write_report
 
 __all__ = [
     "VariantOutcome", "RunReport", "write_csv", "read_csv", "INCOMPLETE_PREFIX",
-    "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
-    "clear_previous_run", "RUN_FILES", "run_stamp",
+    "write_results", "failure_label", "run_outcome", "run_stamp",
 ]
 
 #: First line of a CSV file holding an incomplete result.
@@ -239,95 +237,11 @@ def read_csv(path: str | os.PathLike, *, on_cut: Callable[[int], None] | None = 
     return out, complete, error
 
 
-def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Path:
-    """``results/<name>/<prefix><UTC timestamp>/`` below ``root`` (default: current folder).
-
-    ``name`` must already be checked as a file name (the resolver does).
-    """
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
-    return (root or Path.cwd()) / "results" / name / f"{prefix}{stamp}"
-
-
-def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
-    """Create an output folder and make sure it can be written to.
-
-    Parameters
-    ----------
-    path : path-like
-    key : str
-        The argument that named it, for the message.
-
-    Returns
-    -------
-    Path
-        The folder (it exists and is writable).
-
-    Raises
-    ------
-    UsageError
-        If it cannot be created (a parent is a file, no permission) or written to. Folders
-        created by this call are removed again.
-    """
-    path = Path(path)
-    created = []
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        created.append(probe)
-        probe = probe.parent
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        reason = writable_folder(path)
-    except OSError as e:
-        reason = e.strerror or str(e)
-    if reason is not None:
-        for folder in created:  # deepest first
-            shutil.rmtree(folder, ignore_errors=True)
-        raise UsageError.single(key, f"cannot write the output folder {path}: {reason}")
-    return path
-
-
 def run_stamp() -> dict:
     """When a run, sweep or tuning finished (UTC, ISO 8601) and with which cam-cosim:
     ``{"finished_utc": ..., "cam_cosim_version": ...}``, for its files and its report."""
     now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return {"finished_utc": now, "cam_cosim_version": __version__}
-
-
-#: What a run writes into its folder: a new run into a folder holding an old run removes
-#: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
-RUN_FILES = ("*.csv", "metrics.json", RESOLVED_FILE, "resolved", "plots",
-             "animation_*.gif", "animation_*.mp4")
-
-
-def clear_previous_run(out_dir: Path) -> list[Path]:
-    """Remove the files of an earlier run in ``out_dir`` (:data:`RUN_FILES`), if it holds
-    one (it has a ``metrics.json`` or ``scenario.resolved.toml``); other files are left.
-
-    Returns
-    -------
-    list of Path
-        What was removed.
-
-    Raises
-    ------
-    SimulationError
-        If a file cannot be removed (named).
-    """
-    out_dir = Path(out_dir)
-    if not any((out_dir / n).exists() for n in ("metrics.json", RESOLVED_FILE)):
-        return []
-    removed = []
-    for pattern in RUN_FILES:
-        for path in sorted(out_dir.glob(pattern)):
-            try:
-                if path.is_dir() and not path.is_symlink():
-                    shutil.rmtree(path)
-                else:
-                    path.unlink()
-            except OSError as exc:
-                raise write_failure(path, exc) from None
-            removed.append(path)
-    return removed
 
 
 def _jsonable(value):

@@ -51,7 +51,7 @@ from ..errors import FmuFileError, Problem
 from ..fmi.fmu_catalog import builtin_role
 from ..fmi.fmu_files import (base_unit_attributes, check_archive, distinct_files, extract_fmu,
                              unit_definitions)
-from ..safe_io import CAPS, export_target
+from ..safe_io import CAPS, command_inputs, export_target
 from .paper import paper_for_variant
 from .toml_writer import dump_document, scenario_document
 
@@ -234,7 +234,8 @@ def export_ssp(resolved: ResolvedSystem, out: str | os.PathLike) -> Path:
     fmu_names, files = distinct_files(resolved.fmu_paths)
     root = system_structure(resolved, fmu_names)
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    with export_target(out, ".ssp") as tmp:
+    inputs = command_inputs(resolved.system) + [p for p in resolved.fmu_paths.values() if p]
+    with export_target(out, ".ssp", inputs=inputs) as tmp:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_NAME, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
             for file_name, path in files.items():

@@ -49,18 +49,21 @@ from scipy.special import ndtr, ndtri
 
 from ..engine.evaluators import make_evaluator
 from ..engine.execution import Execution
-from ..errors import CamCosimError, Interrupted, UsageError
+from ..errors import CamCosimError, Interrupted, Problem, StateFileError, UsageError
 from ..output.metrics import ERROR_METRICS, TORQUE_METRICS, compute_metrics, torque_flag
 from ..output.plots import new_figure, save_figure
 from ..output.progress import progress_bar
 from ..output.report import RESOLVED_FILE, sweep_report
-from ..output.results import prepare_out_dir, run_stamp
-from ..safe_io import atomic_writer, folder_lock, make_folder, open_log, write_file
+from ..output.results import run_stamp
+from ..output.results_folder import ResultsFolder
+from ..safe_io import (atomic_writer, command_inputs, input_file, make_folder, open_log,
+                       read_capped, write_file)
 from ..scenario.resolve import ResolvedSystem, Scenario
 from ..scenario.schema import MAX_SWEEP_POINTS
 from ..scenario.system import Distribution, Metrics, SweepSpec
 from ..scenario.toml_writer import dump_scenario
 from ..scenario.variables import typed_value
+from ..state_files import SweepSettings, read_state
 from .tuning_store import system_digest
 
 __all__ = ["sweep_points", "SweepTask", "PointResult", "SweepReport", "run_sweep",
@@ -241,8 +244,12 @@ def _header(names: Sequence[str], columns: Sequence[str]) -> list[str]:
 
 def read_points(path: Path) -> tuple[list[str], list[list[str]]]:
     """``(header, rows)`` of a ``points.csv``; a last line cut short (the process killed
-    while writing it) is left out."""
-    text = Path(path).read_text(encoding="utf-8")
+    while writing it) is left out. A regular file under its cap
+    (:func:`cam_cosim.safe_io.input_file`), else a :class:`StateFileError`."""
+    checked, problem = input_file(path, "state")
+    if problem is not None:
+        raise StateFileError([Problem(str(path), "<file>", problem)])
+    text = read_capped(checked, "state").decode("utf-8", "replace")
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     rows = list(csv.reader(text.splitlines()))
@@ -252,13 +259,12 @@ def read_points(path: Path) -> tuple[list[str], list[list[str]]]:
 
 
 def _read_settings(out_dir: Path) -> dict | None:
+    """The folder's ``sweep.json`` through its schema
+    (:class:`cam_cosim.state_files.SweepSettings`); None when there is none."""
     path = out_dir / SETTINGS_FILE
-    if not path.exists():
+    if not os.path.lexists(path):
         return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        raise UsageError.single("--out", f"{path} is not a readable sweep file") from None
+    return read_state(path, SweepSettings).model_dump(exclude_unset=True)
 
 
 def read_sweep_settings(out_dir: Path) -> dict:
@@ -749,6 +755,9 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     fp = _fingerprint(source, variants, names, labels, values, spec.rank_by)
     task = SweepTask(variants, names)
     header = _header(names, task.columns)
+    folder = ResultsFolder(out_dir, "sweep", key="--resume" if resume else "--out",
+                           inputs=command_inputs(scenario.system))
+    folder.check()   # before anything is read from it or built
     saved = _read_settings(out_dir) if out_dir.is_dir() else None
     done_rows: list[list[str]] = []
     if saved is not None:
@@ -782,9 +791,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
     done = len(done_rows)
     held = contextlib.ExitStack()
     try:
-        if saved is None:
-            prepare_out_dir(out_dir)
-        held.enter_context(folder_lock(out_dir))   # one sweep at a time in a folder
+        held.enter_context(folder.held())   # one sweep at a time in a folder
         if saved is None:
             write_file(out_dir / SETTINGS_FILE, json.dumps(fp, indent=2))
         # What was swept, in the folder (the report reads nothing outside it).

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import textwrap
 import time
 from dataclasses import dataclass, field, replace
@@ -39,21 +40,23 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..engine.evaluators import Evaluator, make_evaluator
-from ..errors import Interrupted, Problem, UsageError
+from ..errors import Interrupted, Problem, StateFileError, UsageError
 from ..output.plots import new_figure, save_figure
 from ..output.progress import progress_bar
 from ..output.report import RESOLVED_FILE, tune_report
-from ..output.results import prepare_out_dir, run_stamp
-from ..safe_io import folder_lock, make_folder, write_file
+from ..output.results import run_stamp
+from ..output.results_folder import ResultsFolder
+from ..safe_io import command_inputs, make_folder, write_file
 from ..scenario.paper import convergence_caption
 from ..scenario.resolve import ResolvedSystem, Scenario
 from ..scenario.schema import OPTIMIZERS
 from ..scenario.system import System, TuneSpec
 from ..scenario.toml_writer import dump_scenario, write_parameter_file
 from ..scenario.variables import typed_value
+from ..state_files import Checkpoint, RunResult, read_state
 from ..version import __version__
 from .objective import Condition, Evaluation, TuningObjective
-from .optimize import minimize, normal_cloud
+from .optimize import OptimizerError, minimize, normal_cloud
 from .statistics import compare_runs
 from .sweeps import sweep_points
 from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
@@ -234,6 +237,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     _check_arguments(algorithms, population, iterations, runs, seed, workers)
     spec = tuning_spec(scenario, population, iterations, runs, seed)
     out_dir = Path(out_dir)
+    folder = ResultsFolder(out_dir, "tune", inputs=command_inputs(scenario.system))
+    folder.check()   # before anything is read from it or built
     settings = {"scenario": str(scenario.system.source), "algorithms": algorithms,
                 "population": spec.population, "iterations": spec.iterations,
                 "runs": spec.runs, "seed": spec.seed,
@@ -256,8 +261,7 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     evaluator = make_evaluator(objective, workers, scheduler)   # connects: may refuse
     held = contextlib.ExitStack()
     try:
-        prepare_out_dir(out_dir)
-        held.enter_context(folder_lock(out_dir))   # one tuning at a time in a folder
+        held.enter_context(folder.held())   # one tuning at a time in a folder
         claim_out_dir(out_dir, fingerprint(resolved, spec, conditions))
         write_settings(out_dir, settings)
         # What was tuned, in the folder (the report reads nothing outside it).
@@ -326,13 +330,14 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
              horizon) -> RunOutcome:
     run_dir = make_folder(make_folder(out_dir / algorithm) / f"run_{run:02d}")
     done_file, ckpt_file = run_dir / "result.json", run_dir / "checkpoint.json"
-    if done_file.exists():
-        outcome = RunOutcome(**json.loads(done_file.read_text()))
+    if os.path.lexists(done_file):
+        outcome = RunOutcome(**read_state(done_file, RunResult).model_dump())
         if bar is not None:
             bar.update(spec.iterations)
         return outcome
     seed = spec.seed + run
-    saved = json.loads(ckpt_file.read_text()) if ckpt_file.exists() else None
+    saved = read_state(ckpt_file, Checkpoint).model_dump() \
+        if os.path.lexists(ckpt_file) else None
     state = None if saved is None else saved["optimizer"]
     # The run's counters continue from the checkpoint, so that a resumed run reports what an
     # uninterrupted one would.
@@ -384,11 +389,17 @@ def _one_run(algorithm, run, spec, evaluator_impl, log, out_dir, budget, bar, cu
     # The evaluator above does the evaluating; minimize's objective is not called.
     # abc_cycles: ABC for T full cycles, uncapped (the paper's Table 1), not on the budget.
     optimizer = "abc" if algorithm == "abc_cycles" else algorithm
-    result = minimize(None, spec.search_bounds(), population=spec.population,
-                      iterations=spec.iterations, seed=seed, evaluator=evaluator,
-                      algorithm=optimizer,
-                      max_evaluations=None if algorithm == "abc_cycles" else budget,
-                      callback=callback, state=state, cutoffs=True)
+    try:
+        result = minimize(None, spec.search_bounds(), population=spec.population,
+                          iterations=spec.iterations, seed=seed, evaluator=evaluator,
+                          algorithm=optimizer,
+                          max_evaluations=None if algorithm == "abc_cycles" else budget,
+                          callback=callback, state=state, cutoffs=True)
+    except OptimizerError as exc:
+        if state is None:
+            raise
+        # The optimizer checks its own state's layout when it resumes from it.
+        raise StateFileError([Problem(str(ckpt_file), "optimizer", str(exc))]) from None
     outcome = RunOutcome(
         algorithm=algorithm, run=run, seed=seed,
         x=[float(v) for v in spec.to_values(result.x)],

@@ -30,8 +30,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from ..errors import Problem, ScenarioError, UsageError
-from ..safe_io import open_log, write_failure, write_file
+from ..errors import Problem, ScenarioError, StateFileError, UsageError
+from ..safe_io import input_file, open_log, read_capped, write_failure, write_file
+from ..state_files import Fingerprint, TuneSettings, check_row, read_state
 from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import TuneSpec
 from .objective import Condition, Evaluation
@@ -44,13 +45,24 @@ SETTINGS_FILE = "tune.json"
 
 
 def _read_log(path: Path) -> bytes:
-    """The log's bytes, read without following a link (``O_NOFOLLOW``)."""
+    """The log's bytes: a regular file, not a link (a FIFO or ``/dev/zero`` planted there
+    is refused, never read), at most its cap.
+
+    Raises
+    ------
+    StateFileError
+        Naming the file.
+    """
+    if path.is_symlink():
+        raise StateFileError([Problem(str(path), "<file>", "is a link; expected the "
+                                                           "tuning's own log file")])
+    checked, problem = input_file(path, "state")
+    if problem is not None:
+        raise StateFileError([Problem(str(path), "<file>", problem)])
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        return read_capped(checked, "state")
     except OSError as exc:
         raise write_failure(path, exc) from None
-    with os.fdopen(fd, "rb") as fh:
-        return fh.read()
 
 
 class EvaluationLog:
@@ -83,7 +95,8 @@ class EvaluationLog:
         self.cache: dict[tuple, Evaluation] = {}
         header = ["algorithm", "run", "iteration", *self.names, "objective", "status",
                   "wall_time_s", "simulated_s"]
-        if self.path.exists() and self.path.stat().st_size > 0:
+        if os.path.lexists(self.path) and (self.path.is_symlink() or not self.path.is_file()
+                                           or self.path.stat().st_size > 0):
             raw = _read_log(self.path)
             if not raw.endswith(b"\n"):
                 # The last line was cut short: keep the whole lines only (rewritten whole,
@@ -97,11 +110,15 @@ class EvaluationLog:
                     raise ScenarioError([Problem(str(self.path), "header",
                                                  f"expected columns {header}, found {found}")])
                 n = len(self.names)
-                for row in reader:
-                    x = tuple(float(v) for v in row[3:3 + n])
-                    self._remember((row[0], int(row[1]), x),
-                                   Evaluation(float(row[3 + n]), row[4 + n], float(row[5 + n]),
-                                              float(row[6 + n])))
+                try:
+                    for line, row in enumerate(reader, start=2):
+                        r = check_row(self.path, line, row, n)
+                        self._remember((r.algorithm, r.run, tuple(r.x)),
+                                       Evaluation(r.objective, r.status, r.wall_time_s,
+                                                  r.simulated_s))
+                except csv.Error as exc:
+                    raise StateFileError([Problem(str(self.path), f"line {reader.line_num}",
+                                                  f"not CSV ({exc})")]) from None
         else:
             head = io.StringIO(newline="")
             csv.writer(head).writerow(header)
@@ -195,8 +212,8 @@ def claim_out_dir(out_dir: Path, fp: dict) -> None:
         If the folder holds a tuning with other settings or of another system.
     """
     path = out_dir / "fingerprint.json"
-    if path.exists():
-        saved = json.loads(path.read_text())
+    if os.path.lexists(path):
+        saved = read_state(path, Fingerprint).model_dump()
         if saved != fp:
             diff = [k for k in fp["settings"]
                     if saved.get("settings", {}).get(k) != fp["settings"][k]]
@@ -215,13 +232,14 @@ def read_settings(out_dir: Path) -> dict:
     ------
     UsageError
         If the folder holds no tuning.
+    StateFileError
+        If its settings file is not of the schema (:class:`cam_cosim.state_files.TuneSettings`).
     """
     path = Path(out_dir) / SETTINGS_FILE
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        raise UsageError.single("--resume", f"{out_dir} is not a tuning folder (no readable "
-                                            f"{SETTINGS_FILE})") from None
+    if not os.path.lexists(path):
+        raise UsageError.single("--resume", f"{out_dir} is not a tuning folder (no "
+                                            f"{SETTINGS_FILE})")
+    return read_state(path, TuneSettings).model_dump(exclude_unset=True)
 
 
 def write_settings(out_dir: Path, settings: Mapping) -> None:

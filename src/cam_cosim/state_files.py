@@ -1,0 +1,345 @@
+"""The state files a command reads back, each validated against one declared schema.
+
+A results folder is data from outside: anyone may have edited it, cut it short, or put a
+FIFO or a link to ``/dev/zero`` where a file was. Every state file the product reads back
+goes through :func:`read_state` (JSON documents) or :func:`check_row` (a CSV log's rows):
+
+* the file is a regular file under its cap, read at most to the cap
+  (:func:`cam_cosim.safe_io.input_file`, :func:`~cam_cosim.safe_io.read_capped`): a FIFO
+  does not hang, ``/dev/zero`` does not exhaust memory;
+* it is UTF-8 JSON nested at most :data:`MAX_DEPTH` deep, with no integer of more than
+  :data:`MAX_DIGITS` digits (checked before Python's parser recurses or converts);
+* it matches its schema, a pydantic model per file (:data:`SCHEMAS`): every field of the
+  right type (no strings for counters), counts ``>= 0``, no key the product does not
+  write (``extra="forbid"``) where the file is the product's alone.
+
+A file that fails any of these is one :class:`~cam_cosim.errors.StateFileError` (exit 2)
+naming the file, each field and what was expected; nothing is changed by reading.
+
+The schemas, by file name:
+
+* ``.cam-cosim-folder.json``: the marker of a results folder
+  (:mod:`cam_cosim.output.results_folder`);
+* ``checkpoint.json``, ``result.json``, ``fingerprint.json``, ``tune.json``: a tuning's
+  (:mod:`cam_cosim.tuning.tuning_store`); ``evaluations.csv``'s rows (:class:`EvaluationRow`);
+* ``sweep.json``: a sweep's settings;
+* ``metrics.json``: a run's metrics, as ``report`` reads them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import (BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr,
+                      ValidationError, field_validator)
+
+from .errors import Problem, StateFileError
+from .safe_io import input_file, read_capped
+
+__all__ = ["read_state", "check_document", "check_row", "SCHEMAS", "MAX_DEPTH",
+           "MAX_DIGITS", "EvaluationRow", "FolderMarker", "Checkpoint", "RunResult",
+           "Fingerprint", "TuneSettings", "SweepSettings", "MetricsDocument"]
+
+#: How deep a state file's JSON may nest (the deepest the product writes is 6).
+MAX_DEPTH = 64
+#: The most digits of an integer in a state file (the longest the product writes is a
+#: 128-bit random state, 39 digits).
+MAX_DIGITS = 100
+
+Count = Field(ge=0, le=2**53)
+_Strict = ConfigDict(extra="forbid", strict=True)
+_Open = ConfigDict(extra="allow", strict=True)
+
+
+def _number(value):
+    """A JSON number (int or float, not bool); ``None`` stands for +inf in the optimizer's
+    lists, so it is allowed where documented."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError("expected a number")
+    return float(value)
+
+
+class FolderMarker(BaseModel):
+    """``.cam-cosim-folder.json``: which command wrote the folder, and the files it wrote."""
+
+    model_config = _Open
+    kind: Literal["run", "sweep", "tune", "export"]
+    files: list[StrictStr] = Field(max_length=1_000_000)
+    cam_cosim_version: StrictStr = ""
+
+
+class Checkpoint(BaseModel):
+    """``<alg>/run_<k>/checkpoint.json``: the optimizer state after an iteration, and the
+    run's counters. The optimizer state's own layout is checked by
+    :meth:`cam_cosim.tuning.optimize.minimize` when it resumes from it."""
+
+    model_config = _Strict
+    optimizer: dict[StrictStr, Any]
+    n_penalised: StrictInt = Count
+    simulated_s: float = Field(ge=0)
+    n_evaluated: StrictInt = Count
+    wall_time_s: float = Field(ge=0)
+
+    @field_validator("optimizer")
+    @classmethod
+    def _history(cls, value):
+        if not isinstance(value.get("history"), list):
+            raise ValueError("expected the optimizer state with a 'history' list")
+        return value
+
+    @field_validator("simulated_s", "wall_time_s", mode="before")
+    @classmethod
+    def _finite(cls, value):
+        value = _number(value)
+        if not math.isfinite(value):
+            raise ValueError("expected a finite number")
+        return value
+
+
+class HistoryEntry(BaseModel):
+    """One iteration of a finished run's history."""
+
+    model_config = _Strict
+    iteration: StrictInt = Count
+    n_evaluations: StrictInt = Count
+    best: float | None
+    mean: float | None
+    n_stopped: StrictInt = Count
+    food_source: list[float] = Field(max_length=10_000)
+
+
+class RunResult(BaseModel):
+    """``<alg>/run_<k>/result.json``: a finished optimizer run
+    (:class:`cam_cosim.tuning.tuning.RunOutcome`)."""
+
+    model_config = _Strict
+    algorithm: StrictStr
+    run: StrictInt = Count
+    seed: StrictInt
+    x: list[float] = Field(max_length=10_000)
+    fun: float
+    history: list[HistoryEntry] = Field(max_length=1_000_000)
+    n_evaluations: StrictInt = Count
+    n_penalised: StrictInt = Count
+    wall_time: float = Field(ge=0)
+    n_stopped: StrictInt = Count
+    simulated_fraction: float
+
+
+class Fingerprint(BaseModel):
+    """``fingerprint.json``: what a tuning's evaluations depend on."""
+
+    model_config = _Strict
+    settings: dict[StrictStr, Any]
+    system_sha256: StrictStr = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class TuneSettings(BaseModel):
+    """``tune.json``: the settings a tuning was started with."""
+
+    model_config = _Open
+    scenario: StrictStr
+    algorithms: list[StrictStr] = Field(min_length=1, max_length=100)
+    population: StrictInt = Field(ge=1, le=2**31)
+    iterations: StrictInt = Field(ge=0, le=2**31)
+    runs: StrictInt = Field(ge=1, le=2**31)
+    seed: StrictInt = Field(ge=-(2**63), le=2**64)
+    overrides: dict[StrictStr, Any] = Field(default_factory=dict)
+    finished_utc: StrictStr | None = None
+    cam_cosim_version: StrictStr | None = None
+
+
+class SweepSettings(BaseModel):
+    """``sweep.json``: what a sweep runs (its fingerprint)."""
+
+    model_config = _Open
+    scenario: StrictStr | None = None
+    points: StrictInt | None = Field(default=None, ge=0)
+    names: list[StrictStr] | None = None
+    variants: list[StrictStr] | None = None
+    rank_by: StrictStr | None = None
+
+
+class SignalMetrics(BaseModel):
+    """One error or torque signal's metrics: numbers, text or null (and lists)."""
+
+    model_config = ConfigDict(extra="allow")
+
+
+class VariantMetrics(BaseModel):
+    model_config = ConfigDict(extra="allow", strict=True)
+    errors: dict[StrictStr, dict[StrictStr, float | StrictStr | None | list]] = {}
+    torques: dict[StrictStr, dict[StrictStr, float | StrictStr | None]] = {}
+    unit: StrictStr | None = None
+
+
+class VariantEntry(BaseModel):
+    model_config = ConfigDict(extra="allow", strict=True)
+    label: StrictStr | None = None
+    complete: StrictBool = False
+    status: StrictStr | None = None
+    error: StrictStr | None = None
+    failed_at_s: float | None = None
+    wall_time_s: float | None = None
+    csv: StrictStr | None = None
+    csv_error: StrictStr | None = None
+    metrics: VariantMetrics | None = None
+
+
+class MetricsDocument(BaseModel):
+    """``metrics.json``: a run's metrics per variant, as ``report`` reads them."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    scenario: StrictStr | None = None
+    unit: StrictStr | None = None
+    interrupted: StrictBool = False
+    window_s: list[float] | None = None
+    variants: dict[StrictStr, VariantEntry]
+
+
+class EvaluationRow(BaseModel):
+    """One row of ``evaluations.csv`` (strings as the CSV holds them, converted)."""
+
+    model_config = ConfigDict(extra="forbid")
+    algorithm: StrictStr = Field(min_length=1, max_length=100)
+    run: int = Field(ge=0, le=2**31)
+    iteration: int = Field(ge=0, le=2**31)
+    x: list[float]
+    objective: float
+    status: StrictStr = Field(min_length=1, max_length=100)
+    wall_time_s: float
+    simulated_s: float
+
+
+#: The schema of each state file, by file name.
+SCHEMAS: dict[str, type[BaseModel]] = {
+    ".cam-cosim-folder.json": FolderMarker,
+    "checkpoint.json": Checkpoint,
+    "result.json": RunResult,
+    "fingerprint.json": Fingerprint,
+    "tune.json": TuneSettings,
+    "sweep.json": SweepSettings,
+    "metrics.json": MetricsDocument,
+}
+
+_LONG_INTEGER = re.compile(rb"\d{%d}" % (MAX_DIGITS + 1))
+
+
+def _problems(path: Path, error: ValidationError) -> list[Problem]:
+    out = []
+    for e in error.errors(include_url=False)[:20]:
+        field = ".".join(str(p) for p in e["loc"]) or "<document>"
+        got = repr(e.get("input"))
+        got = got if len(got) <= 60 else got[:57] + "..."
+        out.append(Problem(str(path), field, f"{e['msg'].lower()} (got {got})"))
+    return out
+
+
+def _depth(doc) -> int:
+    """How deep a parsed JSON document nests (walked without recursion)."""
+    deepest, todo = 0, [(doc, 1)]
+    while todo:
+        value, depth = todo.pop()
+        if isinstance(value, (dict, list)):
+            deepest = max(deepest, depth)
+            if depth > MAX_DEPTH:
+                break
+            todo.extend((v, depth + 1) for v in (value.values() if isinstance(value, dict)
+                                                 else value))
+    return deepest
+
+
+def _parse(path: Path, data: bytes):
+    if _LONG_INTEGER.search(data):
+        raise StateFileError([Problem(str(path), "<syntax>",
+                                      f"holds a number of more than {MAX_DIGITS} digits")])
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except RecursionError:
+        doc = None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise StateFileError([Problem(str(path), "<syntax>",
+                                      f"not JSON: {str(exc)[:200]}")]) from None
+    if doc is None and data.strip() != b"null" or _depth(doc) > MAX_DEPTH:
+        raise StateFileError([Problem(str(path), "<syntax>",
+                                      f"nested deeper than {MAX_DEPTH} levels")])
+    return doc
+
+
+def read_state(path: str | os.PathLike, schema: type[BaseModel] | None = None,
+               kind: str = "state") -> BaseModel:
+    """Read a state file and validate it against its schema.
+
+    Parameters
+    ----------
+    path : path-like
+    schema : pydantic model class, optional
+        Default the schema of the file's name (:data:`SCHEMAS`).
+    kind : str
+        The size cap (:data:`cam_cosim.safe_io.CAPS`).
+
+    Returns
+    -------
+    pydantic.BaseModel
+        The validated document (``.model_dump()`` gives it back as plain data).
+
+    Raises
+    ------
+    StateFileError
+        Not a regular file, over the cap, not JSON, too deep, or not of the schema: naming
+        the file, each field and what was expected.
+    """
+    path = Path(path)
+    schema = schema or SCHEMAS[path.name]
+    checked, problem = input_file(path, kind)
+    if problem is not None:
+        raise StateFileError([Problem(str(path), "<file>", problem)])
+    try:
+        data = read_capped(checked, kind)
+    except OSError as exc:
+        raise StateFileError([Problem(str(path), "<file>",
+                                      f"cannot read it ({exc.strerror or exc})")]) from None
+    return check_document(path, _parse(path, data), schema)
+
+
+def check_document(path: str | os.PathLike, doc, schema: type[BaseModel]) -> BaseModel:
+    """Validate an already parsed document (``doc``) of ``path`` against ``schema``.
+
+    Raises
+    ------
+    StateFileError
+        As :func:`read_state`.
+    """
+    try:
+        return schema.model_validate(doc)
+    except ValidationError as exc:
+        raise StateFileError(_problems(Path(path), exc)) from None
+
+
+def check_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> EvaluationRow:
+    """Validate one row of ``evaluations.csv`` (``n`` tuned parameters).
+
+    Raises
+    ------
+    StateFileError
+        Naming the file, the line and the column.
+    """
+    where = f"line {line}"
+    if len(row) != n + 7:
+        raise StateFileError([Problem(str(path), where,
+                                      f"expected {n + 7} columns, found {len(row)}")])
+    if any(len(v) > 400 for v in row):
+        raise StateFileError([Problem(str(path), where, "a value longer than 400 characters")])
+    try:
+        return EvaluationRow(algorithm=row[0], run=row[1], iteration=row[2], x=row[3:3 + n],
+                             objective=row[3 + n], status=row[4 + n], wall_time_s=row[5 + n],
+                             simulated_s=row[6 + n])
+    except ValidationError as exc:
+        problems = _problems(Path(path), exc)
+        raise StateFileError([Problem(p.file, f"{where}: {p.key}", p.message)
+                              for p in problems]) from None
