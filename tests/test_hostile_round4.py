@@ -290,3 +290,63 @@ def test_run_and_tune_into_a_folder_of_another_kind_touch_nothing(tmp_path, cli_
                       "--no-plots", "--no-progress", "--workers", "1")
     assert code == 2 and "inputs" in err, err
     assert _snapshot(run) == before
+
+
+# --------------------------------------------------------------------------- numbers, depth
+
+_400, _5000 = "1" * 400, "1" * 5000
+
+
+@pytest.mark.parametrize("setting, says", [
+    ("simulation.stop=1e308", "steps; at most 1e+12"),
+    ("simulation.step=5e-324", "steps; at most 1e+12"),
+    (f"simulation.stop={_400}", "an integer of 400 digits: more than fits 64 bits"),
+    (f"pid_hand:ctrl1.kp={_400}", "an integer of 400 digits: more than fits 64 bits"),
+    (f"ctrl1.kp={_5000}", "an integer of 5000 digits: more than fits 64 bits"),
+    (":ctrl1.kp=5", "an empty VARIANT prefix"),
+    (":simulation.stop=1", "an empty VARIANT prefix"),
+    ("ctrl1." + "x" * 500 + "=1", "a key of 506 characters; at most 400"),
+])
+def test_numbers_at_the_edge_and_empty_prefixes_in_set_are_refused(tmp_path, cli_cache, capsys,
+                                                                   setting, says):
+    scenario = short_case_b(tmp_path)
+    code, err = _main(capsys, "run", scenario, "--variant", "pid_hand", "--out",
+                      tmp_path / "out", "--set", setting, "--no-progress")
+    assert code == 2 and says in err, err
+    assert len(err) < 2000 and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("change, says", [
+    (("amplitude = 2.0", f"amplitude = {_400}"),
+     "instances.dist1.parameters.amplitude: an integer of about 400 digits"),
+    (("amplitude = 2.0", f"amplitude = {_5000}"), "an integer of more than 1000 digits"),
+    (("[record]", "[record]\ninterval = 1e308"), "record.interval: 1e+308 s is longer than the"),
+    (("[record]", "[record]\ninterval = 5e-324"), "record.interval: expected a positive whole"),
+    (("[simulation]", "[simulation]\nx" + ".a" * 100_000 + " = 1"),
+     "a dotted key of more than 32 parts"),
+    (("[simulation]", "[simulation]\nx" + ".a" * 40 + " = 1"),
+     "a dotted key of more than 32 parts"),
+    (("[simulation]", "[simulation]\nx = " + "[" * 40 + "]" * 40),
+     "nested deeper than 32 levels"),
+    (("[simulation]", "[simulation]\nx = " + "[" * 100_000 + "]" * 100_000),
+     "nested too deeply"),
+])
+def test_numbers_and_nesting_in_a_scenario_are_checked_before_use(tmp_path, cli_cache, capsys,
+                                                                  change, says):
+    scenario = short_case_b(tmp_path)
+    scenario.write_text(scenario.read_text().replace(*change, 1))
+    code, err = _main(capsys, "check", scenario)
+    assert code == 2 and says in err, err
+    assert len(err) < 4000
+
+
+def test_report_and_animate_on_a_resolved_scenario_nested_too_deep(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text('{"variants": {}}')
+    (run / "v.csv").write_text("time,arm.q1,arm.q2\n0.0,0.1,0.2\n")
+    (run / "scenario.resolved.toml").write_text("x" + ".a" * 100_000 + " = 1\n")
+    code, err = _main(capsys, "animate", run, "--out", tmp_path / "a.gif")
+    assert code == 2 and "a dotted key of more than 32 parts" in err, err
+    code, err = _main(capsys, "report", run)
+    assert code in (0, 2), err   # the page is built without the scenario, or refused

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -39,6 +38,7 @@ from .. import interrupts
 from ..errors import Interrupted, Problem, UsageError
 from ..safe_io import (atomic_path, folder_file, read_capped, writable_folder,
                        write_failure)
+from ..scenario.fields import parse_toml_text
 from ..scenario.system import file_name_problem
 from .progress import progress_bar
 from .report import RESOLVED_FILE
@@ -112,9 +112,13 @@ def _read_resolved(results_dir: Path) -> dict:
     if problem is not None:
         raise UsageError.single("RESULTS_DIR", problem)
     try:
-        return tomllib.loads(read_capped(checked, "resolved scenario").decode("utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        doc, problems = parse_toml_text(read_capped(checked, "resolved scenario")
+                                        .decode("utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
         raise UsageError.single("RESULTS_DIR", f"cannot read {path}: {exc}") from None
+    if problems:
+        raise UsageError([Problem(str(path), key, message) for key, message in problems])
+    return doc
 
 
 def _instance(doc: dict, fmu: str, chosen: str | None, option: str) -> tuple[str, dict] | None:

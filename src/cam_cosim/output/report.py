@@ -44,7 +44,6 @@ import json
 import math
 import os
 import re
-import tomllib
 import urllib.parse
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -53,6 +52,7 @@ from ..errors import Problem, UsageError
 from ..fmi.fmu_catalog import builtin_role
 from ..safe_io import folder_file, read_capped, write_file
 from ..scenario.paper import CITATION, Paper, PaperValue, convergence_caption, derivation_text
+from ..scenario.fields import parse_toml_text
 from ..scenario.parse import parse_scenario
 from ..scenario.system import UNITS, System
 from ..scenario.toml_writer import leading_comment
@@ -520,9 +520,11 @@ def _load_system(out_dir: Path, rel: str = RESOLVED_FILE) -> tuple[System | None
     path, problem = folder_file(out_dir, rel, "resolved scenario")
     if problem is not None:
         return None, ""
-    try:
-        doc = tomllib.loads(read_capped(path, "resolved scenario").decode("utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+    try:   # within bounds: depth, dotted keys, integers (fields.parse_toml_text)
+        doc, problems = parse_toml_text(read_capped(path, "resolved scenario").decode("utf-8"))
+    except (OSError, UnicodeDecodeError):
+        return None, ""
+    if problems:
         return None, ""
     for ref in _parameter_files(doc):
         if not isinstance(ref, str) or folder_file(out_dir, Path(rel).parent / ref,

@@ -23,7 +23,8 @@ from ..text import describe, did_you_mean
 from .schema import expected
 from .toml_writer import toml_key
 
-__all__ = ["Problems", "COMMAND_LINE", "NAME", "SIGNAL", "ABSENT", "SIZE_CAPS", "dotted",
+__all__ = ["document_problems", "finite_number", "parse_toml_text", "integer_text_problem", "MAX_NESTING", "MAX_INTEGER_DIGITS",
+           "Problems", "COMMAND_LINE", "NAME", "SIGNAL", "ABSENT", "SIZE_CAPS", "dotted",
            "parent_key", "written_by", "table_of", "is_number", "number_of", "integer_of", "string_of",
            "signal_of", "window_of", "array_of_tables", "parameter_value", "toml_position",
            "too_large", "read_toml"]
@@ -159,6 +160,16 @@ def is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def finite_number(value: Any) -> bool:
+    """A number that can be used as one: a finite float, or an int that fits 64 bits (a
+    larger int would overflow as a float or a C integer). Never raises."""
+    if not is_number(value):
+        return False
+    if isinstance(value, int):
+        return abs(value) <= _INT64
+    return math.isfinite(value)
+
+
 def number_of(p: Problems, tbl: dict, name: str, key: str, form: str,
               default: Any = ABSENT) -> Any:
     """A finite number as float; ``default`` if absent; None (and a problem) if bad."""
@@ -168,8 +179,9 @@ def number_of(p: Problems, tbl: dict, name: str, key: str, form: str,
     if not is_number(value):
         p.add(dotted(key, name), f"expected {form}, got {describe(value)}")
         return None
-    if not math.isfinite(value):
-        p.add(dotted(key, name), f"expected a finite number ({form}), got {value!r}")
+    if not finite_number(value):
+        got = _too_many_digits(value) if isinstance(value, int) else repr(value)
+        p.add(dotted(key, name), f"expected a finite number ({form}), got {got}")
         return None
     return float(value)
 
@@ -287,6 +299,66 @@ def too_large(p: Problems, doc: dict) -> bool:
     return over
 
 
+#: The deepest a scenario's tables and arrays may nest (dotted keys included: ``a.b.c = 1``
+#: is three levels); the deepest a scenario of the product needs is 5.
+MAX_NESTING = 32
+#: The most digits of an integer in a scenario or a ``--set`` value: what fits 64 bits.
+MAX_INTEGER_DIGITS = 19
+_INT64 = 2**63 - 1
+# Python reads integers of at most 4300 digits (sys.get_int_max_str_digits); longer ones
+# stop tomllib with a bare ValueError: found in the text to name the line.
+_VERY_LONG_DIGITS = re.compile(r"\d(?:_?\d){999,}")
+# A dotted key of more parts than a scenario may nest: found in the text, because tomllib
+# takes time quadratic in the parts of one key (100000 parts: minutes) before it returns.
+_LONG_DOTTED_KEY = re.compile(r"(?:(?:[A-Za-z0-9_-]+|\"[^\"\n]{0,200}\"|'[^'\n]{0,200}')"
+                              r"[ \t]*\.[ \t]*){%d}" % MAX_NESTING)
+
+
+def _too_many_digits(value: int) -> str:
+    digits = int(abs(value).bit_length() * 0.30103) + 1
+    return (f"an integer of about {digits} digits: more than fits 64 bits (at most "
+            f"{MAX_INTEGER_DIGITS} digits); write a large number as a float (1e20)")
+
+
+def integer_text_problem(text: str) -> str | None:
+    """Why an integer written as text (a ``--set`` value) is too long to convert, or None:
+    checked on its digits before ``int()`` is called."""
+    digits = sum(c.isdigit() for c in text)
+    if digits > MAX_INTEGER_DIGITS:
+        return (f"an integer of {digits} digits: more than fits 64 bits (at most "
+                f"{MAX_INTEGER_DIGITS} digits); write a large number as a float (1e20)")
+    return None
+
+
+def document_problems(doc: Any, prefix: str = "") -> list[tuple[str, str]]:
+    """What is out of bounds in a parsed TOML document, before anything recurses into it:
+    ``[(dotted key, message)]``.
+
+    Tables and arrays nested deeper than :data:`MAX_NESTING` (a dotted key of that many
+    parts too) and integers that do not fit 64 bits (they would overflow when converted
+    to a float or a C integer). The walk is iterative and stops descending at the limit.
+    """
+    problems: list[tuple[str, str]] = []
+    todo = [(doc, prefix, 0)]
+    while todo and len(problems) < 100:
+        value, key, depth = todo.pop()
+        if isinstance(value, (dict, list)):
+            if depth >= MAX_NESTING:
+                problems.append((key or "<document>",
+                                 f"nested deeper than {MAX_NESTING} levels (tables, arrays "
+                                 "or the parts of a dotted key); a scenario needs a few"))
+                continue
+            items = (value.items() if isinstance(value, dict) else
+                     ((f"[{i}]", v) for i, v in enumerate(value)))
+            for name, child in items:
+                sub = (f"{key}{name}" if name.startswith("[") else dotted(key, name)) \
+                    if key or not str(name).startswith("[") else name
+                todo.append((child, sub, depth + 1))
+        elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _INT64:
+            problems.append((key or "<document>", _too_many_digits(value)))
+    return problems
+
+
 def read_toml(p: Problems, path: Path, key: str, kind: str = "scenario") -> dict | None:
     """Parse a TOML file (a regular file under the cap of ``kind``, see
     :mod:`cam_cosim.safe_io`); problems are reported against ``p.file`` at ``key``."""
@@ -302,13 +374,39 @@ def read_toml(p: Problems, path: Path, key: str, kind: str = "scenario") -> dict
     except UnicodeDecodeError as exc:
         p.add("<syntax>", f"not UTF-8 text (byte {exc.start}); TOML files are UTF-8")
         return None
+    doc, problems = parse_toml_text(text)
+    for where, message in problems:
+        p.add(where, message)
+    return doc
+
+
+def parse_toml_text(text: str) -> tuple[dict | None, list[tuple[str, str]]]:
+    """Parse TOML text within bounds: ``(document, [])``, or ``(None, [(key, message)])``.
+
+    Before tomllib sees it: no dotted key of more than :data:`MAX_NESTING` parts (tomllib
+    takes time quadratic in them). While it parses: an integer of more than 4300 digits,
+    a nesting past Python's recursion limit, and syntax errors, each one message. After:
+    :func:`document_problems` (depth, 64-bit integers). Every TOML text the product reads
+    (a scenario, a parameters file, a results folder's resolved scenario) goes through here.
+    """
+    found = _LONG_DOTTED_KEY.search(text)
+    if found:
+        return None, [("<syntax>", f"line {text.count(chr(10), 0, found.start()) + 1}: a "
+                                   f"dotted key of more than {MAX_NESTING} parts (each part "
+                                   "nests a table); a scenario needs a few")]
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         message, where = toml_position(str(exc))
-        p.add("<syntax>", f"TOML syntax error at {where}: {message}")
-        return None
+        return None, [("<syntax>", f"TOML syntax error at {where}: {message}")]
     except RecursionError:
-        p.add("<syntax>", "arrays or inline tables are nested too deeply to read (more "
-                          "than Python's recursion limit); a scenario needs a few levels")
-        return None
+        return None, [("<syntax>", "arrays or inline tables are nested too deeply to read "
+                                   "(more than Python's recursion limit); a scenario needs a "
+                                   "few levels")]
+    except ValueError:   # an integer of more than 4300 digits
+        found = _VERY_LONG_DIGITS.search(text)
+        line = text.count("\n", 0, found.start()) + 1 if found else "?"
+        return None, [("<syntax>", f"line {line}: an integer of more than 1000 digits: more "
+                                   f"than fits 64 bits (at most {MAX_INTEGER_DIGITS} digits)")]
+    bad = document_problems(doc)
+    return (None, bad) if bad else (doc, [])

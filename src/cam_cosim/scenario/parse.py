@@ -29,7 +29,7 @@ from ..fmi.fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from ..safe_io import input_file
 from ..text import describe, did_you_mean
 from .fields import (COMMAND_LINE, NAME, SIGNAL, Problems, array_of_tables, dotted,
-                     integer_of, is_number, number_of, parameter_value, read_toml, signal_of,
+                     finite_number, integer_of, integer_text_problem, is_number, number_of, parameter_value, read_toml, signal_of,
                      string_of, table_of, too_large, window_of)
 from .inherit import flatten
 from .paper import Paper, parse_paper
@@ -698,12 +698,25 @@ def _paper(p: Problems, doc: dict, metrics: Metrics, variants: Mapping,
 # --------------------------------------------------------------------------- overrides
 
 
+class _BadValue(ValueError):
+    """A ``--set`` value that cannot be converted (its message says why)."""
+
+
 def _parse_value(text: str) -> Any:
-    """A command-line value: integer, float, boolean, else string (quotes stripped)."""
+    """A command-line value: integer, float, boolean, else string (quotes stripped).
+
+    Raises
+    ------
+    _BadValue
+        For an integer longer than 64 bits hold (checked on its digits, before ``int()``).
+    """
     text = text.strip()
     if text in ("true", "false"):
         return text == "true"
     if _INT_TEXT.match(text):
+        problem = integer_text_problem(text)
+        if problem is not None:
+            raise _BadValue(problem)
         return int(text)
     if _FLOAT_TEXT.match(text):
         return float(text)
@@ -719,19 +732,29 @@ def override_values(items: Iterable[str]) -> dict[str, Any]:
     for text in items:
         if isinstance(text, str) and "=" in text:
             lhs, rhs = text.split("=", 1)
-            out[lhs.strip()] = _parse_value(rhs)
+            try:
+                out[lhs.strip()] = _parse_value(rhs)
+            except _BadValue:
+                out[lhs.strip()] = rhs.strip()   # load_scenario reports it
     return out
 
 
 def _variant_and_target(lhs: str) -> tuple[str, str]:
     """The left-hand side of a ``--set``: ``"VARIANT:inst.param"`` as ``("VARIANT",
-    "inst.param")``, no prefix as ``("", lhs)`` (a colon after the first dot is the
-    target's)."""
+    "inst.param")``, no prefix as ``(None, lhs)`` (a colon after the first dot is the
+    target's); an empty prefix (``":inst.param"``) as ``("", "inst.param")``, which the
+    callers refuse."""
     lhs = lhs.strip()
     if ":" in lhs.split(".", 1)[0]:
         variant, _, target = lhs.partition(":")
         return variant.strip(), target.strip()
-    return "", lhs
+    return None, lhs
+
+
+_EMPTY_PREFIX = "an empty VARIANT prefix (':' with no variant name before it); drop the ':' " \
+                "to set every variant, or name one"
+#: The longest left-hand side of a ``--set`` (instance, variable and variant names).
+_MAX_SET_KEY = 400
 
 
 def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[str],
@@ -764,9 +787,18 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
             if not rhs.strip():
                 p.add("--set", f"missing value in {text!r}")
                 continue
-            value = _parse_value(rhs)
+            try:
+                value = _parse_value(rhs)
+            except _BadValue as exc:
+                p.add(f"--set {lhs}", str(exc))
+                continue
+        if len(lhs) > _MAX_SET_KEY:
+            p.add("--set", f"a key of {len(lhs)} characters; at most {_MAX_SET_KEY}")
+            continue
         variant, target = _variant_and_target(lhs)
-        variant = variant or None
+        if variant == "":
+            p.add("--set", f"{text!r}: {_EMPTY_PREFIX}")
+            continue
         match = SIGNAL.match(target)
         if not match:
             p.add("--set", f"expected {form}, got {text!r}")
@@ -782,7 +814,7 @@ def _overrides(overrides: Iterable[str] | Mapping[str, Any] | None, names: set[s
             p.add("--set", f"unknown instance '{inst}' in {text!r}{did_you_mean(inst, names)}; "
                            f"instances: {', '.join(sorted(names)) or '(none)'}")
             continue
-        if isinstance(value, (bool, str)) or (is_number(value) and math.isfinite(value)):
+        if isinstance(value, (bool, str)) or finite_number(value):
             result.append((None if variant == "base" else variant, inst, param, value))
         else:
             p.add("--set", f"expected a finite number, boolean or string for {target}, got "
@@ -816,7 +848,14 @@ def _simulation_overrides(p: Problems, doc: dict,
             value = rest.pop(lhs)
         else:
             rest.remove(item)
-            value = _parse_value(item.split("=", 1)[1])
+            try:
+                value = _parse_value(item.split("=", 1)[1])
+            except _BadValue as exc:
+                p.for_file(COMMAND_LINE).add(f"--set {bare}", str(exc))
+                continue
+        if variant == "":
+            p.for_file(COMMAND_LINE).add("--set", f"{item!r}: {_EMPTY_PREFIX}")
+            continue
         if variant:
             text = item if isinstance(item, str) else f"{lhs}={item!r}"
             p.for_file(COMMAND_LINE).add(

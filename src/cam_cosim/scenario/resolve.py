@@ -73,10 +73,10 @@ from ..fmi.fmu_build import ensure_built, locate_fmu
 from ..fmi.fmu_files import model_description, optional_inputs, substep_limits
 from ..safe_io import input_file
 from ..text import clip, did_you_mean, printable
-from .fields import COMMAND_LINE, is_number, written_by
+from .fields import COMMAND_LINE, finite_number, is_number, written_by
 from .links import Link, delayed_links
 from .schema import ALGORITHMS
-from .system import Instance, Origin, System, file_name_problem, whole_steps
+from .system import MAX_STEPS, Instance, Origin, System, file_name_problem, whole_steps
 from .toml_writer import toml_key
 from .variables import (Variable, VariableIndex, select_variables, split_name, substep_problem,
                         value_problem, variables_from_model_description)
@@ -326,6 +326,13 @@ def _check_simulation(r: _Resolution) -> None:
         ok = False
     if ok:
         horizon = sim.stop - sim.start
+        ratio = horizon / sim.step
+        if not (math.isfinite(horizon) and ratio <= MAX_STEPS):
+            r.err("simulation.step", f"(stop - start) / step = {horizon!r} s / {sim.step!r} s "
+                  f"is {ratio:.3g} steps; at most {MAX_STEPS:.0e} (the step count is an "
+                  "integer): choose a longer step or a shorter run")
+            ok = False
+    if ok:
         r.n_steps = whole_steps(horizon, sim.step)
         if r.n_steps is None:
             r.err("simulation.step", f"step {sim.step!r} s does not divide stop - start = "
@@ -582,7 +589,11 @@ def _check_record(r: _Resolution) -> None:
     if interval is None:
         r.every = 1
     else:
-        every = whole_steps(interval, sim.step) if is_number(interval) else None
+        if finite_number(interval) and interval > 0 and interval / sim.step > r.n_steps:
+            r.err("record.interval", f"{interval!r} s is longer than the run "
+                  f"({r.n_steps * sim.step!r} s); expected at most the run's length")
+            return
+        every = whole_steps(interval, sim.step) if finite_number(interval) else None
         if every is None:
             r.err("record.interval", f"expected a positive whole multiple of the step "
                   f"{sim.step!r} s, got {interval!r} s")

@@ -32,7 +32,7 @@ from .paper import Paper, paper_for_variant
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
-    "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
+    "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "MAX_STEPS", "whole_steps",
     "file_name_problem", "DEFAULT_PENALTY",
 ]
 
@@ -44,6 +44,11 @@ DEFAULT_PENALTY = 1.0e6
 STEP_TOLERANCE = 1e-9
 
 _FILE_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+#: The most steps a run may have: the step count, the recorded rows and the times derived
+#: from them stay exact integers (far beyond any run that could finish).
+MAX_STEPS = 10**12
 
 
 def whole_steps(span: float, step: float) -> int | None:
@@ -65,6 +70,8 @@ def whole_steps(span: float, step: float) -> int | None:
     if not (step > 0 and span > 0 and math.isfinite(span) and math.isfinite(step)):
         return None
     ratio = span / step
+    if not math.isfinite(ratio) or ratio > 2 * MAX_STEPS:   # round(inf) would raise
+        return None
     n = round(ratio)
     if n < 1 or abs(ratio - n) > STEP_TOLERANCE * n:
         return None
