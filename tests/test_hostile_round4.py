@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -350,3 +351,89 @@ def test_report_and_animate_on_a_resolved_scenario_nested_too_deep(tmp_path, cap
     assert code == 2 and "a dotted key of more than 32 parts" in err, err
     code, err = _main(capsys, "report", run)
     assert code in (0, 2), err   # the page is built without the scenario, or refused
+
+
+# --------------------------------------------------------------------------- state files
+
+_DEEP = "[" * 100_000 + "]" * 100_000
+
+
+def _counters_as_strings(path: Path) -> None:
+    doc = json.loads(path.read_text())
+    doc["n_penalised"] = str(doc["n_penalised"])
+    path.write_text(json.dumps(doc))
+
+
+def _cut(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _fifo(path: Path) -> None:
+    path.unlink()
+    os.mkfifo(path)
+
+
+def _dev_zero(path: Path) -> None:
+    path.unlink()
+    path.symlink_to("/dev/zero")
+
+
+_STATE_CASES = [
+    # (file, damage, what the message says)
+    ("issa/run_00/checkpoint.json", _cut, "not JSON"),
+    ("issa/run_00/checkpoint.json", "{}", "optimizer: field required"),
+    ("issa/run_00/checkpoint.json", "[1, 2]", "valid dictionary"),
+    ("issa/run_00/checkpoint.json", _DEEP, "nested deeper than 64"),
+    ("issa/run_00/checkpoint.json", _counters_as_strings, "n_penalised: input should be a "
+                                                          "valid integer"),
+    ("issa/run_00/checkpoint.json", lambda p: p.write_text(p.read_text().replace(
+        '"cam_cosim.tuning.optimize/2"', '"cam_cosim.tuning.optimize/1"')),
+     "optimizer.format: expected 'cam_cosim.tuning.optimize/2'"),
+    ("issa/run_00/checkpoint.json", '{"optimizer": {"history": []}, "n_penalised": 0, '
+     '"simulated_s": 0, "n_evaluated": 0, "wall_time_s": 0}', "optimizer.format: field "
+                                                              "required"),
+    ("issa/run_00/result.json", "", "not JSON"),
+    ("issa/run_00/result.json", _cut, "not JSON"),
+    ("issa/run_00/result.json", lambda p: p.write_text(p.read_text()[:-1] + ', "extra": 1}'),
+     "extra: extra inputs are not permitted"),
+    ("issa/run_00/result.json", lambda p: p.write_text(json.dumps(
+        {**json.loads(p.read_text()), "x": "a string"})), "x: input should be a valid list"),
+    ("evaluations.csv", lambda p: p.write_text(p.read_text() + p.read_text().splitlines()[-1]
+                                               .replace("issa,0,", "issa,word,", 1) + "\n"),
+     "line 8: run: input should be a valid integer"),
+    ("evaluations.csv", lambda p: p.write_text(p.read_text() + "issa,0\n"),
+     "line 8: expected 15 columns, found 2"),
+    ("evaluations.csv", lambda p: p.write_bytes(p.read_bytes() + b"\x00\xff\xfe\x00\n"),
+     "evaluations.csv"),
+    ("fingerprint.json", "not json", "not JSON"),
+    ("fingerprint.json", "[]", "valid dictionary"),
+    ("tune.json", "not json", "not JSON"),
+    ("tune.json", "[]", "valid dictionary"),
+    ("tune.json", '{"a": ' + "1" * 5000 + "}", "more than 100 digits"),
+]
+_STATE_CASES += [(name, damage, "expected a regular|is a link") for name in (
+    "issa/run_00/checkpoint.json", "issa/run_00/result.json", "evaluations.csv",
+    "fingerprint.json", "tune.json") for damage in (_fifo, _dev_zero)]
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("name, damage, says", _STATE_CASES)
+def test_tune_resume_validates_every_state_file_and_changes_nothing(tmp_path, cli_cache,
+                                                                    capsys, tuned, name,
+                                                                    damage, says):
+    folder = tmp_path / "t"
+    shutil.copytree(tuned[0], folder, symlinks=True)
+    if "checkpoint" in name:   # as an interrupted run leaves it: no result yet
+        (folder / "issa/run_00/result.json").unlink()
+    target = folder / name
+    if callable(damage):
+        damage(target)
+    else:
+        target.write_text(damage)
+    before = {str(p): (p.lstat().st_mtime_ns, p.lstat().st_size) for p in folder.rglob("*")}
+    code, err = _main(capsys, "tune", "--resume", folder, "--workers", "1", "--no-progress")
+    assert code == 2, err
+    assert name.rsplit("/", 1)[-1] in err and re.search(says, err), err
+    assert len(err) < 4000
+    after = {str(p): (p.lstat().st_mtime_ns, p.lstat().st_size) for p in folder.rglob("*")}
+    assert after == before

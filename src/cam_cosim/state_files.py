@@ -73,24 +73,55 @@ class FolderMarker(BaseModel):
     cam_cosim_version: StrictStr = ""
 
 
-class Checkpoint(BaseModel):
-    """``<alg>/run_<k>/checkpoint.json``: the optimizer state after an iteration, and the
-    run's counters. The optimizer state's own layout is checked by
-    :meth:`cam_cosim.tuning.optimize.minimize` when it resumes from it."""
+class OptimizerIteration(BaseModel):
+    """One iteration in the optimizer's state."""
 
     model_config = _Strict
-    optimizer: dict[StrictStr, Any]
+    iteration: StrictInt = Count
+    n_evaluations: StrictInt = Count
+    best: float | None
+    mean: float | None
+    n_stopped: StrictInt = Count
+    best_x: list[float] = Field(max_length=10_000)
+
+
+class OptimizerState(BaseModel):
+    """The optimizer's state (:meth:`cam_cosim.tuning.optimize.minimize`'s ``callback``);
+    ``None`` stands for +inf in ``fitness`` and ``best_f``. Whether its shapes and settings
+    agree with the run resuming it, :meth:`minimize` checks."""
+
+    model_config = _Strict
+    format: StrictStr = Field(max_length=100)
+    algorithm: StrictStr = Field(max_length=100)
+    bounds: list[list[float]] = Field(max_length=10_000)
+    population: StrictInt = Field(ge=1, le=2**31)
+    iterations: StrictInt = Field(ge=0, le=2**31)
+    max_evaluations: StrictInt | None = Field(ge=0)
+    options: dict[StrictStr, Any]
+    iteration: StrictInt = Count
+    n_evaluations: StrictInt = Count
+    n_nonfinite: StrictInt = Count
+    n_stopped: StrictInt = Count
+    bounded: list[StrictBool] = Field(max_length=1_000_000)
+    positions: list[list[float]] = Field(max_length=1_000_000)
+    fitness: list[float | None] = Field(max_length=1_000_000)
+    best_x: list[float] = Field(max_length=10_000)
+    best_f: float | None
+    history: list[OptimizerIteration] = Field(max_length=1_000_000)
+    extra: dict[StrictStr, Any]
+    rng: dict[StrictStr, Any]
+
+
+class Checkpoint(BaseModel):
+    """``<alg>/run_<k>/checkpoint.json``: the optimizer state after an iteration, and the
+    run's counters."""
+
+    model_config = _Strict
+    optimizer: OptimizerState
     n_penalised: StrictInt = Count
     simulated_s: float = Field(ge=0)
     n_evaluated: StrictInt = Count
     wall_time_s: float = Field(ge=0)
-
-    @field_validator("optimizer")
-    @classmethod
-    def _history(cls, value):
-        if not isinstance(value.get("history"), list):
-            raise ValueError("expected the optimizer state with a 'history' list")
-        return value
 
     @field_validator("simulated_s", "wall_time_s", mode="before")
     @classmethod

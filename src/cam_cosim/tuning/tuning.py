@@ -60,7 +60,7 @@ from .optimize import OptimizerError, minimize, normal_cloud
 from .statistics import compare_runs
 from .sweeps import sweep_points
 from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
-                           claim_out_dir, fingerprint, read_settings, write_settings)
+                           check_tuning_folder, claim_out_dir, fingerprint, read_settings, write_settings)
 
 __all__ = ["RunOutcome", "TuneReport", "tune", "tuning_spec", "cloud_model_figure"]
 
@@ -239,6 +239,8 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     out_dir = Path(out_dir)
     folder = ResultsFolder(out_dir, "tune", inputs=command_inputs(scenario.system))
     folder.check()   # before anything is read from it or built
+    if out_dir.is_dir():
+        check_tuning_folder(out_dir)   # every state file, before anything is written
     settings = {"scenario": str(scenario.system.source), "algorithms": algorithms,
                 "population": spec.population, "iterations": spec.iterations,
                 "runs": spec.runs, "seed": spec.seed,

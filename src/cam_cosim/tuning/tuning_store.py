@@ -32,12 +32,14 @@ from typing import Mapping, Sequence
 
 from ..errors import Problem, ScenarioError, StateFileError, UsageError
 from ..safe_io import input_file, open_log, read_capped, write_failure, write_file
-from ..state_files import Fingerprint, TuneSettings, check_row, read_state
+from ..state_files import (Checkpoint, Fingerprint, RunResult, TuneSettings, check_row,
+                           read_state)
 from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import TuneSpec
 from .objective import Condition, Evaluation
+from .optimize import STATE_FORMAT
 
-__all__ = ["EvaluationLog", "fingerprint", "system_digest", "claim_out_dir",
+__all__ = ["EvaluationLog", "read_evaluations", "check_tuning_folder", "fingerprint", "system_digest", "claim_out_dir",
            "SETTINGS_FILE", "check_resume_settings", "read_settings", "write_settings"]
 
 #: The settings file of a tuning folder.
@@ -63,6 +65,83 @@ def _read_log(path: Path) -> bytes:
         return read_capped(checked, "state")
     except OSError as exc:
         raise write_failure(path, exc) from None
+
+
+_FIXED_COLUMNS = ("algorithm", "run", "iteration")
+_RESULT_COLUMNS = ("objective", "status", "wall_time_s", "simulated_s")
+
+
+def read_evaluations(path: Path, raw: bytes, header: Sequence[str] | None = None) -> list:
+    """The rows of an ``evaluations.csv`` (its whole lines ``raw``), each checked against
+    :class:`cam_cosim.state_files.EvaluationRow`.
+
+    Parameters
+    ----------
+    path : Path
+        For messages.
+    raw : bytes
+    header : sequence of str, optional
+        The columns expected; default any of the log's form (the parameters between the
+        fixed columns).
+
+    Raises
+    ------
+    ScenarioError
+        If the header is not the one expected.
+    StateFileError
+        For a row that is not of the schema, or text that is not CSV (naming the line).
+    """
+    rows = []
+    with io.StringIO(raw.decode("utf-8", "replace"), newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            found = next(reader, None)
+            ok = (found == list(header)) if header is not None else (
+                found is not None and len(found) >= 7
+                and tuple(found[:3]) == _FIXED_COLUMNS
+                and tuple(found[-4:]) == _RESULT_COLUMNS)
+            if not ok:
+                expected = list(header) if header is not None else \
+                    [*_FIXED_COLUMNS, "<parameters>", *_RESULT_COLUMNS]
+                raise ScenarioError([Problem(str(path), "header",
+                                             f"expected columns {expected}, found {found}")])
+            n = len(found) - 7
+            for line, row in enumerate(reader, start=2):
+                rows.append(check_row(path, line, row, n))
+        except csv.Error as exc:
+            raise StateFileError([Problem(str(path), f"line {reader.line_num}",
+                                          f"not CSV ({exc})")]) from None
+    return rows
+
+
+def check_tuning_folder(out_dir: Path) -> None:
+    """Read every state file of a tuning folder through its schema before anything of the
+    folder is written: ``tune.json``, ``fingerprint.json``, ``evaluations.csv``, each
+    run's ``result.json`` and ``checkpoint.json``.
+
+    Raises
+    ------
+    StateFileError
+        Naming the first file that is not what a tuning writes, its field and what was
+        expected; nothing is changed.
+    """
+    out_dir = Path(out_dir)
+    for name, schema in (("tune.json", TuneSettings), ("fingerprint.json", Fingerprint)):
+        if os.path.lexists(out_dir / name):
+            read_state(out_dir / name, schema)
+    log = out_dir / "evaluations.csv"
+    if os.path.lexists(log):
+        raw = _read_log(log)
+        read_evaluations(log, raw[:raw.rfind(b"\n") + 1])
+    for run_dir in sorted(out_dir.glob("*/run_*")):
+        for name, schema in (("result.json", RunResult), ("checkpoint.json", Checkpoint)):
+            if os.path.lexists(run_dir / name):
+                doc = read_state(run_dir / name, schema)
+                if name == "checkpoint.json" and doc.optimizer.format != STATE_FORMAT:
+                    raise StateFileError([Problem(
+                        str(run_dir / name), "optimizer.format",
+                        f"expected {STATE_FORMAT!r} (this cam-cosim's optimizer state), got "
+                        f"{doc.optimizer.format!r}")])
 
 
 class EvaluationLog:
@@ -103,22 +182,10 @@ class EvaluationLog:
                 # never through a link).
                 raw = raw[:raw.rfind(b"\n") + 1]
                 write_file(self.path, raw)
-            with io.StringIO(raw.decode("utf-8", "replace"), newline="") as fh:
-                reader = csv.reader(fh)
-                found = next(reader, None)
-                if found != header:
-                    raise ScenarioError([Problem(str(self.path), "header",
-                                                 f"expected columns {header}, found {found}")])
-                n = len(self.names)
-                try:
-                    for line, row in enumerate(reader, start=2):
-                        r = check_row(self.path, line, row, n)
-                        self._remember((r.algorithm, r.run, tuple(r.x)),
-                                       Evaluation(r.objective, r.status, r.wall_time_s,
-                                                  r.simulated_s))
-                except csv.Error as exc:
-                    raise StateFileError([Problem(str(self.path), f"line {reader.line_num}",
-                                                  f"not CSV ({exc})")]) from None
+            for r in read_evaluations(self.path, raw, header):
+                self._remember((r.algorithm, r.run, tuple(r.x)),
+                               Evaluation(r.objective, r.status, r.wall_time_s,
+                                          r.simulated_s))
         else:
             head = io.StringIO(newline="")
             csv.writer(head).writerow(header)
