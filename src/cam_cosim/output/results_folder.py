@@ -1,9 +1,9 @@
 """The owner of a results folder: creates, claims, locks, marks it and clears only its own.
 
-``run``, ``sweep`` and ``tune`` write into a folder; each goes through one
-:class:`ResultsFolder`, and ``export`` (which writes one file) through
-:func:`cam_cosim.safe_io.check_export_output`. The rule they keep: **a command writes only into what is its
-own, and never deletes or replaces a file it did not write.**
+``run``, ``sweep`` and ``tune`` write into a folder through one :class:`ResultsFolder`;
+``export`` writes one file, through :func:`cam_cosim.safe_io.check_export_output`. The rule
+they keep: **a command writes only into what is its own, and never deletes or replaces a
+file it did not write.**
 
 The marker
     A results folder holds ``.cam-cosim-folder.json`` (:data:`MARKER`): which command wrote
@@ -338,7 +338,10 @@ class ResultsFolder:
         while parent != Path("."):
             self._files.add(parent.as_posix())
             parent = parent.parent
-        self._write_marker()
+        try:
+            self._write_marker()
+        except SimulationError:
+            pass   # a full disk: the file itself was written; the last marker is retried
 
     @contextmanager
     def held(self, clear: bool = False) -> Iterator[Path]:

@@ -23,7 +23,8 @@ from ..text import describe, did_you_mean
 from .schema import expected
 from .toml_writer import toml_key
 
-__all__ = ["document_problems", "finite_number", "parse_toml_text", "integer_text_problem", "MAX_NESTING", "MAX_INTEGER_DIGITS",
+__all__ = ["document_problems", "finite_number", "parse_toml_text", "integer_text_problem",
+           "MAX_NESTING", "MAX_INTEGER_DIGITS",
            "Problems", "COMMAND_LINE", "NAME", "SIGNAL", "ABSENT", "SIZE_CAPS", "dotted",
            "parent_key", "written_by", "table_of", "is_number", "number_of", "integer_of", "string_of",
            "signal_of", "window_of", "array_of_tables", "parameter_value", "toml_position",

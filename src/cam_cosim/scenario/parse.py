@@ -29,7 +29,8 @@ from ..fmi.fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from ..safe_io import input_file
 from ..text import describe, did_you_mean
 from .fields import (COMMAND_LINE, NAME, SIGNAL, Problems, array_of_tables, dotted,
-                     finite_number, integer_of, integer_text_problem, is_number, number_of, parameter_value, read_toml, signal_of,
+                     finite_number, integer_of, integer_text_problem, is_number, number_of,
+                     parameter_value, read_toml, signal_of,
                      string_of, table_of, too_large, window_of)
 from .inherit import flatten
 from .paper import Paper, parse_paper

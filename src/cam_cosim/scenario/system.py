@@ -32,7 +32,8 @@ from .paper import Paper, paper_for_variant
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
-    "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "MAX_STEPS", "whole_steps",
+    "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "MAX_STEPS",
+    "whole_steps",
     "file_name_problem", "DEFAULT_PENALTY",
 ]
 

@@ -60,7 +60,8 @@ from .optimize import OptimizerError, minimize, normal_cloud
 from .statistics import compare_runs
 from .sweeps import sweep_points
 from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
-                           check_tuning_folder, claim_out_dir, fingerprint, read_settings, write_settings)
+                           check_tuning_folder, claim_out_dir, fingerprint, read_settings,
+                           write_settings)
 
 __all__ = ["RunOutcome", "TuneReport", "tune", "tuning_spec", "cloud_model_figure"]
 

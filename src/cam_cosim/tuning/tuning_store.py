@@ -39,7 +39,8 @@ from ..scenario.system import TuneSpec
 from .objective import Condition, Evaluation
 from .optimize import STATE_FORMAT
 
-__all__ = ["EvaluationLog", "read_evaluations", "check_tuning_folder", "fingerprint", "system_digest", "claim_out_dir",
+__all__ = ["EvaluationLog", "read_evaluations", "check_tuning_folder", "fingerprint",
+           "system_digest", "claim_out_dir",
            "SETTINGS_FILE", "check_resume_settings", "read_settings", "write_settings"]
 
 #: The settings file of a tuning folder.
