@@ -23,7 +23,8 @@ from cam_cosim.errors import FmuCallError
 from cam_cosim.scenario.variables import Variable
 
 __all__ = ["MockVar", "MockSlave", "Integrator", "Constant", "Gain", "NullSlave",
-           "mock_factory", "build_test_fmus", "TEST_FMU_SCRIPTS"]
+           "mock_factory", "build_test_fmus", "TEST_FMU_SCRIPTS", "short_case_b", "short_case_a",
+           "fmu_with_identifier"]
 
 
 @dataclass(frozen=True)
@@ -458,4 +459,43 @@ def short_case_b(tmp_path: Path, extra: str = "", stop: float = 0.2) -> Path:
         'parameters_file = "gains/', f'parameters_file = "{folder}/gains/')
     path = tmp_path / "s.toml"
     path.write_text(text + "\n" + extra)
+    return path
+
+
+def short_case_a(tmp_path: Path, stop: float = 0.2) -> Path:
+    """``scenarios/case_a.toml`` cut to ``stop`` seconds (its window too), its gains files
+    addressed where they are: ``tmp_path/a.toml``, a fast scenario to tune."""
+    repo = Path(__file__).resolve().parents[1]
+    text = (repo / "scenarios" / "case_a.toml").read_text()
+    text = text.replace("stop = 5.0", f"stop = {stop}").replace(
+        "window = [1.0, 5.0]", f"window = [0.0, {stop}]").replace(
+        'parameters_file = "gains/', f'parameters_file = "{repo}/scenarios/gains/')
+    path = tmp_path / "a.toml"
+    path.write_text(text)
+    return path
+
+
+_ONE_OUTPUT_MD = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{{0}}" variableNamingConvention="flat"
+  numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier=IDENTIFIER/>
+  <ModelVariables>
+    <ScalarVariable name="y" valueReference="0" causality="output" variability="continuous">
+      <Real/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def fmu_with_identifier(path: Path, identifier: str) -> Path:
+    """An FMU archive holding only a valid FMI 2.0 co-simulation model description (one
+    output) whose ``modelIdentifier`` is ``identifier`` (any text, XML-quoted), no binary."""
+    import zipfile
+    from xml.sax.saxutils import quoteattr
+
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml",
+                    _ONE_OUTPUT_MD.replace("IDENTIFIER", quoteattr(identifier)))
     return path

@@ -22,7 +22,7 @@ import pytest
 
 from cam_cosim import interrupts
 from cam_cosim.errors import Interrupted, UsageError
-from cosim_testkit import short_case_b
+from cosim_testkit import short_case_a, short_case_b
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -176,12 +176,7 @@ def test_an_interrupted_tuning_resumes_to_the_uninterrupted_result(tmp_path, cli
     import cam_cosim
     import cam_cosim.cli
 
-    text = (REPO / "scenarios" / "case_a.toml").read_text()
-    text = text.replace("stop = 5.0", "stop = 0.2").replace(
-        "window = [1.0, 5.0]", "window = [0.0, 0.2]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
-    path = tmp_path / "a.toml"
-    path.write_text(text)
+    path = short_case_a(tmp_path)
     budget = ["--population", "3", "--iterations", "1", "--runs", "1", "--no-progress"]
     part = tmp_path / "part"
     code, out, err, took = _interrupt(

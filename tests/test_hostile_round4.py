@@ -20,7 +20,7 @@ import pytest
 
 import cam_cosim.cli
 from cam_cosim.errors import FmuFileError
-from cosim_testkit import short_case_b
+from cosim_testkit import fmu_with_identifier, short_case_a, short_case_b
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,24 +35,8 @@ def _main(capsys, *args) -> tuple[int, str]:
 
 # --------------------------------------------------------------------------- names as paths
 
-_MD = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{{00000000-0000-0000-0000-000000000000}}"
-  variableNamingConvention="flat" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{identifier}"/>
-  <ModelVariables>
-    <ScalarVariable name="y" valueReference="0" causality="output" variability="continuous">
-      <Real/>
-    </ScalarVariable>
-  </ModelVariables>
-  <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure>
-</fmiModelDescription>
-"""
-
-
 def _fmu(path: Path, identifier: str) -> Path:
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("modelDescription.xml", _MD.format(identifier=identifier))
-    return path
+    return fmu_with_identifier(path, identifier)
 
 
 @pytest.fixture(scope="module")
@@ -237,15 +221,7 @@ def test_export_never_replaces_a_folder_an_input_or_a_file_it_did_not_write(tmp_
         check_export_output(mine, [tmp_path / "x.toml", mine])
 
 
-def _case_a(tmp_path: Path) -> Path:
-    """Case A cut to 0.2 s, its gains addressed where they are: a fast scenario to tune."""
-    text = (REPO / "scenarios" / "case_a.toml").read_text()
-    text = text.replace("stop = 5.0", "stop = 0.2").replace(
-        "window = [1.0, 5.0]", "window = [0.0, 0.2]").replace(
-        'parameters_file = "gains/', f'parameters_file = "{REPO}/scenarios/gains/')
-    path = tmp_path / "a.toml"
-    path.write_text(text)
-    return path
+_case_a = short_case_a
 
 
 _BUDGET = ["--population", "3", "--iterations", "1", "--runs", "1", "--no-progress",

@@ -11,8 +11,8 @@ so that the whole file stays within a minute.
 from __future__ import annotations
 
 import json
+import re
 import string
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import cam_cosim.cli
-from cosim_testkit import short_case_b
+from cosim_testkit import fmu_with_identifier, short_case_b
 
 _SETTINGS = dict(deadline=None, derandomize=True,
                  suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -189,20 +189,6 @@ def test_any_metrics_json_holds_the_invariant(tmp_path_factory, capsys, metrics)
 
 # --------------------------------------------------------------------------- names
 
-_MD = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{{0}}" variableNamingConvention="flat"
-  numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{identifier}"/>
-  <ModelVariables>
-    <ScalarVariable name="y" valueReference="0" causality="output" variability="continuous">
-      <Real/>
-    </ScalarVariable>
-  </ModelVariables>
-  <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure>
-</fmiModelDescription>
-"""
-
-
 @settings(max_examples=40, **_SETTINGS)
 @given(identifier=st.one_of(st.text(max_size=30), st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,20}",
                                                                 fullmatch=True),
@@ -210,14 +196,8 @@ _MD = """<?xml version="1.0" encoding="UTF-8"?>
                                              "..", "x" * 300])))
 def test_any_model_identifier_is_a_c_identifier_or_refused(tmp_path_factory, capsys,
                                                            identifier):
-    from xml.sax.saxutils import quoteattr
-
     root = tmp_path_factory.mktemp("names")
-    fmu = root / "m.fmu"
-    with zipfile.ZipFile(fmu, "w") as zf:
-        zf.writestr("modelDescription.xml",
-                    _MD.replace('"{identifier}"', quoteattr(identifier)))
+    fmu = fmu_with_identifier(root / "m.fmu", identifier)
     code = _holds(capsys, ["info", fmu], root)
-    import re
     if code == 0:
         assert re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,199}", identifier), identifier

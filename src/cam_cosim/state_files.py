@@ -73,8 +73,8 @@ class FolderMarker(BaseModel):
     cam_cosim_version: StrictStr = ""
 
 
-class OptimizerIteration(BaseModel):
-    """One iteration in the optimizer's state."""
+class _Iteration(BaseModel):
+    """What every record of an iteration holds (``None``: no finite value yet)."""
 
     model_config = _Strict
     iteration: StrictInt = Count
@@ -82,6 +82,11 @@ class OptimizerIteration(BaseModel):
     best: float | None
     mean: float | None
     n_stopped: StrictInt = Count
+
+
+class OptimizerIteration(_Iteration):
+    """One iteration in the optimizer's state: its best point in the search space."""
+
     best_x: list[float] = Field(max_length=10_000)
 
 
@@ -132,15 +137,9 @@ class Checkpoint(BaseModel):
         return value
 
 
-class HistoryEntry(BaseModel):
-    """One iteration of a finished run's history."""
+class HistoryEntry(_Iteration):
+    """One iteration of a finished run's history: its best point as parameter values."""
 
-    model_config = _Strict
-    iteration: StrictInt = Count
-    n_evaluations: StrictInt = Count
-    best: float | None
-    mean: float | None
-    n_stopped: StrictInt = Count
     food_source: list[float] = Field(max_length=10_000)
 
 
