@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from .errors import Interrupted, Problem, UsageError
 from .fmi.fmu_catalog import BUILTIN_FMUS, DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
-from .safe_io import export_target_problem, folder_lock
+from .safe_io import export_target_problem
 from .scenario.schema import OPTIMIZERS, TUNE_DEFAULTS
 from .text import did_you_mean
 
@@ -44,7 +44,8 @@ if TYPE_CHECKING:   # the names of _ELSEWHERE, for type checkers and readers
     from .fmi.hosting import host_environment
     from .output.animation import animate
     from .output.report import write_report
-    from .output.results import RunReport, VariantOutcome, default_out_dir
+    from .output.results import RunReport, VariantOutcome
+    from .output.results_folder import default_out_dir
     from .scenario.load import load_scenario
     from .scenario.resolve import Scenario
     from .scenario.ssp import export_ssp
@@ -77,7 +78,7 @@ _ELSEWHERE = {
     "write_report": ("output.report", "write_report"),
     "RunReport": ("output.results", "RunReport"),
     "VariantOutcome": ("output.results", "VariantOutcome"),
-    "default_out_dir": ("output.results", "default_out_dir"),
+    "default_out_dir": ("output.results_folder", "default_out_dir"),
     "tune": ("tuning.tuning", "tune"),
     "TuneReport": ("tuning.tuning", "TuneReport"),
     "sweep": ("tuning.sweeps", "run_sweep"),
@@ -170,12 +171,13 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     """
     # Heavy (numpy, fmpy, matplotlib, worker pools): loaded when a run is asked for.
     from .engine.runner import run_variants
-    from .output.results import (clear_previous_run, default_out_dir, prepare_out_dir,
-                                 write_results)
+    from .output.results import write_results
+    from .output.results_folder import ResultsFolder, default_out_dir
+    from .safe_io import command_inputs
 
-    out = prepare_out_dir(out_dir if out_dir is not None else default_out_dir(scenario.name))
-    with folder_lock(out):
-        clear_previous_run(out)
+    folder = ResultsFolder(out_dir if out_dir is not None else default_out_dir(scenario.name),
+                           "run", inputs=command_inputs(scenario.system))
+    with folder.held(clear=True) as out:
         outcomes: list[VariantOutcome] = []
         try:
             run_variants(scenario.variants, scenario.labels, workers=workers,
@@ -220,7 +222,7 @@ def build_fmus(out_dir: str | Path | None = None, validate: bool = False,
     # asked for.
     from .fmi.fmu_build import build_all, ensure_built
     from .output.progress import progress_bar
-    from .output.results import prepare_out_dir
+    from .output.results_folder import prepare_out_dir
 
     if out_dir is not None:
         prepare_out_dir(out_dir)
