@@ -39,7 +39,8 @@ LAYERS = (
 FUNCTION_IMPORTS = {
     "cam_cosim.api": {".engine.container", ".engine.execution", ".engine.runner",
                       ".fmi.fmu_build", ".fmi.fmu_files", ".fmi.native_interface",
-                      ".output.progress", ".output.results", ".scenario.parse",
+                      ".output.progress", ".output.results", ".output.results_folder",
+                      ".scenario.parse",
                       ".scenario.toml_writer", ".tuning.sweeps", ".tuning.tuning_store",
                       "fmpy.validation"},
     "cam_cosim.cli": {".version"},

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from .errors import Interrupted, Problem, UsageError
 from .fmi.fmu_catalog import BUILTIN_FMUS, DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
-from .safe_io import export_target_problem
+from .safe_io import command_inputs, export_target_problem
 from .scenario.schema import OPTIMIZERS, TUNE_DEFAULTS
 from .text import did_you_mean
 
@@ -173,7 +173,6 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, *,
     from .engine.runner import run_variants
     from .output.results import write_results
     from .output.results_folder import ResultsFolder, default_out_dir
-    from .safe_io import command_inputs
 
     folder = ResultsFolder(out_dir if out_dir is not None else default_out_dir(scenario.name),
                            "run", inputs=command_inputs(scenario.system))
