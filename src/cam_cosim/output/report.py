@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
-import html
 import json
 import math
 import os
@@ -48,6 +47,8 @@ import tomllib
 import urllib.parse
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
+
+import markupsafe
 
 from ..errors import Problem, UsageError
 from ..fmi.fmu_catalog import builtin_role
@@ -155,7 +156,15 @@ ul.files { columns: 18em; font-size: 0.86em; overflow-wrap: anywhere; }
 
 
 def _e(text) -> str:
-    return html.escape(str(text), quote=True)
+    """``text`` escaped for HTML text and for a quoted attribute (``& < > " '``)."""
+    return str(markupsafe.escape(text))
+
+
+def _html(template: str, *args, **kwargs) -> str:
+    """``template.format(...)`` with every argument escaped (markupsafe's ``Markup``): the
+    one way a value reaches the page's markup. A value that is markup of ours already
+    (:class:`markupsafe.Markup`, e.g. another ``_html``) is kept as it is."""
+    return str(markupsafe.Markup(template).format(*args, **kwargs))
 
 
 def _num(value) -> str:
@@ -182,13 +191,13 @@ def _data_value(value) -> str:
 
 
 def _href(rel: str) -> str:
-    """A relative link to a file of the folder (quoted: any name is a safe link)."""
-    return _e(urllib.parse.quote(rel))
+    """A relative link to a file of the folder (quoted, and starting with ``./``: a file
+    named ``javascript:...`` is a file, not a scheme)."""
+    return _e("./" + urllib.parse.quote(rel))
 
 
-def _slug(text: str) -> str:
-    """An id for an anchor: lower-case letters, digits and ``-``."""
-    return re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-") or "section"
+#: What an anchor of the page's own (a constant of this module) may be.
+_ANCHOR = re.compile(r"[a-z][a-z0-9-]*")
 
 
 # --------------------------------------------------------------------------- reading the folder
@@ -256,18 +265,25 @@ class _Sections:
     def __init__(self):
         self.entries: list[tuple[int, str, str]] = []
         self._ids: set[str] = set()
+        self._count = 0
+
+    def new_id(self, prefix: str = "s") -> str:
+        """An id of the page, derived from a counter (never from a name)."""
+        self._count += 1
+        return f"{prefix}{self._count}"
 
     def heading(self, title: str, level: int = 2, anchor: str | None = None) -> str:
-        """``<h2 id=...>title <a href=#id>#</a></h2>``, listed in the contents."""
-        base = anchor or _slug(title)
-        ident, n = base, 1
-        while ident in self._ids:
-            n += 1
-            ident = f"{base}-{n}"
+        """``<h2 id=...>title <a href=#id>#</a></h2>``, listed in the contents. ``anchor``
+        is one of the page's own constants (``metrics``, ``figures``...); a heading whose
+        title comes from data gets a counter's id."""
+        if anchor is not None and not _ANCHOR.fullmatch(anchor):
+            raise ValueError(f"not an anchor of the page's own: {anchor!r}")
+        ident = anchor if anchor is not None and anchor not in self._ids else self.new_id()
         self._ids.add(ident)
         self.entries.append((level, ident, title))
-        return (f"<h{level} id=\"{ident}\">{_e(title)}<a class=\"anchor\" href=\"#{ident}\" "
-                f"aria-label=\"link to this section\">#</a></h{level}>")
+        return _html("<h{level} id=\"{ident}\">{title}<a class=\"anchor\" href=\"#{ident}\" "
+                     "aria-label=\"link to this section\">#</a></h{level}>",
+                     level=level, ident=ident, title=title)
 
     def contents(self) -> str:
         """The contents list: every h2, and after it, on its line, its h3."""
@@ -275,7 +291,7 @@ class _Sections:
             return ""
         items: list[tuple[str, list[str]]] = []
         for level, ident, title in self.entries:
-            link = f"<a href=\"#{ident}\">{_e(title)}</a>"
+            link = _html("<a href=\"#{}\">{}</a>", ident, title)
             if level == 2 or not items:
                 items.append((link, []))
             else:
@@ -362,28 +378,39 @@ def _description(text: str) -> list[str]:
             + ["</div>"])
 
 
-def _figure(out_dir: Path, path: Path, caption: str) -> str:
+def _figure(out_dir: Path, path: Path, caption: str, ident: str,
+            live: str | None = None) -> str:
     """One figure: an image that is a link to itself enlarged (``:target``), its close
-    link, its caption and its file."""
+    link, its caption and its file. ``live``: the markup of its interactive twin
+    (:mod:`cam_cosim.output.live_plots`), which replaces the image where scripts run; the
+    image stays where they do not."""
     rel = path.relative_to(out_dir).as_posix()
-    ident = "fig-" + _slug(rel)
     data, why = _png_data(out_dir, rel)
     if data is None:
-        img = f"<p>({why}: <a href=\"{_href(rel)}\">{_e(rel)}</a>)</p>"
+        img = _html("<p>({}: <a href=\"{}\">{}</a>)</p>", why, markupsafe.Markup(_href(rel)),
+                    rel)
     else:
-        img = (f"<a class=\"zoom\" href=\"#{ident}\" aria-label=\"enlarge: {_e(caption)}\">"
-               f"<img src=\"data:image/png;base64,{data}\" alt=\"{_e(caption)}\" "
-               f"data-file=\"{_e(rel)}\"></a>"
-               f"<a class=\"close\" href=\"#at-{ident}\">close &times;</a>")
-    return (f"<figure id=\"{ident}\"><span id=\"at-{ident}\"></span>{img}"
-            f"<figcaption>{_e(caption)} <a href=\"{_href(rel)}\">{_e(rel)}</a>"
-            f"</figcaption></figure>")
+        img = _html("<a class=\"zoom\" href=\"#{ident}\" aria-label=\"enlarge: {caption}\">"
+                    "<img src=\"data:image/png;base64,{data}\" alt=\"{caption}\" "
+                    "data-file=\"{rel}\"></a>"
+                    "<a class=\"close\" href=\"#at-{ident}\">close &times;</a>",
+                    ident=ident, caption=caption, data=data, rel=rel)
+    if live is not None:
+        img = _html("<div class=\"png\">{}</div>{}", markupsafe.Markup(img),
+                    markupsafe.Markup(live))
+    return _html("<figure id=\"{ident}\"{cls}><span id=\"at-{ident}\"></span>{img}"
+                 "<figcaption>{caption} <a href=\"{href}\">{rel}</a></figcaption></figure>",
+                 ident=ident, cls=markupsafe.Markup(" class=\"has-live\"" if live else ""),
+                 img=markupsafe.Markup(img), caption=caption,
+                 href=markupsafe.Markup(_href(rel)), rel=rel)
 
 
 def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
-             ordered: Sequence[str] = ()) -> list[str]:
+             sections: _Sections, ordered: Sequence[str] = (),
+             live: Mapping[str, str] | None = None) -> list[str]:
     """The figure gallery: captioned figures first, in the paper's order, then those of
-    ``ordered``, then the rest by name."""
+    ``ordered``, then the rest by name; ``live``: file name -> the markup of its
+    interactive twin."""
     files = [f for f in files if f.suffix.lower() == ".png"]
     by_name = {f.name: f for f in files}
     order = [n for n in captions if n in by_name]
@@ -392,10 +419,12 @@ def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
     if not order:
         return ["<p class=\"meta\">No figures in this folder (run without --no-plots to "
                 "draw them).</p>"]
+    live = live or {}
     out = ["<div class=\"figures\">"]
     for name in order:
         out.append(_figure(out_dir, by_name[name],
-                           captions.get(name, name[:-4].replace("_", " "))))
+                           captions.get(name, name[:-4].replace("_", " ")),
+                           sections.new_id("fig-"), live.get(name)))
     out.append("</div>")
     return out
 
@@ -837,7 +866,7 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None,
                 quiet += [f"<h4>{_e(s)} ({what})</h4>"] + table
                 quiet_names.append(f"{s} ({what})")
                 continue
-            out.append(sections.heading(f"{s} ({what})", level=3, anchor=f"metrics-{s}"))
+            out.append(sections.heading(f"{s} ({what})", level=3))
             out += table
     if quiet:
         out += [f"<details class=\"quiet\"><summary>{_e(', '.join(quiet_names))}: every metric "
@@ -964,7 +993,7 @@ def _failed(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]:
     failed = {n: e for n, e in summary.items() if not e.get("complete")}
     if not failed:
         return []
-    out = [sections.heading("Failed or interrupted variants")]
+    out = [sections.heading("Failed or interrupted variants", anchor="failed")]
     for n, e in failed.items():
         t = e.get("failed_at_s")
         at = f" at t = {float(t):.6g} s" if t is not None else ""
@@ -980,7 +1009,7 @@ def _unwritten(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]
     missing = {n: e for n, e in summary.items() if e.get("csv_error")}
     if not missing:
         return []
-    out = [sections.heading("Files not written")]
+    out = [sections.heading("Files not written", anchor="not-written")]
     for n, e in missing.items():
         out.append(f"<p><strong>{_e(e.get('label', n))}</strong> ({_e(n)}): its CSV is "
                    "absent; its metrics, computed from the run, are below.</p>")
@@ -1032,20 +1061,20 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     body = (_failed(summary, sections) + _unwritten(summary, sections)
             + _limit_cycles(summary, sections))
     if has_paper:
-        body.append(sections.heading("Against the paper"))
+        body.append(sections.heading("Against the paper", anchor="against-the-paper"))
         body.append("<p class=\"meta\">The paper's values from the scenario's [paper] table, "
                     "each with where the paper gives it, beside ours; the paper's value in "
                     f"our unit. Ratios outside [1/{RATIO_BAND:g}, {RATIO_BAND:g}] are "
                     "highlighted.</p>")
         body += _paper_rows(paper, summary)
-    body.append(sections.heading("Metrics"))
+    body.append(sections.heading("Metrics", anchor="metrics"))
     body.append(f"<p class=\"meta\">Over the window {_window(doc.get('window_s'))} "
                 "(an error with its own window says so in the scenario), as in "
                 "metrics.json; torques in N m. A settling time is \"not settled\" when the "
                 "response leaves the band at the end, or enters it only in the last 5 % of "
                 "the run.</p>")
     body += _metrics_tables(summary, paper, sections)
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     plots = out_dir / "plots"
     captions = paper.captions() if paper is not None else {}
     order = []
@@ -1053,13 +1082,13 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
         order = run_figure_names(system.metrics, system.plots)
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     files += sorted(out_dir.glob("*.png"))
-    body += _omitted(plots) + _figures(out_dir, files, captions, order)
+    body += _omitted(plots) + _figures(out_dir, files, captions, sections, order)
     if system is not None:
-        body.append(sections.heading("Variants"))
+        body.append(sections.heading("Variants", anchor="variants"))
         body += _variants_table(system, summary)
-        body.append(sections.heading("Profile"))
+        body.append(sections.heading("Profile", anchor="profile"))
         body += _profile(system)
-    body.append(sections.heading("Files"))
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("run", name, description, meta, paper if has_paper else None,
                      "the paper's values are set beside ours, its captions on our figures")
@@ -1150,12 +1179,12 @@ def sweep_report(out_dir: str | os.PathLike, system: System | None = None) -> Pa
     else:
         body.append("<p class=\"failed\">No summary.md yet: the sweep did not finish "
                     "(continue it with --resume).</p>")
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     plots = out_dir / "plots"
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     captions = sweep_captions([f.name for f in files], settings)
-    body += _figures(out_dir, files, captions)
-    body.append(sections.heading("Files"))
+    body += _figures(out_dir, files, captions, sections)
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("sweep", name, description, meta,
                      system.paper if system is not None else None)
@@ -1215,7 +1244,7 @@ def tune_report(out_dir: str | os.PathLike, system: System | None = None) -> Pat
     objectives = [v for v in (paper.values if paper is not None else ())
                   if v.metric == "objective"]
     if summary is not None and objectives:
-        body.append(sections.heading("Against the paper"))
+        body.append(sections.heading("Against the paper", anchor="against-the-paper"))
         body += _tune_paper(paper, summary)
     report_md = _folder_text(out_dir, "report.md")
     if report_md is not None:
@@ -1223,11 +1252,11 @@ def tune_report(out_dir: str | os.PathLike, system: System | None = None) -> Pat
     else:
         body.append("<p class=\"failed\">No report.md yet: the tuning did not finish "
                     "(continue it with --resume).</p>")
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     caption = convergence_caption(paper, algorithms)
     body += _figures(out_dir, sorted(out_dir.glob("*.png")),
-                     {"convergence.png": caption}, ("convergence.png",))
-    body.append(sections.heading("Files"))
+                     {"convergence.png": caption}, sections, ("convergence.png",))
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("tune", name, description, meta, paper if objectives else None,
                      "the paper's best objectives are set beside ours")
