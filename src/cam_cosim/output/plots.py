@@ -22,8 +22,10 @@ backend.
 
 from __future__ import annotations
 
+import functools
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
@@ -35,7 +37,8 @@ from ..safe_io import atomic_writer, make_folder
 from ..scenario.system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 from .metrics import RIPPLE_CUTOFF_HZ
 
-__all__ = ["plot_results", "save_figure", "result_figures", "new_figure",
+__all__ = ["plot_results", "save_figure", "result_figures", "figure_specs", "render_figure",
+           "Trace", "Panel", "TraceFigure", "decimate", "new_figure",
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
@@ -255,45 +258,181 @@ def _merge_identical(traces):
     return out
 
 
-def _overlay(ax, traces, lw: float) -> None:
+@dataclass(frozen=True)
+class Trace:
+    """One line of a time-trace figure.
+
+    Attributes
+    ----------
+    label : str
+        Its legend entry (a variant's label, ``reference``...).
+    t, y : numpy.ndarray
+        Time (s) and value, in the unit of the figure's axis.
+    color : object
+        A matplotlib colour (None: the axes' cycle; ``"k"`` for a reference).
+    width : float
+        Line width (pt).
+    dashed : bool
+        Drawn dashed (a reference).
+    depth : float
+        Drawing order (matplotlib's zorder): larger is on top.
+    """
+
+    label: str
+    t: np.ndarray
+    y: np.ndarray
+    color: object = None
+    width: float = 1.0
+    dashed: bool = False
+    depth: float = 2.0
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One axes of a figure: its traces, its own axis label (a group's signal) and, for
+    a small multiple of one variant, the label written in its corner."""
+
+    traces: tuple[Trace, ...]
+    ylabel: str | None = None
+    tag: str | None = None
+    tag_color: object = None
+
+
+@dataclass(frozen=True)
+class TraceFigure:
+    """A time-trace figure as data: what :func:`render_figure` draws as a PNG and
+    :mod:`cam_cosim.output.live_plots` as a zoomable plot, the same traces in both.
+
+    Attributes
+    ----------
+    title, ylabel : str
+        The figure's title and its value axis (the figure's, beside every panel).
+    panels : tuple of Panel
+        Stacked top to bottom on one shared time axis.
+    shade : (float, float) or None
+        The metrics window (s), shaded.
+    height : float
+        Height of the PNG (in).
+    same_scale : bool
+        The panels share their value axis.
+    """
+
+    title: str
+    ylabel: str
+    panels: tuple[Panel, ...]
+    shade: tuple[float, float] | None = None
+    height: float = 3.3
+    same_scale: bool = True
+
+    @property
+    def single(self) -> bool:
+        """One panel that carries the figure's own axis label."""
+        return len(self.panels) == 1 and self.panels[0].ylabel is None
+
+
+#: A trace longer than this many samples is drawn as each pixel column's first, minimum,
+#: maximum and last sample (:func:`decimate`): what a 1400 px PNG can show of it.
+DECIMATE_ABOVE = 4 * 1400
+
+
+def decimate(t: np.ndarray, y: np.ndarray, columns: int = 1400):
+    """The samples of a trace that a plot ``columns`` pixels wide shows: in each column
+    (an equal share of the samples) its minimum and maximum, in their time order, and the
+    first and last sample of the trace. A ripple keeps its envelope, a spike its peak.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Time (s) and value of the trace, ``t`` increasing.
+    columns : int
+        Pixel columns of the plot.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The kept ``(t, y)``; the trace itself when it has no more than
+        :data:`DECIMATE_ABOVE` samples.
+    """
+    n = len(y)
+    if n <= DECIMATE_ABOVE or n < 4 * columns:
+        return t, y
+    per = n // columns
+    m = per * columns
+    block = y[:m].reshape(columns, per)
+    base = np.arange(columns) * per
+    with np.errstate(invalid="ignore"):
+        lo = base + np.argmin(block, axis=1)
+        hi = base + np.argmax(block, axis=1)
+    keep = np.concatenate(([0], np.minimum(lo, hi), np.maximum(lo, hi),
+                           np.arange(m, n), [n - 1]))
+    keep = np.unique(keep)
+    return t[keep], y[keep]
+
+
+def _draw_traces(ax, traces) -> None:
+    for tr in traces:
+        x, y = decimate(tr.t, tr.y)
+        ax.plot(x, y, "--" if tr.dashed else "-", lw=tr.width, color=tr.color,
+                label=tr.label, zorder=tr.depth)
+
+
+def render_figure(spec: TraceFigure) -> Figure:
+    """A :class:`TraceFigure` as a matplotlib figure (what the PNG shows)."""
+    if spec.single:
+        fig, ax = new_figure(FIGURE_WIDTH, spec.height)
+        _draw_traces(ax, spec.panels[0].traces)
+        _shade(ax, spec.shade)
+        return _finish(fig, ax, spec.title, spec.ylabel)
+    n = len(spec.panels)
+    fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI, layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, sharey=spec.same_scale and n > 1,
+                        squeeze=False)[:, 0]
+    for k, (ax, panel) in enumerate(zip(axes, spec.panels)):
+        _draw_traces(ax, panel.traces)
+        _shade(ax, spec.shade, label=k == 0)   # said once, in the legend
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+        if panel.ylabel is not None:
+            ax.set_ylabel(panel.ylabel, fontsize=8)
+        if panel.tag is not None:
+            ax.text(0.005, 0.96, panel.tag, transform=ax.transAxes, fontsize=7.5,
+                    va="top", ha="left", color=panel.tag_color,
+                    bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
+    if spec.ylabel:
+        fig.supylabel(spec.ylabel, fontsize=9)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(spec.title, fontsize=10.5)
+    _legend_below(fig, skip={p.tag for p in spec.panels if p.tag is not None})
+    return fig
+
+
+def _overlay(traces, lw: float) -> tuple[Trace, ...]:
     """Traces in one axes; the larger ones behind the smaller (the legend keeps the order)."""
     order = np.argsort([-_size(y) for _, _, y, _ in traces], kind="stable")
     depth = {int(i): 2.0 + k * 0.01 for k, i in enumerate(order)}
-    for i, (label, t, y, color) in enumerate(traces):
-        ax.plot(t, y, lw=lw, color=color, label=label, zorder=depth[i])
+    return tuple(Trace(label, t, y, color, lw, depth=depth[i])
+                 for i, (label, t, y, color) in enumerate(traces))
 
 
-def _traces_figure(traces, title: str, ylabel: str, window=None, lw: float = 1.0,
-                   metrics_window=None) -> Figure:
+def _traces_spec(traces, title: str, ylabel: str, window=None, lw: float = 1.0,
+                 metrics_window=None) -> TraceFigure:
     """Variants' traces of one quantity: overlaid, or in small multiples on a shared time
     axis (:func:`panel_layout`). ``traces`` are ``(label, t, y, colour)``; ``window`` is
     shaded, ``metrics_window`` (default ``window``) is where the ripple is measured."""
     traces = _merge_identical(traces)
     panels = panel_layout(traces, window if metrics_window is None else metrics_window)
     if len(panels) == 1:
-        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
-        _overlay(ax, traces, lw)
-        _shade(ax, window)
-        return _finish(fig, ax, title, ylabel)
-    fig = Figure(figsize=(FIGURE_WIDTH, 1.1 + 1.35 * len(panels)), dpi=PNG_DPI,
-                 layout="constrained")
+        return TraceFigure(title, ylabel, (Panel(_overlay(traces, lw)),), window)
     sizes = [max(_size(traces[i][2]) for i in p) for p in panels]
     same_scale = max(sizes) <= SPREAD_FOR_PANELS * max(min(sizes), 1e-300)
-    axes = fig.subplots(len(panels), 1, sharex=True, sharey=same_scale, squeeze=False)[:, 0]
-    for k, (ax, panel) in enumerate(zip(axes, panels)):
-        _overlay(ax, [traces[i] for i in panel], lw)
-        _shade(ax, window, label=k == 0)   # said once, in the legend
-        ax.grid(True, alpha=0.3)
-        ax.tick_params(labelsize=8)
-        if len(panel) == 1:
-            ax.text(0.005, 0.96, traces[panel[0]][0], transform=ax.transAxes, fontsize=7.5,
-                    va="top", ha="left", color=traces[panel[0]][3],
-                    bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
-    fig.supylabel(ylabel, fontsize=9)
-    axes[-1].set_xlabel("time (s)")
-    fig.suptitle(title, fontsize=10.5)
-    _legend_below(fig, skip={traces[p[0]][0] for p in panels if len(p) == 1})
-    return fig
+    out = []
+    for panel in panels:
+        own = len(panel) == 1
+        out.append(Panel(_overlay([traces[i] for i in panel], lw),
+                         tag=traces[panel[0]][0] if own else None,
+                         tag_color=traces[panel[0]][3] if own else None))
+    return TraceFigure(title, ylabel, tuple(out), window, 1.1 + 1.35 * len(panels),
+                       same_scale)
 
 
 def _zero(data: np.ndarray, names) -> bool:
@@ -333,13 +472,14 @@ def _safe(name: str) -> str:
 OMITTED_FILE = "omitted.json"
 
 
-def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
+def figure_specs(results: Mapping[str, np.ndarray], metrics: Metrics,
                    labels: Mapping[str, str] | None = None,
                    plots: Plots | None = None,
                    captions: Mapping[str, str] | None = None,
                    colors: Mapping[str, object] | None = None,
-                   omitted: list | None = None) -> list[tuple[str, Figure]]:
-    """The figures of a run, by file name.
+                   omitted: list | None = None) -> list[tuple[str, object]]:
+    """The figures of a run, by file name, as data: a :class:`TraceFigure` for each
+    time-trace figure, and for the 3D trajectory a function that draws it.
 
     Parameters
     ----------
@@ -361,7 +501,7 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
 
     Returns
     -------
-    list of (str, Figure)
+    list of (str, TraceFigure or callable)
         ``(file name, figure)``: ``<error>_angle.png`` (``<error>_value.png`` for an error
         that is not an angle), ``<error>_error.png``, ``<error>_error_window.png`` (where
         the window's errors span less than :data:`WINDOW_ZOOM_FRACTION` of the whole
@@ -397,21 +537,20 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
             omitted.append({"figure": name, "signal": sig.name,
                             "reason": "zero in every variant"})
             continue
-        fig, ax = new_figure(FIGURE_WIDTH, 3.3)
         measured = [(label, t, meas * scale, color) for label, t, _, meas, color in pairs(sig)]
-        for label, t, y, color in _merge_identical(measured):
-            ax.plot(t, y, lw=1.1, label=label, color=color)
+        lines = [Trace(label, t, y, color, 1.1) for label, t, y, color
+                 in _merge_identical(measured)]
         ref = next(pairs(sig), None)
         if ref is not None:   # on top, where it can be seen
-            ax.plot(ref[1], ref[2] * scale, "k--", lw=1.2, label="reference", zorder=5)
-        _shade(ax, window)
-        out.append((name, _finish(fig, ax, title(name, f"{sig.name}: {what}"),
-                                  f"{what} ({unit})")))
+            lines.append(Trace("reference", ref[1], ref[2] * scale, "k", 1.2, dashed=True,
+                               depth=5))
+        out.append((name, TraceFigure(title(name, f"{sig.name}: {what}"), f"{what} ({unit})",
+                                      (Panel(tuple(lines)),), window)))
 
         name = f"{sig.name}_error.png"
         traces = [(label, t, (ref - meas) * scale, color)
                   for label, t, ref, meas, color in pairs(sig)]
-        out.append((name, _traces_figure(traces, title(name, f"{sig.name}: tracking error"),
+        out.append((name, _traces_spec(traces, title(name, f"{sig.name}: tracking error"),
                                          f"error ({unit})", window)))
 
         if window is not None:
@@ -423,7 +562,7 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
             name = f"{sig.name}_error_window.png"
             if _span(inside) < WINDOW_ZOOM_FRACTION * _span(traces):
                 # The metrics window on its own: the start transient would hide its scale.
-                out.append((name, _traces_figure(
+                out.append((name, _traces_spec(
                     inside, title(name, f"{sig.name}: tracking error in the metrics window"),
                     f"error ({unit})", metrics_window=window)))
             else:
@@ -440,13 +579,13 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
             omitted.append({"figure": name, "signal": torque,
                             "reason": "zero in every variant"})
             continue
-        out.append((name, _traces_figure(traces, title(name, f"control torque {torque}"),
+        out.append((name, _traces_spec(traces, title(name, f"control torque {torque}"),
                                          "torque (N·m)", metrics.window, lw=0.8)))
     if plots is not None:
         for group in plots.groups:
             name = f"{group.name}.png"
-            fig = _group_figure(results, group, labels, colors, title(name, group.name),
-                                omitted)
+            fig = _group_spec(results, group, labels, colors, title(name, group.name),
+                              omitted)
             if fig is not None:
                 out.append((name, fig))
         if plots.trajectory:
@@ -454,14 +593,14 @@ def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
                 omitted.append({"figure": TRAJECTORY_FIGURE, "signal": "trajectory",
                                 "reason": "zero in every variant"})
             else:
-                out.append((TRAJECTORY_FIGURE, _trajectory_figure(
-                    results, plots, labels, colors, title(TRAJECTORY_FIGURE,
-                                                          "3D trajectory"))))
+                out.append((TRAJECTORY_FIGURE, functools.partial(
+                    _trajectory_figure, results, plots, labels, colors,
+                    title(TRAJECTORY_FIGURE, "3D trajectory"))))
     return out
 
 
-def _group_figure(results, group: PlotGroup, labels, colors, title: str,
-                  omitted: list) -> Figure | None:
+def _group_spec(results, group: PlotGroup, labels, colors, title: str,
+                omitted: list) -> TraceFigure | None:
     """One panel per signal, the variants overlaid on the reference (dashed); a signal
     that is zero in every variant (its reference too) gets no panel, and a group of such
     signals no figure."""
@@ -475,30 +614,37 @@ def _group_figure(results, group: PlotGroup, labels, colors, title: str,
             keep.append(i)
     if not keep:
         return None
-    n = len(keep)
-    fig = Figure(figsize=(FIGURE_WIDTH, 1.2 + 1.55 * n), dpi=PNG_DPI, layout="constrained")
-    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     scale = UNITS[group.unit] if group.unit is not None else 1.0
     unit = f" ({group.unit})" if group.unit is not None else ""
-    for ax, i in zip(axes, keep):
+    panels = []
+    for i in keep:
         signal = group.signals[i]
         traces = [(labels.get(v, v), data["time"], col * scale, colors.get(v))
                   for v, data in results.items() if (col := _column(data, signal)) is not None]
-        for label, t, y, color in _merge_identical(traces):
-            ax.plot(t, y, lw=1.1, label=label, color=color)
+        lines = [Trace(label, t, y, color, 1.1) for label, t, y, color
+                 in _merge_identical(traces)]
         for data in results.values():
             ref = _column(data, group.references[i]) if group.references else None
             if ref is not None:
-                ax.plot(data["time"], ref * scale, "k--", lw=1.1, zorder=5,
-                        label=f"reference ({group.references[i]})")
+                lines.append(Trace(f"reference ({group.references[i]})", data["time"],
+                                   ref * scale, "k", 1.1, dashed=True, depth=5))
                 break
-        ax.set_ylabel(f"{signal}{unit}", fontsize=8)
-        ax.tick_params(labelsize=8)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    fig.suptitle(title, fontsize=10.5)
-    _legend_below(fig)
-    return fig
+        panels.append(Panel(tuple(lines), ylabel=f"{signal}{unit}"))
+    return TraceFigure(title, "", tuple(panels), None, 1.2 + 1.55 * len(panels),
+                       same_scale=False)
+
+
+def result_figures(results: Mapping[str, np.ndarray], metrics: Metrics,
+                   labels: Mapping[str, str] | None = None,
+                   plots: Plots | None = None,
+                   captions: Mapping[str, str] | None = None,
+                   colors: Mapping[str, object] | None = None,
+                   omitted: list | None = None) -> list[tuple[str, Figure]]:
+    """The figures of :func:`figure_specs` drawn (matplotlib figures), by file name; the
+    parameters are :func:`figure_specs`'."""
+    return [(name, render_figure(spec) if isinstance(spec, TraceFigure) else spec())
+            for name, spec in figure_specs(results, metrics, labels, plots, captions, colors,
+                                           omitted)]
 
 
 def _trajectory_figure(results, plots: Plots, labels, colors, title: str) -> Figure:
