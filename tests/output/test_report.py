@@ -4,6 +4,7 @@ for number and the [paper] values as the scenario gives them; [paper] is validat
 from __future__ import annotations
 
 import base64
+import importlib.util
 import json
 import math
 import re
@@ -25,7 +26,8 @@ _VOID = {"meta", "img", "input", "br", "hr", "link"}
 
 
 class _Page(HTMLParser):
-    """Checks nesting and collects the cells and images of a report."""
+    """Checks nesting and collects the cells, images, ids, links, attributes and scripts
+    of a report."""
 
     def __init__(self):
         super().__init__(convert_charrefs=True)
@@ -34,13 +36,26 @@ class _Page(HTMLParser):
         self.cells: list[dict] = []
         self.images: list[dict] = []
         self.text: list[str] = []
+        self.tags: set[str] = set()
+        self.attributes: set[str] = set()
+        self.ids: list[str] = []
+        self.hrefs: list[str] = []
+        self.scripts: list[tuple[dict, str]] = []
 
     def handle_starttag(self, tag, attrs):
         attrs = dict(attrs)
+        self.tags.add(tag)
+        self.attributes.update(attrs)
+        if "id" in attrs:
+            self.ids.append(attrs["id"])
+        if tag == "a" and "href" in attrs:
+            self.hrefs.append(attrs["href"])
         if tag == "td" and "data-value" in attrs:
             self.cells.append(attrs)
         if tag == "img":
             self.images.append(attrs)
+        if tag == "script":
+            self.scripts.append((attrs, ""))
         if tag not in _VOID:
             self.stack.append(tag)
 
@@ -53,21 +68,62 @@ class _Page(HTMLParser):
             self.stack.pop()
 
     def handle_data(self, data):
-        self.text.append(data)
+        if self.stack and self.stack[-1] == "script":
+            attrs, text = self.scripts[-1]
+            self.scripts[-1] = (attrs, text + data)
+        else:
+            self.text.append(data)
+
+
+def _bokeh_files() -> set[str]:
+    from cam_cosim.output import live_plots
+
+    folder = Path(importlib.util.find_spec("bokeh").origin).parent / "server/static/js"
+    return {(folder / n).read_text(encoding="utf-8") for n in live_plots._BOKEH_FILES}
 
 
 def _parse(path: Path) -> _Page:
+    """The page parsed: well nested; its only scripts are ours (the plots' class line,
+    BokehJS's files as the bokeh package ships them, the plots' data as JSON, and the
+    page's own script); ids are the page's own, links are anchors or files of the folder."""
+    from cam_cosim.output import live_plots
+
     page = _Page()
     page.feed(path.read_text(encoding="utf-8"))
     page.close()
     assert not page.problems and not page.stack, (page.problems, page.stack)
-    assert "<script" not in path.read_text(encoding="utf-8")
+    bokeh = _bokeh_files()
+    for attrs, text in page.scripts:
+        if attrs.get("type") == "application/json":
+            assert attrs == {"type": "application/json", "id": "cc-live-data"}
+            assert "<" not in text and ">" not in text and "&" not in text
+            json.loads(text)
+        else:
+            assert not attrs, attrs
+            assert (text.strip() in {s.strip() for s in bokeh}
+                    or text == live_plots._GLUE_JS
+                    or f"<script>{text}</script>" == live_plots.LIVE_CLASS_JS), text[:200]
+    assert all(re.fullmatch(r"[a-z][a-z0-9-]*", i) for i in page.ids), page.ids
+    assert len(set(page.ids)) == len(page.ids)
+    assert all(h.startswith("./") or h[1:] in page.ids for h in page.hrefs), page.hrefs
+    assert not any(a.startswith("on") for a in page.attributes), page.attributes
     return page
 
 
-def _case_b_run(tmp_path) -> tuple[Path, object]:
+def _live_data(path: Path) -> dict | None:
+    """The zoomable plots' data script of a page (None: the page has none)."""
+    page = _Page()
+    page.feed(path.read_text(encoding="utf-8"))
+    for attrs, text in page.scripts:
+        if attrs.get("id") == "cc-live-data":
+            return json.loads(text)
+    return None
+
+
+def _case_b_run(tmp_path, ripple_hz: float = 0.0) -> tuple[Path, object]:
     """A results folder of case_b's system with made-up rows (no FMU is run): three
-    variants, one of them failed half way."""
+    variants, one of them failed half way; ``ripple_hz``: ctrl1.tau of each variant also
+    oscillates at that frequency (a limit cycle to zoom into)."""
     system = parse_scenario(ROOT / "scenarios" / "case_b.toml").system
     t = np.arange(0.0, 5.0 + 1e-9, 1e-3)
     outcomes = []
@@ -81,6 +137,8 @@ def _case_b_run(tmp_path) -> tuple[Path, object]:
         d["arm.q1"] = math.pi / 4 * (1 - np.exp(-4 * d["time"])) + size * np.sin(d["time"])
         d["arm.q2"] = math.pi / 4 * (1 - np.exp(-3 * d["time"])) + size * np.cos(d["time"])
         d["ctrl1.tau"] = size * np.sin(9 * d["time"])
+        if ripple_hz:
+            d["ctrl1.tau"] += 0.3 * size * np.sin(2 * np.pi * ripple_hz * d["time"])
         d["ctrl2.tau"] = np.cos(d["time"])
         complete = n == len(t)
         error = None if complete else SimulationError("pid.tau is NaN", time=2.499)
@@ -292,3 +350,86 @@ def test_the_shipped_cases_carry_the_papers_numbers():
     assert values[("c", "PID", "joint2.rmse")] == pytest.approx(0.832 + 0.557)
     assert values[("b", "LADRC", "joint1.rmse")] == pytest.approx(0.492 / 0.7466, abs=5e-4)
     assert values[("b", "PID", "joint2.rmse")] == pytest.approx(0.161 / 0.4539, abs=5e-4)
+
+
+def test_the_time_traces_are_zoomable_down_to_the_csvs_rows(tmp_path):
+    """Every time-trace figure has a zoomable twin whose samples are the variants' rows
+    (to 1e-6 of each array's half-range, time to far below the record interval); the
+    PNG stays (for a page read without scripts)."""
+    from cam_cosim.output.live_plots import decode_array
+    from cam_cosim.output.results import read_csv
+
+    out, _ = _case_b_run(tmp_path)
+    page = _parse(out / REPORT_FILE)
+    data = _live_data(out / REPORT_FILE)
+    assert data is not None
+    titles = [f["title"] for f in data["figures"]]
+    system = parse_scenario(ROOT / "scenarios" / "case_b.toml").system
+    captions = {f.file: f.caption for f in system.paper.figures}
+    # every PNG figure is a time trace here: each one has its twin, and its PNG
+    assert sorted(titles) == sorted(i["alt"] for i in page.images)
+    assert set(captions.values()) <= set(titles)
+    arrays = [decode_array(a) for a in data["arrays"]]
+    rows = read_csv(out / "pid.csv")[0]
+    torque = next(f for f in data["figures"] if f["title"] == captions["torque_ctrl1_tau.png"])
+    drawn = [(arrays[ln["t"]], arrays[ln["y"]]) for p in torque["panels"] for ln in p["lines"]
+             if ln["label"] == "PID (ISSA)" or p["tag"] == "PID (ISSA)"]
+    assert len(drawn) == 1
+    t, y = drawn[0]
+    assert len(t) == len(rows)   # every row, not a decimated overview
+    np.testing.assert_allclose(t, rows["time"], atol=1e-6)
+    np.testing.assert_allclose(y, rows["ctrl1.tau"], atol=1e-5 * np.ptp(rows["ctrl1.tau"]))
+
+
+_EVIL = 'tau"><svg/onload=alert(1)></script><script>alert(2)</script>'
+
+
+def test_names_from_fmus_scenarios_metrics_json_and_csv_headers_stay_text(tmp_path, capsys):
+    """A torque (an FMU's variable, a CSV header), an error signal, variant labels and a
+    figure's caption that hold markup and ``</script>`` reach the page as text: in
+    the markup, the ids, the links and the plots' data script; also when ``report DIR``
+    rebuilds the page from the folder's files."""
+    import dataclasses
+
+    system = parse_scenario(ROOT / "scenarios" / "case_b.toml").system
+    torque = f"ctrl1.{_EVIL}"
+    metrics = dataclasses.replace(system.metrics, torques=(torque,),
+                                  errors=system.metrics.errors[:1])
+    paper = dataclasses.replace(system.paper, figures=(), values=())
+    system = dataclasses.replace(system, metrics=metrics, paper=paper)
+    t = np.arange(0.0, 2.0 + 1e-9, 1e-3)
+    outcomes = []
+    for name in ("table2", "pid"):
+        d = np.zeros(len(t), dtype=[("time", "f8"), ("ref1.q_ref", "f8"), ("arm.q1", "f8"),
+                                    (torque, "f8")])
+        d["time"] = t
+        d["ref1.q_ref"] = 0.7
+        d["arm.q1"] = 0.7 * (1 - np.exp(-3 * t)) + (name == "pid") * 0.01 * np.sin(t)
+        d[torque] = np.sin(9 * t) * (2 if name == "pid" else 1)
+        outcomes.append(VariantOutcome(name, f"{name} {_EVIL}", d, True, None, 0.1,
+                                       compute_metrics(d, system.metrics)))
+    out = tmp_path / "run"
+    out.mkdir()
+    write_results(system, outcomes, out, echo=lambda s: None)
+    rebuilt = tmp_path / "rebuilt"
+    import shutil
+    shutil.copytree(out, rebuilt)
+    (rebuilt / REPORT_FILE).unlink()
+    # metrics.json is anyone's to edit: an error signal named with markup
+    doc = json.loads((rebuilt / "metrics.json").read_text())
+    for entry in doc["variants"].values():
+        entry["metrics"]["errors"] = {f"joint{_EVIL}": entry["metrics"]["errors"]["joint1"]}
+    (rebuilt / "metrics.json").write_text(json.dumps(doc))
+    assert main(["report", str(rebuilt)]) == 0
+    for folder in (out, rebuilt):
+        page = _parse(folder / REPORT_FILE)   # ids, links, attributes, scripts: ours
+        assert "svg" not in page.tags and len(page.scripts) == 5   # class, 2 BokehJS, data, ours
+        text = " ".join(page.text)
+        assert f"pid {_EVIL}" in text and torque in text
+        assert (f"joint{_EVIL}" in text) == (folder == rebuilt)
+        data = _live_data(folder / REPORT_FILE)
+        labels = {ln["label"] for f in data["figures"] for p in f["panels"]
+                  for ln in p["lines"]} | {p["tag"] for f in data["figures"]
+                                           for p in f["panels"]}
+        assert f"pid {_EVIL}" in labels     # the same string, back from the JSON
+        assert any(torque in f["title"] for f in data["figures"])

@@ -37,8 +37,8 @@ from ..safe_io import atomic_writer, make_folder
 from ..scenario.system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, PlotGroup, Plots
 from .metrics import RIPPLE_CUTOFF_HZ
 
-__all__ = ["plot_results", "save_figure", "result_figures", "figure_specs", "render_figure",
-           "Trace", "Panel", "TraceFigure", "decimate", "new_figure",
+__all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "figure_specs",
+           "render_figure", "Trace", "Panel", "TraceFigure", "decimate", "new_figure",
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
@@ -690,9 +690,22 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
                  labels: Mapping[str, str] | None = None,
                  plots: Plots | None = None,
                  captions: Mapping[str, str] | None = None) -> list[Path]:
-    """Write the figures of :func:`result_figures` as PNG files into ``out_dir``, at
+    """Write the figures of :func:`figure_specs` (:func:`write_figures`).
+
+    Returns
+    -------
+    list of Path
+        The figures written.
+    """
+    omitted: list = []
+    specs = figure_specs(results, metrics, labels, plots, captions, omitted=omitted)
+    return write_figures(specs, out_dir, omitted)
+
+
+def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
+    """Write figures of :func:`figure_specs` as PNG files into ``out_dir``, at
     :data:`PNG_DPI` (sharp at twice the width the report shows them), and
-    :data:`OMITTED_FILE`, what was left out and why.
+    :data:`OMITTED_FILE`, what was left out and why (``omitted``).
 
     Returns
     -------
@@ -701,9 +714,8 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
     """
     out_dir = make_folder(out_dir)
     written = []
-    omitted: list = []
-    for name, fig in result_figures(results, metrics, labels, plots, captions,
-                                    omitted=omitted):
+    for name, spec in specs:
+        fig = render_figure(spec) if isinstance(spec, TraceFigure) else spec()
         save_figure(fig, out_dir / name)
         written.append(out_dir / name)
     with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:

@@ -1,10 +1,16 @@
 """``report.html``: one self-contained page a person opens to read a results folder.
 
 Every results folder of ``run``, ``sweep`` and ``tune`` gets one, and ``cam-cosim report
-DIR`` rebuilds it from the folder's files alone (nothing is run again). The page is plain
-HTML and CSS: no JavaScript, no file beside it needed -- figures are embedded as base64
-PNG, so that it can be mailed or attached to a lab notebook; the folder's files are linked
-relatively.
+DIR`` rebuilds it from the folder's files alone (nothing is run again). The page is one
+file, no file beside it needed and nothing fetched -- figures are embedded as base64 PNG,
+so that it can be mailed or attached to a lab notebook; the folder's files are linked
+relatively. A run's time traces are also zoomable plots (:mod:`cam_cosim.output.live_plots`:
+BokehJS inlined, the recorded samples in the page), which replace their PNGs where scripts
+run; without scripts the page is plain HTML and CSS.
+
+Every value reaches the markup through one helper that escapes it (:func:`_html`,
+markupsafe); ids are the page's own constants or come from a counter, never from a name
+(a torque, signal, variant or file name is data: a results folder is anyone's to edit).
 
 What every page has (:func:`_page`): a header naming what was run, when (UTC) and with
 which cam-cosim version, the paper it reproduces, and the scenario's description as
@@ -60,7 +66,9 @@ from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
-from .plots import OMITTED_FILE, run_figure_names
+from .csv_files import read_csv
+from .live_plots import LIVE_CLASS_JS, live_plots
+from .plots import OMITTED_FILE, figure_specs, run_figure_names
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
            "sweep_captions", "folder_kind", "paper_ratio", "RATIO_BAND"]
@@ -146,6 +154,10 @@ figure:target figcaption, figure:target figcaption a { color: #f0f3f6; }
 figure:target a.close { display: block; position: absolute; top: 0.6vh; right: 1.5vw;
     color: #fff; font-size: 1.05em; text-decoration: none; padding: 0.2em 0.5em;
     border: 1px solid #cfd6dd; border-radius: 4px; }
+.has-live .live { display: none; }
+html.cc-live .has-live .live { display: block; min-height: 200px; }
+html.cc-live .has-live .png { display: none; }
+figcaption .hint { color: #56616c; }
 details.quiet { margin: 0.8em 0; font-size: 0.95em; }
 details.quiet summary { cursor: pointer; color: #56616c; }
 ul.files { columns: 18em; font-size: 0.86em; overflow-wrap: anywhere; }
@@ -310,13 +322,17 @@ def _box(rows: Sequence[str]) -> list[str]:
 
 
 def _page(title: str, header: Sequence[str], sections: _Sections,
-          body: Sequence[str]) -> str:
+          body: Sequence[str], scripts: str = "") -> str:
+    """The whole page; ``scripts`` (the zoomable plots' BokehJS, data and script) go at
+    the end of its body, after a first line that says, where scripts run, that the plots
+    replace the PNGs."""
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
             f"<meta name=\"generator\" content=\"cam-cosim {_e(__version__)}\">\n"
-            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n<main>\n"
+            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+            + (LIVE_CLASS_JS + "\n" if scripts else "") + "<main>\n"
             "<header>\n" + "\n".join(header) + "\n</header>\n" + sections.contents() + "\n"
-            + "\n".join(body) + "\n</main>\n</body>\n</html>\n")
+            + "\n".join(body) + "\n</main>\n" + scripts + "</body>\n</html>\n")
 
 
 def _write(out_dir: Path, text: str) -> Path:
@@ -1024,7 +1040,38 @@ def _made_with(version) -> str:
     return f"cam-cosim {shown}{mine}"
 
 
-def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path:
+def _folder_figures(out_dir: Path, summary: Mapping[str, Mapping], system: System) -> list:
+    """The figures of a run drawn again from its folder's CSVs (``cam-cosim report DIR``):
+    each variant's CSV that metrics.json names, read if it is a regular file of the
+    folder; the legend labels as the run gave them (a failed run's says so)."""
+    results, labels = {}, {}
+    for name, entry in summary.items():
+        csv = entry.get("csv")
+        path, problem = folder_file(out_dir, csv, "results CSV") if isinstance(csv, str) \
+            else (None, "none")
+        if problem is not None:
+            continue
+        try:
+            data, _, _ = read_csv(path)
+        except ValueError:
+            continue
+        if len(data):
+            results[name] = data
+        label = str(entry.get("label") or name)
+        if not entry.get("complete", True):
+            mark = "INTERRUPTED" if entry.get("status") == "interrupted" else "FAILED"
+            t = entry.get("failed_at_s")
+            label += f" ({mark} at t = {float(t):.6g} s)" if t is not None else f" ({mark})"
+        labels[name] = label
+    if not results:
+        return []
+    paper = system.paper
+    return figure_specs(results, system.metrics, labels, system.plots,
+                        paper.captions() if paper is not None else None)
+
+
+def run_report(out_dir: str | os.PathLike, system: System | None = None,
+               figures: Sequence | None = None) -> Path:
     """Write ``report.html`` of a ``run`` results folder.
 
     Parameters
@@ -1035,6 +1082,10 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     system : System, optional
         The system the run ran (the writer of the folder has it); None reads it from the
         folder's ``scenario.resolved.toml`` (``cam-cosim report DIR``).
+    figures : sequence, optional
+        ``(file name, figure)`` of :func:`cam_cosim.output.plots.figure_specs`, as the run
+        drew them; None draws them again from the folder's CSVs. The time-trace figures
+        whose PNG the folder holds get a zoomable plot.
 
     Returns
     -------
@@ -1082,7 +1133,12 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
         order = run_figure_names(system.metrics, system.plots)
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     files += sorted(out_dir.glob("*.png"))
-    body += _omitted(plots) + _figures(out_dir, files, captions, sections, order)
+    drawn = {f.relative_to(out_dir).as_posix() for f in files}
+    if figures is None and system is not None and drawn:
+        figures = _folder_figures(out_dir, summary, system)
+    live = live_plots([(n, f) for n, f in figures or () if f"plots/{n}" in drawn])
+    body += _omitted(plots) + _figures(out_dir, files, captions, sections, order,
+                                       live.divs if live is not None else None)
     if system is not None:
         body.append(sections.heading("Variants", anchor="variants"))
         body += _variants_table(system, summary)
@@ -1092,7 +1148,8 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     body += _files(out_dir)
     header = _header("run", name, description, meta, paper if has_paper else None,
                      "the paper's values are set beside ours, its captions on our figures")
-    return _write(out_dir, _page(f"{name}: cam-cosim results", header, sections, body))
+    return _write(out_dir, _page(f"{name}: cam-cosim results", header, sections, body,
+                                 live.scripts if live is not None else ""))
 
 
 # --------------------------------------------------------------------------- sweep, tune
@@ -1275,7 +1332,8 @@ def folder_kind(out_dir: str | os.PathLike) -> str | None:
     return None
 
 
-def write_report(out_dir: str | os.PathLike, system: System | None = None) -> Path:
+def write_report(out_dir: str | os.PathLike, system: System | None = None,
+                 figures: Sequence | None = None) -> Path:
     """Write (or rebuild) ``report.html`` of a results folder of any kind; ``system`` as
     for :func:`run_report` (None: from the folder's files, ``cam-cosim report DIR``).
 
@@ -1291,4 +1349,6 @@ def write_report(out_dir: str | os.PathLike, system: System | None = None) -> Pa
     if kind is None:
         raise UsageError.single("DIR", f"{out_dir} is no results folder of run, sweep or "
                                        "tune (no metrics.json, sweep.json or tune.json)")
-    return {"run": run_report, "sweep": sweep_report, "tune": tune_report}[kind](out_dir, system)
+    if kind == "run":
+        return run_report(out_dir, system, figures)
+    return {"sweep": sweep_report, "tune": tune_report}[kind](out_dir, system)

@@ -37,13 +37,10 @@ before it complete.
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
-import io
 import json
 import os
 import shutil
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
@@ -51,13 +48,13 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..errors import SimulationError, UsageError
-from ..safe_io import (atomic_writer, input_file, make_folder, read_capped, writable_folder,
-                       write_failure, write_file)
+from ..safe_io import make_folder, writable_folder, write_failure, write_file
 from ..scenario.system import System
 from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
+from .csv_files import INCOMPLETE_PREFIX, read_csv, write_csv
 from .metrics import compute_metrics, format_table
-from .plots import plot_results
+from .plots import figure_specs, write_figures
 from .report import RESOLVED_FILE, write_report
 
 __all__ = [
@@ -65,10 +62,6 @@ __all__ = [
     "default_out_dir", "prepare_out_dir", "write_results", "failure_label", "run_outcome",
     "clear_previous_run", "RUN_FILES", "run_stamp",
 ]
-
-#: First line of a CSV file holding an incomplete result.
-INCOMPLETE_PREFIX = "# incomplete: "
-
 
 @dataclass
 class VariantOutcome:
@@ -150,93 +143,6 @@ def failure_label(error) -> str:
     """``(FAILED at t = 1.2 s)``, or ``(FAILED)`` when the time is unknown."""
     t = getattr(error, "time", None)
     return f"(FAILED at t = {t:.6g} s)" if t is not None else "(FAILED)"
-
-
-def _one_line(error) -> str:
-    text = str(error) if error is not None else "unknown error"
-    return " | ".join(part.strip() for part in text.splitlines() if part.strip()) or "error"
-
-
-def write_csv(path: str | os.PathLike, array: np.ndarray, complete: bool,
-              error: BaseException | str | None = None) -> None:
-    """Write a structured result array to CSV.
-
-    Parameters
-    ----------
-    path : path-like
-    array : numpy.ndarray
-        Structured array, ``time`` first (a recorder result).
-    complete : bool
-        False marks the file: its first line is ``# incomplete: <error>``.
-    error : exception or str, optional
-        What stopped the run, for the marker line (newlines become `` | ``).
-    """
-    names = array.dtype.names
-    if not names:
-        raise ValueError("expected a structured array")
-    # Through a temporary name: a reader sees the whole file or none, also when the disk
-    # fills up (then a SimulationError names the file).
-    with atomic_writer(path, "w", newline="", encoding="utf-8") as f:
-        if not complete:
-            f.write(INCOMPLETE_PREFIX + _one_line(error) + "\n")
-        csv.writer(f, lineterminator="\n").writerow(names)
-        for row in array.tolist():
-            f.write(",".join(map(repr, row)) + "\n")
-
-
-def read_csv(path: str | os.PathLike, *, on_cut: Callable[[int], None] | None = None
-             ) -> tuple[np.ndarray, bool, str | None]:
-    """Read a file written by :func:`write_csv`.
-
-    A last line cut short is left out; ``on_cut``, if given, is called with its length in
-    bytes (our writer never leaves one: such a file was cut by something else).
-
-    Returns
-    -------
-    array : numpy.ndarray
-        Structured float64 array with the header's field names.
-    complete : bool
-        False when the file starts with the incomplete marker.
-    error : str or None
-        The marker's text.
-
-    Raises
-    ------
-    ValueError
-        If the file is no regular file, is over 2 GiB, or is not such a CSV.
-    """
-    checked, problem = input_file(path, "results CSV")
-    if problem is not None:
-        raise ValueError(problem)
-    text = read_capped(checked, "results CSV").decode("utf-8", "replace")
-    if text and not text.endswith("\n"):
-        # A last line cut short (the writer killed, the disk full) is not a row.
-        whole = text[: text.rfind("\n") + 1]
-        if on_cut is not None:
-            on_cut(len(text.encode("utf-8")) - len(whole.encode("utf-8")))
-        text = whole
-    lines = text.splitlines()
-    complete, error = True, None
-    if lines and lines[0].startswith(INCOMPLETE_PREFIX):
-        complete, error = False, lines[0][len(INCOMPLETE_PREFIX):]
-        lines = lines[1:]
-    if not lines:
-        raise ValueError(f"{path}: no header line")
-    names = next(csv.reader([lines[0]]))
-    body = "\n".join(lines[1:])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # an empty body is a valid (empty) result
-        try:
-            values = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
-        except ValueError as exc:
-            raise ValueError(f"{path}: not a results CSV ({str(exc)[:200]})") from None
-    if values.size == 0:
-        values = values.reshape(0, len(names))
-    if values.shape[1] != len(names):
-        raise ValueError(f"{path}: {values.shape[1]} values per line, {len(names)} names")
-    out = np.zeros(len(values), dtype=[(nm, np.float64) for nm in names])
-    out.view(np.float64).reshape(len(values), len(names))[:] = values
-    return out, complete, error
 
 
 def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Path:
@@ -399,13 +305,18 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
         echo(format_table({o.name: o.metrics for o in shown},
                           labels={o.name: o.display_label for o in shown},
                           flags={o.name: o.status.upper() for o in shown if not o.complete}))
+    figures = []
     if plots:
-        report.plots = plot_results({o.name: o.data for o in report.outcomes if len(o.data)},
-                                    system.metrics, out_dir / "plots",
-                                    labels={o.name: o.display_label for o in report.outcomes},
-                                    plots=system.plots,
-                                    captions=system.paper.captions() if system.paper else None)
-    report.html = write_report(out_dir, system)
+        omitted: list = []
+        figures = figure_specs({o.name: o.data for o in report.outcomes if len(o.data)},
+                               system.metrics,
+                               labels={o.name: o.display_label for o in report.outcomes},
+                               plots=system.plots,
+                               captions=system.paper.captions() if system.paper else None,
+                               omitted=omitted)
+        report.plots = write_figures(figures, out_dir / "plots", omitted)
+    # The report's zoomable plots draw the figures just drawn (not read back from the CSVs).
+    report.html = write_report(out_dir, system, figures=figures)
     echo(f"results in {out_dir} (open {report.html.name})")
     return report
 
