@@ -228,7 +228,7 @@ def live_plots(figures: Sequence[tuple[str, TraceFigure]]) -> LivePlots | None:
         entries.append(entry)
         rows = -(-sum(1 for p in entry["panels"] for ln in p["lines"] if ln["label"])
                  // entry["legend_columns"])
-        height = entry["height"] * len(entry["panels"]) + 40 + 22 * rows
+        height = entry["height"] * len(entry["panels"]) + 22 * rows
         markup[name] = (f"<div class=\"live\" id=\"{entry['target']}\" "
                         f"style=\"min-height: {height:d}px\"></div>")
     data = {"columns": PIXEL_COLUMNS, "arrays": store.items, "figures": entries}
@@ -339,12 +339,26 @@ _GLUE_JS = r"""
       plots.push(p);
     });
     if (items.size) {
-      const legend = new Bokeh.Legend({
-        items: [...items].map(([label, rs]) => new Bokeh.LegendItem({label: {value: label}, renderers: rs})),
-        ncols: f.legend_columns, click_policy: "hide", label_text_font_size: "11px",
-        border_line_alpha: 0});
-      plots[plots.length - 1].add_layout(legend, "below");
-      plots[plots.length - 1].height += 22 * Math.ceil(items.size / f.legend_columns);
+      // The legend sits below the last panel; a line of the other panels is shown in it
+      // by a sample line of that panel (no data), which hides and shows them all.
+      const last = plots[plots.length - 1];
+      const own = new Set(last.renderers);
+      const legend_items = [...items].map(([label, rs]) => {
+        let shown = rs.find(r => own.has(r));
+        if (shown === undefined) {
+          const g = rs[0].glyph;
+          shown = last.line([NaN], [NaN], {line_color: g.line_color, line_width: g.line_width,
+                                     line_dash: g.line_dash});
+        }
+        shown.properties.visible.change.connect(() => {
+          for (const r of rs) r.visible = shown.visible;
+        });
+        return new Bokeh.LegendItem({label: {value: label}, renderers: [shown]});
+      });
+      last.add_layout(new Bokeh.Legend({
+        items: legend_items, ncols: f.legend_columns, click_policy: "hide",
+        label_text_font_size: "11px", border_line_alpha: 0}), "below");
+      last.height += 22 * Math.ceil(items.size / f.legend_columns);
     }
     const layout = plots.length === 1 ? plots[0]
       : new Bokeh.Column({children: plots, sizing_mode: "stretch_width"});
