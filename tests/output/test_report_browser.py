@@ -181,3 +181,19 @@ def test_the_tuning_and_sweep_pages_fit_800_px_and_decode_their_images(driver, t
         assert facts.images and all(i["complete"] and i["naturalWidth"] > 0
                                     for i in facts.images)
         assert facts.anchors and all(a["exists"] for a in facts.anchors)
+
+
+def test_without_scripts_the_run_page_shows_its_pngs(driver, run_page):
+    driver.execute_cdp_cmd("Emulation.setScriptExecutionDisabled", {"value": True})
+    try:
+        facts = page_facts(driver, run_page, 1400)
+        shown = driver.execute_script(
+            "return [[...document.querySelectorAll('.has-live .png')].filter("
+            "e => getComputedStyle(e).display !== 'none').length,"
+            " [...document.querySelectorAll('.live')].filter("
+            "e => getComputedStyle(e).display !== 'none').length,"
+            " document.documentElement.classList.contains('cc-live')]")
+    finally:
+        driver.execute_cdp_cmd("Emulation.setScriptExecutionDisabled", {"value": False})
+    assert shown == [len(facts.images), 0, False], shown
+    assert all(img["width"] >= 600 and img["complete"] for img in facts.images)

@@ -40,7 +40,7 @@ from typing import Sequence
 import numpy as np
 from matplotlib.colors import to_hex
 
-from .plots import TraceFigure
+from .plots import TraceFigure, legend_columns
 
 __all__ = ["LivePlots", "live_plots", "encode_array", "decode_array", "VALUE_BITS",
            "TIME_BITS", "PIXEL_COLUMNS"]
@@ -139,16 +139,6 @@ def _color(c) -> str:
     return to_hex(c) if c is not None else "#1f77b4"
 
 
-def _legend_columns(labels: Sequence[str]) -> int:
-    """As many legend columns as fit about 110 characters (the PNG's rule)."""
-    for ncols in range(len(labels), 1, -1):
-        rows = -(-len(labels) // ncols)
-        columns = [labels[i:i + rows] for i in range(0, len(labels), rows)]
-        if sum(max(len(x) for x in c) + 6 for c in columns) <= 110:
-            return ncols
-    return 1
-
-
 def _entry(spec: TraceFigure, k: int, store: _Store) -> dict:
     """One figure as the page's script builds it: its panels, their lines (the indices
     of their time and value arrays in ``store``) and their labels."""
@@ -174,7 +164,9 @@ def _entry(spec: TraceFigure, k: int, store: _Store) -> dict:
             "shade": list(spec.shade) if spec.shade is not None else None,
             "same_scale": bool(spec.same_scale and not spec.single),
             "height": _SINGLE_HEIGHT if len(spec.panels) == 1 else _PANEL_HEIGHT,
-            "legend_columns": _legend_columns(labels) if labels else 1, "panels": panels}
+            # as many columns as fit about 110 characters (the PNG's rule, wider)
+            "legend_columns": legend_columns([len(x) for x in labels], 110) if labels else 1,
+            "panels": panels}
 
 
 def _script_json(doc) -> str:

@@ -42,7 +42,8 @@ from ..scenario.system import ANGLE_UNITS, TRAJECTORY_FIGURE, UNITS, Metrics, Pl
 from .metrics import RIPPLE_CUTOFF_HZ
 
 __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "figure_specs",
-           "render_figure", "Trace", "Panel", "TraceFigure", "decimate", "new_figure",
+           "render_figure", "Trace", "Panel", "TraceFigure", "decimate", "legend_columns",
+           "new_figure",
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
@@ -120,12 +121,12 @@ def _legend_below(fig, skip=()) -> None:
                 labels.append(label)
     if not handles:
         return
-    ncols = _legend_columns([len(label) for label in labels], fig.get_figwidth() * 15)
+    ncols = legend_columns([len(label) for label in labels], fig.get_figwidth() * 15)
     fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8.5,
                frameon=False, handlelength=1.8, columnspacing=1.4)
 
 
-def _legend_columns(lengths, room: float) -> int:
+def legend_columns(lengths, room: float) -> int:
     """The most columns a legend of labels of these lengths (characters) fills within
     ``room`` characters, columns filled top to bottom as matplotlib fills them, each as
     wide as its longest label plus 6 (the line sample and the gap): about 15 characters
