@@ -48,7 +48,8 @@ def _cpu(argv: list[str]) -> float:
 
 
 def _command(case: str, out: Path, plots: bool) -> list[str]:
-    return ([sys.executable, "-m", "cam_cosim.cli", "run", str(ROOT / "scenarios" / f"case_{case}.toml"),
+    scenario = ROOT / "scenarios" / f"case_{case}.toml"
+    return ([sys.executable, "-m", "cam_cosim.cli", "run", str(scenario),
              "--fmus", "native", "--out", str(out), "--no-progress"]
             + ([] if plots else ["--no-plots"]))
 

@@ -63,10 +63,7 @@ const done = arguments[arguments.length - 1];
 camCosimLive.showAll().then(ok => done({ok: ok, plots: [...document.querySelectorAll('.live')]
   .map(e => { const r = e.getBoundingClientRect();
               return {id: e.id, drawn: e.dataset.drawn === '1', width: r.width,
-                      top: r.top + window.scrollY,
-                      canvases: e.querySelectorAll('canvas').length +
-                        [...e.querySelectorAll('*')].filter(x => x.shadowRoot)
-                          .reduce((n, x) => n + x.shadowRoot.querySelectorAll('canvas').length, 0)}; }),
+                      top: r.top + window.scrollY}; }),
   png_shown: [...document.querySelectorAll('.has-live .png')].filter(
     e => getComputedStyle(e).display !== 'none').length}));
 """

@@ -253,7 +253,9 @@ _GLUE_JS = r"""
       const q = new Int32Array(await new Response(stream).arrayBuffer());
       const out = new Float64Array(q.length);
       let d = 0, v = 0;
-      for (let i = 0; i < q.length; i++) { d += q[i]; v += d; out[i] = item.offset + item.step * v; }
+      for (let i = 0; i < q.length; i++) {
+        d += q[i]; v += d; out[i] = item.offset + item.step * v;
+      }
       for (const [i, s] of item.nan) out[i] = Number(s);
       return out;
     })());

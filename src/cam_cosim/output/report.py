@@ -179,6 +179,11 @@ def _html(template: str, *args, **kwargs) -> str:
     return str(markupsafe.Markup(template).format(*args, **kwargs))
 
 
+def _markup(html_text: str) -> markupsafe.Markup:
+    """Markup this module made (escaped already): what :func:`_html` keeps as it is."""
+    return markupsafe.Markup(html_text)
+
+
 def _num(value) -> str:
     """A metric as shown: four significant digits; nan as '-'."""
     if value is None:
@@ -403,7 +408,7 @@ def _figure(out_dir: Path, path: Path, caption: str, ident: str,
     rel = path.relative_to(out_dir).as_posix()
     data, why = _png_data(out_dir, rel)
     if data is None:
-        img = _html("<p>({}: <a href=\"{}\">{}</a>)</p>", why, markupsafe.Markup(_href(rel)),
+        img = _html("<p>({}: <a href=\"{}\">{}</a>)</p>", why, _markup(_href(rel)),
                     rel)
     else:
         img = _html("<a class=\"zoom\" href=\"#{ident}\" aria-label=\"enlarge: {caption}\">"
@@ -412,13 +417,13 @@ def _figure(out_dir: Path, path: Path, caption: str, ident: str,
                     "<a class=\"close\" href=\"#at-{ident}\">close &times;</a>",
                     ident=ident, caption=caption, data=data, rel=rel)
     if live is not None:
-        img = _html("<div class=\"png\">{}</div>{}", markupsafe.Markup(img),
-                    markupsafe.Markup(live))
+        img = _html("<div class=\"png\">{}</div>{}", _markup(img),
+                    _markup(live))
     return _html("<figure id=\"{ident}\"{cls}><span id=\"at-{ident}\"></span>{img}"
                  "<figcaption>{caption} <a href=\"{href}\">{rel}</a></figcaption></figure>",
-                 ident=ident, cls=markupsafe.Markup(" class=\"has-live\"" if live else ""),
-                 img=markupsafe.Markup(img), caption=caption,
-                 href=markupsafe.Markup(_href(rel)), rel=rel)
+                 ident=ident, cls=_markup(" class=\"has-live\"" if live else ""),
+                 img=_markup(img), caption=caption,
+                 href=_markup(_href(rel)), rel=rel)
 
 
 def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
@@ -688,14 +693,19 @@ def _paper_rows(paper: Paper, variants: Mapping[str, Mapping]) -> list[str]:
             shown, ratio = paper_ratio(ours if ours is not None else math.nan, v, unit)
             stat = ERROR_METRICS.get(v.stat, TORQUE_METRICS.get(v.stat, v.stat))
             label = f"{v.signal} {stat.format(u=unit or '')}"
-            rows.append(
-                f"<tr><td>{_e(label)}</td><td>{_e(v.controller or '')}</td>"
-                f"<td class=\"num\" data-paper=\"{_e(v.metric)}\" data-variant=\"{_e(name)}\" "
-                f"data-value=\"{_data_value(v.value)}\">{_num(shown)}</td>"
-                f"<td>{_source(v)}</td><td>{_e(entry.get('label', name))}{_flags(entry)}</td>"
-                f"<td class=\"num\" data-variant=\"{_e(name)}\" data-metric=\"{_e(v.metric)}\" "
-                f"data-value=\"{_data_value(ours)}\">{_num(ours)}</td>"
-                f"<td class=\"num\">{_ratio(ratio)}</td></tr>")
+            rows.append(_html(
+                "<tr><td>{label}</td><td>{controller}</td>"
+                "<td class=\"num\" data-paper=\"{metric}\" data-variant=\"{name}\" "
+                "data-value=\"{paper_value}\">{shown}</td>"
+                "<td>{source}</td><td>{variant}{flags}</td>"
+                "<td class=\"num\" data-variant=\"{name}\" data-metric=\"{metric}\" "
+                "data-value=\"{ours_value}\">{ours}</td>"
+                "<td class=\"num\">{ratio}</td></tr>",
+                label=label, controller=v.controller or "", metric=v.metric, name=name,
+                paper_value=_data_value(v.value), shown=_markup(_num(shown)),
+                source=_markup(_source(v)), variant=entry.get("label", name),
+                flags=_markup(_flags(entry)), ours_value=_data_value(ours),
+                ours=_markup(_num(ours)), ratio=_markup(_ratio(ratio))))
             count += 1
     rows.append("</table>")
     if not count:
@@ -816,13 +826,15 @@ def _signal_unit(summary: Mapping[str, Mapping], section: str, signal: str) -> s
 
 def _metric_cell(name: str, metric: str, value, paper_value: PaperValue | None,
                  unit: str) -> str:
-    cell = (f"<td class=\"num\" data-variant=\"{_e(name)}\" data-metric=\"{_e(metric)}\" "
-            f"data-value=\"{_data_value(value)}\">{_num(value)}")
+    paper = ""
     if paper_value is not None:
         shown, ratio = paper_ratio(value if value is not None else math.nan, paper_value,
                                    unit)
-        cell += f"<span class=\"paper\">paper {_num(shown)} ({_ratio(ratio, '×')})</span>"
-    return cell + "</td>"
+        paper = _html("<span class=\"paper\">paper {} ({})</span>", _markup(_num(shown)),
+                      _markup(_ratio(ratio, "×")))
+    return _html("<td class=\"num\" data-variant=\"{}\" data-metric=\"{}\" "
+                 "data-value=\"{}\">{}{}</td>", name, metric, _data_value(value),
+                 _markup(_num(value)), _markup(paper))
 
 
 def _metrics_table(summary: Mapping[str, Mapping], section: str, signal: str,
@@ -833,8 +845,8 @@ def _metrics_table(summary: Mapping[str, Mapping], section: str, signal: str,
     names = [n for n, e in summary.items()
              if (e.get("metrics") or {}).get(section, {}).get(signal) is not None]
     rows = ["<table class=\"metrics\"><tr><th>metric</th>"
-            + "".join(f"<th class=\"variant\">{_e(summary[n].get('label', n))}"
-                      f"{_flags(summary[n])}<br><span class=\"meta\">{_e(n)}</span></th>"
+            + "".join(_html("<th class=\"variant\">{}{}<br><span class=\"meta\">{}</span></th>",
+                            summary[n].get("label", n), _markup(_flags(summary[n])), n)
                       for n in names) + "</tr>"]
     for key, label in keys.items():
         cells = []
@@ -1258,13 +1270,17 @@ def _tune_paper(paper: Paper, summary: Mapping) -> list[str]:
             continue
         ours = ran[v.algorithm].get("best")
         _, ratio = paper_ratio(ours if ours is not None else math.nan, v, None)
-        rows.append(f"<tr><td>{_e(v.algorithm)}</td><td class=\"num\" "
-                    f"data-paper=\"objective\" data-value=\"{_data_value(v.value)}\">"
-                    f"{_num(v.value)}</td><td>{_source(v)}</td>"
-                    f"<td class=\"num\" data-metric=\"objective\" "
-                    f"data-algorithm=\"{_e(v.algorithm)}\" "
-                    f"data-value=\"{_data_value(ours)}\">{_num(ours)}</td>"
-                    f"<td class=\"num\">{_ratio(ratio)}</td></tr>")
+        rows.append(_html("<tr><td>{algorithm}</td><td class=\"num\" "
+                          "data-paper=\"objective\" data-value=\"{paper_value}\">"
+                          "{paper}</td><td>{source}</td>"
+                          "<td class=\"num\" data-metric=\"objective\" "
+                          "data-algorithm=\"{algorithm}\" "
+                          "data-value=\"{ours_value}\">{ours}</td>"
+                          "<td class=\"num\">{ratio}</td></tr>",
+                          algorithm=v.algorithm, paper_value=_data_value(v.value),
+                          paper=_markup(_num(v.value)), source=_markup(_source(v)),
+                          ours_value=_data_value(ours), ours=_markup(_num(ours)),
+                          ratio=_markup(_ratio(ratio))))
     rows.append("</table>")
     others = sorted({v.algorithm for v in paper.values
                      if v.metric == "objective" and v.algorithm not in ran})
