@@ -1,10 +1,16 @@
 """``report.html``: one self-contained page a person opens to read a results folder.
 
 Every results folder of ``run``, ``sweep`` and ``tune`` gets one, and ``cam-cosim report
-DIR`` rebuilds it from the folder's files alone (nothing is run again). The page is plain
-HTML and CSS: no JavaScript, no file beside it needed -- figures are embedded as base64
-PNG, so that it can be mailed or attached to a lab notebook; the folder's files are linked
-relatively.
+DIR`` rebuilds it from the folder's files alone (nothing is run again). The page is one
+file, no file beside it needed and nothing fetched -- figures are embedded as base64 PNG,
+so that it can be mailed or attached to a lab notebook; the folder's files are linked
+relatively. A run's time traces are also zoomable plots (:mod:`cam_cosim.output.live_plots`:
+BokehJS inlined, the recorded samples in the page), which replace their PNGs where scripts
+run; without scripts the page is plain HTML and CSS.
+
+Every value reaches the markup through one helper that escapes it (:func:`_html`,
+markupsafe); ids are the page's own constants or come from a counter, never from a name
+(a torque, signal, variant or file name is data: a results folder is anyone's to edit).
 
 What every page has (:func:`_page`): a header naming what was run, when (UTC) and with
 which cam-cosim version, the paper it reproduces, and the scenario's description as
@@ -39,7 +45,6 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
-import html
 import json
 import math
 import os
@@ -47,6 +52,8 @@ import re
 import urllib.parse
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
+
+import markupsafe
 
 from ..errors import Problem, UsageError
 from ..fmi.fmu_catalog import builtin_role
@@ -59,7 +66,9 @@ from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
-from .plots import OMITTED_FILE, run_figure_names
+from .csv_files import read_csv
+from .live_plots import LIVE_CLASS_JS, live_plots
+from .plots import OMITTED_FILE, figure_specs, run_figure_names
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
            "sweep_captions", "folder_kind", "paper_ratio", "RATIO_BAND"]
@@ -145,6 +154,10 @@ figure:target figcaption, figure:target figcaption a { color: #f0f3f6; }
 figure:target a.close { display: block; position: absolute; top: 0.6vh; right: 1.5vw;
     color: #fff; font-size: 1.05em; text-decoration: none; padding: 0.2em 0.5em;
     border: 1px solid #cfd6dd; border-radius: 4px; }
+.has-live .live { display: none; }
+html.cc-live .has-live .live { display: block; min-height: 200px; }
+html.cc-live .has-live .png { display: none; }
+figcaption .hint { color: #56616c; }
 details.quiet { margin: 0.8em 0; font-size: 0.95em; }
 details.quiet summary { cursor: pointer; color: #56616c; }
 ul.files { columns: 18em; font-size: 0.86em; overflow-wrap: anywhere; }
@@ -155,7 +168,20 @@ ul.files { columns: 18em; font-size: 0.86em; overflow-wrap: anywhere; }
 
 
 def _e(text) -> str:
-    return html.escape(str(text), quote=True)
+    """``text`` escaped for HTML text and for a quoted attribute (``& < > " '``)."""
+    return str(markupsafe.escape(text))
+
+
+def _html(template: str, *args, **kwargs) -> str:
+    """``template.format(...)`` with every argument escaped (markupsafe's ``Markup``): the
+    one way a value reaches the page's markup. A value that is markup of ours already
+    (:class:`markupsafe.Markup`, e.g. another ``_html``) is kept as it is."""
+    return str(markupsafe.Markup(template).format(*args, **kwargs))
+
+
+def _markup(html_text: str) -> markupsafe.Markup:
+    """Markup this module made (escaped already): what :func:`_html` keeps as it is."""
+    return markupsafe.Markup(html_text)
 
 
 def _num(value) -> str:
@@ -182,13 +208,13 @@ def _data_value(value) -> str:
 
 
 def _href(rel: str) -> str:
-    """A relative link to a file of the folder (quoted: any name is a safe link)."""
-    return _e(urllib.parse.quote(rel))
+    """A relative link to a file of the folder (quoted, and starting with ``./``: a file
+    named ``javascript:...`` is a file, not a scheme)."""
+    return _e("./" + urllib.parse.quote(rel))
 
 
-def _slug(text: str) -> str:
-    """An id for an anchor: lower-case letters, digits and ``-``."""
-    return re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-") or "section"
+#: What an anchor of the page's own (a constant of this module) may be.
+_ANCHOR = re.compile(r"[a-z][a-z0-9-]*")
 
 
 # --------------------------------------------------------------------------- reading the folder
@@ -256,18 +282,25 @@ class _Sections:
     def __init__(self):
         self.entries: list[tuple[int, str, str]] = []
         self._ids: set[str] = set()
+        self._count = 0
+
+    def new_id(self, prefix: str = "s") -> str:
+        """An id of the page, derived from a counter (never from a name)."""
+        self._count += 1
+        return f"{prefix}{self._count}"
 
     def heading(self, title: str, level: int = 2, anchor: str | None = None) -> str:
-        """``<h2 id=...>title <a href=#id>#</a></h2>``, listed in the contents."""
-        base = anchor or _slug(title)
-        ident, n = base, 1
-        while ident in self._ids:
-            n += 1
-            ident = f"{base}-{n}"
+        """``<h2 id=...>title <a href=#id>#</a></h2>``, listed in the contents. ``anchor``
+        is one of the page's own constants (``metrics``, ``figures``...); a heading whose
+        title comes from data gets a counter's id."""
+        if anchor is not None and not _ANCHOR.fullmatch(anchor):
+            raise ValueError(f"not an anchor of the page's own: {anchor!r}")
+        ident = anchor if anchor is not None and anchor not in self._ids else self.new_id()
         self._ids.add(ident)
         self.entries.append((level, ident, title))
-        return (f"<h{level} id=\"{ident}\">{_e(title)}<a class=\"anchor\" href=\"#{ident}\" "
-                f"aria-label=\"link to this section\">#</a></h{level}>")
+        return _html("<h{level} id=\"{ident}\">{title}<a class=\"anchor\" href=\"#{ident}\" "
+                     "aria-label=\"link to this section\">#</a></h{level}>",
+                     level=level, ident=ident, title=title)
 
     def contents(self) -> str:
         """The contents list: every h2, and after it, on its line, its h3."""
@@ -275,7 +308,7 @@ class _Sections:
             return ""
         items: list[tuple[str, list[str]]] = []
         for level, ident, title in self.entries:
-            link = f"<a href=\"#{ident}\">{_e(title)}</a>"
+            link = _html("<a href=\"#{}\">{}</a>", ident, title)
             if level == 2 or not items:
                 items.append((link, []))
             else:
@@ -294,13 +327,17 @@ def _box(rows: Sequence[str]) -> list[str]:
 
 
 def _page(title: str, header: Sequence[str], sections: _Sections,
-          body: Sequence[str]) -> str:
+          body: Sequence[str], scripts: str = "") -> str:
+    """The whole page; ``scripts`` (the zoomable plots' BokehJS, data and script) go at
+    the end of its body, after a first line that says, where scripts run, that the plots
+    replace the PNGs."""
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
             f"<meta name=\"generator\" content=\"cam-cosim {_e(__version__)}\">\n"
-            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n<main>\n"
+            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+            + (LIVE_CLASS_JS + "\n" if scripts else "") + "<main>\n"
             "<header>\n" + "\n".join(header) + "\n</header>\n" + sections.contents() + "\n"
-            + "\n".join(body) + "\n</main>\n</body>\n</html>\n")
+            + "\n".join(body) + "\n</main>\n" + scripts + "</body>\n</html>\n")
 
 
 def _write(out_dir: Path, text: str) -> Path:
@@ -362,28 +399,39 @@ def _description(text: str) -> list[str]:
             + ["</div>"])
 
 
-def _figure(out_dir: Path, path: Path, caption: str) -> str:
+def _figure(out_dir: Path, path: Path, caption: str, ident: str,
+            live: str | None = None) -> str:
     """One figure: an image that is a link to itself enlarged (``:target``), its close
-    link, its caption and its file."""
+    link, its caption and its file. ``live``: the markup of its interactive twin
+    (:mod:`cam_cosim.output.live_plots`), which replaces the image where scripts run; the
+    image stays where they do not."""
     rel = path.relative_to(out_dir).as_posix()
-    ident = "fig-" + _slug(rel)
     data, why = _png_data(out_dir, rel)
     if data is None:
-        img = f"<p>({why}: <a href=\"{_href(rel)}\">{_e(rel)}</a>)</p>"
+        img = _html("<p>({}: <a href=\"{}\">{}</a>)</p>", why, _markup(_href(rel)),
+                    rel)
     else:
-        img = (f"<a class=\"zoom\" href=\"#{ident}\" aria-label=\"enlarge: {_e(caption)}\">"
-               f"<img src=\"data:image/png;base64,{data}\" alt=\"{_e(caption)}\" "
-               f"data-file=\"{_e(rel)}\"></a>"
-               f"<a class=\"close\" href=\"#at-{ident}\">close &times;</a>")
-    return (f"<figure id=\"{ident}\"><span id=\"at-{ident}\"></span>{img}"
-            f"<figcaption>{_e(caption)} <a href=\"{_href(rel)}\">{_e(rel)}</a>"
-            f"</figcaption></figure>")
+        img = _html("<a class=\"zoom\" href=\"#{ident}\" aria-label=\"enlarge: {caption}\">"
+                    "<img src=\"data:image/png;base64,{data}\" alt=\"{caption}\" "
+                    "data-file=\"{rel}\"></a>"
+                    "<a class=\"close\" href=\"#at-{ident}\">close &times;</a>",
+                    ident=ident, caption=caption, data=data, rel=rel)
+    if live is not None:
+        img = _html("<div class=\"png\">{}</div>{}", _markup(img),
+                    _markup(live))
+    return _html("<figure id=\"{ident}\"{cls}><span id=\"at-{ident}\"></span>{img}"
+                 "<figcaption>{caption} <a href=\"{href}\">{rel}</a></figcaption></figure>",
+                 ident=ident, cls=_markup(" class=\"has-live\"" if live else ""),
+                 img=_markup(img), caption=caption,
+                 href=_markup(_href(rel)), rel=rel)
 
 
 def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
-             ordered: Sequence[str] = ()) -> list[str]:
+             sections: _Sections, ordered: Sequence[str] = (),
+             live: Mapping[str, str] | None = None) -> list[str]:
     """The figure gallery: captioned figures first, in the paper's order, then those of
-    ``ordered``, then the rest by name."""
+    ``ordered``, then the rest by name; ``live``: file name -> the markup of its
+    interactive twin."""
     files = [f for f in files if f.suffix.lower() == ".png"]
     by_name = {f.name: f for f in files}
     order = [n for n in captions if n in by_name]
@@ -392,10 +440,12 @@ def _figures(out_dir: Path, files: Iterable[Path], captions: Mapping[str, str],
     if not order:
         return ["<p class=\"meta\">No figures in this folder (run without --no-plots to "
                 "draw them).</p>"]
+    live = live or {}
     out = ["<div class=\"figures\">"]
     for name in order:
         out.append(_figure(out_dir, by_name[name],
-                           captions.get(name, name[:-4].replace("_", " "))))
+                           captions.get(name, name[:-4].replace("_", " ")),
+                           sections.new_id("fig-"), live.get(name)))
     out.append("</div>")
     return out
 
@@ -645,14 +695,19 @@ def _paper_rows(paper: Paper, variants: Mapping[str, Mapping]) -> list[str]:
             shown, ratio = paper_ratio(ours if ours is not None else math.nan, v, unit)
             stat = ERROR_METRICS.get(v.stat, TORQUE_METRICS.get(v.stat, v.stat))
             label = f"{v.signal} {stat.format(u=unit or '')}"
-            rows.append(
-                f"<tr><td>{_e(label)}</td><td>{_e(v.controller or '')}</td>"
-                f"<td class=\"num\" data-paper=\"{_e(v.metric)}\" data-variant=\"{_e(name)}\" "
-                f"data-value=\"{_data_value(v.value)}\">{_num(shown)}</td>"
-                f"<td>{_source(v)}</td><td>{_e(entry.get('label', name))}{_flags(entry)}</td>"
-                f"<td class=\"num\" data-variant=\"{_e(name)}\" data-metric=\"{_e(v.metric)}\" "
-                f"data-value=\"{_data_value(ours)}\">{_num(ours)}</td>"
-                f"<td class=\"num\">{_ratio(ratio)}</td></tr>")
+            rows.append(_html(
+                "<tr><td>{label}</td><td>{controller}</td>"
+                "<td class=\"num\" data-paper=\"{metric}\" data-variant=\"{name}\" "
+                "data-value=\"{paper_value}\">{shown}</td>"
+                "<td>{source}</td><td>{variant}{flags}</td>"
+                "<td class=\"num\" data-variant=\"{name}\" data-metric=\"{metric}\" "
+                "data-value=\"{ours_value}\">{ours}</td>"
+                "<td class=\"num\">{ratio}</td></tr>",
+                label=label, controller=v.controller or "", metric=v.metric, name=name,
+                paper_value=_data_value(v.value), shown=_markup(_num(shown)),
+                source=_markup(_source(v)), variant=entry.get("label", name),
+                flags=_markup(_flags(entry)), ours_value=_data_value(ours),
+                ours=_markup(_num(ours)), ratio=_markup(_ratio(ratio))))
             count += 1
     rows.append("</table>")
     if not count:
@@ -773,13 +828,15 @@ def _signal_unit(summary: Mapping[str, Mapping], section: str, signal: str) -> s
 
 def _metric_cell(name: str, metric: str, value, paper_value: PaperValue | None,
                  unit: str) -> str:
-    cell = (f"<td class=\"num\" data-variant=\"{_e(name)}\" data-metric=\"{_e(metric)}\" "
-            f"data-value=\"{_data_value(value)}\">{_num(value)}")
+    paper = ""
     if paper_value is not None:
         shown, ratio = paper_ratio(value if value is not None else math.nan, paper_value,
                                    unit)
-        cell += f"<span class=\"paper\">paper {_num(shown)} ({_ratio(ratio, '×')})</span>"
-    return cell + "</td>"
+        paper = _html("<span class=\"paper\">paper {} ({})</span>", _markup(_num(shown)),
+                      _markup(_ratio(ratio, "×")))
+    return _html("<td class=\"num\" data-variant=\"{}\" data-metric=\"{}\" "
+                 "data-value=\"{}\">{}{}</td>", name, metric, _data_value(value),
+                 _markup(_num(value)), _markup(paper))
 
 
 def _metrics_table(summary: Mapping[str, Mapping], section: str, signal: str,
@@ -790,8 +847,8 @@ def _metrics_table(summary: Mapping[str, Mapping], section: str, signal: str,
     names = [n for n, e in summary.items()
              if (e.get("metrics") or {}).get(section, {}).get(signal) is not None]
     rows = ["<table class=\"metrics\"><tr><th>metric</th>"
-            + "".join(f"<th class=\"variant\">{_e(summary[n].get('label', n))}"
-                      f"{_flags(summary[n])}<br><span class=\"meta\">{_e(n)}</span></th>"
+            + "".join(_html("<th class=\"variant\">{}{}<br><span class=\"meta\">{}</span></th>",
+                            summary[n].get("label", n), _markup(_flags(summary[n])), n)
                       for n in names) + "</tr>"]
     for key, label in keys.items():
         cells = []
@@ -839,7 +896,7 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None,
                 quiet += [f"<h4>{_e(s)} ({what})</h4>"] + table
                 quiet_names.append(f"{s} ({what})")
                 continue
-            out.append(sections.heading(f"{s} ({what})", level=3, anchor=f"metrics-{s}"))
+            out.append(sections.heading(f"{s} ({what})", level=3))
             out += table
     if quiet:
         out += [f"<details class=\"quiet\"><summary>{_e(', '.join(quiet_names))}: every metric "
@@ -966,7 +1023,7 @@ def _failed(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]:
     failed = {n: e for n, e in summary.items() if not e.get("complete")}
     if not failed:
         return []
-    out = [sections.heading("Failed or interrupted variants")]
+    out = [sections.heading("Failed or interrupted variants", anchor="failed")]
     for n, e in failed.items():
         t = e.get("failed_at_s")
         at = f" at t = {float(t):.6g} s" if t is not None else ""
@@ -982,7 +1039,7 @@ def _unwritten(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]
     missing = {n: e for n, e in summary.items() if e.get("csv_error")}
     if not missing:
         return []
-    out = [sections.heading("Files not written")]
+    out = [sections.heading("Files not written", anchor="not-written")]
     for n, e in missing.items():
         out.append(f"<p><strong>{_e(e.get('label', n))}</strong> ({_e(n)}): its CSV is "
                    "absent; its metrics, computed from the run, are below.</p>")
@@ -997,7 +1054,38 @@ def _made_with(version) -> str:
     return f"cam-cosim {shown}{mine}"
 
 
-def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path:
+def _folder_figures(out_dir: Path, summary: Mapping[str, Mapping], system: System) -> list:
+    """The figures of a run drawn again from its folder's CSVs (``cam-cosim report DIR``):
+    each variant's CSV that metrics.json names, read if it is a regular file of the
+    folder; the legend labels as the run gave them (a failed run's says so)."""
+    results, labels = {}, {}
+    for name, entry in summary.items():
+        csv = entry.get("csv")
+        path, problem = folder_file(out_dir, csv, "results CSV") if isinstance(csv, str) \
+            else (None, "none")
+        if problem is not None:
+            continue
+        try:
+            data, _, _ = read_csv(path)
+        except ValueError:
+            continue
+        if len(data):
+            results[name] = data
+        label = str(entry.get("label") or name)
+        if not entry.get("complete", True):
+            mark = "INTERRUPTED" if entry.get("status") == "interrupted" else "FAILED"
+            t = entry.get("failed_at_s")
+            label += f" ({mark} at t = {float(t):.6g} s)" if t is not None else f" ({mark})"
+        labels[name] = label
+    if not results:
+        return []
+    paper = system.paper
+    return figure_specs(results, system.metrics, labels, system.plots,
+                        paper.captions() if paper is not None else None)
+
+
+def run_report(out_dir: str | os.PathLike, system: System | None = None,
+               figures: Sequence | None = None) -> Path:
     """Write ``report.html`` of a ``run`` results folder.
 
     Parameters
@@ -1008,6 +1096,10 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     system : System, optional
         The system the run ran (the writer of the folder has it); None reads it from the
         folder's ``scenario.resolved.toml`` (``cam-cosim report DIR``).
+    figures : sequence, optional
+        ``(file name, figure)`` of :func:`cam_cosim.output.plots.figure_specs`, as the run
+        drew them; None draws them again from the folder's CSVs. The time-trace figures
+        whose PNG the folder holds get a zoomable plot.
 
     Returns
     -------
@@ -1034,20 +1126,20 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     body = (_failed(summary, sections) + _unwritten(summary, sections)
             + _limit_cycles(summary, sections))
     if has_paper:
-        body.append(sections.heading("Against the paper"))
+        body.append(sections.heading("Against the paper", anchor="against-the-paper"))
         body.append("<p class=\"meta\">The paper's values from the scenario's [paper] table, "
                     "each with where the paper gives it, beside ours; the paper's value in "
                     f"our unit. Ratios outside [1/{RATIO_BAND:g}, {RATIO_BAND:g}] are "
                     "highlighted.</p>")
         body += _paper_rows(paper, summary)
-    body.append(sections.heading("Metrics"))
+    body.append(sections.heading("Metrics", anchor="metrics"))
     body.append(f"<p class=\"meta\">Over the window {_window(doc.get('window_s'))} "
                 "(an error with its own window says so in the scenario), as in "
                 "metrics.json; torques in N m. A settling time is \"not settled\" when the "
                 "response leaves the band at the end, or enters it only in the last 5 % of "
                 "the run.</p>")
     body += _metrics_tables(summary, paper, sections)
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     plots = out_dir / "plots"
     captions = paper.captions() if paper is not None else {}
     order = []
@@ -1055,17 +1147,23 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
         order = run_figure_names(system.metrics, system.plots)
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     files += sorted(out_dir.glob("*.png"))
-    body += _omitted(plots) + _figures(out_dir, files, captions, order)
+    drawn = {f.relative_to(out_dir).as_posix() for f in files}
+    if figures is None and system is not None and drawn:
+        figures = _folder_figures(out_dir, summary, system)
+    live = live_plots([(n, f) for n, f in figures or () if f"plots/{n}" in drawn])
+    body += _omitted(plots) + _figures(out_dir, files, captions, sections, order,
+                                       live.divs if live is not None else None)
     if system is not None:
-        body.append(sections.heading("Variants"))
+        body.append(sections.heading("Variants", anchor="variants"))
         body += _variants_table(system, summary)
-        body.append(sections.heading("Profile"))
+        body.append(sections.heading("Profile", anchor="profile"))
         body += _profile(system)
-    body.append(sections.heading("Files"))
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("run", name, description, meta, paper if has_paper else None,
                      "the paper's values are set beside ours, its captions on our figures")
-    return _write(out_dir, _page(f"{name}: cam-cosim results", header, sections, body))
+    return _write(out_dir, _page(f"{name}: cam-cosim results", header, sections, body,
+                                 live.scripts if live is not None else ""))
 
 
 # --------------------------------------------------------------------------- sweep, tune
@@ -1152,12 +1250,12 @@ def sweep_report(out_dir: str | os.PathLike, system: System | None = None) -> Pa
     else:
         body.append("<p class=\"failed\">No summary.md yet: the sweep did not finish "
                     "(continue it with --resume).</p>")
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     plots = out_dir / "plots"
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     captions = sweep_captions([f.name for f in files], settings)
-    body += _figures(out_dir, files, captions)
-    body.append(sections.heading("Files"))
+    body += _figures(out_dir, files, captions, sections)
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("sweep", name, description, meta,
                      system.paper if system is not None else None)
@@ -1174,13 +1272,17 @@ def _tune_paper(paper: Paper, summary: Mapping) -> list[str]:
             continue
         ours = ran[v.algorithm].get("best")
         _, ratio = paper_ratio(ours if ours is not None else math.nan, v, None)
-        rows.append(f"<tr><td>{_e(v.algorithm)}</td><td class=\"num\" "
-                    f"data-paper=\"objective\" data-value=\"{_data_value(v.value)}\">"
-                    f"{_num(v.value)}</td><td>{_source(v)}</td>"
-                    f"<td class=\"num\" data-metric=\"objective\" "
-                    f"data-algorithm=\"{_e(v.algorithm)}\" "
-                    f"data-value=\"{_data_value(ours)}\">{_num(ours)}</td>"
-                    f"<td class=\"num\">{_ratio(ratio)}</td></tr>")
+        rows.append(_html("<tr><td>{algorithm}</td><td class=\"num\" "
+                          "data-paper=\"objective\" data-value=\"{paper_value}\">"
+                          "{paper}</td><td>{source}</td>"
+                          "<td class=\"num\" data-metric=\"objective\" "
+                          "data-algorithm=\"{algorithm}\" "
+                          "data-value=\"{ours_value}\">{ours}</td>"
+                          "<td class=\"num\">{ratio}</td></tr>",
+                          algorithm=v.algorithm, paper_value=_data_value(v.value),
+                          paper=_markup(_num(v.value)), source=_markup(_source(v)),
+                          ours_value=_data_value(ours), ours=_markup(_num(ours)),
+                          ratio=_markup(_ratio(ratio))))
     rows.append("</table>")
     others = sorted({v.algorithm for v in paper.values
                      if v.metric == "objective" and v.algorithm not in ran})
@@ -1217,7 +1319,7 @@ def tune_report(out_dir: str | os.PathLike, system: System | None = None) -> Pat
     objectives = [v for v in (paper.values if paper is not None else ())
                   if v.metric == "objective"]
     if summary is not None and objectives:
-        body.append(sections.heading("Against the paper"))
+        body.append(sections.heading("Against the paper", anchor="against-the-paper"))
         body += _tune_paper(paper, summary)
     report_md = _folder_text(out_dir, "report.md")
     if report_md is not None:
@@ -1225,11 +1327,11 @@ def tune_report(out_dir: str | os.PathLike, system: System | None = None) -> Pat
     else:
         body.append("<p class=\"failed\">No report.md yet: the tuning did not finish "
                     "(continue it with --resume).</p>")
-    body.append(sections.heading("Figures"))
+    body.append(sections.heading("Figures", anchor="figures"))
     caption = convergence_caption(paper, algorithms)
     body += _figures(out_dir, sorted(out_dir.glob("*.png")),
-                     {"convergence.png": caption}, ("convergence.png",))
-    body.append(sections.heading("Files"))
+                     {"convergence.png": caption}, sections, ("convergence.png",))
+    body.append(sections.heading("Files", anchor="files"))
     body += _files(out_dir)
     header = _header("tune", name, description, meta, paper if objectives else None,
                      "the paper's best objectives are set beside ours")
@@ -1248,7 +1350,8 @@ def folder_kind(out_dir: str | os.PathLike) -> str | None:
     return None
 
 
-def write_report(out_dir: str | os.PathLike, system: System | None = None) -> Path:
+def write_report(out_dir: str | os.PathLike, system: System | None = None,
+                 figures: Sequence | None = None) -> Path:
     """Write (or rebuild) ``report.html`` of a results folder of any kind; ``system`` as
     for :func:`run_report` (None: from the folder's files, ``cam-cosim report DIR``).
 
@@ -1264,4 +1367,6 @@ def write_report(out_dir: str | os.PathLike, system: System | None = None) -> Pa
     if kind is None:
         raise UsageError.single("DIR", f"{out_dir} is no results folder of run, sweep or "
                                        "tune (no metrics.json, sweep.json or tune.json)")
-    return {"run": run_report, "sweep": sweep_report, "tune": tune_report}[kind](out_dir, system)
+    if kind == "run":
+        return run_report(out_dir, system, figures)
+    return {"sweep": sweep_report, "tune": tune_report}[kind](out_dir, system)
