@@ -32,6 +32,7 @@ from .paper import Paper, paper_for_variant
 __all__ = [
     "Origin", "Simulation", "Instance", "Connection", "Record", "Event", "ErrorSignal",
     "Metrics", "PlotGroup", "Plots", "Variant", "TuneSpec", "Distribution", "SweepSpec",
+    "MarginJoint", "MarginsSpec",
     "System", "UNITS", "ANGLE_UNITS", "TRAJECTORY_FIGURE", "STEP_TOLERANCE", "whole_steps",
     "file_name_problem", "DEFAULT_PENALTY",
 ]
@@ -380,6 +381,58 @@ class SweepSpec:
 
 
 @dataclass(frozen=True)
+class MarginJoint:
+    """One loop of ``[margins] joints``: where it is broken.
+
+    Attributes
+    ----------
+    name : str
+        Names the loop in the outputs (``joint1``).
+    plant_input : str
+        ``instance.input`` the controller's output drives (``arm.u1``): the break point.
+    injection : str
+        ``instance.input`` of the same instance the injection is added through
+        (``arm.tau_m1``).
+    sign : float
+        How the injection variable enters the plant input: the plant receives
+        ``plant_input + sign * injection`` (``-1`` for a load torque subtracted from it).
+    limit : str or None
+        ``instance.parameter`` holding the plant's torque limit (``arm.u_max``): an
+        injection that drives the plant input to it is refused.
+    """
+
+    name: str
+    plant_input: str
+    injection: str
+    sign: float = -1.0
+    limit: str | None = None
+    key: str = field(default="", compare=False)   # "margins.joints[0]"
+
+
+@dataclass(frozen=True)
+class MarginsSpec:
+    """``[margins]``: the loops, the operating points and the multisine of
+    ``cam-cosim margins``.
+
+    ``points`` are ``(name, settle, ((parameter, value), ...))``: each the parameters the
+    point sets for its runs (the reference sources', say) and the time (s) the loop is
+    given to reach it before the injection starts (None: ``settle``). Amplitude in the
+    injection's unit (N.m for a torque); frequencies in Hz.
+    """
+
+    joints: tuple[MarginJoint, ...] = ()
+    points: tuple[tuple[str, float | None, tuple[tuple[str, object], ...]], ...] = ()
+    settle: float = 1.0
+    amplitude: float = 0.05
+    f_min: float = 0.5
+    f_max: float = 250.0
+    frequencies: int = 60
+    transient_periods: int = 1
+    periods: int = 1
+    variants: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class TuneSpec:
     """``[tune]``: what the tuner searches and how, with defaults filled in.
 
@@ -490,6 +543,8 @@ class System:
         ``[tune]``.
     sweep : SweepSpec or None
         ``[sweep]``.
+    margins : MarginsSpec or None
+        ``[margins]``: the operating points ``cam-cosim margins`` measures the loops at.
     paper : Paper or None
         ``[paper]``: the paper's values and captions (:mod:`cam_cosim.scenario.paper`); data only.
     source : Path or None
@@ -521,6 +576,7 @@ class System:
     variants: Mapping[str, Variant] = field(default_factory=dict)
     tune: TuneSpec | None = None
     sweep: SweepSpec | None = None
+    margins: MarginsSpec | None = None
     paper: Paper | None = None
     source: Path | None = None
     name: str = "scenario"

@@ -1,0 +1,323 @@
+"""Each joint's loop measured through the FMUs, at each operating point of ``[margins]``.
+
+The loop is broken at the plant input the controller drives (``arm.u1``): the master adds a
+multisine ``d`` to it through the plant's injection input (``arm.tau_m1``, a load torque on
+the motor side of the cable, subtracted after the saturation: ``sign = -1``), so the plant
+receives ``v = u + d``; the other joints' loops stay closed and untouched. Nothing of the
+controller is used but what it sends the plant, so any FMU that fits the slot is measured
+alike. ``L = -U / V`` (:func:`~cam_cosim.margins.response.two_signal_response`).
+
+A measurement of one joint at one point is a run of the variant: the point's parameters
+applied, ``settle`` seconds to reach the point (the plant inputs must have stopped moving
+over the last quarter of a second, or the point is refused as not reached), then
+``transient_periods`` periods of the multisine for the loop to reach its periodic steady
+state, then ``periods`` periods measured. It runs twice, at the amplitude and at half of
+it: the two responses' largest difference is the linearity check, per point.
+
+The injection is the master's: the plant's slave is wrapped (:class:`InjectionSlave`) so
+that before each of its steps the injection input gets ``d_k / sign`` and the plant input
+set by the connections is kept, sample by sample. The compiled stepping lane is not used
+for these runs (Python drives every step).
+
+Times in s, frequencies in Hz, the injection in the plant input's unit.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..engine.execution import Execution
+from ..errors import Problem, ScenarioError, SimulationError
+from ..fmi.slave import FmuSlave
+from ..scenario.resolve import ResolvedSystem
+from ..scenario.system import MarginJoint, MarginsSpec
+from .response import (Margins, Multisine, design_multisine, linearity_deviation,
+                       loop_margins, two_signal_response)
+
+__all__ = ["InjectionSlave", "LoopMeasurement", "measure_variant", "check_margins_spec",
+           "SETTLED_WINDOW_S", "SETTLED_FRACTION", "LIMIT_FRACTION"]
+
+#: The plant inputs are checked for having stopped moving over this last stretch of the
+#: settling time (s).
+SETTLED_WINDOW_S = 0.25
+#: ... to within this fraction of the injection's amplitude (peak to peak).
+SETTLED_FRACTION = 0.1
+#: An injection that drives the plant input beyond this fraction of its limit saturates.
+LIMIT_FRACTION = 0.98
+
+
+class InjectionSlave:
+    """A plant's slave with an injection added before each of its steps.
+
+    Everything but ``set_real`` and ``do_step`` goes to the wrapped slave. ``set_real``
+    passes the connections' values on and keeps the plant inputs watched
+    (``watched_vrs``), one row per step; ``do_step`` sets the injection input to
+    ``d_j / sign`` for the ``j``-th step since the injection began (0 before and after).
+
+    Parameters
+    ----------
+    slave : FmuSlave
+        The plant's slave.
+    watched_vrs : sequence of int
+        Value references of the plant inputs kept (each joint's break point).
+    """
+
+    def __init__(self, slave, watched_vrs):
+        self._slave = slave
+        self._watched = np.asarray(watched_vrs, dtype=np.uint32)
+        self._where = None
+        self.configure(None, 0, 1.0, 0, 0)
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)   # never mistaken for a native slave by the lane
+        return getattr(self._slave, name)
+
+    def configure(self, injection_vr: int | None, begin: int, sign: float,
+                  n_steps: int, signal_period: int, signal: np.ndarray | None = None) -> None:
+        """Before a run: inject ``signal`` (one period, repeated) through ``injection_vr``
+        from this slave's step number ``begin`` on; keep ``n_steps`` rows of the watched
+        inputs."""
+        self._inj = None if injection_vr is None else [int(injection_vr)]
+        self._begin = int(begin)
+        self._sign = float(sign)
+        self._signal = signal
+        self._period = int(signal_period)
+        self.kept = np.zeros((int(n_steps), len(self._watched)))
+        self.injected = np.zeros(int(n_steps))
+        self._j = 0
+
+    def set_real(self, buffer) -> None:
+        self._slave.set_real(buffer)
+        if self._where is None:
+            where = []
+            for vr in self._watched:
+                hit = np.nonzero(buffer.vrs == vr)[0]
+                where.append(int(hit[0]) if hit.size else -1)
+            self._where = np.array(where)
+            if (self._where < 0).any():
+                raise SimulationError("a watched plant input is not set by a connection")
+        if self._j < len(self.kept):
+            self.kept[self._j] = buffer.values[self._where]
+
+    def do_step(self, t: float, h: float) -> None:
+        j = self._j
+        if self._inj is not None and j >= self._begin and j < len(self.kept):
+            d = self._signal[(j - self._begin) % self._period]
+            self.injected[j] = d
+            self._slave.set_real_values(self._inj, [d / self._sign])
+        self._slave.do_step(t, h)
+        self._j = j + 1
+
+
+@dataclass
+class LoopMeasurement:
+    """One joint's loop at one operating point.
+
+    Attributes
+    ----------
+    frequencies_hz : numpy.ndarray
+    loop : numpy.ndarray of complex
+        ``L`` at the amplitude.
+    loop_half : numpy.ndarray of complex
+        ``L`` at half of it.
+    margins : Margins
+        Of ``loop``.
+    deviation_db, deviation_deg : numpy.ndarray
+        Per frequency, the linearity check (:func:`.response.linearity_deviation`).
+    peak_input : float
+        The largest ``|v|`` the plant received while injected.
+    wall_s, cpu_s : float
+        What the two runs cost.
+    """
+
+    frequencies_hz: np.ndarray
+    loop: np.ndarray
+    loop_half: np.ndarray
+    margins: Margins
+    deviation_db: np.ndarray
+    deviation_deg: np.ndarray
+    peak_input: float
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
+                       source: str) -> list[Problem]:
+    """What keeps ``spec`` from being measured on ``resolved``: no table or no point, a
+    break point that is not a connected Real input, an injection input the plant lacks, a
+    limit that is not a parameter of it."""
+    if spec is None:
+        return [Problem(source, "margins", "the scenario declares no operating points: "
+                                           "expected a table [margins] with joints and "
+                                           "points (docs/scenario_format.md)")]
+    problems = []
+    if not spec.points:
+        problems.append(Problem(source, "margins.points", "expected at least one operating "
+                                                          "point"))
+    if not spec.joints:
+        problems.append(Problem(source, "margins.joints", "expected at least one joint"))
+    index = resolved.index
+    connected = {c.target for c in resolved.system.connections}
+    for joint in spec.joints:
+        inst = joint.plant_input.partition(".")[0]
+        for what, name, role in (("plant_input", joint.plant_input, "input"),
+                                 ("injection", joint.injection, "input"),
+                                 ("limit", joint.limit, "parameter")):
+            if name is None:
+                continue
+            if name.partition(".")[0] != inst:
+                problems.append(Problem(source, f"{joint.key}.{what}",
+                                        f"{name!r} is not a variable of the plant instance "
+                                        f"{inst!r} of plant_input"))
+                continue
+            var = index.find(name)
+            if var is None:
+                fmu = (resolved.system.instances[inst].fmu
+                       if inst in resolved.system.instances else "no such instance")
+                problems.append(Problem(source, f"{joint.key}.{what}",
+                                        f"the plant {inst!r} ({fmu}) has no variable "
+                                        f"{name.partition('.')[2]!r}: the loop cannot be "
+                                        f"broken there"))
+            elif var.type != "Real" or var.causality != role:
+                problems.append(Problem(source, f"{joint.key}.{what}",
+                                        f"{name!r} is a {var.type} {var.causality}; "
+                                        f"expected a Real {role}"))
+            elif what == "plant_input" and name not in connected:
+                problems.append(Problem(source, f"{joint.key}.plant_input",
+                                        f"{name!r} is driven by no connection: expected "
+                                        f"the input the controller's output drives"))
+        if joint.injection in connected:
+            problems.append(Problem(source, f"{joint.key}.injection",
+                                    f"{joint.injection!r} is driven by a connection: "
+                                    f"the injection needs a free input"))
+    return problems
+
+
+def _limit_value(resolved: ResolvedSystem, name: str, overrides: Mapping[str, object]):
+    if name in overrides:
+        return float(overrides[name])
+    var = resolved.index.variable(name)
+    for sv in resolved.start_values.get(var.instance, ()):
+        if sv.variable.name == var.name:
+            return float(sv.value)
+    return float(var.start)
+
+
+def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: dict):
+    def make(instance):
+        slave = FmuSlave(resolved.fmu_paths[instance.name], instance.name)
+        if instance.name == plant:
+            slave = InjectionSlave(slave, watched)
+            holder["plant"] = slave
+        return slave
+    return make
+
+
+def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str = "",
+                    source: str = "", tick: Callable[[str], None] | None = None
+                    ) -> tuple[dict, list[Problem]]:
+    """Measure every joint of ``spec`` at every point on one variant.
+
+    Returns
+    -------
+    results : dict
+        ``{joint name: {point name: LoopMeasurement}}``.
+    problems : list of Problem
+        Points not reached, injections that saturate (the measurement of such a point is
+        left out).
+    """
+    problems = check_margins_spec(resolved, spec, source)
+    if problems:
+        return {}, problems
+    index = resolved.index
+    plant = spec.joints[0].plant_input.partition(".")[0]
+    watched = [index.variable(j.plant_input).value_reference for j in spec.joints]
+    for j in spec.joints[1:]:
+        if j.plant_input.partition(".")[0] != plant:
+            problems.append(Problem(source, f"{j.key}.plant_input",
+                                    f"every joint must break the loop at the same plant "
+                                    f"instance ({plant!r})"))
+    if problems:
+        return {}, problems
+    sim = resolved.system.simulation
+    rate = resolved.rates[list(resolved.names).index(plant)]
+    h = sim.step * rate
+    signal = design_multisine(spec.f_min, spec.f_max, spec.frequencies, h, spec.amplitude)
+    holder: dict = {}
+    out: dict = {j.name: {} for j in spec.joints}
+    with Execution(resolved, slave_factory=_factory(resolved, plant, watched, holder)) as ex:
+        ex.algorithm.use_lane = False
+        slave: InjectionSlave = holder["plant"]
+        for pname, settle, pairs in spec.points:
+            overrides = dict(pairs)
+            settle = spec.settle if settle is None else settle
+            begin = int(round(settle / h))
+            length = (spec.transient_periods + spec.periods) * signal.period_steps
+            n_plant = begin + length
+            stop = sim.start + n_plant * h
+            pkey = f"margins.points[{pname}]"
+            for ji, joint in enumerate(spec.joints):
+                limit = (None if joint.limit is None
+                         else _limit_value(resolved, joint.limit, overrides))
+                inj_vr = index.variable(joint.injection).value_reference
+                responses, peak, wall, cpu = [], 0.0, 0.0, 0.0
+                refused = False
+                for scale in (1.0, 0.5):
+                    d = signal.period_signal(scale)
+                    slave.configure(inj_vr, begin, joint.sign, n_plant, signal.period_steps, d)
+                    w0, c0 = time.perf_counter(), time.process_time()
+                    result = ex.run(parameters=overrides, stop=stop)
+                    wall += time.perf_counter() - w0
+                    cpu += time.process_time() - c0
+                    if tick is not None:
+                        tick(f"{variant} {joint.name} {pname}")
+                    if not result.complete:
+                        raise result.error if result.error is not None else SimulationError(
+                            f"the run of point {pname!r} stopped early")
+                    u = slave.kept
+                    if scale == 1.0:
+                        w = int(round(SETTLED_WINDOW_S / h))
+                        lo = max(0, begin - w)
+                        moving = np.ptp(u[lo:begin], axis=0) if begin > lo else np.zeros(1)
+                        tol = SETTLED_FRACTION * spec.amplitude
+                        if begin <= 0 or (moving > tol).any():
+                            problems.append(Problem(
+                                source, pkey,
+                                f"variant {variant!r}: the loop does not reach point "
+                                f"{pname!r} in {settle:g} s: the plant inputs still move by "
+                                f"{float(np.max(moving)):.3g} (peak to peak over the last "
+                                f"{SETTLED_WINDOW_S:g} s) against {tol:.3g} allowed; give "
+                                f"it a longer settle, or a point the loop holds"))
+                            refused = True
+                            break
+                    meas = slice(begin + spec.transient_periods * signal.period_steps,
+                                 n_plant)
+                    v = u[begin:, ji] + slave.injected[begin:]
+                    peak = max(peak, float(np.max(np.abs(u[begin:, ji]))))
+                    if limit is not None and peak >= LIMIT_FRACTION * limit:
+                        problems.append(Problem(
+                            source, "margins.amplitude",
+                            f"variant {variant!r}, {joint.name} at {pname!r}: the injection "
+                            f"drives the torque to {peak:.3g}, at its limit {limit:g} "
+                            f"({joint.limit}): expected an amplitude that never saturates"))
+                        refused = True
+                        break
+                    responses.append(two_signal_response(u[meas, ji], slave.injected[meas],
+                                                         signal))
+                    del v
+                if refused:
+                    continue
+                full, half = responses
+                dev_db, dev_deg = linearity_deviation(full, half)
+                out[joint.name][pname] = LoopMeasurement(
+                    signal.frequencies_hz, full, half, loop_margins(signal.frequencies_hz, full),
+                    dev_db, dev_deg, peak, wall, cpu)
+    return out, problems
