@@ -145,6 +145,16 @@ def _cmd_sweep(args) -> int:
     return EXIT_FAILED if report.failed == report.jobs else EXIT_OK
 
 
+def _cmd_margins(args) -> int:
+    from .margins.command import run_margins
+    scenario = api.load_scenario(args.scenario, overrides=args.set or (),
+                                 variants=args.variant, fmus=args.fmus, build=args.build)
+    _warn(scenario.warnings)
+    run_margins(scenario, args.out, variants=args.variant, plots=not args.no_plots,
+                progress=not args.no_progress)
+    return EXIT_OK
+
+
 def _cmd_animate(args) -> int:
     api.animate(args.results, args.out, variant=args.variant, fps=args.fps, speed=args.speed,
                 quad=args.quad, arm=args.arm, progress=not args.no_progress)
@@ -336,6 +346,24 @@ def _parser() -> argparse.ArgumentParser:
                         "every one)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("margins", help="measure each joint loop's stability margins",
+                       description="Break each joint's loop at its motor torque (a multisine "
+                                   "on the plant's injection input, [margins] joints), at "
+                                   "every operating point of [margins] points, and write "
+                                   "margins.json, Bode and Nyquist plots and a table of the "
+                                   "gain, phase and delay margins and Ms.")
+    p.add_argument("scenario", help="scenario TOML with a [margins] table")
+    p.add_argument("--out", help="output folder (default results/<scenario>/margins_<time>/)")
+    p.add_argument("--variant", action="append", metavar="NAME",
+                   help="measure only this [compare] variant (repeatable; default: [margins] "
+                        "variants, else every one)")
+    p.add_argument("--set", action="append", metavar="[VARIANT:]INST.PARAM=VALUE",
+                   help="override a parameter (repeatable; default: none)")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _fmus_option(p)
+    p.set_defaults(func=_cmd_margins)
 
     p = sub.add_parser("animate", help="animate a run: the vehicle flying, its arm moving",
                        description="Draw the quadrotor and its arm frame by frame from a "

@@ -155,3 +155,47 @@ def analytic_margins(p: arm.ArmParameters, hold: tuple[float, float], kinds, par
     controllers = [_CONTROLLERS[k](prm, h) for k, prm in zip(kinds, params)]
     freqs = np.geomspace(0.05, 0.45 / h, points)
     return [loop_margins(freqs, loop) for loop in joint_loops(p, hold, controllers, h, freqs)]
+
+
+def _values(resolved, instance: str, overrides: Mapping[str, object]) -> dict:
+    """An instance's parameters as its runs get them: the FMU's start values, the
+    scenario's, the point's."""
+    out = {v.name: v.start for v in resolved.index.of(instance).values()
+           if v.causality == "parameter" and isinstance(v.start, (int, float))}
+    out.update({sv.variable.name: sv.value for sv in resolved.start_values.get(instance, ())})
+    out.update({k.partition(".")[2]: v for k, v in overrides.items()
+                if k.partition(".")[0] == instance})
+    return out
+
+
+def scenario_margins(resolved, overrides: Mapping[str, object], arm_instance: str = "arm",
+                     controllers=("ctrl1", "ctrl2"), points: int = 4000):
+    """:func:`analytic_margins` of a resolved Case B-like system at one operating point:
+    the arm's parameters and hold (``q1_0``, ``q2_0``) and the controllers' gains as the
+    runs would set them, the arm's step as the sample time.
+
+    Raises
+    ------
+    ValueError
+        If a controller is neither PID nor LADRC, or the arm is rigid or on a moving base.
+    """
+    a = _values(resolved, arm_instance, overrides)
+    if a.get("rigid", 0) or a.get("coupled", 0):
+        raise ValueError("the analytic loop is the cable arm on a fixed base")
+    names = [f.name for f in arm.ArmParameters.__dataclass_fields__.values()
+             if f.init and f.name != "rigid"]
+    p = arm.ArmParameters(**{n: float(a[n]) for n in names if n in a})
+    kinds = []
+    for c in controllers:
+        fmu = resolved.system.instances[c].fmu.rpartition(":")[2]
+        if fmu not in _CONTROLLERS:
+            raise ValueError(f"{c} is {fmu!r}: the analytic loop knows PID and LADRC")
+        kinds.append(fmu)
+    rate = resolved.rates[list(resolved.names).index(arm_instance)]
+    h = resolved.system.simulation.step * rate
+    for c in controllers:
+        if resolved.rates[list(resolved.names).index(c)] != rate:
+            raise ValueError("the analytic loop samples the controllers at the arm's step")
+    return analytic_margins(p, (float(a.get("q1_0", 0.0)), float(a.get("q2_0", 0.0))),
+                            kinds, [_values(resolved, c, overrides) for c in controllers],
+                            h, points)

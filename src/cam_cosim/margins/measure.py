@@ -264,7 +264,10 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
             n_plant = begin + length
             stop = sim.start + n_plant * h
             pkey = f"margins.points[{pname}]"
+            unreached = False
             for ji, joint in enumerate(spec.joints):
+                if unreached:
+                    break
                 limit = (None if joint.limit is None
                          else _limit_value(resolved, joint.limit, overrides))
                 inj_vr = index.variable(joint.injection).value_reference
@@ -296,7 +299,7 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
                                 f"{float(np.max(moving)):.3g} (peak to peak over the last "
                                 f"{SETTLED_WINDOW_S:g} s) against {tol:.3g} allowed; give "
                                 f"it a longer settle, or a point the loop holds"))
-                            refused = True
+                            refused = unreached = True
                             break
                     meas = slice(begin + spec.transient_periods * signal.period_steps,
                                  n_plant)

@@ -36,7 +36,7 @@ from .paper import Paper, parse_paper
 from .schema import (ALGORITHMS, ERROR_METRICS, MAX_DESCRIPTION, OPTIMIZERS, TIME_GRIDS,
                      TORQUE_METRICS, expected, required)
 from .ssp import SSP_SUFFIXES, read_ssp_document
-from .studies import sweep_table, tune_table
+from .studies import margins_table, sweep_table, tune_table
 from .system import (TRAJECTORY_FIGURE, UNITS, Connection, ErrorSignal, Event, Instance,
                      Metrics, Origin, PlotGroup, Plots, Record, Simulation, System, Variant)
 
@@ -937,6 +937,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
     variants = _variants(p, doc, slots, names, out, sim.fmus)
     tune = tune_table(p, doc, names, variants, out.incomplete)
     sweep = sweep_table(p, doc, names, variants, out.incomplete, metrics)
+    margins = margins_table(p, doc, names, variants, out.incomplete)
     paper = _paper(p, doc, metrics, variants, out)
 
     overridden, problems = _overrides(overrides, names, variants)
@@ -975,6 +976,7 @@ def parse_scenario(path, overrides: Iterable[str] | Mapping[str, Any] = (),
                   for v, (label, replaced) in variants.items()},
         tune=tune,
         sweep=sweep,
+        margins=margins,
         paper=paper,
         source=source,
         name=name if name is not None else path.stem,

@@ -177,6 +177,9 @@ _TOP = _t(
     Key("tune", "table", "none", "a tuning problem (`cam-cosim tune`)", "a table [tune]"),
     Key("sweep", "table", "none", "a grid, points or a Monte Carlo study (`cam-cosim sweep`)",
         "a table [sweep]"),
+    Key("margins", "table", "none",
+        "the loops and operating points `cam-cosim margins` measures the stability margins "
+        "at", "a table [margins] (joints, points, the multisine)"),
     Key("paper", "table", "none", "the paper's values and captions, set beside ours",
         "a table [paper] (the paper's values and captions, cam_cosim.scenario.paper)"),
 )
@@ -448,6 +451,60 @@ _SWEEP = _t(
         "the values every run is scored against"),
 )
 
+_MARGINS = _t(
+    "margins", "`[margins]`",
+    Key("joints", "array of tables (below)", "required",
+        "the loops, each broken at a plant input the controller drives",
+        "an array of tables { name, plant_input, injection, sign, limit }", required=True),
+    Key("points", "array of `{ name, settle, \"instance.parameter\" = value, ... }`",
+        "required",
+        "the operating points: each the parameters its runs set (the references held, the "
+        "plant's start pose) and optionally its own `settle`; `name` names it",
+        "an array of tables { name, settle, \"instance.parameter\" = value, ... } (at least "
+        "one)", required=True),
+    Key("settle", "number (s) `> 0`", "`1.0`",
+        "time given the loop to reach a point before the injection starts; the plant "
+        "inputs must have stopped moving over its last 0.25 s",
+        "a positive number of seconds"),
+    Key("amplitude", "number `> 0`", "`0.05`",
+        "the multisine's peak, in the plant input's unit (N.m); small enough that the "
+        "torque never reaches its limit; the linearity check repeats at half of it",
+        "a positive number: the injection's peak (N.m)"),
+    Key("f_min", "number (Hz) `> 0`", "`0.5`",
+        "the lowest tone; one period of it is the multisine's period",
+        "a positive number of Hz"),
+    Key("f_max", "number (Hz)", "`250.0`", "the highest tone, below Nyquist",
+        "a number of Hz above f_min"),
+    Key("frequencies", "integer `>= 40`", "`200`",
+        "tones on a log grid from `f_min` to `f_max` (harmonics of `f_min`: at the low end "
+        "every harmonic)", "an integer >= 40"),
+    Key("transient_periods", "integer `>= 1`", "`1`",
+        "periods run before the measurement, for the loop to reach its periodic steady state",
+        "an integer >= 1"),
+    Key("periods", "integer `>= 1`", "`1`", "periods measured (their spectra averaged)",
+        "an integer >= 1"),
+    Key("variants", "array of variant names", "all", "the `[compare]` variants measured",
+        "an array of [compare] variant names (default: all)"),
+)
+
+_MARGINS_JOINT = _t(
+    "margins.joints", "`[margins] joints` entries",
+    Key("name", "string", "required", "names the loop in the outputs (`joint1`)",
+        "a name (letters, digits, underscore)", required=True),
+    Key("plant_input", "string `instance.input`", "required",
+        "the break point: the plant input the controller's output drives (`arm.u1`)",
+        "\"instance.input\" of the plant, driven by a connection", required=True),
+    Key("injection", "string `instance.input`", "required",
+        "a free input of the same plant the injection goes through (`arm.tau_m1`)",
+        "\"instance.input\" of the plant, driven by no connection", required=True),
+    Key("sign", "`1` or `-1`", "`-1`",
+        "the plant receives `plant_input + sign * injection` (`-1`: a load torque "
+        "subtracted from it, as the arm's `tau_m`)", "1 or -1"),
+    Key("limit", "string `instance.parameter`", "none",
+        "the plant's torque limit (`arm.u_max`): an injection driving the torque to it is "
+        "refused", "\"instance.parameter\" of the plant holding its torque limit"),
+)
+
 _PAPER = _t(
     "paper", "`[paper]`",
     Key("unit", "`\"rad\"`, `\"deg\"` or `\"m\"`", "ours",
@@ -500,7 +557,8 @@ _PAPER_FIGURE = _t(
 #: Every table of the format by its dotted name (``""``: the top level).
 SCHEMA: dict[str, Table] = {t.name: t for t in (
     _TOP, _SIMULATION, _INSTANCES, _CONNECTIONS, _RECORD, _EVENTS, _METRICS, _ERROR_SIGNAL,
-    _PLOTS, _PLOT_GROUP, _COMPARE, _TUNE, _SWEEP, _PAPER, _PAPER_VALUE, _PAPER_FIGURE)}
+    _PLOTS, _PLOT_GROUP, _COMPARE, _TUNE, _SWEEP, _MARGINS, _MARGINS_JOINT, _PAPER,
+    _PAPER_VALUE, _PAPER_FIGURE)}
 
 
 def expected(table: str) -> dict[str, str]:

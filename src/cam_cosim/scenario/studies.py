@@ -17,12 +17,14 @@ from .fields import (NAME, Problems, dotted, integer_of, is_number, number_of, s
                      string_of, table_of, window_of)
 from .schema import (DISTRIBUTIONS, ERROR_METRICS, MAX_SWEEP_POINTS, OBJECTIVES, OPTIMIZERS,
                      RANKABLE, TUNE_CONDITIONS, TUNE_SCALES, expected)
-from .system import Distribution, SweepSpec, TuneSpec
+from .system import Distribution, MarginJoint, MarginsSpec, SweepSpec, TuneSpec
 
-__all__ = ["tune_table", "sweep_table"]
+__all__ = ["tune_table", "sweep_table", "margins_table"]
 
 _TUNE_KEYS = expected("tune")
 _SWEEP_KEYS = expected("sweep")
+_MARGINS_KEYS = expected("margins")
+_JOINT_KEYS = expected("margins.joints")
 #: Error metrics a sweep's target may name.
 _ERROR_METRIC_KEYS = tuple(ERROR_METRICS)
 
@@ -314,3 +316,107 @@ def sweep_table(p: Problems, doc: dict, names: set[str], variant_names: Iterable
                      seed=seed if seed is not None else 0, distributions=tuple(dists),
                      variants=tuple(variants), rank_by=rank_by or "rmse",
                      target=tuple(target))
+
+
+def margins_table(p: Problems, doc: dict, names: set[str], variant_names: Iterable[str],
+                  incomplete: set[str]) -> MarginsSpec | None:
+    """``[margins]`` as a :class:`~cam_cosim.scenario.system.MarginsSpec` (None without
+    one). Whether the variables exist on the FMUs is checked when the loops are measured
+    (:func:`cam_cosim.margins.measure.check_margins_spec`)."""
+    if "margins" not in doc:
+        return None
+    tbl = table_of(p, doc["margins"], "margins", _MARGINS_KEYS,
+                   required=("joints", "points"))
+    if tbl is None:
+        incomplete.add("margins")
+        return MarginsSpec()
+    joints, seen = [], set()
+    value = tbl.get("joints", [])
+    if not isinstance(value, list) or ("joints" in tbl and not value):
+        p.add("margins.joints", f"expected {_MARGINS_KEYS['joints']} (at least one), got "
+                                f"{describe(value)}")
+        value = []
+    for i, item in enumerate(value):
+        k = f"margins.joints[{i}]"
+        item = table_of(p, item, k, _JOINT_KEYS, required=("name", "plant_input", "injection"))
+        if item is None:
+            continue
+        name = item.get("name")
+        if "name" in item and (not isinstance(name, str) or not NAME.match(name)):
+            p.add(f"{k}.name", f"expected {_JOINT_KEYS['name']}, got {describe(name)}")
+            continue
+        if name in seen:
+            p.add(f"{k}.name", f"duplicate joint name {name!r}")
+            continue
+        seen.add(name)
+        got = {w: signal_of(p, item[w], f"{k}.{w}", names, _JOINT_KEYS[w])
+               for w in ("plant_input", "injection", "limit") if w in item}
+        sign = item.get("sign", -1)
+        if sign not in (1, -1) or isinstance(sign, bool):
+            p.add(f"{k}.sign", f"expected {_JOINT_KEYS['sign']}, got {describe(sign)}")
+        if (None in got.values() or "name" not in item or "plant_input" not in got
+                or "injection" not in got):
+            continue
+        joints.append(MarginJoint(name, got["plant_input"], got["injection"], float(sign),
+                                  got.get("limit"), k))
+    points, seen = [], set()
+    value = tbl.get("points", [])
+    if not isinstance(value, list) or ("points" in tbl and not value):
+        p.add("margins.points", f"expected {_MARGINS_KEYS['points']}, got {describe(value)}")
+        value = []
+    for i, item in enumerate(value):
+        k = f"margins.points[{i}]"
+        if not isinstance(item, dict):
+            p.add(k, f"expected a table, got {describe(item)}")
+            continue
+        label = item.get("name", f"p{i}")
+        if not isinstance(label, str) or not NAME.match(label):
+            p.add(f"{k}.name", f"expected a name (letters, digits, underscore), got "
+                               f"{describe(label)}")
+            continue
+        if label in seen:
+            p.add(f"{k}.name", f"duplicate point name {label!r}")
+            continue
+        seen.add(label)
+        settle = number_of(p, item, "settle", k, "a positive number of seconds")
+        if settle is not None and not settle > 0:
+            p.add(f"{k}.settle", f"expected a positive number of seconds, got {settle!r}")
+        pairs = []
+        for name, v in item.items():
+            if name in ("name", "settle"):
+                continue
+            kk = dotted(k, name)
+            if signal_of(p, name, kk, names, "\"instance.parameter\" = value") is None:
+                continue
+            got = _sweep_value(p, v, kk)
+            if got is not None:
+                pairs.append((name, got))
+        points.append((label, settle, tuple(pairs)))
+    spec = {}
+    for name, form in (("settle", "positive"), ("amplitude", "positive"), ("f_min", "positive"),
+                       ("f_max", "positive")):
+        v = number_of(p, tbl, name, "margins", _MARGINS_KEYS[name])
+        if v is not None:
+            if not v > 0:
+                p.add(f"margins.{name}", f"expected {_MARGINS_KEYS[name]}, got {v!r}")
+            else:
+                spec[name] = v
+    if spec.get("f_max", 250.0) <= spec.get("f_min", 0.5):
+        p.add("margins.f_max", f"expected {_MARGINS_KEYS['f_max']}, got "
+                               f"{spec.get('f_max', 250.0)!r} against f_min "
+                               f"{spec.get('f_min', 0.5)!r}")
+    for name, least in (("frequencies", 40), ("transient_periods", 1), ("periods", 1)):
+        v = integer_of(p, tbl, name, "margins", _MARGINS_KEYS[name], least)
+        if v is not None:
+            spec[name] = v
+    variants: list[str] = []
+    known = tuple(variant_names)
+    for i, v in enumerate(tbl.get("variants", [])
+                          if isinstance(tbl.get("variants", []), list) else [None]):
+        if v not in known:
+            p.add(f"margins.variants[{i}]", f"unknown variant {v!r}; variants: "
+                                            f"{', '.join(known) or 'none'}")
+        elif v not in variants:
+            variants.append(v)
+    return MarginsSpec(joints=tuple(joints), points=tuple(points),
+                       variants=tuple(variants), **spec)

@@ -1,0 +1,91 @@
+"""``cam-cosim margins``: every variant's loops measured, then the files written.
+
+Every problem of every variant (no ``[margins]``, a plant without the injection input, a
+point not reached, an injection that saturates) is collected first and raised together as
+one :class:`~cam_cosim.errors.ScenarioError`, before anything is written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from ..errors import ScenarioError
+from ..output.progress import progress_bar
+from .measure import check_margins_spec, measure_variant
+from .results import margins_document, margins_table, write_margins
+
+__all__ = ["run_margins"]
+
+
+def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
+                progress: bool = True, echo: Callable[[str], None] = print) -> dict:
+    """Measure the margins of the scenario's variants and write them into ``out_dir``.
+
+    Parameters
+    ----------
+    scenario : cam_cosim.scenario.resolve.Scenario
+        Loaded with its variants.
+    out_dir : path-like, optional
+        Default ``results/<scenario>/margins_<time>/``.
+    variants : sequence of str, optional
+        The variants to measure (default: ``[margins] variants``, else every one).
+    plots, progress : bool
+    echo : callable
+        The table and the folder's name.
+
+    Returns
+    -------
+    dict
+        The contents of ``margins.json``.
+
+    Raises
+    ------
+    ScenarioError
+        With every problem found; nothing is written then.
+    """
+    system = scenario.system
+    spec = system.margins
+    source = str(system.source or system.name)
+    names = list(variants or (spec.variants if spec is not None and spec.variants else
+                              scenario.variants))
+    problems = []
+    for name in names:
+        problems += check_margins_spec(scenario.variant(name), spec, source)
+        if problems:
+            break
+    if problems:
+        raise ScenarioError(problems)
+    runs = len(names) * len(spec.points) * len(spec.joints) * 2
+    bar = progress_bar(runs, "margins", "run", enabled=progress, lines=False)
+    measured, problems = {}, []
+    try:
+        for name in names:
+            got, found = measure_variant(scenario.variant(name), spec, variant=name,
+                                         source=source,
+                                         tick=lambda what: (bar.set_postfix_str(what),
+                                                            bar.update(1)))
+            measured[name] = got
+            problems += found
+    finally:
+        bar.close()
+    if problems:
+        raise ScenarioError(problems)
+    fmus = system.simulation.fmus
+    document = margins_document(system.name, fmus, spec, measured, scenario.labels)
+    echo(margins_table(document))
+    _write(document, out_dir, system.name, plots, echo)
+    return document
+
+
+def _write(document: dict, out_dir, name: str, plots: bool, echo) -> Path:
+    """The results folder, made as ``cam-cosim run`` makes its own (one place: the folder
+    helpers are being gathered into one owner)."""
+    from ..output.results import default_out_dir, prepare_out_dir
+    from ..safe_io import folder_lock
+    out = prepare_out_dir(out_dir if out_dir is not None
+                          else default_out_dir(name, prefix="margins_"))
+    with folder_lock(out):
+        write_margins(out, document, plots=plots)
+    echo(f"margins written to {out}")
+    return out

@@ -1,0 +1,65 @@
+"""[margins] read and checked: bad input gets every problem, exit 2, nothing written."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from cam_cosim.cli import main
+from cam_cosim.scenario.parse import parse_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _copy(tmp_path, text_change=None, drop_margins=False):
+    for f in ("case_b.toml",):
+        shutil.copy(ROOT / "scenarios" / f, tmp_path / f)
+    shutil.copytree(ROOT / "scenarios" / "gains", tmp_path / "gains")
+    path = tmp_path / "case_b.toml"
+    text = path.read_text()
+    if drop_margins:
+        start = text.index("[margins]")
+        text = text[:start] + text[text.index("[paper]"):]
+    if text_change:
+        text = text_change(text)
+    path.write_text(text)
+    return path
+
+
+def test_the_shipped_tables_parse():
+    for name in ("case_b", "case_c", "case_c_coupled"):
+        parsed = parse_scenario(ROOT / "scenarios" / f"{name}.toml")
+        assert not parsed.problems
+        spec = parsed.system.margins
+        assert [j.injection for j in spec.joints] == ["arm.tau_m1", "arm.tau_m2"]
+        assert spec.frequencies >= 40 and spec.f_min <= 0.5 and spec.f_max >= 200
+
+
+def test_bad_keys_are_all_reported(tmp_path):
+    path = _copy(tmp_path, lambda t: t.replace("frequencies = 200", "frequencies = 10")
+                 .replace("amplitude = 0.1 ", "amplitude = -1 ")
+                 .replace('sign = -1, limit = "arm.u_max" },\n    { name = "joint2"',
+                          'sign = 2, limit = "arm.u_max" },\n    { name = "joint2"'))
+    problems = parse_scenario(path).problems
+    keys = {p.key for p in problems}
+    assert {"margins.frequencies", "margins.amplitude", "margins.joints[0].sign"} <= keys
+
+
+def test_no_operating_points_exits_2_and_writes_nothing(tmp_path, capsys):
+    path = _copy(tmp_path, drop_margins=True)
+    out = tmp_path / "out"
+    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
+                 "--no-progress"]) == 2
+    assert "declares no operating points" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_plant_without_the_injection_input_exits_2(tmp_path, capsys):
+    path = _copy(tmp_path, lambda t: t.replace('injection = "arm.tau_m1"',
+                                               'injection = "arm.tau_mX"'))
+    out = tmp_path / "out"
+    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "has no variable 'tau_mX'" in err
+    assert not out.exists()
