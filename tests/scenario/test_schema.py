@@ -103,6 +103,8 @@ def _example_keys() -> dict[str, set[str]]:
         "compare": union(doc["compare"].values()),
         "tune": set(doc["tune"]),
         "sweep": set(doc["sweep"]),
+        "margins": set(doc["margins"]),
+        "margins.joints": union(doc["margins"]["joints"]),
         "paper": set(doc["paper"]),
         "paper.values": union(doc["paper"]["values"]),
         "paper.figures": union(doc["paper"]["figures"]),
