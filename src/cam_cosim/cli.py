@@ -37,10 +37,18 @@ def _cmd_run(args) -> int:
                                  variants=args.variant, strict=args.strict, fmus=args.fmus,
                                  build=args.build)
     _warn(scenario.warnings)
+    if args.margins:
+        from .margins.command import check_scenario
+        check_scenario(scenario, args.variant)   # bad [margins]: exit 2 before running
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
+    if args.margins:
+        from .margins.command import run_margins
+        run_margins(scenario, report.out_dir / "margins", variants=args.variant,
+                    plots=not args.no_plots, progress=not args.no_progress, page=False)
+        api.write_report(report.out_dir, scenario.system)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
@@ -234,6 +242,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="override the stop time (s) (default: the scenario's)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    p.add_argument("--margins", action="store_true",
+                   help="also measure the stability margins at the [margins] operating "
+                        "points (as cam-cosim margins) into the folder's margins/, shown in "
+                        "report.html (default: not)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run N variants at once on worker processes (default: one per "
                         "core, at most one per variant; with native FMUs only, 1, since "

@@ -15,11 +15,31 @@ from ..output.progress import progress_bar
 from .measure import check_margins_spec, measure_variant
 from .results import margins_document, margins_table, write_margins
 
-__all__ = ["run_margins"]
+__all__ = ["run_margins", "check_scenario"]
+
+
+def check_scenario(scenario, variants=None) -> list[str]:
+    """The variants to measure; raises :class:`ScenarioError` with every problem of the
+    ``[margins]`` table against them (before anything runs)."""
+    system = scenario.system
+    spec = system.margins
+    source = str(system.source or system.name)
+    names = list(variants or (spec.variants if spec is not None and spec.variants else
+                              scenario.variants))
+    names = [n for n in names if n in scenario.variants] or names
+    problems = []
+    for name in names:
+        problems += check_margins_spec(scenario.variant(name), spec, source)
+        if problems:
+            break
+    if problems:
+        raise ScenarioError(problems)
+    return names
 
 
 def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
-                progress: bool = True, echo: Callable[[str], None] = print) -> dict:
+                progress: bool = True, echo: Callable[[str], None] = print,
+                page: bool = True) -> dict:
     """Measure the margins of the scenario's variants and write them into ``out_dir``.
 
     Parameters
@@ -31,6 +51,9 @@ def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
     variants : sequence of str, optional
         The variants to measure (default: ``[margins] variants``, else every one).
     plots, progress : bool
+    page : bool
+        Write the folder's own ``report.html`` (not in a run's folder: its report shows
+        the margins).
     echo : callable
         The table and the folder's name.
 
@@ -47,15 +70,7 @@ def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
     system = scenario.system
     spec = system.margins
     source = str(system.source or system.name)
-    names = list(variants or (spec.variants if spec is not None and spec.variants else
-                              scenario.variants))
-    problems = []
-    for name in names:
-        problems += check_margins_spec(scenario.variant(name), spec, source)
-        if problems:
-            break
-    if problems:
-        raise ScenarioError(problems)
+    names = check_scenario(scenario, variants)
     runs = len(names) * len(spec.points) * len(spec.joints) * 2
     bar = progress_bar(runs, "margins", "run", enabled=progress, lines=False)
     measured, problems = {}, []
@@ -74,11 +89,11 @@ def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
     fmus = system.simulation.fmus
     document = margins_document(system.name, fmus, spec, measured, scenario.labels)
     echo(margins_table(document))
-    _write(document, out_dir, system.name, plots, echo)
+    _write(document, out_dir, system.name, plots, page, echo)
     return document
 
 
-def _write(document: dict, out_dir, name: str, plots: bool, echo) -> Path:
+def _write(document: dict, out_dir, name: str, plots: bool, page: bool, echo) -> Path:
     """The results folder, made as ``cam-cosim run`` makes its own (one place: the folder
     helpers are being gathered into one owner)."""
     from ..output.results import default_out_dir, prepare_out_dir
@@ -86,6 +101,6 @@ def _write(document: dict, out_dir, name: str, plots: bool, echo) -> Path:
     out = prepare_out_dir(out_dir if out_dir is not None
                           else default_out_dir(name, prefix="margins_"))
     with folder_lock(out):
-        write_margins(out, document, plots=plots)
+        write_margins(out, document, plots=plots, page=page)
     echo(f"margins written to {out}")
     return out

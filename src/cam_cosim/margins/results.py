@@ -6,11 +6,15 @@
      "variants": {VARIANT: {"label": ..., JOINT: {POINT: {
          "gain_margin_db", "gain_margin_hz", "phase_margin_deg", "phase_margin_hz",
          "delay_margin_s", "delay_margin_hz", "ms", "ms_hz",
-         "linearity_max_db", "linearity_max_deg", "peak_torque", "wall_s", "cpu_s",
+         "linearity_max_db", "linearity_max_deg", "linear", "peak_torque", "wall_s",
+         "cpu_s",
          "frequencies_hz": [...], "loop_re": [...], "loop_im": [...],
          "linearity_db": [...], "linearity_deg": [...]}}}}}
 
-An infinite margin (no crossover on the grid) is ``null``. Frequencies in Hz, the delay
+An infinite margin (no crossover on the grid) is ``null``. ``linear``: the loop at half the
+amplitude is within :data:`LINEAR_DB` and :data:`LINEAR_DEG` of it at every tone (else the
+margins describe the loop at this amplitude only: a nonlinear controller's loop gain
+depends on it). Frequencies in Hz, the delay
 margin in s, the torque in N.m.
 """
 
@@ -24,7 +28,11 @@ import numpy as np
 
 from .measure import LoopMeasurement
 
-__all__ = ["margins_document", "margins_table", "write_margins", "margin_plots"]
+__all__ = ["margins_document", "margins_table", "write_margins", "margin_plots",
+           "LINEAR_DB", "LINEAR_DEG"]
+
+#: The linearity check's tolerances (dB, degrees).
+LINEAR_DB, LINEAR_DEG = 0.5, 3.0
 
 
 def _entry(m: LoopMeasurement) -> dict:
@@ -32,6 +40,8 @@ def _entry(m: LoopMeasurement) -> dict:
     out.update(
         linearity_max_db=float(np.max(m.deviation_db)),
         linearity_max_deg=float(np.max(m.deviation_deg)),
+        linear=bool(np.max(m.deviation_db) <= LINEAR_DB
+                    and np.max(m.deviation_deg) <= LINEAR_DEG),
         peak_torque=m.peak_input, wall_s=m.wall_s, cpu_s=m.cpu_s,
         frequencies_hz=[float(f) for f in m.frequencies_hz],
         loop_re=[float(v) for v in m.loop.real], loop_im=[float(v) for v in m.loop.imag],
@@ -78,18 +88,28 @@ def margins_table(document: dict) -> str:
                     f"{_fmt(e['phase_margin_deg'], '{:.1f}'):>7} "
                     f"{_fmt(e['phase_margin_hz'], '{:.1f}'):>6} {_fmt(dm):>7} "
                     f"{_fmt(e['ms']):>6} {_fmt(e['ms_hz'], '{:.1f}'):>6} "
-                    f"{e['linearity_max_db']:>6.3f} {e['linearity_max_deg']:>7.2f}")
+                    f"{e['linearity_max_db']:>6.3f} {e['linearity_max_deg']:>7.2f}"
+                    + ("" if e["linear"] else "  not linear"))
+    rows.append(f"(linear: at half the amplitude within {LINEAR_DB:g} dB and {LINEAR_DEG:g} "
+                f"deg at every tone; DM: delay margin)")
     return "\n".join(rows)
 
 
-def write_margins(out: Path, document: dict, plots: bool = True) -> list[Path]:
-    """Write ``margins.json`` and (``plots``) the Bode and Nyquist figures into ``out``."""
+def write_margins(out: Path, document: dict, plots: bool = True,
+                  page: bool = True) -> list[Path]:
+    """Write ``margins.json``, (``plots``) the Bode and Nyquist figures and (``page``) a
+    ``report.html`` of them into ``out``."""
     out = Path(out)
     path = out / "margins.json"
     path.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     written = [path]
     if plots:
         written += margin_plots(out, document)
+    if page:
+        from ..output.margins_report import margins_page
+        html = out / "report.html"
+        html.write_text(margins_page(document, out), encoding="utf-8")
+        written.append(html)
     return written
 
 

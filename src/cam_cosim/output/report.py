@@ -1054,6 +1054,11 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     files += sorted(out_dir.glob("*.png"))
     body += _omitted(plots) + _figures(out_dir, files, captions, order)
+    margins = _read_json(out_dir, "margins/margins.json")   # cam-cosim run --margins
+    if isinstance(margins, dict):
+        from .margins_report import margins_section
+        body += [sections.heading("Stability margins"), margins_section(margins, out_dir,
+                                                                        "margins")]
     if system is not None:
         body.append(sections.heading("Variants"))
         body += _variants_table(system, summary)
