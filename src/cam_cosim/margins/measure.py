@@ -211,9 +211,11 @@ def _limit_value(resolved: ResolvedSystem, name: str, overrides: Mapping[str, ob
     return float(var.start)
 
 
-def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: dict):
+def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: dict,
+             make_slave=None):
     def make(instance):
-        slave = FmuSlave(resolved.fmu_paths[instance.name], instance.name)
+        slave = (FmuSlave(resolved.fmu_paths[instance.name], instance.name)
+                 if make_slave is None else make_slave(instance))
         if instance.name == plant:
             slave = InjectionSlave(slave, watched)
             holder["plant"] = slave
@@ -222,9 +224,22 @@ def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: d
 
 
 def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str = "",
-                    source: str = "", tick: Callable[[str], None] | None = None
-                    ) -> tuple[dict, list[Problem]]:
+                    source: str = "", tick: Callable[[str], None] | None = None,
+                    make_slave=None) -> tuple[dict, list[Problem]]:
     """Measure every joint of ``spec`` at every point on one variant.
+
+    Parameters
+    ----------
+    resolved : ResolvedSystem
+        The variant.
+    spec : MarginsSpec
+    variant, source : str
+        For the messages.
+    tick : callable, optional
+        Called after each run with what ran.
+    make_slave : callable, optional
+        ``make_slave(instance) -> slave`` instead of an :class:`FmuSlave` of the
+        instance's FMU (pure-Python test slaves).
 
     Returns
     -------
@@ -253,7 +268,8 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     signal = design_multisine(spec.f_min, spec.f_max, spec.frequencies, h, spec.amplitude)
     holder: dict = {}
     out: dict = {j.name: {} for j in spec.joints}
-    with Execution(resolved, slave_factory=_factory(resolved, plant, watched, holder)) as ex:
+    with Execution(resolved, slave_factory=_factory(resolved, plant, watched, holder,
+                                                     make_slave)) as ex:
         ex.algorithm.use_lane = False
         slave: InjectionSlave = holder["plant"]
         for pname, settle, pairs in spec.points:
