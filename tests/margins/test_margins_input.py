@@ -63,3 +63,12 @@ def test_a_plant_without_the_injection_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "has no variable 'tau_mX'" in err
     assert not out.exists()
+
+
+def test_run_with_margins_but_no_operating_points_exits_2_before_running(tmp_path, capsys):
+    path = _copy(tmp_path, drop_margins=True)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--margins", "--fmus", "native", "--out", str(out),
+                 "--no-progress", "--no-plots"]) == 2
+    assert "declares no operating points" in capsys.readouterr().err
+    assert not out.exists()

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..engine.execution import Execution
 from ..errors import Problem, ScenarioError, SimulationError
-from ..fmi.slave import FmuSlave
+from ..fmi.slave import FmuSlave, RealBuffer
 from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import MarginJoint, MarginsSpec
 from .response import (Margins, Multisine, design_multisine, linearity_deviation,
@@ -84,13 +84,17 @@ class InjectionSlave:
         """Before a run: inject ``signal`` (one period, repeated) through ``injection_vr``
         from this slave's step number ``begin`` on; keep ``n_steps`` rows of the watched
         inputs."""
-        self._inj = None if injection_vr is None else [int(injection_vr)]
+        self._inj = None if injection_vr is None else RealBuffer([int(injection_vr)])
         self._begin = int(begin)
-        self._sign = float(sign)
-        self._signal = signal
+        self._end = int(n_steps)
         self._period = int(signal_period)
+        # What the injection input gets at each step of the run: 0, then the signal.
+        self._values = np.zeros(int(n_steps))
+        if signal is not None and n_steps > begin:
+            reps = -(-(n_steps - begin) // self._period)
+            self._values[begin:] = np.tile(signal, reps)[:n_steps - begin] / float(sign)
+        self.injected = self._values * float(sign)
         self.kept = np.zeros((int(n_steps), len(self._watched)))
-        self.injected = np.zeros(int(n_steps))
         self._j = 0
 
     def set_real(self, buffer) -> None:
@@ -103,15 +107,15 @@ class InjectionSlave:
             self._where = np.array(where)
             if (self._where < 0).any():
                 raise SimulationError("a watched plant input is not set by a connection")
-        if self._j < len(self.kept):
-            self.kept[self._j] = buffer.values[self._where]
+        if self._j < self._end:
+            buffer.values.take(self._where, out=self.kept[self._j])
 
     def do_step(self, t: float, h: float) -> None:
         j = self._j
-        if self._inj is not None and j >= self._begin and j < len(self.kept):
-            d = self._signal[(j - self._begin) % self._period]
-            self.injected[j] = d
-            self._slave.set_real_values(self._inj, [d / self._sign])
+        inj = self._inj
+        if inj is not None and self._begin <= j < self._end:
+            inj.values[0] = self._values[j]
+            self._slave.set_real(inj)
         self._slave.do_step(t, h)
         self._j = j + 1
 

@@ -21,7 +21,7 @@ Frequencies are in Hz (``*_hz``) or rad/s (``omega``, the margins' frequencies);
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,8 @@ class Multisine:
         The largest ``|d|`` over a period (the amplitude asked for), in the injection's unit.
     tone_amplitude : float
         The amplitude of each cosine.
+    unit : numpy.ndarray
+        One period of the sum of the cosines at unit amplitude.
     """
 
     harmonics: np.ndarray
@@ -55,6 +57,7 @@ class Multisine:
     period_steps: int
     peak: float
     tone_amplitude: float
+    unit: np.ndarray = field(repr=False, compare=False, default=None)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -69,8 +72,9 @@ class Multisine:
     def period_signal(self, scale: float = 1.0) -> np.ndarray:
         """One period of the signal at the samples ``k = 0 .. period_steps - 1``, times
         ``scale``."""
-        return scale * self.tone_amplitude * _unit_sum(self.harmonics, self.phases,
-                                                       self.period_steps)
+        unit = self.unit if self.unit is not None else _unit_sum(
+            self.harmonics, self.phases, self.period_steps)
+        return scale * self.tone_amplitude * unit
 
 
 def _unit_sum(harmonics, phases, n):
@@ -129,7 +133,7 @@ def design_multisine(f_min_hz: float, f_max_hz: float, points: int, step: float,
     phases = -math.pi * i * (i - 1) / points   # Schroeder: a low crest factor
     raw = _unit_sum(harmonics, phases, n)
     return Multisine(harmonics, phases, float(step), n, float(peak),
-                     float(peak) / float(np.max(np.abs(raw))))
+                     float(peak) / float(np.max(np.abs(raw))), raw)
 
 
 def two_signal_response(u: np.ndarray, d: np.ndarray, signal: Multisine) -> np.ndarray:
