@@ -25,6 +25,7 @@ LAYERS = (
     ("cam_cosim.scenario",),
     ("cam_cosim.output",),
     ("cam_cosim.engine",),
+    ("cam_cosim.margins",),
     ("cam_cosim.tuning",),
     ("cam_cosim.api",),
     ("cam_cosim.cli",),
@@ -34,6 +35,7 @@ LAYERS = (
 #: comment there saying so.
 FUNCTION_IMPORTS = {
     "cam_cosim.engine.evaluators": {"distributed"},
+    "cam_cosim.margins.response": {"control"},
     "cam_cosim.engine.container": {"fmu_manipulation_toolbox.assembly",
                                    "fmu_manipulation_toolbox.container",
                                    "fmu_manipulation_toolbox.operations"},

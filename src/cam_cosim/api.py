@@ -42,6 +42,7 @@ from .fmi.fmu_catalog import DEFAULT_FMU_SET, FMU_SETS, in_set, parse_builtin
 from .fmi.fmu_files import model_description
 from .fmi.hosting import host_environment
 from .fmi.native_interface import fmu_set_of
+from .margins.command import check_scenario as check_margins, run_margins as measure_margins
 from .output.animation import animate
 from .output.report import write_report
 from .output.results import (RunReport, VariantOutcome, clear_previous_run, default_out_dir,
@@ -59,7 +60,8 @@ from .tuning.sweeps import SweepReport, read_sweep_settings, run_sweep as sweep
 from .tuning.tuning import TuneReport, tune
 from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
-__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
+__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "measure_margins", "check_margins",
+           "build_fmus", "animate",
            "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
            "tuning_arguments", "sweep_arguments", "check_export_target", "default_out_dir",
            "scenario_toml",

@@ -38,15 +38,13 @@ def _cmd_run(args) -> int:
                                  build=args.build)
     _warn(scenario.warnings)
     if args.margins:
-        from .margins.command import check_scenario
-        check_scenario(scenario, args.variant)   # bad [margins]: exit 2 before running
+        api.check_margins(scenario, args.variant)   # bad [margins]: exit 2 before running
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
     if args.margins:
-        from .margins.command import run_margins
-        run_margins(scenario, report.out_dir / "margins", variants=args.variant,
+        api.measure_margins(scenario, report.out_dir / "margins", variants=args.variant,
                     plots=not args.no_plots, progress=not args.no_progress, page=False)
         api.write_report(report.out_dir, scenario.system)
     return EXIT_FAILED if report.failed else EXIT_OK
@@ -154,11 +152,10 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_margins(args) -> int:
-    from .margins.command import run_margins
     scenario = api.load_scenario(args.scenario, overrides=args.set or (),
                                  variants=args.variant, fmus=args.fmus, build=args.build)
     _warn(scenario.warnings)
-    run_margins(scenario, args.out, variants=args.variant, plots=not args.no_plots,
+    api.measure_margins(scenario, args.out, variants=args.variant, plots=not args.no_plots,
                 progress=not args.no_progress)
     return EXIT_OK
 

@@ -27,10 +27,13 @@ import math
 from typing import Mapping
 
 import numpy as np
+from scipy.linalg import expm
 
 from cam_cosim_fmus.models import cable_manipulator as arm
 from cam_cosim_fmus.models import ladrc as ladrc_model
 from cam_cosim_fmus.models import pid as pid_model
+
+from .response import loop_margins
 
 __all__ = ["arm_linearization", "pid_controller", "ladrc_controller", "joint_loops",
            "analytic_margins"]
@@ -63,7 +66,6 @@ def arm_linearization(p: arm.ArmParameters, q1: float, q2: float, eps: float = 1
 
 def _zoh(a, b, h):
     """Exact zero-order-hold sampling of ``dx/dt = A x + B v`` over ``h``."""
-    from scipy.linalg import expm
     n, m = b.shape
     big = np.zeros((n + m, n + m))
     big[:n, :n], big[:n, n:] = a * h, b * h
@@ -151,7 +153,6 @@ def analytic_margins(p: arm.ArmParameters, hold: tuple[float, float], kinds, par
     -------
     list of Margins
     """
-    from .response import loop_margins
     controllers = [_CONTROLLERS[k](prm, h) for k, prm in zip(kinds, params)]
     freqs = np.geomspace(0.05, 0.45 / h, points)
     return [loop_margins(freqs, loop) for loop in joint_loops(p, hold, controllers, h, freqs)]

@@ -12,6 +12,8 @@ from typing import Callable
 
 from ..errors import ScenarioError
 from ..output.progress import progress_bar
+from ..output.results import default_out_dir, prepare_out_dir
+from ..safe_io import folder_lock
 from .measure import check_margins_spec, measure_variant
 from .results import margins_document, margins_table, write_margins
 
@@ -96,8 +98,6 @@ def run_margins(scenario, out_dir=None, *, variants=None, plots: bool = True,
 def _write(document: dict, out_dir, name: str, plots: bool, page: bool, echo) -> Path:
     """The results folder, made as ``cam-cosim run`` makes its own (one place: the folder
     helpers are being gathered into one owner)."""
-    from ..output.results import default_out_dir, prepare_out_dir
-    from ..safe_io import folder_lock
     out = prepare_out_dir(out_dir if out_dir is not None
                           else default_out_dir(name, prefix="margins_"))
     with folder_lock(out):

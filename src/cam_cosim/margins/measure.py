@@ -25,9 +25,8 @@ Times in s, frequencies in Hz, the injection in the plant input's unit.
 from __future__ import annotations
 
 import math
-import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
@@ -150,7 +149,6 @@ class LoopMeasurement:
     peak_input: float
     wall_s: float = 0.0
     cpu_s: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
@@ -274,73 +272,83 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     out: dict = {j.name: {} for j in spec.joints}
     with Execution(resolved, slave_factory=_factory(resolved, plant, watched, holder,
                                                      make_slave)) as ex:
-        ex.algorithm.use_lane = False
-        slave: InjectionSlave = holder["plant"]
+        ex.algorithm.use_lane = False   # the injection is set step by step, from Python
+        run = _Runner(ex, holder["plant"], signal, spec, resolved, index, h, variant, source,
+                      tick)
         for pname, settle, pairs in spec.points:
-            overrides = dict(pairs)
-            settle = spec.settle if settle is None else settle
-            begin = int(round(settle / h))
-            length = (spec.transient_periods + spec.periods) * signal.period_steps
-            n_plant = begin + length
-            stop = sim.start + n_plant * h
-            pkey = f"margins.points[{pname}]"
-            unreached = False
             for ji, joint in enumerate(spec.joints):
-                if unreached:
-                    break
-                limit = (None if joint.limit is None
-                         else _limit_value(resolved, joint.limit, overrides))
-                inj_vr = index.variable(joint.injection).value_reference
-                responses, peak, wall, cpu = [], 0.0, 0.0, 0.0
-                refused = False
-                for scale in (1.0, 0.5):
-                    d = signal.period_signal(scale)
-                    slave.configure(inj_vr, begin, joint.sign, n_plant, signal.period_steps, d)
-                    w0, c0 = time.perf_counter(), time.process_time()
-                    result = ex.run(parameters=overrides, stop=stop)
-                    wall += time.perf_counter() - w0
-                    cpu += time.process_time() - c0
-                    if tick is not None:
-                        tick(f"{variant} {joint.name} {pname}")
-                    if not result.complete:
-                        raise result.error if result.error is not None else SimulationError(
-                            f"the run of point {pname!r} stopped early")
-                    u = slave.kept
-                    if scale == 1.0:
-                        w = int(round(SETTLED_WINDOW_S / h))
-                        lo = max(0, begin - w)
-                        moving = np.ptp(u[lo:begin], axis=0) if begin > lo else np.zeros(1)
-                        tol = SETTLED_FRACTION * spec.amplitude
-                        if begin <= 0 or (moving > tol).any():
-                            problems.append(Problem(
-                                source, pkey,
-                                f"variant {variant!r}: the loop does not reach point "
-                                f"{pname!r} in {settle:g} s: the plant inputs still move by "
-                                f"{float(np.max(moving)):.3g} (peak to peak over the last "
-                                f"{SETTLED_WINDOW_S:g} s) against {tol:.3g} allowed; give "
-                                f"it a longer settle, or a point the loop holds"))
-                            refused = unreached = True
-                            break
-                    meas = slice(begin + spec.transient_periods * signal.period_steps,
-                                 n_plant)
-                    v = u[begin:, ji] + slave.injected[begin:]
-                    peak = max(peak, float(np.max(np.abs(u[begin:, ji]))))
-                    if limit is not None and peak >= LIMIT_FRACTION * limit:
-                        problems.append(Problem(
-                            source, "margins.amplitude",
-                            f"variant {variant!r}, {joint.name} at {pname!r}: the injection "
-                            f"drives the torque to {peak:.3g}, at its limit {limit:g} "
-                            f"({joint.limit}): expected an amplitude that never saturates"))
-                        refused = True
-                        break
-                    responses.append(two_signal_response(u[meas, ji], slave.injected[meas],
-                                                         signal))
-                    del v
-                if refused:
-                    continue
-                full, half = responses
-                dev_db, dev_deg = linearity_deviation(full, half)
-                out[joint.name][pname] = LoopMeasurement(
-                    signal.frequencies_hz, full, half, loop_margins(signal.frequencies_hz, full),
-                    dev_db, dev_deg, peak, wall, cpu)
+                got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
+                                         else settle, dict(pairs))
+                if problem is not None:
+                    problems.append(problem)
+                    if problem.key.startswith("margins.points"):
+                        break   # not reached: the same for every joint
+                else:
+                    out[joint.name][pname] = got
     return out, problems
+
+
+class _Runner:
+    """The two runs (the amplitude and half of it) of one joint at one point."""
+
+    def __init__(self, ex, slave, signal, spec, resolved, index, h, variant, source, tick):
+        self.ex, self.slave, self.signal, self.spec = ex, slave, signal, spec
+        self.resolved, self.index, self.h = resolved, index, h
+        self.variant, self.source, self.tick = variant, source, tick
+
+    def joint(self, ji: int, joint: MarginJoint, pname: str, settle: float,
+              overrides: dict) -> tuple[LoopMeasurement | None, Problem | None]:
+        spec, signal, slave, h = self.spec, self.signal, self.slave, self.h
+        begin = int(round(settle / h))
+        n_plant = begin + (spec.transient_periods + spec.periods) * signal.period_steps
+        stop = self.resolved.system.simulation.start + n_plant * h
+        measured = slice(begin + spec.transient_periods * signal.period_steps, n_plant)
+        limit = (None if joint.limit is None
+                 else _limit_value(self.resolved, joint.limit, overrides))
+        inj_vr = self.index.variable(joint.injection).value_reference
+        responses, peak, wall, cpu = [], 0.0, 0.0, 0.0
+        for scale in (1.0, 0.5):
+            slave.configure(inj_vr, begin, joint.sign, n_plant, signal.period_steps,
+                            signal.period_signal(scale))
+            w0, c0 = time.perf_counter(), time.process_time()
+            result = self.ex.run(parameters=overrides, stop=stop)
+            wall += time.perf_counter() - w0
+            cpu += time.process_time() - c0
+            if self.tick is not None:
+                self.tick(f"{self.variant} {joint.name} {pname}")
+            if not result.complete:
+                raise result.error if result.error is not None else SimulationError(
+                    f"the run of point {pname!r} stopped early")
+            u = slave.kept
+            if scale == 1.0:
+                problem = self._unreached(u, begin, pname, settle)
+                if problem is not None:
+                    return None, problem
+            peak = max(peak, float(np.max(np.abs(u[begin:]))))
+            if limit is not None and peak >= LIMIT_FRACTION * limit:
+                return None, Problem(
+                    self.source, "margins.amplitude",
+                    f"variant {self.variant!r}, {joint.name} at {pname!r}: the injection "
+                    f"drives a torque to {peak:.3g}, at its limit {limit:g} ({joint.limit}): "
+                    f"expected an amplitude that never saturates")
+            responses.append(two_signal_response(u[measured, ji], slave.injected[measured],
+                                                 signal))
+        full, half = responses
+        dev_db, dev_deg = linearity_deviation(full, half)
+        return LoopMeasurement(signal.frequencies_hz, full, half,
+                               loop_margins(signal.frequencies_hz, full), dev_db, dev_deg,
+                               peak, wall, cpu), None
+
+    def _unreached(self, u, begin: int, pname: str, settle: float) -> Problem | None:
+        """A problem when the plant inputs still move at the end of the settling time."""
+        w = int(round(SETTLED_WINDOW_S / self.h))
+        lo = max(0, begin - w)
+        moving = float(np.max(np.ptp(u[lo:begin], axis=0))) if begin > lo else math.inf
+        tol = SETTLED_FRACTION * self.spec.amplitude
+        if moving <= tol:
+            return None
+        return Problem(self.source, f"margins.points[{pname}]",
+                       f"variant {self.variant!r}: the loop does not reach point {pname!r} "
+                       f"in {settle:g} s: the plant inputs still move by {moving:.3g} (peak "
+                       f"to peak over the last {SETTLED_WINDOW_S:g} s) against {tol:.3g} "
+                       f"allowed; give it a longer settle, or a point the loop holds")

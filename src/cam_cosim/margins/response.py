@@ -225,7 +225,8 @@ def loop_margins(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
     -------
     Margins
     """
-    import control   # python-control: its import is slow, only margins need it
+    # python-control, imported here: it takes seconds to import and only margins need it
+    import control
 
     omega = 2.0 * math.pi * np.asarray(frequencies_hz, float)
     loop = np.asarray(loop, complex)

@@ -25,7 +25,10 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
+from ..output import report
+from ..output.margins_report import margins_page
 from .measure import LoopMeasurement
 
 __all__ = ["margins_document", "margins_table", "write_margins", "margin_plots",
@@ -106,9 +109,9 @@ def write_margins(out: Path, document: dict, plots: bool = True,
     if plots:
         written += margin_plots(out, document)
     if page:
-        from ..output.margins_report import margins_page
         html = out / "report.html"
-        html.write_text(margins_page(document, out), encoding="utf-8")
+        html.write_text(margins_page(document, out, escape=report._e,
+                                     embed=report._png_data), encoding="utf-8")
         written.append(html)
     return written
 
@@ -116,10 +119,6 @@ def write_margins(out: Path, document: dict, plots: bool = True,
 def margin_plots(out: Path, document: dict) -> list[Path]:
     """Per joint, ``margins_bode_<joint>.png`` and ``margins_nyquist_<joint>.png``: every
     variant and point."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     joints: dict[str, list] = {}
     for v, entry in document["variants"].items():
         for j, pts in entry.items():
@@ -129,8 +128,10 @@ def margin_plots(out: Path, document: dict) -> list[Path]:
                 joints.setdefault(j, []).append((f"{v} {p}", e))
     written = []
     for j, curves in joints.items():
-        fig, (ax_m, ax_p) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-        fig2, ax_n = plt.subplots(figsize=(6, 6))
+        fig = Figure(figsize=(8, 6))
+        ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+        fig2 = Figure(figsize=(6, 6))
+        ax_n = fig2.subplots()
         for label, e in curves:
             f = np.array(e["frequencies_hz"])
             loop = np.array(e["loop_re"]) + 1j * np.array(e["loop_im"])
@@ -157,6 +158,5 @@ def margin_plots(out: Path, document: dict) -> list[Path]:
         for figure, name in ((fig, f"margins_bode_{j}.png"), (fig2, f"margins_nyquist_{j}.png")):
             figure.tight_layout()
             figure.savefig(out / name, dpi=110)
-            plt.close(figure)
             written.append(out / name)
     return written

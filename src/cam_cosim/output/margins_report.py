@@ -1,27 +1,25 @@
 """The stability margins in ``report.html``: one HTML fragment from ``margins.json``
-(:mod:`cam_cosim.margins.results`), escaped by the report's own helper.
+(:mod:`cam_cosim.margins.results`).
 
 :func:`margins_section` is the section a run's report (``cam-cosim run --margins``) and the
-page of a ``cam-cosim margins`` folder (:func:`margins_page`) both show.
+page of a ``cam-cosim margins`` folder (:func:`margins_page`) both show. The report's own
+helpers are passed in (``escape``: :func:`cam_cosim.output.report._e`; ``embed``: its
+``_png_data``), so the report imports this module and not the other way round.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-
-from .report import _e, _png_data
+from typing import Callable
 
 __all__ = ["margins_section", "margins_page"]
 
 
 
-def _num(v, fmt="{:.2f}") -> str:
-    return "&infin;" if v is None or (isinstance(v, float) and not math.isfinite(v)) \
-        else _e(fmt.format(v))
-
-
-def margins_section(document: dict, out_dir: Path, folder: str = "") -> str:
+def margins_section(document: dict, out_dir: Path, folder: str = "", *,
+                    escape: Callable[[object], str],
+                    embed: Callable[[Path, str], tuple[str | None, str]]) -> str:
     """The section's body: a table of every variant's, joint's and point's margins, then
     the Bode and Nyquist figures of ``out_dir / folder`` embedded.
 
@@ -34,7 +32,16 @@ def margins_section(document: dict, out_dir: Path, folder: str = "") -> str:
     folder : str
         Where the figures are below it (``"margins"`` in a run's folder, ``""`` in a margins
         folder).
+    escape : callable
+        Text to HTML.
+    embed : callable
+        ``embed(out_dir, rel) -> (base64 PNG or None, why not)``.
     """
+    _e = escape
+
+    def _num(v, fmt="{:.2f}") -> str:
+        return ("&infin;" if v is None or (isinstance(v, float) and not math.isfinite(v))
+                else _e(fmt.format(v)))
     rows = []
     for variant, joints in document.get("variants", {}).items():
         label = joints.get("label", variant) if isinstance(joints, dict) else variant
@@ -64,7 +71,7 @@ def margins_section(document: dict, out_dir: Path, folder: str = "") -> str:
     base = Path(out_dir) / folder if folder else Path(out_dir)
     for path in sorted(base.glob("margins_*.png")):
         rel = f"{folder}/{path.name}" if folder else path.name
-        data, why = _png_data(Path(out_dir), rel)
+        data, why = embed(Path(out_dir), rel)
         img = (f'<img src="data:image/png;base64,{data}" alt="{_e(path.name)}">' if data
                else f"<p>{_e(rel)}: {_e(why)}</p>")
         figures.append(f"<figure>{img}<figcaption>{_e(path.name)}</figcaption></figure>")
@@ -79,10 +86,13 @@ def margins_section(document: dict, out_dir: Path, folder: str = "") -> str:
             f"</tbody></table></div>{''.join(figures)}")
 
 
-def margins_page(document: dict, out_dir: Path) -> str:
-    """``report.html`` of a ``cam-cosim margins`` folder."""
+def margins_page(document: dict, out_dir: Path, *, escape, embed) -> str:
+    """``report.html`` of a ``cam-cosim margins`` folder (``escape``, ``embed`` as for
+    :func:`margins_section`)."""
+    _e = escape
     title = f"{document.get('scenario', '')}: stability margins"
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             f"<title>{_e(title)}</title>\n</head>\n<body>\n<main>\n<h1>{_e(title)}</h1>\n"
-            f"<h2>Stability margins</h2>\n{margins_section(document, out_dir)}\n"
+            f"<h2>Stability margins</h2>\n"
+            f"{margins_section(document, out_dir, escape=escape, embed=embed)}\n"
             "</main>\n</body>\n</html>\n")

@@ -58,6 +58,7 @@ from ..scenario.system import UNITS, System
 from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
+from .margins_report import margins_section
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
 from .plots import OMITTED_FILE, run_figure_names
 
@@ -1056,9 +1057,8 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None) -> Path
     body += _omitted(plots) + _figures(out_dir, files, captions, order)
     margins = _read_json(out_dir, "margins/margins.json")   # cam-cosim run --margins
     if isinstance(margins, dict):
-        from .margins_report import margins_section
-        body += [sections.heading("Stability margins"), margins_section(margins, out_dir,
-                                                                        "margins")]
+        body += [sections.heading("Stability margins"),
+                 margins_section(margins, out_dir, "margins", escape=_e, embed=_png_data)]
     if system is not None:
         body.append(sections.heading("Variants"))
         body += _variants_table(system, summary)
