@@ -227,7 +227,8 @@ def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: d
 
 def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str = "",
                     source: str = "", tick: Callable[[str], None] | None = None,
-                    make_slave=None) -> tuple[dict, list[Problem]]:
+                    make_slave=None, parameters: Mapping[str, object] | None = None
+                    ) -> tuple[dict, list[Problem]]:
     """Measure every joint of ``spec`` at every point on one variant.
 
     Parameters
@@ -242,6 +243,9 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     make_slave : callable, optional
         ``make_slave(instance) -> slave`` instead of an :class:`FmuSlave` of the
         instance's FMU (pure-Python test slaves).
+    parameters : mapping, optional
+        ``{"instance.parameter": value}`` for every run (a tuning candidate's gains); a
+        point's own values win.
 
     Returns
     -------
@@ -278,7 +282,7 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
         for pname, settle, pairs in spec.points:
             for ji, joint in enumerate(spec.joints):
                 got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
-                                         else settle, dict(pairs))
+                                         else settle, {**(parameters or {}), **dict(pairs)})
                 if problem is not None:
                     problems.append(problem)
                     if problem.key.startswith("margins.points"):

@@ -393,12 +393,17 @@ class TuningObjective:
     spec : TuneSpec
     conditions : sequence of Condition or (label, values) pairs, optional
         Default one nominal condition ``("nominal", {})``.
+    margin : MarginCondition, optional
+        Adds its penalty (>= 0, :mod:`cam_cosim.tuning.margin_condition`) to the value of a
+        candidate that finished its conditions (one stopped or penalised is not measured).
     """
 
     def __init__(self, resolved: ResolvedSystem, spec: TuneSpec,
-                 conditions: Sequence[Condition | tuple] | None = None):
+                 conditions: Sequence[Condition | tuple] | None = None,
+                 margin=None):
         self.resolved = resolved
         self.spec = spec
+        self.margin = margin
         self.conditions = tuple(Condition(str(c[0]), dict(c[1]),
                                           c[2] if len(c) > 2 else None)
                                 for c in (conditions or (("nominal", {}),)))
@@ -412,10 +417,12 @@ class TuningObjective:
         return max(0, math.ceil((t0 - sim.start) / row_step - 1e-9))
 
     def __getstate__(self):
-        return {"resolved": self.resolved, "spec": self.spec, "conditions": self.conditions}
+        return {"resolved": self.resolved, "spec": self.spec, "conditions": self.conditions,
+                "margin": self.margin}
 
     def __setstate__(self, state):
-        self.__init__(state["resolved"], state["spec"], state.get("conditions"))
+        self.__init__(state["resolved"], state["spec"], state.get("conditions"),
+                      state.get("margin"))
 
     def _get_execution(self, resolved: ResolvedSystem | None = None) -> Execution:
         resolved = self.resolved if resolved is None else resolved
@@ -447,7 +454,18 @@ class TuningObjective:
             If the FMUs cannot be loaded or instantiated.
         """
         tuned = {name: float(v) for name, v in zip(self.spec.names, x)}
-        cutoff = float(cutoff)
+        ev = self._conditions(tuned, float(cutoff))
+        if self.margin is None or ev.status != STATUS_OK:
+            return ev
+        start = time.perf_counter()
+        extra, said = self.margin.penalty(tuned, self.spec.penalty)
+        wall = ev.wall_time + time.perf_counter() - start
+        return Evaluation(min(ev.value + extra, self.spec.penalty),
+                          STATUS_OK if extra < self.spec.penalty else f"margin: {said}",
+                          wall, ev.simulated)
+
+    def _conditions(self, tuned: dict, cutoff: float) -> Evaluation:
+        """The candidate on its conditions (see :meth:`evaluate`)."""
         if len(self.conditions) == 1:
             label, values, system = self.conditions[0]
             return self._run_one({**values, **tuned}, cutoff, system)

@@ -1,0 +1,71 @@
+"""The margin condition of a tuning: its penalty, and how the objective adds it."""
+
+import math
+
+import pytest
+
+from cam_cosim.scenario.system import MarginJoint, MarginsSpec, TuneSpec
+from cam_cosim.tuning.margin_condition import MarginCondition, margin_penalty
+from cam_cosim.tuning.objective import STATUS_OK, Evaluation, TuningObjective
+from margins_kit import pd_loop_system
+
+
+def test_the_penalty_is_zero_below_the_limit_linear_above_and_capped():
+    assert margin_penalty(1.8, 2.0, 5.0, 1e6) == 0.0
+    assert margin_penalty(2.5, 2.0, 5.0, 1e6) == pytest.approx(2.5)
+    assert margin_penalty(1e9, 2.0, 5.0, 1e6) == 1e6
+    assert margin_penalty(2.01, 2.0, math.inf, 1e6) == 1e6      # a hard constraint
+    assert margin_penalty(math.inf, 2.0, 5.0, 1e6) == 1e6       # not measured
+
+
+class _Stub(TuningObjective):
+    """The conditions replaced by a fixed evaluation: only the hook is under test."""
+
+    def __init__(self, ev, margin):
+        super().__init__(None, TuneSpec(names=("c.k",), bounds=((0.0, 1.0),)), margin=margin)
+        self._ev = ev
+
+    def _conditions(self, tuned, cutoff):
+        return self._ev
+
+
+class _Margin:
+    def __init__(self, value):
+        self.value, self.calls = value, 0
+
+    def penalty(self, parameters, penalty):
+        self.calls += 1
+        return self.value, "Ms 3 (joint1 at hold0)"
+
+
+def test_the_objective_adds_the_margin_penalty_to_a_finished_candidate():
+    margin = _Margin(0.25)
+    ev = _Stub(Evaluation(1.0, STATUS_OK, 0.1), margin).evaluate([0.5])
+    assert ev.value == pytest.approx(1.25) and ev.status == STATUS_OK and margin.calls == 1
+
+
+def test_a_stopped_candidate_is_not_measured_and_a_violation_is_penalised():
+    margin = _Margin(0.25)
+    stopped = Evaluation(3.0, "stopped at t=1 s: objective > 3 > cutoff 2", 0.1)
+    assert _Stub(stopped, margin).evaluate([0.5]) is stopped and margin.calls == 0
+    hard = _Stub(Evaluation(1.0, STATUS_OK, 0.1), _Margin(1e6)).evaluate([0.5])
+    assert hard.value == 1e6 and hard.penalised and "margin" in hard.status
+
+
+def test_the_condition_measures_the_candidate_gains():
+    resolved, make = pd_loop_system()
+    spec = MarginsSpec(joints=(MarginJoint("j", "plant.u", "plant.tau_m", -1.0, None,
+                                           "margins.joints[0]"),),
+                       points=(("rest", None, ()),), settle=0.5, amplitude=0.01,
+                       f_min=1.0, f_max=100.0, frequencies=40)
+    condition = MarginCondition(resolved, spec, ms_max=1.01, weight=2.0, make_slave=make)
+    ms, where = condition.worst_ms({})
+    assert 1.01 < ms < 10.0 and where == "j at rest"
+    value, said = condition.penalty({}, 1e6)
+    assert value == pytest.approx(2.0 * (ms - 1.01)) and said.startswith("Ms ")
+    # a candidate that drives the plant's start away from rest: its point is not reached
+    spec_far = MarginsSpec(joints=spec.joints, points=(("rest", 0.01, ()),), amplitude=0.01,
+                           f_min=1.0, f_max=100.0, frequencies=40)
+    far = MarginCondition(resolved, spec_far, make_slave=make)
+    assert far.worst_ms({"plant.q0": 1.0})[0] == math.inf
+    assert far.penalty({"plant.q0": 1.0}, 1e6)[0] == 1e6
