@@ -295,7 +295,7 @@ def run_stamp() -> dict:
 
 #: What a run writes into its folder: a new run into a folder holding an old run removes
 #: all of these first (:func:`clear_previous_run`), so that the folder never mixes two runs.
-RUN_FILES = ("*.csv", "metrics.json", RESOLVED_FILE, "resolved", "plots",
+RUN_FILES = ("*.csv", "metrics.json", RESOLVED_FILE, "resolved", "plots", "margins",
              "animation_*.gif", "animation_*.mp4")
 
 
