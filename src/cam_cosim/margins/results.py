@@ -136,12 +136,16 @@ def margin_plots(out: Path, document: dict) -> list[Path]:
             f = np.array(e["frequencies_hz"])
             loop = np.array(e["loop_re"]) + 1j * np.array(e["loop_im"])
             ax_m.semilogx(f, 20 * np.log10(np.abs(loop)), label=label)
-            ax_p.semilogx(f, np.degrees(np.unwrap(np.angle(loop))), label=label)
+            # wrapped into (-360, 0]: the -180 line is where the gain margin is read
+            ax_p.semilogx(f, np.degrees(np.angle(loop)) - 360.0 * (np.angle(loop) > 0),
+                          label=label)
             ax_n.plot(loop.real, loop.imag, ".-", ms=2, label=label)
         ax_m.axhline(0.0, color="k", lw=0.5)
         ax_p.axhline(-180.0, color="k", lw=0.5)
         ax_m.set_ylabel("|L| [dB]")
         ax_p.set_ylabel("arg L [deg]")
+        ax_p.set_ylim(-360, 0)
+        ax_p.set_yticks(range(-360, 1, 90))
         ax_p.set_xlabel("frequency [Hz]")
         ax_m.set_title(f"Loop of {j}, broken at the motor torque (measured)")
         ax_m.legend(fontsize=7)
