@@ -72,3 +72,14 @@ def test_run_with_margins_but_no_operating_points_exits_2_before_running(tmp_pat
                  "--no-progress", "--no-plots"]) == 2
     assert "declares no operating points" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_point_setting_an_unknown_parameter_exits_2_naming_it(tmp_path, capsys):
+    path = _copy(tmp_path, lambda t: t.replace('{ name = "hold0", "ref1.q0" = 0.0',
+                                               '{ name = "hold0", "ref1.q0_typo" = 0.0'))
+    out = tmp_path / "out"
+    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "margins.points[0].ref1.q0_typo" in err
+    assert not out.exists()

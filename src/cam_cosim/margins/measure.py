@@ -34,7 +34,7 @@ import numpy as np
 from ..engine.execution import Execution
 from ..errors import Problem, ScenarioError, SimulationError
 from ..fmi.slave import FmuSlave, RealBuffer
-from ..scenario.resolve import ResolvedSystem
+from ..scenario.resolve import ResolvedSystem, check_values
 from ..scenario.system import MarginJoint, MarginsSpec
 from .response import (Margins, Multisine, design_multisine, linearity_deviation,
                        loop_margins, two_signal_response)
@@ -154,8 +154,8 @@ class LoopMeasurement:
 def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
                        source: str) -> list[Problem]:
     """What keeps ``spec`` from being measured on ``resolved``: no table or no point, a
-    break point that is not a connected Real input, an injection input the plant lacks, a
-    limit that is not a parameter of it."""
+    point's value its variable does not take, a break point that is not a connected Real
+    input, an injection input the plant lacks, a limit that is not a parameter of it."""
     if spec is None:
         return [Problem(source, "margins", "the scenario declares no operating points: "
                                            "expected a table [margins] with joints and "
@@ -167,6 +167,8 @@ def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
     if not spec.joints:
         problems.append(Problem(source, "margins.joints", "expected at least one joint"))
     index = resolved.index
+    for i, (name, _settle, pairs) in enumerate(spec.points):
+        problems += check_values(index, dict(pairs), source, f"margins.points[{i}].")
     connected = {c.target for c in resolved.system.connections}
     for joint in spec.joints:
         inst = joint.plant_input.partition(".")[0]
