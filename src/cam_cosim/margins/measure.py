@@ -198,6 +198,11 @@ def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
                 problems.append(Problem(source, f"{joint.key}.plant_input",
                                         f"{name!r} is driven by no connection: expected "
                                         f"the input the controller's output drives"))
+        first = spec.joints[0].plant_input.partition(".")[0]
+        if inst != first:
+            problems.append(Problem(source, f"{joint.key}.plant_input",
+                                    f"every joint must break the loop at the same plant "
+                                    f"instance ({first!r})"))
         if joint.injection in connected:
             problems.append(Problem(source, f"{joint.key}.injection",
                                     f"{joint.injection!r} is driven by a connection: "
@@ -263,13 +268,6 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     index = resolved.index
     plant = spec.joints[0].plant_input.partition(".")[0]
     watched = [index.variable(j.plant_input).value_reference for j in spec.joints]
-    for j in spec.joints[1:]:
-        if j.plant_input.partition(".")[0] != plant:
-            problems.append(Problem(source, f"{j.key}.plant_input",
-                                    f"every joint must break the loop at the same plant "
-                                    f"instance ({plant!r})"))
-    if problems:
-        return {}, problems
     sim = resolved.system.simulation
     rate = resolved.rates[list(resolved.names).index(plant)]
     h = sim.step * rate
