@@ -10,7 +10,8 @@ Measured in the same run, best of ``--repeat`` (the machine is shared):
 
 * **measurement**: :func:`cam_cosim.margins.measure.measure_variant` on one joint at one
   point (the scenario's first), wall and CPU (``time.process_time``) per measurement, as the
-  measurement itself reports them;
+  measurement itself reports them; *no_linearity*: the same without the half-amplitude run
+  (what the tuning's margin condition runs);
 * **plain Python loop**: the same two runs' length (settle + transient and measured periods)
   of the variant through :class:`~cam_cosim.engine.execution.Execution` with the compiled
   lane off and no injection: *measurement / plain* is what the injection adds;
@@ -68,6 +69,9 @@ def main(argv=None) -> int:
             raise SystemExit(f"cannot measure: {problems[0].message}")
         m = measured[spec.joints[0].name][name]
         best["measurement"] = min(best.get("measurement", (1e9, 1e9)), (m.wall_s, m.cpu_s))
+        one = measure_variant(resolved, spec, variant=args.variant, linearity=False)[0]
+        m1 = one[spec.joints[0].name][name]
+        best["no_linearity"] = min(best.get("no_linearity", (1e9, 1e9)), (m1.wall_s, m1.cpu_s))
         with Execution(resolved) as ex:
             ex.algorithm.use_lane = False
             got = [_timed(lambda: ex.run(parameters=dict(pairs), stop=seconds))
@@ -88,10 +92,12 @@ def main(argv=None) -> int:
     figures["plain_over_lane_cpu"] = best["plain"][1] / best["lane"][1]
     figures["candidate_measurements"] = n
     figures["candidate_cpu_s"] = n * best["measurement"][1]
+    figures["candidate_cpu_s_no_linearity"] = n * best["no_linearity"][1]
     print(f"  measurement / plain Python loop (CPU): {figures['measurement_over_plain_cpu']:.2f}")
     print(f"  plain Python loop / lane (CPU): {figures['plain_over_lane_cpu']:.1f}")
     print(f"  a candidate's margin condition ({n} measurements): "
-          f"{figures['candidate_cpu_s']:.1f} s CPU")
+          f"{figures['candidate_cpu_s']:.1f} s CPU, without the linearity check (as the "
+          f"tuning's margin condition) {figures['candidate_cpu_s_no_linearity']:.1f} s")
     figures.write(args.json)
     return 0
 

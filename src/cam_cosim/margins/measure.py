@@ -234,8 +234,8 @@ def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: d
 
 def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str = "",
                     source: str = "", tick: Callable[[str], None] | None = None,
-                    make_slave=None, parameters: Mapping[str, object] | None = None
-                    ) -> tuple[dict, list[Problem]]:
+                    make_slave=None, parameters: Mapping[str, object] | None = None,
+                    linearity: bool = True) -> tuple[dict, list[Problem]]:
     """Measure every joint of ``spec`` at every point on one variant.
 
     Parameters
@@ -253,6 +253,9 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     parameters : mapping, optional
         ``{"instance.parameter": value}`` for every run (a tuning candidate's gains); a
         point's own values win.
+    linearity : bool
+        Run each measurement again at half the amplitude (the linearity check); without it
+        one run each, half the cost, and the deviations are NaN.
 
     Returns
     -------
@@ -278,7 +281,7 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
                                                      make_slave)) as ex:
         ex.algorithm.use_lane = False   # the injection is set step by step, from Python
         run = _Runner(ex, holder["plant"], signal, spec, resolved, index, h, variant, source,
-                      tick)
+                      tick, (1.0, 0.5) if linearity else (1.0,))
         for pname, settle, pairs in spec.points:
             for ji, joint in enumerate(spec.joints):
                 got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
@@ -295,8 +298,10 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
 class _Runner:
     """The two runs (the amplitude and half of it) of one joint at one point."""
 
-    def __init__(self, ex, slave, signal, spec, resolved, index, h, variant, source, tick):
+    def __init__(self, ex, slave, signal, spec, resolved, index, h, variant, source, tick,
+                 scales):
         self.ex, self.slave, self.signal, self.spec = ex, slave, signal, spec
+        self.scales = scales
         self.resolved, self.index, self.h = resolved, index, h
         self.variant, self.source, self.tick = variant, source, tick
 
@@ -311,7 +316,7 @@ class _Runner:
                  else _limit_value(self.resolved, joint.limit, overrides))
         inj_vr = self.index.variable(joint.injection).value_reference
         responses, peak, wall, cpu = [], 0.0, 0.0, 0.0
-        for scale in (1.0, 0.5):
+        for scale in self.scales:
             slave.configure(inj_vr, begin, joint.sign, n_plant, signal.period_steps,
                             signal.period_signal(scale))
             w0, c0 = time.perf_counter(), time.process_time()
@@ -337,7 +342,8 @@ class _Runner:
                     f"expected an amplitude that never saturates")
             responses.append(two_signal_response(u[measured, ji], slave.injected[measured],
                                                  signal))
-        full, half = responses
+        full = responses[0]
+        half = responses[1] if len(responses) > 1 else np.full_like(full, np.nan)
         dev_db, dev_deg = linearity_deviation(full, half)
         return LoopMeasurement(signal.frequencies_hz, full, half,
                                loop_margins(signal.frequencies_hz, full), dev_db, dev_deg,

@@ -12,9 +12,11 @@ injection that saturates, a failed run) gets the penalty too. The penalty is >= 
 to a candidate's objective after its conditions it keeps their early stopping exact (a
 candidate stopped at its cutoff is not measured at all).
 
-What it costs: each joint and point two runs of ``settle + (transient_periods + periods) /
-f_min`` seconds, stepped by the Python master (the compiled lane cannot inject): about
-3.5 s of CPU per joint and point for Case B on native FMUs (docs/usage.md).
+What it costs: each joint and point one run of ``settle + (transient_periods + periods) /
+f_min`` seconds (no linearity check), stepped by the Python master (the compiled lane
+cannot inject): about 1.5 s of CPU per joint and point for Case B on native FMUs, 6 s a
+candidate (``benchmarks/bench_margins.py`` measures it; the same runs on the lane take
+1/37 of that).
 """
 
 from __future__ import annotations
@@ -65,10 +67,12 @@ class MarginCondition:
         As for :func:`margin_penalty`.
     make_slave : callable, optional
         Passed to :func:`~cam_cosim.margins.measure.measure_variant` (test slaves).
+    linearity : bool
+        Also measure at half the amplitude (twice the cost; the tuning does not use it).
     """
 
     def __init__(self, resolved: ResolvedSystem, spec: MarginsSpec, ms_max: float = 2.0,
-                 weight: float = math.inf, make_slave=None):
+                 weight: float = math.inf, make_slave=None, linearity: bool = False):
         if not ms_max > 1.0:
             raise ValueError(f"ms_max must be > 1, got {ms_max!r}")
         if not weight > 0.0:
@@ -76,6 +80,7 @@ class MarginCondition:
         self.resolved, self.spec = resolved, spec
         self.ms_max, self.weight = float(ms_max), float(weight)
         self.make_slave = make_slave
+        self.linearity = bool(linearity)
 
     def worst_ms(self, parameters: Mapping[str, object]) -> tuple[float, str]:
         """The candidate's worst ``Ms`` over the joints and points (inf when a loop cannot
@@ -83,7 +88,8 @@ class MarginCondition:
         try:
             measured, problems = measure_variant(self.resolved, self.spec,
                                                  parameters=parameters,
-                                                 make_slave=self.make_slave)
+                                                 make_slave=self.make_slave,
+                                                 linearity=self.linearity)
         except CamCosimError as exc:
             return math.inf, f"not measured: {exc}"
         if problems:
