@@ -38,6 +38,7 @@ def described(system, root: Path = REPO) -> dict:
     parameters split into those the scenario (or the command line) sets, value for value,
     and the parameters files it reads (their contents are theirs, not the scenario's)."""
     doc = scenario_document(system)
+    doc.pop("margins", None)   # [margins] came after the snapshot: a table added, not moved
 
     def slots(tables, instances):
         for name, table in tables.items():

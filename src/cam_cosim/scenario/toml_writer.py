@@ -126,6 +126,27 @@ def _sweep_doc(s) -> dict:
     return doc
 
 
+def _margins_doc(m) -> dict:
+    joints = []
+    for j in m.joints:
+        joint = {"name": j.name, "plant_input": j.plant_input, "injection": j.injection,
+                 "sign": int(j.sign)}
+        if j.limit is not None:
+            joint["limit"] = j.limit
+        joints.append(joint)
+    doc: dict[str, Any] = {
+        "joints": joints,
+        "points": [{"name": label, **({} if settle is None else {"settle": settle}),
+                    **dict(pairs)} for label, settle, pairs in m.points],
+        "settle": m.settle, "amplitude": m.amplitude, "f_min": m.f_min, "f_max": m.f_max,
+        "frequencies": m.frequencies, "transient_periods": m.transient_periods,
+        "periods": m.periods,
+    }
+    if m.variants:
+        doc["variants"] = list(m.variants)
+    return doc
+
+
 def scenario_document(system: System) -> dict[str, Any]:
     """The TOML data of :func:`dump_scenario`: a dict per table, in the scenario's order.
 
@@ -213,6 +234,8 @@ def scenario_document(system: System) -> dict[str, Any]:
         doc["tune"] = tune
     if system.sweep is not None:
         doc["sweep"] = _sweep_doc(system.sweep)
+    if system.margins is not None:
+        doc["margins"] = _margins_doc(system.margins)
     if system.paper is not None:
         doc["paper"] = paper_document(system.paper)
     return doc
