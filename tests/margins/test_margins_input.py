@@ -45,41 +45,33 @@ def test_bad_keys_are_all_reported(tmp_path):
     assert {"margins.frequencies", "margins.amplitude", "margins.joints[0].sign"} <= keys
 
 
-def test_no_operating_points_exits_2_and_writes_nothing(tmp_path, capsys):
-    path = _copy(tmp_path, drop_margins=True)
+def _refused(tmp_path, capsys, path, command="margins", *extra) -> str:
+    """Run the command on ``path``: exit 2, nothing written; its error output."""
     out = tmp_path / "out"
-    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
-                 "--no-progress"]) == 2
-    assert "declares no operating points" in capsys.readouterr().err
+    assert main([command, str(path), "--fmus", "native", "--out", str(out), "--no-progress",
+                 *extra]) == 2
     assert not out.exists()
+    return capsys.readouterr().err
+
+
+def test_no_operating_points_exits_2_and_writes_nothing(tmp_path, capsys):
+    err = _refused(tmp_path, capsys, _copy(tmp_path, drop_margins=True))
+    assert "declares no operating points" in err
 
 
 def test_a_plant_without_the_injection_input_exits_2(tmp_path, capsys):
     path = _copy(tmp_path, lambda t: t.replace('injection = "arm.tau_m1"',
                                                'injection = "arm.tau_mX"'))
-    out = tmp_path / "out"
-    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
-                 "--no-progress"]) == 2
-    err = capsys.readouterr().err
-    assert "has no variable 'tau_mX'" in err
-    assert not out.exists()
+    assert "has no variable 'tau_mX'" in _refused(tmp_path, capsys, path)
 
 
 def test_run_with_margins_but_no_operating_points_exits_2_before_running(tmp_path, capsys):
-    path = _copy(tmp_path, drop_margins=True)
-    out = tmp_path / "out"
-    assert main(["run", str(path), "--margins", "--fmus", "native", "--out", str(out),
-                 "--no-progress", "--no-plots"]) == 2
-    assert "declares no operating points" in capsys.readouterr().err
-    assert not out.exists()
+    err = _refused(tmp_path, capsys, _copy(tmp_path, drop_margins=True), "run", "--margins",
+                   "--no-plots")
+    assert "declares no operating points" in err
 
 
 def test_a_point_setting_an_unknown_parameter_exits_2_naming_it(tmp_path, capsys):
     path = _copy(tmp_path, lambda t: t.replace('{ name = "hold0", "ref1.q0" = 0.0',
                                                '{ name = "hold0", "ref1.q0_typo" = 0.0'))
-    out = tmp_path / "out"
-    assert main(["margins", str(path), "--fmus", "native", "--out", str(out),
-                 "--no-progress"]) == 2
-    err = capsys.readouterr().err
-    assert "margins.points[0].ref1.q0_typo" in err
-    assert not out.exists()
+    assert "margins.points[0].ref1.q0_typo" in _refused(tmp_path, capsys, path)

@@ -146,6 +146,38 @@ def _aggregate(p: Problems, tbl: Mapping[str, Any]) -> str | None:
     return None
 
 
+def _points(p: Problems, items: list, key: str, names: set[str], own: tuple[str, ...] = ()):
+    """The valid entries of a ``points`` array (``[sweep]``'s, ``[margins]``'s): each
+    ``(name, entry, its key, ((instance.parameter, value), ...))``, the names distinct
+    (default ``p<i>``); ``own`` are the entry's keys that are not parameters."""
+    seen = set()
+    for i, item in enumerate(items):
+        k = f"{key}[{i}]"
+        if not isinstance(item, dict):
+            p.add(k, f"expected a table, got {describe(item)}")
+            continue
+        label = item.get("name", f"p{i}")
+        if not isinstance(label, str) or not NAME.match(label):
+            p.add(f"{k}.name", f"expected a name (letters, digits, underscore), got "
+                               f"{describe(label)}")
+            continue
+        if label in seen:
+            p.add(f"{k}.name", f"duplicate point name {label!r}")
+            continue
+        seen.add(label)
+        pairs = []
+        for name, v in item.items():
+            if name == "name" or name in own:
+                continue
+            kk = dotted(k, name)
+            if signal_of(p, name, kk, names, "\"instance.parameter\" = value") is None:
+                continue
+            got = _sweep_value(p, v, kk)
+            if got is not None:
+                pairs.append((name, got))
+        yield label, item, k, tuple(pairs)
+
+
 def _sweep_value(p: Problems, value: Any, key: str) -> Any:
     """A point's value: a finite number or a boolean (None and a problem otherwise)."""
     if isinstance(value, bool) or (is_number(value) and math.isfinite(value)):
@@ -223,32 +255,8 @@ def sweep_table(p: Problems, doc: dict, names: set[str], variant_names: Iterable
             p.add("sweep.points", f"expected {_SWEEP_KEYS['points']} (at least one), "
                                   f"got {describe(value)}")
             value = []
-        seen = set()
-        for i, item in enumerate(value):
-            k = f"sweep.points[{i}]"
-            if not isinstance(item, dict):
-                p.add(k, f"expected a table, got {describe(item)}")
-                continue
-            label = item.get("name", f"p{i}")
-            if not isinstance(label, str) or not NAME.match(label):
-                p.add(f"{k}.name", f"expected a name (letters, digits, underscore), got "
-                                   f"{describe(label)}")
-                continue
-            if label in seen:
-                p.add(f"{k}.name", f"duplicate point name {label!r}")
-                continue
-            seen.add(label)
-            pairs = []
-            for name, v in item.items():
-                if name == "name":
-                    continue
-                kk = dotted(k, name)
-                if signal_of(p, name, kk, names, "\"instance.parameter\" = value") is None:
-                    continue
-                got = _sweep_value(p, v, kk)
-                if got is not None:
-                    pairs.append((name, got))
-            points.append((label, tuple(pairs)))
+        for label, _item, _key, pairs in _points(p, value, "sweep.points", names):
+            points.append((label, pairs))
     samples = 0
     if "distributions" in tbl:
         value = tbl["distributions"]
@@ -359,39 +367,16 @@ def margins_table(p: Problems, doc: dict, names: set[str], variant_names: Iterab
             continue
         joints.append(MarginJoint(name, got["plant_input"], got["injection"], float(sign),
                                   got.get("limit"), k))
-    points, seen = [], set()
+    points = []
     value = tbl.get("points", [])
     if not isinstance(value, list) or ("points" in tbl and not value):
         p.add("margins.points", f"expected {_MARGINS_KEYS['points']}, got {describe(value)}")
         value = []
-    for i, item in enumerate(value):
-        k = f"margins.points[{i}]"
-        if not isinstance(item, dict):
-            p.add(k, f"expected a table, got {describe(item)}")
-            continue
-        label = item.get("name", f"p{i}")
-        if not isinstance(label, str) or not NAME.match(label):
-            p.add(f"{k}.name", f"expected a name (letters, digits, underscore), got "
-                               f"{describe(label)}")
-            continue
-        if label in seen:
-            p.add(f"{k}.name", f"duplicate point name {label!r}")
-            continue
-        seen.add(label)
+    for label, item, k, pairs in _points(p, value, "margins.points", names, ("settle",)):
         settle = number_of(p, item, "settle", k, "a positive number of seconds")
         if settle is not None and not settle > 0:
             p.add(f"{k}.settle", f"expected a positive number of seconds, got {settle!r}")
-        pairs = []
-        for name, v in item.items():
-            if name in ("name", "settle"):
-                continue
-            kk = dotted(k, name)
-            if signal_of(p, name, kk, names, "\"instance.parameter\" = value") is None:
-                continue
-            got = _sweep_value(p, v, kk)
-            if got is not None:
-                pairs.append((name, got))
-        points.append((label, settle, tuple(pairs)))
+        points.append((label, settle, pairs))
     spec = {}
     for name, form in (("settle", "positive"), ("amplitude", "positive"), ("f_min", "positive"),
                        ("f_max", "positive")):
