@@ -60,8 +60,8 @@ from .tuning.sweeps import SweepReport, read_sweep_settings, run_sweep as sweep
 from .tuning.tuning import TuneReport, tune
 from .tuning.tuning_store import SETTINGS_FILE, check_resume_settings, read_settings
 
-__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "measure_margins", "check_margins",
-           "build_fmus", "animate",
+__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "measure_margins",
+           "check_margins", "build_fmus", "animate",
            "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
            "tuning_arguments", "sweep_arguments", "check_export_target", "default_out_dir",
            "scenario_toml",
