@@ -614,8 +614,10 @@ class System:
         # Its label goes with it: the system's own run (resolved/<variant>.toml, an SSP
         # export) is labelled as the variant was.
         simulation = replace(self.simulation, label=variant.label or variant.name)
+        # Its operating points stay; the variants [margins] names are gone with [compare].
+        margins = None if self.margins is None else replace(self.margins, variants=())
         return replace(self, instances=instances, variants={}, variant_name=variant.name,
-                       paper=paper, simulation=simulation)
+                       paper=paper, simulation=simulation, margins=margins)
 
     def runnable(self, names: Sequence[str] | None = None) -> list[Variant]:
         """The variants a run runs: those named, else every ``[compare]`` variant, else the
