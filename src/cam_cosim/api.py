@@ -40,6 +40,7 @@ from .text import did_you_mean
 
 if TYPE_CHECKING:   # the names of _ELSEWHERE, for type checkers and readers
     from .engine.container import ContainerExport, export_container
+    from .margins.command import check_scenario as check_margins, run_margins as measure_margins
     from .fmi.fmu_build import AnnouncedBuilds
     from .fmi.hosting import host_environment
     from .output.animation import animate
@@ -53,7 +54,8 @@ if TYPE_CHECKING:   # the names of _ELSEWHERE, for type checkers and readers
     from .tuning.sweeps import SweepReport, run_sweep as sweep
     from .tuning.tuning import TuneReport, tune
 
-__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "build_fmus", "animate",
+__all__ = ["load_scenario", "run", "run_scenario", "tune", "sweep", "measure_margins",
+           "check_margins", "build_fmus", "animate",
            "export_ssp", "export_container", "write_report", "fmu_info", "host_environment",
            "tuning_arguments", "sweep_arguments", "check_export_target", "default_out_dir",
            "scenario_toml",
@@ -77,6 +79,8 @@ _ELSEWHERE = {
     "animate": ("output.animation", "animate"),
     "write_report": ("output.report", "write_report"),
     "RunReport": ("output.results", "RunReport"),
+    "measure_margins": ("margins.command", "run_margins"),
+    "check_margins": ("margins.command", "check_scenario"),
     "VariantOutcome": ("output.results", "VariantOutcome"),
     "default_out_dir": ("output.results_folder", "default_out_dir"),
     "tune": ("tuning.tuning", "tune"),

@@ -42,11 +42,17 @@ def _cmd_run(args) -> int:
                                  variants=args.variant, strict=args.strict, fmus=args.fmus,
                                  build=args.build)
     _warn(scenario.warnings)
+    if args.margins:
+        api.check_margins(scenario, args.variant)   # bad [margins]: exit 2 before running
     started = time.monotonic()
     report = api.run_scenario(scenario, args.out, plots=not args.no_plots,
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
+    if args.margins:
+        api.measure_margins(scenario, report.out_dir / "margins", variants=args.variant,
+                            plots=not args.no_plots, progress=not args.no_progress, page=False)
+        api.write_report(report.out_dir, scenario.system)
     n = len(report.outcomes)
     stopped = sum(not o.complete for o in report.outcomes)
     print(f"{n} variant{'s' if n != 1 else ''} run in {time.monotonic() - started:.1f} s: "
@@ -161,6 +167,15 @@ def _cmd_sweep(args) -> int:
     return EXIT_FAILED if report.failed == report.jobs else EXIT_OK
 
 
+def _cmd_margins(args) -> int:
+    scenario = api.load_scenario(args.scenario, overrides=args.set or (),
+                                 variants=args.variant, fmus=args.fmus, build=args.build)
+    _warn(scenario.warnings)
+    api.measure_margins(scenario, args.out, variants=args.variant, plots=not args.no_plots,
+                        progress=not args.no_progress)
+    return EXIT_OK
+
+
 def _cmd_animate(args) -> int:
     api.animate(args.results, args.out, variant=args.variant, fps=args.fps, speed=args.speed,
                 quad=args.quad, arm=args.arm, progress=not args.no_progress)
@@ -226,7 +241,7 @@ def _fmus_option(p: argparse.ArgumentParser, scenario: bool = True) -> None:
 SHORT_FORM = "cam-cosim SCENARIO.toml [run options]"
 
 #: Where ``--no-progress`` applies (the top-level ``--help`` says it).
-PROGRESS_COMMANDS = ("run", "sweep", "tune", "build", "export", "animate")
+PROGRESS_COMMANDS = ("run", "sweep", "tune", "margins", "build", "export", "animate")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -261,8 +276,9 @@ does, with every run option after the file, e.g.
   cam-cosim scenarios/case_b.toml --fmus native --variant pid""",
         epilog="""\
 progress:
-  On a terminal, run, sweep, tune, build, export --container and animate show
-  progress bars on standard error, and each ends with a one-line summary.
+  On a terminal, run, sweep, tune, margins, build, export --container and
+  animate show progress bars on standard error, and each ends with a one-line
+  summary.
   --no-progress (an option of each of them) turns the bars off; without a
   terminal (a pipe, a file, CI) there are none.""")
     parser.add_argument("--version", action=_Version, help="show the version and exit")
@@ -283,6 +299,10 @@ progress:
                    help="override the stop time (s) (default: the scenario's)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--strict", action="store_true", help="unconnected inputs are errors")
+    p.add_argument("--margins", action="store_true",
+                   help="also measure the stability margins at the [margins] operating "
+                        "points (as cam-cosim margins) into the folder's margins/, shown in "
+                        "report.html (default: not)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run N variants at once on worker processes (default: one per "
                         "core, at most one per variant; with native FMUs only, 1, since "
@@ -402,6 +422,25 @@ progress:
                         "every one)")
     _fmus_option(p)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("margins", help="measure each joint loop's stability margins",
+                       description="Break each joint's loop at its motor torque (a multisine "
+                                   "on the plant's injection input, [margins] joints), at "
+                                   "every operating point of [margins] points, and write "
+                                   "margins.json, Bode and Nyquist plots and a table of the "
+                                   "gain, phase and delay margins and Ms.")
+    p.add_argument("scenario", help="scenario TOML with a [margins] table")
+    p.add_argument("--out", help="output folder (default results/<scenario>/margins_<time>/)")
+    p.add_argument("--variant", action="append", metavar="NAME",
+                   help="measure only this [compare] variant (repeatable; default: [margins] "
+                        "variants, else every one)")
+    p.add_argument("--set", action="append", metavar="[VARIANT:]INST.PARAM=VALUE",
+                   help="override a parameter (repeatable; default: none)")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the measurement runs")
+    _fmus_option(p)
+    p.set_defaults(func=_cmd_margins)
 
     p = sub.add_parser("animate", help="animate a run: the vehicle flying, its arm moving",
                        description="Draw the quadrotor and its arm frame by frame from a "

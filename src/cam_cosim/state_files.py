@@ -68,7 +68,7 @@ class FolderMarker(BaseModel):
     """``.cam-cosim-folder.json``: which command wrote the folder, and the files it wrote."""
 
     model_config = _Open
-    kind: Literal["run", "sweep", "tune", "export"]
+    kind: Literal["run", "sweep", "tune", "margins", "export"]
     files: list[StrictStr] = Field(max_length=1_000_000)
     cam_cosim_version: StrictStr = ""
 

@@ -65,6 +65,7 @@ from ..scenario.system import UNITS, System
 from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
+from .margins_report import margins_section
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
 from .csv_files import read_csv
 from .live_plots import LIVE_CLASS_JS, live_plots
@@ -1153,6 +1154,10 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None,
     live = live_plots([(n, f) for n, f in figures or () if f"plots/{n}" in drawn])
     body += _omitted(plots) + _figures(out_dir, files, captions, sections, order,
                                        live.divs if live is not None else None)
+    margins = _read_json(out_dir, "margins/margins.json")   # cam-cosim run --margins
+    if isinstance(margins, dict):
+        body += [sections.heading("Stability margins", anchor="margins"),
+                 margins_section(margins, out_dir, "margins", escape=_e, embed=_png_data)]
     if system is not None:
         body.append(sections.heading("Variants", anchor="variants"))
         body += _variants_table(system, summary)

@@ -68,7 +68,7 @@ __all__ = ["ResultsFolder", "MARKER", "KINDS", "KIND_FILES", "default_out_dir",
 #: The marker file of a results folder.
 MARKER = ".cam-cosim-folder.json"
 #: The commands that own a results folder.
-KINDS = ("run", "sweep", "tune")
+KINDS = ("run", "sweep", "tune", "margins")
 #: Most entries a folder may hold for a command to look through it.
 MAX_ENTRIES = 100_000
 
@@ -76,7 +76,9 @@ MAX_ENTRIES = 100_000
 #: run's ``*.csv`` is checked by content too (:func:`_results_csv`).
 KIND_FILES = {
     "run": ("metrics.json", "scenario.resolved.toml", "report.html", "*.csv", "resolved",
-            "resolved/*.toml", "plots", "plots/*.png", "animation_*.gif", "animation_*.mp4"),
+            "resolved/*.toml", "plots", "plots/*.png", "animation_*.gif", "animation_*.mp4",
+            "margins", "margins/margins.json", "margins/report.html", "margins/margins_*.png"),
+    "margins": ("margins.json", "report.html", "margins_bode_*.png", "margins_nyquist_*.png"),
     "sweep": ("sweep.json", "points.csv", "summary.md", "summary.json",
               "scenario.resolved.toml", "report.html", "plots", "plots/*.png"),
     "tune": ("tune.json", "fingerprint.json", "evaluations.csv", "summary.json", "report.md",
@@ -86,7 +88,7 @@ KIND_FILES = {
 }
 #: The file whose presence makes a folder without a marker a folder of that kind.
 _SIGNATURES = (("tune", ("tune.json",)), ("sweep", ("sweep.json",)),
-               ("run", ("metrics.json", "scenario.resolved.toml")))
+               ("run", ("metrics.json", "scenario.resolved.toml")), ("margins", ("margins.json",)))
 
 
 def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Path:
