@@ -29,6 +29,7 @@ The schemas, by file name:
 from __future__ import annotations
 
 import json
+import typing
 import math
 import os
 import re
@@ -260,13 +261,79 @@ SCHEMAS: dict[str, type[BaseModel]] = {
 _LONG_INTEGER = re.compile(rb"\d{%d}" % (MAX_DIGITS + 1))
 
 
-def _problems(path: Path, error: ValidationError) -> list[Problem]:
+#: What a pydantic error type expects, in the words of every other message of ours.
+_EXPECTED = {
+    "dict_type": "a table", "model_type": "a table", "model_attributes_type": "a table",
+    "list_type": "a list", "tuple_type": "a list",
+    "string_type": "a string", "bool_type": "true or false",
+    "float_type": "a number", "float_parsing": "a number", "int_type": "an integer",
+    "int_parsing": "an integer", "int_from_float": "an integer",
+    "finite_number": "a finite number",
+}
+
+
+def _kind(value) -> str:
+    """A JSON value's kind, as the messages name it (``a list``, ``a string``...)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return "a number"
+    return {str: "a string", list: "a list", dict: "a table"}.get(type(value), "a value")
+
+
+def _nullable(schema: type[BaseModel], loc: tuple) -> bool:
+    """Whether the field at ``loc`` of ``schema`` admits null (its annotation has None)."""
+    annotation = schema
+    for part in loc:
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            field = annotation.model_fields.get(str(part))
+            if field is None:
+                return False
+            annotation = field.annotation
+            continue
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        origin = typing.get_origin(annotation)
+        if origin in (dict, typing.Dict) and len(args) == 2:
+            annotation = args[1]
+        elif origin in (list, typing.List) and args:
+            annotation = args[0]
+        elif len(args) == 1:   # X | None around a model: step into X, then look again
+            inner = args[0]
+            if isinstance(inner, type) and issubclass(inner, BaseModel):
+                field = inner.model_fields.get(str(part))
+                if field is None:
+                    return False
+                annotation = field.annotation
+                continue
+            return False
+        else:
+            return False
+    return type(None) in typing.get_args(annotation)
+
+
+def _problems(path: Path, error: ValidationError,
+              schema: type[BaseModel] | None = None) -> list[Problem]:
     out = []
     for e in error.errors(include_url=False)[:20]:
-        field = ".".join(str(p) for p in e["loc"]) or "<document>"
-        got = repr(e.get("input"))
+        loc = tuple(p for p in e["loc"])
+        field = ".".join(str(p) for p in loc) or "<document>"
+        value = e.get("input")
+        got = repr(value)
         got = got if len(got) <= 60 else got[:57] + "..."
-        out.append(Problem(str(path), field, f"{e['msg'].lower()} (got {got})"))
+        expected = _EXPECTED.get(e["type"])
+        if e["type"] == "missing":
+            said = "missing: expected here"
+        elif e["type"] == "extra_forbidden":
+            said = f"not a key of this file (got {got})"
+        elif expected is not None:
+            if schema is not None and loc and _nullable(schema, loc):
+                expected += " or null"
+            said = f"expected {expected}, got {_kind(value)} {got}"
+        else:
+            said = f"{e['msg'].lower()} (got {got})"
+        out.append(Problem(str(path), field, said))
     return out
 
 
@@ -348,7 +415,7 @@ def check_document(path: str | os.PathLike, doc, schema: type[BaseModel]) -> Bas
     try:
         return schema.model_validate(doc)
     except ValidationError as exc:
-        raise StateFileError(_problems(Path(path), exc)) from None
+        raise StateFileError(_problems(Path(path), exc, schema)) from None
 
 
 def check_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> EvaluationRow:

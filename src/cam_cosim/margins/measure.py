@@ -32,11 +32,11 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..engine.execution import Execution
-from ..errors import Problem, ScenarioError, SimulationError
+from ..errors import Problem, SimulationError
 from ..fmi.slave import FmuSlave, RealBuffer
 from ..scenario.resolve import ResolvedSystem, check_values
 from ..scenario.system import MarginJoint, MarginsSpec
-from .response import (Margins, Multisine, design_multisine, linearity_deviation,
+from .response import (Margins, design_multisine, linearity_deviation,
                        loop_margins, two_signal_response)
 
 __all__ = ["InjectionSlave", "LoopMeasurement", "measure_variant", "check_margins_spec",

@@ -65,6 +65,7 @@ from ..scenario.system import UNITS, System
 from ..scenario.toml_writer import leading_comment
 from ..text import clip
 from ..version import __version__
+from ..state_files import MetricsDocument, check_document
 from .margins_report import margins_section
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
 from .csv_files import read_csv
@@ -941,22 +942,8 @@ _TEXT = (str,)
 _NONE = (type(None),)
 _TABLE = (dict,)
 
-#: metrics.json of a run: key -> the types allowed ("*": every entry of a table).
-_RUN_SCHEMA = {
-    "": _TABLE, "scenario": _TEXT + _NONE, "unit": _TEXT + _NONE, "interrupted": (bool,),
-    "window_s": (list,) + _NONE, "window_s.*": _NUMBER, "variants": _TABLE,
-    "variants.*": _TABLE, "variants.*.label": _TEXT + _NONE, "variants.*.complete": (bool,),
-    "variants.*.status": _TEXT + _NONE, "variants.*.error": _TEXT + _NONE,
-    "variants.*.failed_at_s": _NUMBER + _NONE, "variants.*.wall_time_s": _NUMBER + _NONE,
-    "variants.*.csv": _TEXT + _NONE, "variants.*.csv_error": _TEXT + _NONE,
-    "variants.*.metrics": _TABLE + _NONE,
-    "variants.*.metrics.errors": _TABLE, "variants.*.metrics.errors.*": _TABLE,
-    "variants.*.metrics.errors.*.*": _NUMBER + _TEXT + _NONE + (list,),
-    "variants.*.metrics.torques": _TABLE, "variants.*.metrics.torques.*": _TABLE,
-    "variants.*.metrics.torques.*.*": _NUMBER + _TEXT + _NONE,
-    "variants.*.metrics.unit": _TEXT + _NONE,
-}
-#: sweep.json and tune.json: the keys the report reads.
+#: sweep.json and tune.json: the keys the report reads -> the types allowed ("*": every
+#: entry of a table). (metrics.json: cam_cosim.state_files.MetricsDocument.)
 _SETTINGS_SCHEMA = {
     "": _TABLE, "scenario": _TEXT + _NONE, "points": _NUMBER + _NONE,
     "names": (list,) + _NONE, "names.*": _TEXT, "variants": (list,) + _NONE,
@@ -1008,7 +995,8 @@ def _check_document(path: Path, doc, schema: Mapping[str, tuple]) -> None:
 
 
 def _run_summary(out_dir: Path) -> dict:
-    """The folder's ``metrics.json``, checked (:func:`_check_document`).
+    """The folder's ``metrics.json``, checked against its declared schema
+    (:class:`cam_cosim.state_files.MetricsDocument`).
 
     Raises
     ------
@@ -1016,7 +1004,7 @@ def _run_summary(out_dir: Path) -> dict:
         If it is missing, not JSON, or of the wrong shape (each key named).
     """
     doc = _read_json(out_dir, "metrics.json", required=True)
-    _check_document(out_dir / "metrics.json", doc, _RUN_SCHEMA)
+    check_document(out_dir / "metrics.json", doc, MetricsDocument)
     return doc
 
 

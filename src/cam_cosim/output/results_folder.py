@@ -56,9 +56,8 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from ..errors import Problem, SimulationError, UsageError
-from ..safe_io import (LOCK_NAME, check_export_output, command_inputs, folder_lock,
-                       same_file, watching_writes, writable_folder, write_failure, write_file)
+from ..errors import SimulationError, UsageError
+from ..safe_io import (LOCK_NAME, folder_lock, same_file, watching_writes, writable_folder, write_failure, write_file)
 from ..state_files import FolderMarker, read_state
 from ..version import __version__
 
@@ -99,8 +98,6 @@ def default_out_dir(name: str, root: Path | None = None, prefix: str = "") -> Pa
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
     return (root or Path.cwd()) / "results" / name / f"{prefix}{stamp}"
 
-
-_same = same_file
 
 
 def prepare_out_dir(path: str | os.PathLike, key: str = "--out") -> Path:
@@ -147,11 +144,7 @@ def _matches(rel: str, patterns: Iterable[str]) -> bool:
                for p in patterns)
 
 
-def _same(a: Path, b: Path) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
+_same = same_file
 
 
 #: A writer's temporary file (``.NAME.<12 hex digits><suffix>``, ``.NAME.tmp``).
