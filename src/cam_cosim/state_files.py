@@ -287,27 +287,19 @@ def _nullable(schema: type[BaseModel], loc: tuple) -> bool:
     """Whether the field at ``loc`` of ``schema`` admits null (its annotation has None)."""
     annotation = schema
     for part in loc:
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1 and type(None) in typing.get_args(annotation):
+            annotation, args = args[0], list(typing.get_args(args[0]))   # X | None: X
+        origin = typing.get_origin(annotation)
         if isinstance(annotation, type) and issubclass(annotation, BaseModel):
             field = annotation.model_fields.get(str(part))
             if field is None:
                 return False
             annotation = field.annotation
-            continue
-        args = [a for a in typing.get_args(annotation) if a is not type(None)]
-        origin = typing.get_origin(annotation)
-        if origin in (dict, typing.Dict) and len(args) == 2:
+        elif origin is dict and len(args) == 2:
             annotation = args[1]
-        elif origin in (list, typing.List) and args:
+        elif origin is list and args:
             annotation = args[0]
-        elif len(args) == 1:   # X | None around a model: step into X, then look again
-            inner = args[0]
-            if isinstance(inner, type) and issubclass(inner, BaseModel):
-                field = inner.model_fields.get(str(part))
-                if field is None:
-                    return False
-                annotation = field.annotation
-                continue
-            return False
         else:
             return False
     return type(None) in typing.get_args(annotation)
