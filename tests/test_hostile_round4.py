@@ -357,34 +357,34 @@ def _dev_zero(path: Path) -> None:
 _STATE_CASES = [
     # (file, damage, what the message says)
     ("issa/run_00/checkpoint.json", _cut, "not JSON"),
-    ("issa/run_00/checkpoint.json", "{}", "optimizer: field required"),
-    ("issa/run_00/checkpoint.json", "[1, 2]", "valid dictionary"),
+    ("issa/run_00/checkpoint.json", "{}", "optimizer: required, missing"),
+    ("issa/run_00/checkpoint.json", "[1, 2]", "<document>: expected a table, got a list"),
     ("issa/run_00/checkpoint.json", _DEEP, "nested deeper than 64"),
-    ("issa/run_00/checkpoint.json", _counters_as_strings, "n_penalised: input should be a "
-                                                          "valid integer"),
+    ("issa/run_00/checkpoint.json", _counters_as_strings, "n_penalised: expected an "
+                                                          "integer, got a string"),
     ("issa/run_00/checkpoint.json", lambda p: p.write_text(p.read_text().replace(
         '"cam_cosim.tuning.optimize/2"', '"cam_cosim.tuning.optimize/1"')),
      "optimizer.format: expected 'cam_cosim.tuning.optimize/2'"),
     ("issa/run_00/checkpoint.json", '{"optimizer": {"history": []}, "n_penalised": 0, '
-     '"simulated_s": 0, "n_evaluated": 0, "wall_time_s": 0}', "optimizer.format: field "
-                                                              "required"),
+     '"simulated_s": 0, "n_evaluated": 0, "wall_time_s": 0}', "optimizer.format: required, "
+                                                              "missing"),
     ("issa/run_00/result.json", "", "not JSON"),
     ("issa/run_00/result.json", _cut, "not JSON"),
     ("issa/run_00/result.json", lambda p: p.write_text(p.read_text()[:-1] + ', "extra": 1}'),
-     "extra: extra inputs are not permitted"),
+     "extra: not a key of this file"),
     ("issa/run_00/result.json", lambda p: p.write_text(json.dumps(
-        {**json.loads(p.read_text()), "x": "a string"})), "x: input should be a valid list"),
+        {**json.loads(p.read_text()), "x": "a string"})), "x: expected a list, got a string"),
     ("evaluations.csv", lambda p: p.write_text(p.read_text() + p.read_text().splitlines()[-1]
                                                .replace("issa,0,", "issa,word,", 1) + "\n"),
-     "line 8: run: input should be a valid integer"),
+     "line 8: run: expected an integer, got a string"),
     ("evaluations.csv", lambda p: p.write_text(p.read_text() + "issa,0\n"),
      "line 8: expected 15 columns, found 2"),
     ("evaluations.csv", lambda p: p.write_bytes(p.read_bytes() + b"\x00\xff\xfe\x00\n"),
      "evaluations.csv"),
     ("fingerprint.json", "not json", "not JSON"),
-    ("fingerprint.json", "[]", "valid dictionary"),
+    ("fingerprint.json", "[]", "<document>: expected a table, got a list"),
     ("tune.json", "not json", "not JSON"),
-    ("tune.json", "[]", "valid dictionary"),
+    ("tune.json", "[]", "<document>: expected a table, got a list"),
     ("tune.json", '{"a": ' + "1" * 5000 + "}", "more than 100 digits"),
 ]
 _STATE_CASES += [(name, damage, "expected a regular|is a link") for name in (

@@ -316,7 +316,7 @@ def _problems(path: Path, error: ValidationError,
         got = got if len(got) <= 60 else got[:57] + "..."
         expected = _EXPECTED.get(e["type"])
         if e["type"] == "missing":
-            said = "missing: expected here"
+            said = "required, missing"
         elif e["type"] == "extra_forbidden":
             said = f"not a key of this file (got {got})"
         elif expected is not None:
