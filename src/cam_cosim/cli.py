@@ -49,14 +49,14 @@ def _cmd_run(args) -> int:
                               workers=args.workers, progress=not args.no_progress)
     for error in report.write_errors:
         print(f"error: {error}", file=sys.stderr)
-    if args.margins:
-        api.measure_margins(scenario, report.out_dir / "margins", variants=args.variant,
-                            plots=not args.no_plots, progress=not args.no_progress, page=False)
-        api.write_report(report.out_dir, scenario.system)
     n = len(report.outcomes)
     stopped = sum(not o.complete for o in report.outcomes)
     print(f"{n} variant{'s' if n != 1 else ''} run in {time.monotonic() - started:.1f} s: "
           + (f"{stopped} stopped early (FAILED)" if stopped else "all complete"))
+    if args.margins:
+        api.measure_margins(scenario, report.out_dir / "margins", variants=args.variant,
+                            plots=not args.no_plots, progress=not args.no_progress, page=False)
+        api.write_report(report.out_dir, scenario.system)
     return EXIT_FAILED if report.failed else EXIT_OK
 
 
