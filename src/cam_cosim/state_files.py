@@ -42,8 +42,8 @@ from pydantic import (BaseModel, ConfigDict, Field, StrictBool, StrictInt, Stric
 from .errors import Problem, StateFileError
 from .safe_io import input_file, read_capped
 
-__all__ = ["read_state", "check_document", "check_row", "SCHEMAS", "MAX_DEPTH",
-           "MAX_DIGITS", "EvaluationRow", "FolderMarker", "Checkpoint", "RunResult",
+__all__ = ["read_state", "check_document", "check_row", "check_point_row", "SCHEMAS",
+           "MAX_DEPTH", "MAX_DIGITS", "EvaluationRow", "PointRow", "FolderMarker", "Checkpoint", "RunResult",
            "Fingerprint", "TuneSettings", "SweepSettings", "MetricsDocument"]
 
 #: How deep a state file's JSON may nest (the deepest the product writes is 6).
@@ -247,6 +247,19 @@ class EvaluationRow(BaseModel):
     simulated_s: float
 
 
+class PointRow(BaseModel):
+    """One row of a sweep's ``points.csv`` (strings as the CSV holds them, converted):
+    the point's index and name, the variant, the run's status, then its wall time, the
+    point's values and the metrics, every one a number (``nan`` where none)."""
+
+    model_config = ConfigDict(extra="forbid")
+    point: int = Field(ge=0, le=2**31)
+    name: StrictStr = Field(max_length=400)
+    variant: StrictStr = Field(min_length=1, max_length=400)
+    status: StrictStr = Field(min_length=1, max_length=2000)
+    numbers: list[float]
+
+
 #: The schema of each state file, by file name.
 SCHEMAS: dict[str, type[BaseModel]] = {
     ".cam-cosim-folder.json": FolderMarker,
@@ -408,6 +421,26 @@ def check_document(path: str | os.PathLike, doc, schema: type[BaseModel]) -> Bas
         return schema.model_validate(doc)
     except ValidationError as exc:
         raise StateFileError(_problems(Path(path), exc, schema)) from None
+
+
+def check_point_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> PointRow:
+    """Validate one row of a sweep's ``points.csv`` of ``n`` columns.
+
+    Raises
+    ------
+    StateFileError
+        Naming the file, the line and the column.
+    """
+    where = f"line {line}"
+    if len(row) != n:
+        raise StateFileError([Problem(str(path), where,
+                                      f"expected {n} columns, found {len(row)}")])
+    try:
+        return PointRow(point=row[0], name=row[1], variant=row[2], status=row[3],
+                        numbers=row[4:])
+    except ValidationError as exc:
+        raise StateFileError([Problem(p.file, f"{where}: {p.key}", p.message)
+                              for p in _problems(Path(path), exc)]) from None
 
 
 def check_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> EvaluationRow:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import textwrap
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import pytest
 
 import cam_cosim
 from cam_cosim.cli import main
-from cam_cosim.errors import ScenarioError, UsageError
+from cam_cosim.errors import ScenarioError, StateFileError, UsageError
 from cam_cosim.scenario.parse import parse_scenario, read_scenario
 from cam_cosim.scenario.system import Distribution, SweepSpec
 from cam_cosim.tuning import sweeps as sw
@@ -212,6 +213,19 @@ def test_a_sweep_is_the_same_on_one_or_two_workers_and_resumes_to_the_same(tmp_p
                             echo=lambda s: None)
     assert again.done_before == 3
     assert _rows(part) == (header, rows)
+    # a points.csv that lies (a word for a number, a short row) is refused before anything
+    # runs, naming the file, the line and the column, and left as it was
+    for damaged, says in ((re.sub(r",ok,[^,]*,", ",ok,word,", lines[2], count=1),
+                           "line 3: numbers.0: expected a number, got a string 'word'"),
+                          ("0,g0000,pid_hand\n", "line 3: expected")):
+        lying = tmp_path / f"lying{len(says)}"
+        lying.mkdir()
+        (lying / "sweep.json").write_text((tmp_path / "one" / "sweep.json").read_text())
+        (lying / "points.csv").write_text(lines[0] + lines[1] + damaged)
+        before = (lying / "points.csv").read_bytes()
+        with pytest.raises(StateFileError, match=says):
+            cam_cosim.sweep(scenario, lying, workers=1, resume=True, progress=False)
+        assert (lying / "points.csv").read_bytes() == before
     # another sweep in that folder is refused
     other = cam_cosim.load_scenario(_scenario(tmp_path, GRID.replace("0.08", "0.09")))
     with pytest.raises(UsageError, match="holds another sweep"):

@@ -64,7 +64,7 @@ from ..scenario.schema import MAX_SWEEP_POINTS
 from ..scenario.system import Distribution, Metrics, SweepSpec
 from ..scenario.toml_writer import dump_scenario
 from ..scenario.variables import typed_value
-from ..state_files import SweepSettings, read_state
+from ..state_files import SweepSettings, check_point_row, read_state
 from .tuning_store import system_digest
 
 __all__ = ["sweep_points", "SweepTask", "PointResult", "SweepReport", "run_sweep",
@@ -801,6 +801,7 @@ def run_sweep(scenario: Scenario, out_dir: str | os.PathLike, *, workers: int | 
             raise UsageError.single("--resume", f"{out_dir / POINTS_FILE} has other columns "
                                                 "than this sweep")
         for k, row in enumerate(done_rows):
+            check_point_row(out_dir / POINTS_FILE, k + 2, row, len(header))
             i, j = divmod(k, len(wanted))
             if k >= len(labels) * len(wanted) or row[:3] != [str(i), labels[i], wanted[j]]:
                 raise UsageError.single("--resume", f"{out_dir / POINTS_FILE} line {k + 2} is "
