@@ -39,6 +39,8 @@ def described(system, root: Path = REPO) -> dict:
     and the parameters files it reads (their contents are theirs, not the scenario's)."""
     doc = scenario_document(system)
     doc.pop("margins", None)   # [margins] came after the snapshot: a table added, not moved
+    for key in ("ms_max", "margin_weight"):   # [tune]'s margin condition came after it too
+        doc.get("tune", {}).pop(key, None)
 
     def slots(tables, instances):
         for name, table in tables.items():

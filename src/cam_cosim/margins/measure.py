@@ -39,7 +39,8 @@ from ..scenario.system import MarginJoint, MarginsSpec
 from .response import (Margins, design_multisine, linearity_deviation,
                        loop_margins, two_signal_response)
 
-__all__ = ["InjectionSlave", "LoopMeasurement", "measure_variant", "check_margins_spec",
+__all__ = ["InjectionSlave", "LoopMeasurement", "LoopMeter", "measure_variant",
+           "check_margins_spec",
            "SETTLED_WINDOW_S", "SETTLED_FRACTION", "LIMIT_FRACTION"]
 
 #: The plant inputs are checked for having stopped moving over this last stretch of the
@@ -232,6 +233,71 @@ def _factory(resolved: ResolvedSystem, plant: str, watched: list[int], holder: d
     return make
 
 
+class LoopMeter:
+    """The FMUs of one system held for measuring its loops, again and again.
+
+    :func:`measure_variant` builds one for a single measurement; the tuning's margin
+    condition (:mod:`cam_cosim.tuning.margin_condition`) keeps one per worker, so the FMUs
+    are instantiated once and only reset between candidates. Close it (or use it as a
+    context manager) to free them.
+
+    Parameters
+    ----------
+    resolved : ResolvedSystem
+    spec : MarginsSpec
+        Checked by :func:`check_margins_spec` first (its problems are the caller's).
+    make_slave : callable, optional
+        As for :func:`measure_variant`.
+    """
+
+    def __init__(self, resolved: ResolvedSystem, spec: MarginsSpec, make_slave=None):
+        self.resolved, self.spec = resolved, spec
+        index = resolved.index
+        self.plant = spec.joints[0].plant_input.partition(".")[0]
+        watched = [index.variable(j.plant_input).value_reference for j in spec.joints]
+        sim = resolved.system.simulation
+        rate = resolved.rates[list(resolved.names).index(self.plant)]
+        self.h = sim.step * rate
+        self.signal = design_multisine(spec.f_min, spec.f_max, spec.frequencies, self.h,
+                                       spec.amplitude)
+        self._holder: dict = {}
+        self.execution = Execution(resolved, slave_factory=_factory(
+            resolved, self.plant, watched, self._holder, make_slave))
+
+    def measure(self, *, variant: str = "", source: str = "",
+                tick: Callable[[str], None] | None = None,
+                parameters: Mapping[str, object] | None = None,
+                linearity: bool = True) -> tuple[dict, list[Problem]]:
+        """Every joint at every point (see :func:`measure_variant`, which it does)."""
+        spec = self.spec
+        problems: list[Problem] = []
+        out: dict = {j.name: {} for j in spec.joints}
+        run = _Runner(self.execution, self._holder["plant"], self.signal, spec,
+                      self.resolved, self.resolved.index, self.h, variant, source, tick,
+                      (1.0, 0.5) if linearity else (1.0,))
+        for pname, settle, pairs in spec.points:
+            for ji, joint in enumerate(spec.joints):
+                got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
+                                         else settle, {**(parameters or {}), **dict(pairs)})
+                if problem is not None:
+                    problems.append(problem)
+                    if problem.key.startswith("margins.points"):
+                        break   # not reached: the same for every joint
+                else:
+                    out[joint.name][pname] = got
+        return out, problems
+
+    def close(self) -> None:
+        """Free the FMU instances."""
+        self.execution.close()
+
+    def __enter__(self) -> "LoopMeter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str = "",
                     source: str = "", tick: Callable[[str], None] | None = None,
                     make_slave=None, parameters: Mapping[str, object] | None = None,
@@ -268,31 +334,9 @@ def measure_variant(resolved: ResolvedSystem, spec: MarginsSpec, *, variant: str
     problems = check_margins_spec(resolved, spec, source)
     if problems:
         return {}, problems
-    index = resolved.index
-    plant = spec.joints[0].plant_input.partition(".")[0]
-    watched = [index.variable(j.plant_input).value_reference for j in spec.joints]
-    sim = resolved.system.simulation
-    rate = resolved.rates[list(resolved.names).index(plant)]
-    h = sim.step * rate
-    signal = design_multisine(spec.f_min, spec.f_max, spec.frequencies, h, spec.amplitude)
-    holder: dict = {}
-    out: dict = {j.name: {} for j in spec.joints}
-    with Execution(resolved, slave_factory=_factory(resolved, plant, watched, holder,
-                                                     make_slave)) as ex:
-        ex.algorithm.use_lane = False   # the injection is set step by step, from Python
-        run = _Runner(ex, holder["plant"], signal, spec, resolved, index, h, variant, source,
-                      tick, (1.0, 0.5) if linearity else (1.0,))
-        for pname, settle, pairs in spec.points:
-            for ji, joint in enumerate(spec.joints):
-                got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
-                                         else settle, {**(parameters or {}), **dict(pairs)})
-                if problem is not None:
-                    problems.append(problem)
-                    if problem.key.startswith("margins.points"):
-                        break   # not reached: the same for every joint
-                else:
-                    out[joint.name][pname] = got
-    return out, problems
+    with LoopMeter(resolved, spec, make_slave) as meter:
+        return meter.measure(variant=variant, source=source, tick=tick,
+                             parameters=parameters, linearity=linearity)
 
 
 class _Runner:

@@ -695,6 +695,10 @@ def _check_tune(r: _Resolution) -> None:
             continue
         r.tuned.append(var)
     _check_window(r, spec.window, "tune.window")
+    if spec.ms_max is not None and r.system.margins is None:
+        r.err("tune.ms_max", "the margin condition measures the loops at the operating "
+                             "points of [margins], but the scenario has no [margins] table "
+                             "(docs/scenario_format.md)")
     if spec.conditions == "sweep":
         if r.system.sweep is None:
             r.err("tune.conditions", "conditions = \"sweep\" scores candidates on the points "

@@ -422,6 +422,20 @@ _TUNE = _t(
         "the NN-th percentile (NN in 1..99, linear interpolation). Early stopping stays exact "
         "for mean and max; a percentile runs every condition to the end",
         "\"mean\", \"max\" or \"pNN\" (a percentile, NN in 1..99)"),
+    Key("ms_max", "number `> 1`", "none (no margin condition)",
+        "the margin condition: each candidate that finished its conditions has its loops "
+        "measured at every `[margins]` point and joint (as `cam-cosim margins`, one run "
+        "each, no linearity check), and its worst sensitivity peak `Ms` is held to this "
+        "(needs `[margins]`; docs/usage.md, \"Stability margins\")",
+        "a number > 1: the largest sensitivity peak Ms allowed over every [margins] point "
+        "and joint"),
+    Key("margin_weight", "number `> 0`", "none (a hard constraint)",
+        "how `ms_max` is applied: absent, a candidate with `Ms > ms_max` (or whose loops "
+        "cannot be measured) gets `penalty`; a weight adds `margin_weight * (Ms - ms_max)` "
+        "to its score beyond `ms_max` (a soft penalty, at most `penalty`). Either keeps "
+        "early stopping exact (the term is >= 0)",
+        "a positive number: objective units per unit of Ms above ms_max (absent: a hard "
+        "constraint)"),
 )
 
 _SWEEP = _t(

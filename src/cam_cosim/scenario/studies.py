@@ -98,6 +98,16 @@ def tune_table(p: Problems, doc: dict, names: set[str], variant_names: Iterable[
                 p.add(f"tune.{name}", f"expected {_TUNE_KEYS[name]}, got {value!r}")
             elif value is not None:
                 values[name] = value
+    for name, minimum in (("ms_max", 1.0), ("margin_weight", 0.0)):
+        if name in tbl:
+            value = number_of(p, tbl, name, "tune", _TUNE_KEYS[name])
+            if value is not None and not value > minimum:
+                p.add(f"tune.{name}", f"expected {_TUNE_KEYS[name]}, got {value!r}")
+            elif value is not None:
+                values[name] = value
+    if "margin_weight" in tbl and "ms_max" not in tbl:
+        p.add("tune.margin_weight", f"expected with `ms_max` ({_TUNE_KEYS['ms_max']}): a "
+                                    "weight applies the margin condition ms_max sets")
     if values.get("saturation_weight", 0.0) > 0.0 and "saturation_level" not in values \
             and "saturation_level" not in tbl:
         p.add("tune.saturation_level", f"expected {_TUNE_KEYS['saturation_level']}: "

@@ -490,6 +490,13 @@ class TuneSpec:
     aggregate : str
         How the conditions' objectives make the score: ``"mean"``, ``"max"`` (the worst
         case) or ``"pNN"``, the NN-th percentile (linear interpolation, NN in 1..99).
+    ms_max : float or None
+        The margin condition: the largest sensitivity peak ``Ms`` (1) allowed over every
+        ``[margins]`` point and joint; None: no margin condition.
+    margin_weight : float or None
+        None: ``ms_max`` is a hard constraint (a candidate above it gets ``penalty``); a
+        positive number: a soft penalty, ``margin_weight * (Ms - ms_max)`` (objective units
+        per unit of ``Ms``) added beyond ``ms_max``.
     """
 
     names: tuple[str, ...] = ()
@@ -510,6 +517,8 @@ class TuneSpec:
     variant: str | None = None
     conditions: str | tuple[str, ...] = "nominal"
     aggregate: str = "mean"
+    ms_max: float | None = None
+    margin_weight: float | None = None
 
     def _log_mask(self) -> np.ndarray:
         scales = self.scales or ("linear",) * len(self.names)

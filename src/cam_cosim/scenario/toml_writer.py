@@ -231,6 +231,10 @@ def scenario_document(system: System) -> dict[str, Any]:
             tune["saturation_weight"] = t.saturation_weight
         if t.saturation_level is not None:
             tune["saturation_level"] = t.saturation_level
+        if t.ms_max is not None:
+            tune["ms_max"] = t.ms_max
+        if t.margin_weight is not None:
+            tune["margin_weight"] = t.margin_weight
         doc["tune"] = tune
     if system.sweep is not None:
         doc["sweep"] = _sweep_doc(system.sweep)

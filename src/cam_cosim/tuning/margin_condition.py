@@ -13,10 +13,14 @@ to a candidate's objective after its conditions it keeps their early stopping ex
 candidate stopped at its cutoff is not measured at all).
 
 What it costs: each joint and point one run of ``settle + (transient_periods + periods) /
-f_min`` seconds (no linearity check), stepped by the Python master (the compiled lane
-cannot inject): about 1.5 s of CPU per joint and point for Case B on native FMUs, 6 s a
-candidate (``benchmarks/bench_margins.py`` measures it; the same runs on the lane take
-1/37 of that).
+f_min`` seconds (no linearity check). On native FMUs the runs go on the compiled stepping
+lane, the injection included (:mod:`cam_cosim.engine.lane`); the FMUs are instantiated once
+per worker process (:class:`~cam_cosim.margins.measure.LoopMeter`) and reset between
+candidates. ``benchmarks/bench_margins.py`` measures the cost against the conditions'
+(docs/performance.md, "The margin condition").
+
+It is applied from the scenario by ``[tune] ms_max`` (and ``margin_weight``, else a hard
+constraint): :func:`margin_condition_of`.
 """
 
 from __future__ import annotations
@@ -25,11 +29,11 @@ import math
 from typing import Mapping
 
 from ..errors import CamCosimError
-from ..margins.measure import measure_variant
+from ..margins.measure import LoopMeter, check_margins_spec
 from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import MarginsSpec
 
-__all__ = ["margin_penalty", "MarginCondition"]
+__all__ = ["margin_penalty", "MarginCondition", "margin_condition_of"]
 
 
 def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float) -> float:
@@ -82,14 +86,27 @@ class MarginCondition:
         self.make_slave = make_slave
         self.linearity = bool(linearity)
 
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "_meter"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    def _get_meter(self) -> LoopMeter:
+        meter = self.__dict__.get("_meter")
+        if meter is None:
+            problems = check_margins_spec(self.resolved, self.spec, "")
+            if problems:
+                raise CamCosimError("; ".join(f"{p.key}: {p.message}" for p in problems))
+            meter = self._meter = LoopMeter(self.resolved, self.spec, self.make_slave)
+        return meter
+
     def worst_ms(self, parameters: Mapping[str, object]) -> tuple[float, str]:
         """The candidate's worst ``Ms`` over the joints and points (inf when a loop cannot
         be measured), and where it is (or why not)."""
         try:
-            measured, problems = measure_variant(self.resolved, self.spec,
-                                                 parameters=parameters,
-                                                 make_slave=self.make_slave,
-                                                 linearity=self.linearity)
+            measured, problems = self._get_meter().measure(parameters=parameters,
+                                                           linearity=self.linearity)
         except CamCosimError as exc:
             return math.inf, f"not measured: {exc}"
         if problems:
@@ -101,8 +118,31 @@ class MarginCondition:
                     worst, where = m.margins.ms, f"{joint} at {point}"
         return worst, where
 
+    def close(self) -> None:
+        """Free this process's FMU instances (a later measurement creates them again)."""
+        meter = self.__dict__.pop("_meter", None)
+        if meter is not None:
+            meter.close()
+
     def penalty(self, parameters: Mapping[str, object], penalty: float) -> tuple[float, str]:
         """``(margin_penalty(...), status)`` of a candidate."""
         ms, where = self.worst_ms(parameters)
         value = margin_penalty(ms, self.ms_max, self.weight, penalty)
         return value, (f"Ms {ms:.3g} ({where})" if math.isfinite(ms) else where)
+
+
+def margin_condition_of(resolved: ResolvedSystem, spec) -> MarginCondition | None:
+    """The margin condition ``[tune] ms_max`` asks for on ``resolved`` (None without one).
+
+    Parameters
+    ----------
+    resolved : ResolvedSystem
+        The tuned system; its ``[margins]`` joints and points are measured.
+    spec : TuneSpec
+        ``ms_max`` and ``margin_weight`` (None: a hard constraint).
+    """
+    if spec.ms_max is None:
+        return None
+    weight = math.inf if spec.margin_weight is None else spec.margin_weight
+    return MarginCondition(resolved, resolved.system.margins, ms_max=spec.ms_max,
+                           weight=weight)

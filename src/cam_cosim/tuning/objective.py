@@ -539,3 +539,5 @@ class TuningObjective:
         executions, self._executions = self._executions, {}
         for execution in executions.values():
             execution.close()
+        if self.margin is not None and hasattr(self.margin, "close"):
+            self.margin.close()

@@ -47,6 +47,7 @@ from ..output.report import RESOLVED_FILE, tune_report
 from ..output.results import run_stamp
 from ..output.results_folder import ResultsFolder
 from ..safe_io import command_inputs, make_folder, write_file
+from ..margins.measure import check_margins_spec
 from ..scenario.paper import convergence_caption
 from ..scenario.resolve import ResolvedSystem, Scenario
 from ..scenario.schema import OPTIMIZERS
@@ -59,6 +60,7 @@ from .objective import Condition, Evaluation, TuningObjective
 from .optimize import OptimizerError, minimize, normal_cloud
 from .statistics import compare_runs
 from .sweeps import sweep_points
+from .margin_condition import margin_condition_of
 from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
                            check_tuning_folder, claim_out_dir, fingerprint, read_settings,
                            write_settings)
@@ -260,7 +262,16 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
     if len(conditions) > 1:
         echo(f"robust tuning: each candidate scored on {_conditions_text(spec, conditions)}, "
              f"aggregated as {spec.aggregate}")
-    objective = TuningObjective(resolved, spec, conditions)
+    margin = margin_condition_of(resolved, spec)
+    if margin is not None:
+        problems = check_margins_spec(resolved, margin.spec, str(scenario.system.source))
+        if problems:
+            raise UsageError(problems)
+        echo(f"margin condition: each candidate's loops measured at "
+             f"{_margin_points_text(margin.spec)}, Ms <= {spec.ms_max:g} "
+             + ("(a hard constraint)" if spec.margin_weight is None
+                else f"(a soft penalty, weight {spec.margin_weight:g})"))
+    objective = TuningObjective(resolved, spec, conditions, margin=margin)
     evaluator = make_evaluator(objective, workers, scheduler)   # connects: may refuse
     held = contextlib.ExitStack()
     try:
@@ -282,8 +293,29 @@ def tune(scenario: Scenario, out_dir: str | Path, algorithms: Sequence[str] | No
         held.close()
     per_condition = _per_condition(resolved, spec, conditions, report) \
         if len(conditions) > 1 else {}
-    _write_outputs(report, resolved, echo, per_condition, described=scenario.system)
+    measured = _best_margins(margin, report) if margin is not None else {}
+    _write_outputs(report, resolved, echo, per_condition, described=scenario.system,
+                   margins=measured)
     return report
+
+
+def _margin_points_text(spec) -> str:
+    points = ", ".join(p[0] for p in spec.points)
+    joints = ", ".join(j.name for j in spec.joints)
+    return f"{points} ({joints})"
+
+
+def _best_margins(margin, report: TuneReport) -> dict[str, tuple[float, str]]:
+    """Each algorithm's best candidate's worst ``Ms`` and where, measured here:
+    ``{algorithm: (ms, where)}``."""
+    out = {}
+    try:
+        for alg in report.runs:
+            values = dict(zip(report.spec.names, report.best(alg).x))
+            out[alg] = margin.worst_ms(values)
+    finally:
+        margin.close()
+    return out
 
 
 def _per_condition(resolved: ResolvedSystem, spec: TuneSpec,
@@ -437,7 +469,7 @@ def command_line_overrides(system) -> dict:
 
 
 def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[RunOutcome],
-                      best: RunOutcome) -> dict:
+                      best: RunOutcome, margin: tuple[float, str] | None = None) -> dict:
     """What produced a tuned parameters file: the ``[tuning-provenance]`` table it carries.
 
     Parameters
@@ -451,6 +483,9 @@ def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[Run
     runs : sequence of RunOutcome
         Every run of that optimizer; ``best`` is the one whose values the file holds.
     best : RunOutcome
+    margin : (float, str), optional
+        With a margin condition (``[tune] ms_max``): the best candidate's worst ``Ms`` and
+        where it is, as measured after the tuning.
 
     Returns
     -------
@@ -460,7 +495,9 @@ def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[Run
         of the best run, ``runs`` and ``seeds`` of all, ``population``, ``iterations``,
         ``evaluations`` (of the best run), ``objective`` and its weights, ``window_s``,
         ``conditions``, ``aggregate``, ``value`` (the best objective), the ``cam_cosim`` version
-        and the ``overrides`` (``--set``) the system was loaded with, if any.
+        and the ``overrides`` (``--set``) the system was loaded with, if any; with a margin
+        condition ``ms_max``, ``margin_weight`` (``"constraint"`` for a hard one), the
+        ``[margins]`` points, and the best candidate's ``ms`` and ``ms_where``.
     """
     tuned = sorted({n.split(".", 1)[0] for n in spec.names})
     steps = {inst: system.simulation.step * system.instances[inst].rate for inst in tuned}
@@ -481,12 +518,24 @@ def tuning_provenance(system, spec: TuneSpec, algorithm: str, runs: Sequence[Run
         doc["saturation_level"] = spec.saturation_level
     if spec.window is not None:
         doc["window_s"] = list(spec.window)
+    if spec.ms_max is not None:
+        doc["ms_max"] = spec.ms_max
+        doc["margin_weight"] = ("constraint" if spec.margin_weight is None
+                                else spec.margin_weight)
+        if system.margins is not None:
+            doc["margin_points"] = [p[0] for p in system.margins.points]
+        if margin is not None:
+            ms, where = margin
+            if math.isfinite(ms):
+                doc["ms"] = ms
+            doc["ms_where"] = where
     return doc
 
 
 def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                    per_condition: Mapping[str, Mapping[str, tuple[float, str]]] | None = None,
-                   described: System | None = None) -> None:
+                   described: System | None = None,
+                   margins: Mapping[str, tuple[float, str]] | None = None) -> None:
     """``summary.json``, ``report.md``, the convergence figure and ``report.html``;
     ``described`` is the system the folder's resolved scenario holds (its report's)."""
     spec, out, system = report.spec, report.out_dir, resolved.system
@@ -523,6 +572,10 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                       "n_evaluations": r.n_evaluations, "n_penalised": r.n_penalised,
                       "n_stopped": r.n_stopped, "simulated_fraction": r.simulated_fraction,
                       "wall_time_s": r.wall_time} for r in runs]}
+        if margins and alg in margins:
+            ms, where = margins[alg]
+            summary["algorithms"][alg]["margin"] = {
+                "ms": ms if math.isfinite(ms) else None, "where": where}
         fraction = float(np.mean([r.simulated_fraction for r in runs]))
         per_run = [f"{np.mean([getattr(r, k) for r in runs]):.4g}"
                    for k in ("n_evaluations", "n_penalised", "n_stopped")]
@@ -538,7 +591,18 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
         write_parameter_file(out / f"tuned_{alg}.toml", spec.names, best.x, fixed=fixed,
                              comment=f"{alg} best of {len(runs)} runs on {system.name}: "
                                      f"{spec.objective} = {best.fun:.6g}",
-                             provenance=tuning_provenance(system, spec, alg, runs, best))
+                             provenance=tuning_provenance(system, spec, alg, runs, best,
+                                                          (margins or {}).get(alg)))
+    if spec.ms_max is not None:
+        summary["ms_max"] = spec.ms_max
+        summary["margin_weight"] = spec.margin_weight
+        how = ("a hard constraint" if spec.margin_weight is None
+               else f"a soft penalty of weight {spec.margin_weight:g}")
+        lines += ["", f"Margin condition: Ms <= {spec.ms_max:g} at every [margins] point, "
+                      f"{how}; the best candidates measured after the tuning:", ""]
+        for alg, (ms, where) in (margins or {}).items():
+            lines.append(f"- {alg}: Ms = {ms:.4g} ({where})" if math.isfinite(ms)
+                         else f"- {alg}: {where}")
     if warnings:
         lines += [""] + warnings
     lines += ["", "Penalised: failed runs (error, NaN); stopped at cutoff: runs ended once "

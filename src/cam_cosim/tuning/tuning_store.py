@@ -259,7 +259,8 @@ def fingerprint(resolved: ResolvedSystem, spec: TuneSpec,
     """
     settings = {k: v for k, v in spec.__dict__.items() if k not in ("runs", "algorithm")}
     for key, default in (("conditions", "nominal"), ("aggregate", "mean"),
-                         ("saturation_weight", 0.0), ("saturation_level", None)):
+                         ("saturation_weight", 0.0), ("saturation_level", None),
+                         ("ms_max", None), ("margin_weight", None)):
         if settings.get(key) == default:
             del settings[key]
     if conditions is not None and spec.conditions != "nominal":
