@@ -1,33 +1,36 @@
-"""What one margin measurement costs: a joint at an operating point, two runs (the
-amplitude and half of it), against the same runs without the injection.
+"""What the margin condition costs a tuning candidate, on the compiled lane and on the
+Python loop, against the three conditions of the shipped tuning procedure.
 
 Usage::
 
-    python benchmarks/bench_margins.py [--scenario scenarios/case_b.toml] [--variant pid]
+    python benchmarks/bench_margins.py [--scenario scenarios/tuning_fntsmc_leso_robust.toml]
+                                       [--gains scenarios/gains/tuned_fntsmc_leso.toml]
                                        [--fmus native] [--repeat 2] [--json PATH]
 
-Measured in the same run, best of ``--repeat`` (the machine is shared):
+Measured in the same run, best of ``--repeat`` (the machine is shared), CPU
+(``time.process_time``) and wall, on one candidate (the shipped gains of ``--gains``):
 
-* **measurement**: :func:`cam_cosim.margins.measure.measure_variant` on one joint at one
-  point (the scenario's first), wall and CPU (``time.process_time``) per measurement, as the
-  measurement itself reports them; *no_linearity*: the same without the half-amplitude run
-  (what the tuning's margin condition runs);
-* **plain Python loop**: the same two runs' length (settle + transient and measured periods)
-  of the variant through :class:`~cam_cosim.engine.execution.Execution` with the compiled
-  lane off and no injection: *measurement / plain* is what the injection adds;
-* **lane**: one such run on the compiled stepping lane (native FMUs only): *plain / lane*
-  is what stepping from Python costs, the room a lane-side injection would have.
+* **margin condition, lane**: the candidate's loops measured at every ``[margins]`` point
+  and joint, one run each (no linearity check), as the tuning's margin condition does it:
+  on a held :class:`~cam_cosim.margins.measure.LoopMeter` (FMUs instantiated once per
+  worker, reset between candidates), the injection run by the compiled stepping lane;
+* **margin condition, Python loop**: the same with the lane off
+  (``JacobiAlgorithm.use_lane = False``): Python sets the injection before every step;
+* **conditions**: the candidate on the procedure's three conditions
+  (:class:`~cam_cosim.tuning.objective.TuningObjective` without a cutoff, the lane on);
+* **candidate with the margin condition**: the same objective with the condition (what a
+  candidate of ``tuning_*_robust.toml`` costs when it finishes its conditions).
 
-Printed: the per-measurement cost, the ratios, and the cost of one tuning candidate's
-margin condition (every joint at every point).
+Printed: each cost, *Python loop / lane* (what the lane saves the margin condition) and
+*margin / conditions* (issue 33 asks for at most 1).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -36,68 +39,101 @@ from bench_report import Figures, add_json_argument, ensure_importable  # noqa: 
 ensure_importable()
 
 import cam_cosim  # noqa: E402
-from cam_cosim.engine.execution import Execution  # noqa: E402
-from cam_cosim.margins.measure import measure_variant  # noqa: E402
+from cam_cosim.engine import algorithm  # noqa: E402
+from cam_cosim.margins.measure import LoopMeter  # noqa: E402
+from cam_cosim.tuning.margin_condition import margin_condition_of  # noqa: E402
+from cam_cosim.tuning.objective import TuningObjective  # noqa: E402
+from cam_cosim.tuning.tuning import tuning_conditions  # noqa: E402
 
 
 def _timed(fn):
     w, c = time.perf_counter(), time.process_time()
-    fn()
-    return time.perf_counter() - w, time.process_time() - c
+    out = fn()
+    return (time.perf_counter() - w, time.process_time() - c), out
+
+
+def _candidate(spec, gains: Path) -> list[float]:
+    doc = tomllib.loads(gains.read_text())
+    return [float(doc[name.split(".", 1)[0]][name.split(".", 1)[1]]) for name in spec.names]
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="scenarios/case_b.toml")
-    parser.add_argument("--variant", default="pid")
+    parser.add_argument("--scenario", default="scenarios/tuning_fntsmc_leso_robust.toml")
+    parser.add_argument("--gains", default="scenarios/gains/tuned_fntsmc_leso.toml")
     parser.add_argument("--fmus", default="native")
     parser.add_argument("--repeat", type=int, default=2)
     add_json_argument(parser)
     args = parser.parse_args(argv)
     figures = Figures("bench_margins")
-    scenario = cam_cosim.load_scenario(args.scenario, variants=[args.variant], fmus=args.fmus)
-    resolved = scenario.variant(args.variant)
-    full = resolved.system.margins
-    spec = dataclasses.replace(full, joints=full.joints[:1], points=full.points[:1])
-    name, settle, pairs = spec.points[0]
-    settle = spec.settle if settle is None else settle
-    seconds = settle + (spec.transient_periods + spec.periods) / spec.f_min
-    best = {}
-    for _ in range(args.repeat):
-        measured, problems = measure_variant(resolved, spec, variant=args.variant)
-        if problems:
-            raise SystemExit(f"cannot measure: {problems[0].message}")
-        m = measured[spec.joints[0].name][name]
-        best["measurement"] = min(best.get("measurement", (1e9, 1e9)), (m.wall_s, m.cpu_s))
-        one = measure_variant(resolved, spec, variant=args.variant, linearity=False)[0]
-        m1 = one[spec.joints[0].name][name]
-        best["no_linearity"] = min(best.get("no_linearity", (1e9, 1e9)), (m1.wall_s, m1.cpu_s))
-        with Execution(resolved) as ex:
-            ex.algorithm.use_lane = False
-            got = [_timed(lambda: ex.run(parameters=dict(pairs), stop=seconds))
-                   for _ in range(2)]
-            plain = (sum(g[0] for g in got), sum(g[1] for g in got))
-            best["plain"] = min(best.get("plain", (1e9, 1e9)), plain)
-            ex.algorithm.use_lane = True
-            lane = _timed(lambda: ex.run(parameters=dict(pairs), stop=seconds))
-            best["lane"] = min(best.get("lane", (1e9, 1e9)), (2 * lane[0], 2 * lane[1]))
-    n = len(full.joints) * len(full.points)
-    print(f"{args.scenario} {args.variant} ({args.fmus}): one measurement = 2 runs of "
-          f"{seconds:g} s simulated, best of {args.repeat}")
+    scenario = cam_cosim.load_scenario(args.scenario, run=False, tuning=True, fmus=args.fmus)
+    resolved = scenario.tuning
+    spec = resolved.system.tune
+    x = _candidate(spec, Path(args.gains))
+    params = dict(zip(spec.names, x))
+    margins = resolved.system.margins
+    n = len(margins.joints) * len(margins.points)
+    seconds = sum((margins.settle if s is None else s)
+                  + (margins.transient_periods + margins.periods) / margins.f_min
+                  for _name, s, _pairs in margins.points) * len(margins.joints)
+    best: dict[str, tuple[float, float]] = {}
+    ms = {}
+
+    def keep(key, cost):
+        best[key] = min(best.get(key, (1e9, 1e9)), cost, key=lambda c: c[1])
+
+    conditions = tuning_conditions(resolved, spec, scenario.tuning_variants)
+    plain = TuningObjective(resolved, spec, conditions)
+    with_margin = TuningObjective(resolved, spec, conditions,
+                                  margin=margin_condition_of(resolved, spec))
+    with LoopMeter(resolved, margins) as meter:
+        meter.measure(parameters=params, linearity=False)   # FMUs loaded, lane built
+        plain.evaluate(x)
+        with_margin.evaluate(x)
+        for _ in range(args.repeat):
+            for key, lane in (("margin_lane", True), ("margin_python", False)):
+                algorithm.JacobiAlgorithm.use_lane = lane
+                cost, (got, problems) = _timed(
+                    lambda: meter.measure(parameters=params, linearity=False))
+                if problems:
+                    raise SystemExit(f"cannot measure: {problems[0].message}")
+                keep(key, cost)
+                ms[key] = max(m.margins.ms for pts in got.values() for m in pts.values())
+            algorithm.JacobiAlgorithm.use_lane = True
+            cost, ev = _timed(lambda: plain.evaluate(x))
+            keep("conditions", cost)
+            figures["conditions_objective"] = ev.value
+            cost, ev = _timed(lambda: with_margin.evaluate(x))
+            keep("candidate_with_margin", cost)
+            figures["candidate_with_margin_objective"] = ev.value
+            figures["candidate_with_margin_status"] = ev.status
+    plain.close()
+    with_margin.close()
+    assert ms["margin_lane"] == ms["margin_python"], "the lane measured another Ms"
+    print(f"{args.scenario} ({args.fmus}), the candidate {args.gains}: the margin condition "
+          f"= {n} runs ({len(margins.joints)} joints x {len(margins.points)} points, "
+          f"{seconds:g} s simulated), worst Ms {ms['margin_lane']:.4g}; best of "
+          f"{args.repeat}")
     for key, (wall, cpu) in best.items():
         figures[f"{key}.wall_s"] = wall
         figures[f"{key}.cpu_s"] = cpu
-        print(f"  {key:12s} wall {wall:7.3f} s   CPU {cpu:7.3f} s")
-    figures["measurement_over_plain_cpu"] = best["measurement"][1] / best["plain"][1]
-    figures["plain_over_lane_cpu"] = best["plain"][1] / best["lane"][1]
-    figures["candidate_measurements"] = n
-    figures["candidate_cpu_s"] = n * best["measurement"][1]
-    figures["candidate_cpu_s_no_linearity"] = n * best["no_linearity"][1]
-    print(f"  measurement / plain Python loop (CPU): {figures['measurement_over_plain_cpu']:.2f}")
-    print(f"  plain Python loop / lane (CPU): {figures['plain_over_lane_cpu']:.1f}")
-    print(f"  a candidate's margin condition ({n} measurements): "
-          f"{figures['candidate_cpu_s']:.1f} s CPU, without the linearity check (as the "
-          f"tuning's margin condition) {figures['candidate_cpu_s_no_linearity']:.1f} s")
+        print(f"  {key:22s} wall {wall:7.3f} s   CPU {cpu:7.3f} s")
+    figures["candidate_ms"] = ms["margin_lane"]
+    figures["margin_runs"] = n
+    figures["margin_simulated_s"] = seconds
+    figures["python_over_lane_cpu"] = best["margin_python"][1] / best["margin_lane"][1]
+    figures["margin_lane_over_conditions_cpu"] = (best["margin_lane"][1]
+                                                  / best["conditions"][1])
+    figures["margin_python_over_conditions_cpu"] = (best["margin_python"][1]
+                                                    / best["conditions"][1])
+    figures["with_over_without_cpu"] = (best["candidate_with_margin"][1]
+                                        / best["conditions"][1])
+    print(f"  margin condition, Python loop / lane (CPU): {figures['python_over_lane_cpu']:.1f}")
+    print(f"  margin condition / the three conditions (CPU): lane "
+          f"{figures['margin_lane_over_conditions_cpu']:.2f}, Python loop "
+          f"{figures['margin_python_over_conditions_cpu']:.2f}")
+    print(f"  a candidate with / without the margin condition (CPU): "
+          f"{figures['with_over_without_cpu']:.2f}")
     figures.write(args.json)
     return 0
 

@@ -46,7 +46,7 @@ FUNCTION_IMPORTS = {
                       "fmpy.validation"},
     "cam_cosim.cli": {".version"},
     "cam_cosim.engine.evaluators": {"distributed"},
-    "cam_cosim.margins.response": {"control"},
+    "cam_cosim.margins.response": {"control", "scipy"},
     "cam_cosim.engine.container": {"fmu_manipulation_toolbox.assembly",
                                    "fmu_manipulation_toolbox.container",
                                    "fmu_manipulation_toolbox.operations"},

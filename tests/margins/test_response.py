@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cam_cosim.margins.response import (design_multisine, linearity_deviation, loop_margins,
-                                        two_signal_response)
+                                        sensitivity_peak, two_signal_response)
 
 
 def _pd_double_integrator(f_hz, kp=1.0, kd=1.0, delay=0.0):
@@ -81,3 +81,17 @@ def test_two_signal_method_recovers_a_sampled_loop_exactly():
     np.testing.assert_allclose(loop, exact, rtol=1e-3)
     gain, phase = linearity_deviation(loop, exact)
     assert gain.max() < 0.01 and phase.max() < 0.1
+
+
+@pytest.mark.parametrize("delay, noise", [(0.0, 0.0), (0.2, 0.0), (0.05, 0.02)])
+def test_the_sensitivity_peak_alone_is_loop_margins_own_bit_for_bit(delay, noise):
+    """The tuning's Ms (sensitivity_peak) is the number loop_margins reports, on smooth
+    loops and on a measured-like one whose |1 + L| has many local minima."""
+    f = np.geomspace(0.5, 250.0, 200)
+    loop = _pd_double_integrator(f, kp=40.0, kd=2.0, delay=delay / 20.0)
+    rng = np.random.default_rng(4)
+    loop = loop * (1.0 + noise * (rng.standard_normal(f.size)
+                                  + 1j * rng.standard_normal(f.size)))
+    full, alone = loop_margins(f, loop), sensitivity_peak(f, loop)
+    assert (alone.ms, alone.ms_hz) == (full.ms, full.ms_hz)
+    assert math.isnan(alone.gain_margin_db) and math.isnan(alone.phase_margin_deg)

@@ -13,7 +13,9 @@
  *   inputs[j] = inputs[j]*gain[j], inputs[j] = inputs[j] + offset[j]  (two roundings);
  *   for each due instance with connected inputs: fmi2SetReal;
  *   the row of t_k, if one is due and the recorder lets the lane write it;
- *   for each due instance: fmi2DoStep(t_k, h), h = rate*step, shortened to end at t_n.
+ *   for each due instance: fmi2DoStep(t_k, h), h = rate*step, shortened to end at t_n;
+ *   an injected instance (inj_unit) also gets its injection's value set before its step
+ *   and its watched inputs kept after its inputs are set, as InjectionSlave does.
  *
  * The lane calls the FMUs' own fmi2GetReal, fmi2SetReal and fmi2DoStep through the pointers
  * the Python side resolved; it allocates nothing. A status worse than fmi2Warning stops it
@@ -83,6 +85,20 @@ typedef struct {
     int64_t *other_offset;   /* into other_vrs */
     int64_t *other_col;      /* where in stage */
     unsigned int *other_vrs;
+    /* An injection on one instance (inj_unit >= 0; cam_cosim.margins.measure.InjectionSlave):
+     * *inj_count is its steps so far (shared with the Python side). After its fmi2SetReal
+     * at k, while j = *inj_count < inj_end, kept[j*keep_count + i] = inputs[keep_pos[i]];
+     * before its fmi2DoStep, while inj_begin <= j < inj_end, fmi2SetReal of inj_values[j]
+     * on inj_vr; after it, *inj_count = j + 1. */
+    int64_t inj_unit;
+    int64_t inj_vr;
+    const double *inj_values;
+    int64_t inj_begin;
+    int64_t inj_end;
+    int64_t *inj_count;
+    int64_t keep_count;
+    int64_t *keep_pos;
+    double *kept;
     /* filled on a failure */
     int64_t fail_k;
     int64_t fail_unit;
@@ -149,8 +165,26 @@ static int lane_pre(LanePlan *p, int64_t k) {
                                       (size_t)p->in_count[u], p->inputs + o);
         if (s > 1)
             return fail(p, k, u, FN_SET_REAL, s);
+        if (u == p->inj_unit) {
+            int64_t j = *p->inj_count;
+            if (j < p->inj_end) {
+                double *row = p->kept + j * p->keep_count;
+                for (int64_t i = 0; i < p->keep_count; i++)
+                    row[i] = p->inputs[p->keep_pos[i]];
+            }
+        }
     }
     return LANE_OK;
+}
+
+/* The injection before instance u's step (see LanePlan). */
+static int inject(LanePlan *p, int64_t k, int64_t u) {
+    int64_t j = *p->inj_count;
+    if (j < p->inj_begin || j >= p->inj_end)
+        return LANE_OK;
+    unsigned int vr = (unsigned int)p->inj_vr;
+    int s = ((SetReal)p->set_real[u])(p->components[u], &vr, 1, p->inj_values + j);
+    return s > 1 ? fail(p, k, u, FN_SET_REAL, s) : LANE_OK;
 }
 
 /* The steps of k. */
@@ -161,9 +195,14 @@ static int lane_steps(LanePlan *p, int64_t k) {
         if (k % r != 0)
             continue;
         double h = k + r <= p->n ? step_length(p, k, r) : step_length(p, k, p->n - k);
-        int s = ((DoStep)p->do_step[u])(p->components[u], t, h, 1);
+        int s;
+        if (u == p->inj_unit && (s = inject(p, k, u)) != LANE_OK)
+            return s;
+        s = ((DoStep)p->do_step[u])(p->components[u], t, h, 1);
         if (s > 1)
             return fail(p, k, u, FN_DO_STEP, s);
+        if (u == p->inj_unit)
+            *p->inj_count += 1;
     }
     return LANE_OK;
 }

@@ -13,7 +13,9 @@ It is a fast path, not a second master: Python keeps the steps where something o
 happens -- scenario events, the observer's samples and rows (the recorder, the tuning
 objective and its cutoffs), the final point -- and hands the steps in between to the lane.
 It is used when every slave is an :class:`~cam_cosim.fmi.slave.FmuSlave` of a native FMU (a
-pythonfmu FMU gains nothing from it: its cost is inside the FMU); ``CAM_COSIM_LANE=0`` turns
+pythonfmu FMU gains nothing from it: its cost is inside the FMU), or a wrapper of one that
+hands the lane its work as a :class:`LaneInjection` (the margins' injection: a precomputed
+input sequence set on one input before each step, and the inputs kept); ``CAM_COSIM_LANE=0`` turns
 it off, and it is off, saying nothing, where no C compiler is there to build it.
 
 The library is compiled on demand (:func:`cam_cosim.fmi.native_build.find_compiler`, the native
@@ -29,6 +31,7 @@ import os
 import sys
 import tempfile
 import threading
+from dataclasses import dataclass
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
 from pathlib import Path
 from typing import Sequence
@@ -43,7 +46,7 @@ from ..fmi.native_build import (NoCompilerError, cflags, compile_shared_library,
 from ..fmi.native_interface import GENERATION_TOOL
 
 __all__ = ["LANE_OK", "LANE_FMI_ERROR", "LANE_NON_FINITE", "FUNCTION_NAMES", "lane_enabled",
-           "lane_library", "library_file", "JacobiLane"]
+           "lane_library", "library_file", "JacobiLane", "LaneInjection"]
 
 LANE_OK, LANE_FMI_ERROR, LANE_NON_FINITE = 0, 1, 2
 #: FMI function names by the lane's function codes.
@@ -57,6 +60,39 @@ _I64P = POINTER(c_int64)
 _U32P = POINTER(c_uint)
 _F64P = POINTER(c_double)
 _VPP = POINTER(c_void_p)
+
+
+@dataclass(frozen=True)
+class LaneInjection:
+    """A known input sequence the lane sets on one instance, step by step.
+
+    What a wrapping slave's ``lane_injection()`` gives the lane (the margins' injection,
+    :class:`cam_cosim.margins.measure.InjectionSlave`): for the wrapped instance's ``j``-th
+    step (``j = count[0]``, which the lane advances after each step), ``values[j]`` is set
+    on ``value_reference`` before the step while ``begin <= j < end``; and, after its
+    inputs are set, while ``j < end``, ``kept[j]`` gets the inputs ``watched_vrs`` just set.
+
+    Attributes
+    ----------
+    slave : FmuSlave
+        The wrapped native slave the lane calls.
+    value_reference : int
+    values : numpy.ndarray of float64, shape (end,)
+    begin, end : int
+    count : numpy.ndarray of int64, shape (1,)
+        Shared with the wrapper, which the Python loop advances alike.
+    watched_vrs : sequence of int
+    kept : numpy.ndarray of float64, shape (end, len(watched_vrs))
+    """
+
+    slave: object
+    value_reference: int
+    values: np.ndarray
+    begin: int
+    end: int
+    count: np.ndarray
+    watched_vrs: tuple
+    kept: np.ndarray
 
 
 class _LanePlan(ctypes.Structure):
@@ -76,6 +112,9 @@ class _LanePlan(ctypes.Structure):
         ("sample_flags", POINTER(POINTER(ctypes.c_ubyte))), ("lazy", _I64P),
         ("stage", _F64P), ("out_col", _I64P), ("other_count", _I64P),
         ("other_offset", _I64P), ("other_col", _I64P), ("other_vrs", _U32P),
+        ("inj_unit", c_int64), ("inj_vr", c_int64), ("inj_values", _F64P),
+        ("inj_begin", c_int64), ("inj_end", c_int64), ("inj_count", _I64P),
+        ("keep_count", c_int64), ("keep_pos", _I64P), ("kept", _F64P),
         ("fail_k", c_int64), ("fail_unit", c_int64), ("fail_function", c_int64),
         ("fail_status", c_int64),
     ]
@@ -159,8 +198,23 @@ def _address(fn) -> int:
     return ctypes.cast(fn, c_void_p).value
 
 
+def _injection_of(slave):
+    """The :class:`~cam_cosim.engine.lane.LaneInjection` a slave asks the lane to run
+    (an injecting wrapper's ``lane_injection()``), or None."""
+    hook = getattr(type(slave), "lane_injection", None)
+    return None if hook is None else hook(slave)
+
+
+def _native_of(slave):
+    """The slave whose FMU the lane calls: a wrapper's wrapped slave, else the slave."""
+    injection = _injection_of(slave)
+    return slave if injection is None else injection.slave
+
+
 def _all_native(slaves) -> bool:
-    for s in slaves:
+    if sum(_injection_of(s) is not None for s in slaves) > 1:
+        return False   # the lane runs one injection
+    for s in map(_native_of, slaves):
         md = getattr(s, "model_description", None)
         if md is None or getattr(md, "generationTool", None) != GENERATION_TOOL:
             return False
@@ -205,10 +259,11 @@ class JacobiLane:
             if u.in_buf is not None:
                 flat_in[u.in_slice] = u.in_buf.vrs
         n_units = len(units)
-        components = (c_void_p * n_units)(*[u.slave._component.value for u in units])
-        gets = (c_void_p * n_units)(*[_address(u.slave._get_real_fn) for u in units])
-        sets = (c_void_p * n_units)(*[_address(u.slave._set_real_fn) for u in units])
-        steps = (c_void_p * n_units)(*[_address(u.slave._do_step_fn) for u in units])
+        natives = [_native_of(u.slave) for u in units]
+        components = (c_void_p * n_units)(*[s._component.value for s in natives])
+        gets = (c_void_p * n_units)(*[_address(s._get_real_fn) for s in natives])
+        sets = (c_void_p * n_units)(*[_address(s._set_real_fn) for s in natives])
+        steps = (c_void_p * n_units)(*[_address(s._do_step_fn) for s in natives])
         self._keep += [components, gets, sets, steps]
         flat_out, flat_in = arr(flat_out, np.uint32), arr(flat_in, np.uint32)
         plan = _LanePlan()
@@ -244,9 +299,38 @@ class JacobiLane:
         empty = (POINTER(ctypes.c_ubyte) * n_units)()
         self._keep.append(empty)
         plan.sample_flags = empty
+        plan.inj_unit = -1
+        for i, u in enumerate(units):
+            injection = _injection_of(u.slave)
+            if injection is not None:
+                self._bind_injection(plan, i, u, injection, arr)
         self._plan = plan
         self._plan_ref = ctypes.byref(plan)
         self._run = lib.lane_run
+
+    def _bind_injection(self, plan, i: int, unit, injection, arr) -> None:
+        vrs = unit.in_buf.vrs if unit.in_buf is not None else np.zeros(0, dtype=np.uint32)
+        pos = []
+        for vr in injection.watched_vrs:
+            hit = np.nonzero(vrs == vr)[0]
+            if not hit.size:
+                raise SimulationError("a watched plant input is not set by a connection")
+            pos.append(unit.in_slice.start + int(hit[0]))
+        for a, dtype in ((injection.values, np.float64), (injection.count, np.int64),
+                         (injection.kept, np.float64)):
+            if a.dtype != dtype or not a.flags.c_contiguous or not a.flags.writeable:
+                raise ValueError("an injection's arrays must be C-contiguous and writeable")
+        self._keep += [injection.values, injection.count, injection.kept]
+        plan.inj_unit = i
+        plan.inj_vr = int(injection.value_reference)
+        plan.inj_values = injection.values.ctypes.data_as(POINTER(c_double))
+        plan.inj_begin = int(injection.begin)
+        plan.inj_end = int(injection.end)
+        plan.inj_count = injection.count.ctypes.data_as(POINTER(c_int64))
+        keep_pos = arr(pos or [0], np.int64)
+        plan.keep_count = len(pos)
+        plan.keep_pos = keep_pos.ctypes.data_as(POINTER(c_int64))
+        plan.kept = injection.kept.ctypes.data_as(POINTER(c_double))
 
     @classmethod
     def for_algorithm(cls, algorithm, start: float, step: float, n: int,

@@ -16,8 +16,12 @@ it: the two responses' largest difference is the linearity check, per point.
 
 The injection is the master's: the plant's slave is wrapped (:class:`InjectionSlave`) so
 that before each of its steps the injection input gets ``d_k / sign`` and the plant input
-set by the connections is kept, sample by sample. The compiled stepping lane is not used
-for these runs (Python drives every step).
+set by the connections is kept, sample by sample. On native FMUs the compiled stepping lane
+runs these steps, the injection included (the wrapper hands it a
+:class:`~cam_cosim.engine.lane.LaneInjection`: the precomputed sequence, the step counter
+and the array the inputs are kept in), with the same calls in the same order as the Python
+loop, so the same numbers bit for bit (``tests/margins/test_lane_injection.py``) at a
+fraction of the cost (``benchmarks/bench_margins.py``).
 
 Times in s, frequencies in Hz, the injection in the plant input's unit.
 """
@@ -32,12 +36,13 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..engine.execution import Execution
+from ..engine.lane import LaneInjection
 from ..errors import Problem, SimulationError
 from ..fmi.slave import FmuSlave, RealBuffer
 from ..scenario.resolve import ResolvedSystem, check_values
 from ..scenario.system import MarginJoint, MarginsSpec
 from .response import (Margins, design_multisine, linearity_deviation,
-                       loop_margins, two_signal_response)
+                       loop_margins, sensitivity_peak, two_signal_response)
 
 __all__ = ["InjectionSlave", "LoopMeasurement", "LoopMeter", "measure_variant",
            "check_margins_spec",
@@ -72,6 +77,7 @@ class InjectionSlave:
         self._slave = slave
         self._watched = np.asarray(watched_vrs, dtype=np.uint32)
         self._where = None
+        self._count = np.zeros(1, dtype=np.int64)   # the steps so far, shared with the lane
         self.configure(None, 0, 1.0, 0, 0)
 
     def __getattr__(self, name):
@@ -95,7 +101,15 @@ class InjectionSlave:
             self._values[begin:] = np.tile(signal, reps)[:n_steps - begin] / float(sign)
         self.injected = self._values * float(sign)
         self.kept = np.zeros((int(n_steps), len(self._watched)))
-        self._j = 0
+        self._vr = -1 if injection_vr is None else int(injection_vr)
+        self._count[0] = 0
+
+    def lane_injection(self):
+        """What the compiled lane runs in this wrapper's place (a
+        :class:`~cam_cosim.engine.lane.LaneInjection`)."""
+        return LaneInjection(self._slave, self._vr, self._values,
+                             self._begin if self._vr >= 0 else self._end, self._end,
+                             self._count, tuple(int(v) for v in self._watched), self.kept)
 
     def set_real(self, buffer) -> None:
         self._slave.set_real(buffer)
@@ -107,17 +121,18 @@ class InjectionSlave:
             self._where = np.array(where)
             if (self._where < 0).any():
                 raise SimulationError("a watched plant input is not set by a connection")
-        if self._j < self._end:
-            buffer.values.take(self._where, out=self.kept[self._j])
+        j = int(self._count[0])
+        if j < self._end:
+            buffer.values.take(self._where, out=self.kept[j])
 
     def do_step(self, t: float, h: float) -> None:
-        j = self._j
+        j = int(self._count[0])
         inj = self._inj
         if inj is not None and self._begin <= j < self._end:
             inj.values[0] = self._values[j]
             self._slave.set_real(inj)
         self._slave.do_step(t, h)
-        self._j = j + 1
+        self._count[0] = j + 1
 
 
 @dataclass
@@ -267,14 +282,18 @@ class LoopMeter:
     def measure(self, *, variant: str = "", source: str = "",
                 tick: Callable[[str], None] | None = None,
                 parameters: Mapping[str, object] | None = None,
-                linearity: bool = True) -> tuple[dict, list[Problem]]:
-        """Every joint at every point (see :func:`measure_variant`, which it does)."""
+                linearity: bool = True, ms_only: bool = False) -> tuple[dict, list[Problem]]:
+        """Every joint at every point (see :func:`measure_variant`, which it does); with
+        ``ms_only`` each measurement's margins hold only the sensitivity peak
+        (:func:`~cam_cosim.margins.response.sensitivity_peak`: the same ``ms``, the other
+        margins NaN), what the tuning's margin condition needs."""
         spec = self.spec
         problems: list[Problem] = []
         out: dict = {j.name: {} for j in spec.joints}
         run = _Runner(self.execution, self._holder["plant"], self.signal, spec,
                       self.resolved, self.resolved.index, self.h, variant, source, tick,
-                      (1.0, 0.5) if linearity else (1.0,))
+                      (1.0, 0.5) if linearity else (1.0,),
+                      sensitivity_peak if ms_only else loop_margins)
         for pname, settle, pairs in spec.points:
             for ji, joint in enumerate(spec.joints):
                 got, problem = run.joint(ji, joint, pname, spec.settle if settle is None
@@ -343,9 +362,9 @@ class _Runner:
     """The two runs (the amplitude and half of it) of one joint at one point."""
 
     def __init__(self, ex, slave, signal, spec, resolved, index, h, variant, source, tick,
-                 scales):
+                 scales, arithmetic=loop_margins):
         self.ex, self.slave, self.signal, self.spec = ex, slave, signal, spec
-        self.scales = scales
+        self.scales, self.arithmetic = scales, arithmetic
         self.resolved, self.index, self.h = resolved, index, h
         self.variant, self.source, self.tick = variant, source, tick
 
@@ -390,7 +409,7 @@ class _Runner:
         half = responses[1] if len(responses) > 1 else np.full_like(full, np.nan)
         dev_db, dev_deg = linearity_deviation(full, half)
         return LoopMeasurement(signal.frequencies_hz, full, half,
-                               loop_margins(signal.frequencies_hz, full), dev_db, dev_deg,
+                               self.arithmetic(signal.frequencies_hz, full), dev_db, dev_deg,
                                peak, wall, cpu), None
 
     def _unreached(self, u, begin: int, pname: str, settle: float) -> Problem | None:

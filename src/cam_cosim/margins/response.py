@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["Multisine", "design_multisine", "two_signal_response", "Margins",
-           "loop_margins", "linearity_deviation"]
+           "loop_margins", "sensitivity_peak", "linearity_deviation"]
 
 
 @dataclass(frozen=True)
@@ -249,16 +249,63 @@ def loop_margins(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
         delay, delay_hz = float(delays[j]), wgc[j] / two_pi
     else:
         phase, phase_hz, delay, delay_hz = math.inf, math.nan, math.inf, math.nan
-    # The peak between the points, from the same interpolation; never below the points'.
+    peak, peak_hz = _peak(frequencies_hz, loop, sm, wms)
+    return Margins(float(gain_db), float(gain_hz), float(phase), float(phase_hz), delay,
+                   float(delay_hz), peak, peak_hz)
+
+
+def _interpolated_stability(frd) -> tuple[np.ndarray, np.ndarray]:
+    """``(|1 + L|, w)`` at each local minimum of ``|1 + L|`` on python-control's
+    interpolation of ``frd``: the stability-margin part of :func:`control.stability_margins`
+    for frequency-response data, call for call (``returnall``'s ``SM`` and ``wstab``)."""
+    # python-control and scipy.optimize, imported here: heavy, and only margins need them
+    import control
+    import scipy as sp
+
+    frd = control.FRD(frd, smooth=True)   # as stability_margins makes it
+
+    def _dstab(w):
+        return np.abs(frd(1j * w) + 1.)
+
+    omega = frd.omega
+    widx, = np.where(np.diff(np.sign(np.diff(_dstab(omega)))) > 0)
+    wstab = np.array([sp.optimize.minimize_scalar(
+        _dstab, bracket=(omega[i], omega[i + 1])).x for i in widx])
+    wstab = wstab[(wstab >= omega[0]) * (wstab <= omega[-1])]
+    return np.abs(frd(1j * wstab) + 1.), wstab
+
+
+def sensitivity_peak(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
+    """Only the sensitivity peak of :func:`loop_margins`, the same number at about half
+    the cost (the crossovers are not searched): a :class:`Margins` whose other fields are
+    NaN. What the tuning's margin condition needs.
+
+    The interpolated minima of ``|1 + L|`` are found as :func:`control.stability_margins`
+    finds them (:func:`_interpolated_stability` repeats its steps on the same
+    :func:`control.frd` data), so ``ms`` and ``ms_hz`` equal :func:`loop_margins`'s bit
+    for bit (``tests/margins/test_response.py``).
+    """
+    # python-control, imported here: it takes seconds to import and only margins need it
+    import control
+
+    omega = 2.0 * math.pi * np.asarray(frequencies_hz, float)
+    loop = np.asarray(loop, complex)
+    sm, wms = _interpolated_stability(control.frd(loop, omega))
+    peak, peak_hz = _peak(frequencies_hz, loop, sm, wms)
+    nan = math.nan
+    return Margins(nan, nan, nan, nan, nan, nan, peak, peak_hz)
+
+
+def _peak(frequencies_hz, loop, sm, wms) -> tuple[float, float]:
+    """The peak between the points, from the interpolation; never below the points'."""
     sens = 1.0 / np.abs(1.0 + loop)
     k = int(np.argmax(sens))
     peak, peak_hz = float(sens[k]), float(frequencies_hz[k])
     sm, wms = np.atleast_1d(sm), np.atleast_1d(wms)
     if sm.size and float(np.min(sm)) > 0.0 and 1.0 / float(np.min(sm)) > peak:
         i = int(np.argmin(sm))
-        peak, peak_hz = 1.0 / float(sm[i]), float(wms[i]) / two_pi
-    return Margins(float(gain_db), float(gain_hz), float(phase), float(phase_hz), delay,
-                   float(delay_hz), peak, peak_hz)
+        peak, peak_hz = 1.0 / float(sm[i]), float(wms[i]) / (2.0 * math.pi)
+    return peak, peak_hz
 
 
 def linearity_deviation(loop: np.ndarray, loop_half: np.ndarray) -> tuple[np.ndarray,

@@ -106,7 +106,8 @@ class MarginCondition:
         be measured), and where it is (or why not)."""
         try:
             measured, problems = self._get_meter().measure(parameters=parameters,
-                                                           linearity=self.linearity)
+                                                           linearity=self.linearity,
+                                                           ms_only=True)
         except CamCosimError as exc:
             return math.inf, f"not measured: {exc}"
         if problems:
