@@ -17,7 +17,7 @@ f_min`` seconds (no linearity check). On native FMUs the runs go on the compiled
 lane, the injection included (:mod:`cam_cosim.engine.lane`); the FMUs are instantiated once
 per worker process (:class:`~cam_cosim.margins.measure.LoopMeter`) and reset between
 candidates. ``benchmarks/bench_margins.py`` measures the cost against the conditions'
-(docs/performance.md, "The margin condition").
+(docs/performance.md, "The margin condition of a tuning").
 
 It is applied from the scenario by ``[tune] ms_max`` (and ``margin_weight``, else a hard
 constraint): :func:`margin_condition_of`.
