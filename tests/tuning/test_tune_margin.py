@@ -159,3 +159,20 @@ def test_tune_honours_ms_max_records_it_and_refuses_a_changed_one(tmp_path, fmu_
         tune(other, out, ["issa"], population=6, iterations=1, workers=1, progress=False,
              echo=quiet)
     assert state() == files
+
+
+def test_a_margins_table_the_tuned_system_cannot_measure_is_refused_before_anything_runs(
+        tmp_path, fmu_cache, cli_cache, capsys):
+    """`cam-cosim tune` with ms_max and an injection the plant lacks: exit 2, the key
+    named, no output folder."""
+    from cam_cosim.cli import main
+
+    path = tmp_path / "bad.toml"
+    path.write_text(scenario_text(tuned=SEARCH, tune_extra="ms_max = 2.0")
+                    + MARGINS.replace('"arm.tau_m1"', '"arm.tau_mx"'))
+    out = tmp_path / "out"
+    assert main(["tune", str(path), "--workers", "1", "--no-progress", "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "margins.joints[0].injection" in err and "tau_mx" in err
+    assert not out.exists()
