@@ -45,6 +45,8 @@ FUNCTION_IMPORTS = {
                       ".scenario.toml_writer", ".tuning.sweeps", ".tuning.tuning_store",
                       "fmpy.validation"},
     "cam_cosim.cli": {".version"},
+    "cam_cosim.output.results": {".plots"},
+    "cam_cosim.output.report": {".live_plots", ".plots"},
     "cam_cosim.engine.evaluators": {"distributed"},
     "cam_cosim.margins.response": {"control"},
     "cam_cosim.engine.container": {"fmu_manipulation_toolbox.assembly",

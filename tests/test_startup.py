@@ -95,6 +95,15 @@ def test_check_loads_nothing_it_does_not_use(cli_cache):
     assert not _heavy(modules), _heavy(modules)
 
 
+@pytest.mark.integration   # runs Case B on the native FMUs (built once into the cache)
+def test_run_without_plots_loads_no_plotting(tmp_path, cli_cache):
+    modules = _loaded(_main("run", str(CASE_B), "--fmus", "native", "--no-plots",
+                            "--no-progress", "--out", str(tmp_path / "out")),
+                      env=dict(os.environ))
+    assert (tmp_path / "out" / "report.html").is_file()   # it did run, and report
+    assert not _heavy(modules), _heavy(modules)
+
+
 # --------------------------------------------------------------------------- interrupts
 
 needs_signals = pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",

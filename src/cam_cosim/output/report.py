@@ -69,8 +69,6 @@ from ..state_files import MetricsDocument, check_document
 from .margins_report import margins_section
 from .metrics import ERROR_METRICS, TORQUE_METRICS, limit_cycle_note, variant_flag
 from .csv_files import read_csv
-from .live_plots import LIVE_CLASS_JS, live_plots
-from .plots import OMITTED_FILE, figure_specs, run_figure_names
 
 __all__ = ["REPORT_FILE", "write_report", "run_report", "sweep_report", "tune_report",
            "sweep_captions", "folder_kind", "paper_ratio", "RATIO_BAND"]
@@ -333,11 +331,16 @@ def _page(title: str, header: Sequence[str], sections: _Sections,
     """The whole page; ``scripts`` (the zoomable plots' BokehJS, data and script) go at
     the end of its body, after a first line that says, where scripts run, that the plots
     replace the PNGs."""
+    live_class = ""
+    if scripts:
+        # matplotlib (under live_plots): heavy, loaded only for a page with figures.
+        from .live_plots import LIVE_CLASS_JS
+        live_class = LIVE_CLASS_JS + "\n"
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
             f"<meta name=\"generator\" content=\"cam-cosim {_e(__version__)}\">\n"
             f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
-            + (LIVE_CLASS_JS + "\n" if scripts else "") + "<main>\n"
+            + live_class + "<main>\n"
             "<header>\n" + "\n".join(header) + "\n</header>\n" + sections.contents() + "\n"
             + "\n".join(body) + "\n</main>\n" + scripts + "</body>\n</html>\n")
 
@@ -913,6 +916,10 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None,
 def _omitted(plots: Path) -> list[str]:
     """One line naming the figures not drawn, and why
     (:data:`cam_cosim.output.plots.OMITTED_FILE`)."""
+    if not plots.is_dir():
+        return []
+    # matplotlib (under plots): heavy, loaded only for a folder with figures.
+    from .plots import OMITTED_FILE
     doc = _read_json(plots.parent, f"{plots.name}/{OMITTED_FILE}")
     items = doc.get("omitted") if isinstance(doc, dict) else None
     if not isinstance(items, list):
@@ -1069,6 +1076,8 @@ def _folder_figures(out_dir: Path, summary: Mapping[str, Mapping], system: Syste
     if not results:
         return []
     paper = system.paper
+    # matplotlib (under plots): heavy, loaded only for a folder with figures.
+    from .plots import figure_specs
     return figure_specs(results, system.metrics, labels, system.plots,
                         paper.captions() if paper is not None else None)
 
@@ -1132,14 +1141,20 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None,
     plots = out_dir / "plots"
     captions = paper.captions() if paper is not None else {}
     order = []
-    if system is not None:
-        order = run_figure_names(system.metrics, system.plots)
     files = sorted(plots.glob("*.png")) if plots.is_dir() else []
     files += sorted(out_dir.glob("*.png"))
     drawn = {f.relative_to(out_dir).as_posix() for f in files}
-    if figures is None and system is not None and drawn:
-        figures = _folder_figures(out_dir, summary, system)
-    live = live_plots([(n, f) for n, f in figures or () if f"plots/{n}" in drawn])
+    live = None
+    if drawn:
+        # matplotlib (under plots and live_plots): heavy, loaded only for a folder with
+        # figures (run --no-plots loads none of it).
+        from .live_plots import live_plots
+        from .plots import run_figure_names
+        if system is not None:
+            order = run_figure_names(system.metrics, system.plots)
+        if figures is None and system is not None:
+            figures = _folder_figures(out_dir, summary, system)
+        live = live_plots([(n, f) for n, f in figures or () if f"plots/{n}" in drawn])
     body += _omitted(plots) + _figures(out_dir, files, captions, sections, order,
                                        live.divs if live is not None else None)
     margins = _read_json(out_dir, "margins/margins.json")   # cam-cosim run --margins

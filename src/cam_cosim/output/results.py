@@ -52,7 +52,6 @@ from ..scenario.toml_writer import dump_scenario
 from ..version import __version__
 from .csv_files import INCOMPLETE_PREFIX, read_csv, write_csv
 from .metrics import compute_metrics, format_table
-from .plots import figure_specs, write_figures
 from .report import RESOLVED_FILE, write_report
 
 __all__ = [
@@ -221,6 +220,9 @@ def write_results(system: System, outcomes: Sequence[VariantOutcome], out_dir: P
                           flags={o.name: o.status.upper() for o in shown if not o.complete}))
     figures = []
     if plots:
+        # matplotlib (under plots): heavy, loaded only when figures are drawn (run
+        # --no-plots loads none of it).
+        from .plots import figure_specs, write_figures
         omitted: list = []
         figures = figure_specs({o.name: o.data for o in report.outcomes if len(o.data)},
                                system.metrics,
