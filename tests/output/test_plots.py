@@ -206,3 +206,61 @@ def test_signals_zero_in_every_variant_draw_nothing_and_identical_traces_are_dra
     # Three variants with the same samples: one line, one legend entry saying so.
     (ax,) = figures["torque_c_tau.png"].axes
     assert [line.get_label() for line in ax.get_lines()] == ["all 3 variants (identical)"]
+
+
+def _boxes(fig):
+    """The drawn figure's size, its panels and what is drawn around them: each panel's
+    axes (its drawn tick labels, axis label and offset text, one box each), the title,
+    the shared y label and the legend, as ``(what, display box, its panel or None)``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    parts = []
+    for k, ax in enumerate(fig.axes):
+        for what, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            box = axis.get_tightbbox(r)
+            if box is not None and box.width > 0 and box.height > 0:
+                parts.append((f"{what} axis of panel {k}", box, ax))
+    for what, artist in (("title", fig._suptitle), ("y label", fig._supylabel),
+                         ("legend", fig.legends[0] if fig.legends else None)):
+        if artist is not None:
+            parts.append((what, artist.get_window_extent(r), None))
+    return canvas.get_width_height(), [ax.get_window_extent(r) for ax in fig.axes], parts
+
+
+@pytest.mark.parametrize("level", [1.0, 1e5, 1e-6])
+def test_the_laid_out_figures_keep_every_text_inside_and_off_the_other_panels(level):
+    """The run's figures are laid out without constrained layout (plots._fit): every
+    tick label, axis label, offset text (``1e5``, ``1e-6``), the title and the legend are
+    inside the PNG, none on a panel it does not belong to, and the margins are tight."""
+    t = np.linspace(0.0, 2.0, 401)
+    runs = {}
+    for k, amp in enumerate((1.0, 1e-3, 1.0, 1.0)):
+        d = np.zeros(len(t), dtype=[("time", "f8"), ("ref.q", "f8"), ("arm.q", "f8"),
+                                    ("c.tau", "f8"), ("c.x[1]/y", "f8")])
+        d["time"] = t
+        d["ref.q"] = level
+        d["arm.q"] = level - level * amp * np.exp(-3 * t) * np.cos(8 * t + k)
+        d["c.tau"] = level * (1 + amp * np.sin(40 * t + k))
+        d["c.x[1]/y"] = t
+        runs[f"variant_{k}"] = d
+    figures = dict(result_figures(runs, METRICS))
+    assert any(len(f.axes) > 1 for f in figures.values())   # panels are tried too
+    for name, fig in figures.items():
+        (w, h), axes, parts = _boxes(fig)
+        for what, box, own in parts:
+            assert box.x0 >= -1 and box.y0 >= -1 and box.x1 <= w + 1 and box.y1 <= h + 1, \
+                (name, what, box, (w, h))
+            for ax, abox in zip(fig.axes, axes):
+                if ax is own:
+                    continue
+                inter = (min(box.x1, abox.x1) - max(box.x0, abox.x0),
+                         min(box.y1, abox.y1) - max(box.y0, abox.y0))
+                assert min(inter) <= 1, (name, what, "on another panel")
+        edge = fig.dpi * 0.25   # px: a quarter of an inch
+        assert min(b.x0 for _, b, _ in parts) < edge, name        # tight margins
+        assert min(b.y0 for _, b, _ in parts) < edge, name
+        assert h - max(b.y1 for _, b, _ in parts) < edge, name
+        assert w - max(max(b.x1 for _, b, _ in parts), max(a.x1 for a in axes)) < edge, name

@@ -46,12 +46,16 @@ __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "fi
            "new_figure",
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
-           "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "OMITTED_FILE"]
+           "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "PNG_COMPRESS_LEVEL",
+           "OMITTED_FILE"]
 
 #: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
 #: twice what the report shows in one column, so that an enlarged figure stays sharp.
 FIGURE_WIDTH = 7.0
 PNG_DPI = 200
+#: zlib's level for the PNGs: 1 deflates a figure in half the CPU of matplotlib's 6 for
+#: about a quarter more bytes (docs/performance.md).
+PNG_COMPRESS_LEVEL = 1
 
 
 def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
@@ -109,10 +113,12 @@ def variant_colors(names) -> dict[str, str]:
     return {n: cmap(i % cmap.N) for i, n in enumerate(names)}
 
 
-def _legend_below(fig, skip=()) -> None:
+def _legend_below(fig, skip=(), outside: bool = True):
     """One legend for the whole figure, below its axes, in as many columns as fit: every
     panel of a figure shares it, and it never covers data. Labels in ``skip`` (those
-    written in their own panel) are left out."""
+    written in their own panel) are left out. ``outside``: placed by the figure's
+    constrained layout; else at the figure's bottom edge, where :func:`_fit` makes room.
+    Returns the legend (None without one)."""
     handles, labels = [], []
     for ax in fig.axes:
         for h, label in zip(*ax.get_legend_handles_labels()):
@@ -120,10 +126,11 @@ def _legend_below(fig, skip=()) -> None:
                 handles.append(h)
                 labels.append(label)
     if not handles:
-        return
+        return None
     ncols = legend_columns([len(label) for label in labels], fig.get_figwidth() * 15)
-    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8.5,
-               frameon=False, handlelength=1.8, columnspacing=1.4)
+    return fig.legend(handles, labels, loc="outside lower center" if outside
+                      else "lower center", ncols=ncols, fontsize=8.5, frameon=False,
+                      handlelength=1.8, columnspacing=1.4)
 
 
 def legend_columns(lengths, room: float) -> int:
@@ -138,15 +145,6 @@ def legend_columns(lengths, room: float) -> int:
         if sum(max(c) + 6 for c in columns) <= room:
             return ncols
     return 1
-
-
-def _finish(fig, ax, title: str, ylabel: str) -> Figure:
-    fig.suptitle(title, fontsize=10.5)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    _legend_below(fig)
-    return fig
 
 
 def _shade(ax, window, label: bool = True) -> None:
@@ -381,15 +379,108 @@ def _draw_traces(ax, traces) -> None:
                 label=tr.label, zorder=tr.depth)
 
 
+#: The margin (in) between a figure's edge and what is drawn, and between its parts
+#: (the title, the panels, the time axis, the legend): what constrained layout leaves.
+_EDGE = 0.06
+_GAP = 0.05
+
+
+def _fit(fig, axes, legend, title, ylabel=None) -> None:
+    """Lay a time-trace figure out in one measurement: the title at the top, the legend
+    at the bottom, the shared y label at the left, and the panels in between, as close
+    as their tick labels, axis labels and offset texts (``1e-3``) let them be.
+
+    Matplotlib's constrained layout does the same in two passes over every artist's
+    extent (every shared axis's ticks again for each sibling), a third of a PNG's CPU.
+    Here the few texts that bound the panels are measured with the renderer that then
+    draws the figure (its text metrics cached): the y tick labels as their axis's
+    locator and formatter make them once the panels have their final heights (the ticks
+    depend on them), the rest as they are.
+    """
+    canvas = FigureCanvasAgg(fig)
+    renderer = canvas.get_renderer()
+    dpi = fig.dpi
+    width, height = canvas.get_width_height()   # px
+    edge, gap = _EDGE * dpi, _GAP * dpi
+    pt = dpi / 72.0
+
+    def size(text: str, prop) -> tuple[float, float]:
+        w, h, _ = renderer.get_text_width_height_descent(text, prop, ismath=False)
+        return w, h
+
+    def line(artist) -> float:   # a text's height as matplotlib lays it out: "lp" or more
+        return max(size("lp", artist.get_fontproperties())[1],
+                   artist.get_window_extent(renderer).height)
+
+    def ticks(axis):
+        """The tick labels drawn on an axis (strings) and its offset text."""
+        lo, hi = sorted(axis.get_view_interval())
+        slack = 1e-10 * max(abs(lo), abs(hi), 1e-300)
+        locs = [x for x in axis.get_majorticklocs() if lo - slack <= x <= hi + slack]
+        formatter = axis.get_major_formatter()
+        return formatter.format_ticks(locs), formatter.get_offset()
+
+    def tick_room(axis) -> float:   # the tick's length and the pad to its label (px)
+        tick = axis.majorTicks[0]
+        return (tick.get_tick_padding() + tick.get_pad()) * pt
+
+    last = axes[-1]
+    xprop = last.xaxis.majorTicks[0].label1.get_fontproperties()
+    below = (tick_room(last.xaxis) + size("lp", xprop)[1]
+             + (last.xaxis.labelpad * pt + line(last.xaxis.label)
+                if last.xaxis.label.get_text() else 0.0))
+    top = edge + line(title) + gap
+    bottom = edge + (legend.get_window_extent(renderer).height + gap
+                     if legend is not None else 0.0) + below + gap * 0.5
+    n = len(axes)
+    yprops = [ax.yaxis.offsetText.get_fontproperties() for ax in axes]
+    over = [0.0] * n
+    for _ in range(2):   # an offset text takes room above its panel: the heights change
+        space = max(over[1:], default=0.0) + 2.4 * gap
+        panels = (height - top - over[0] - bottom - (n - 1) * space) / n
+        fig.subplots_adjust(top=1 - (top + over[0]) / height, bottom=bottom / height,
+                            hspace=space / panels if n > 1 else 0.0)
+        labels = [ticks(ax.yaxis) for ax in axes]
+        over = [size(offset, prop)[1] + 3 * pt if offset else 0.0
+                for (_, offset), prop in zip(labels, yprops)]
+        if over == [0.0] * n or _ == 1:
+            break
+    left = edge
+    if ylabel is not None:
+        left += ylabel.get_window_extent(renderer).width + gap   # rotated: its width
+        ylabel.set_x(edge / width)
+    widths = []
+    for ax, (strings, _) in zip(axes, labels):
+        prop = ax.yaxis.majorTicks[0].label1.get_fontproperties()
+        room = tick_room(ax.yaxis) + max((size(t, prop)[0] for t in strings if t),
+                                         default=0.0)
+        if ax.yaxis.label.get_text():
+            room += ax.yaxis.labelpad * pt + ax.yaxis.label.get_window_extent(renderer).width
+        widths.append(room)
+    left += max(widths) + gap * 0.5
+    xlabels, _ = ticks(last.xaxis)
+    right = edge + (size(xlabels[-1], xprop)[0] / 2 if xlabels and xlabels[-1] else 0.0)
+    fig.subplots_adjust(left=left / width, right=1 - right / width)
+    title.set_y(1 - edge / height)
+    if legend is not None:
+        legend.set_bbox_to_anchor((0.5, edge / height), transform=fig.transFigure)
+
+
 def render_figure(spec: TraceFigure) -> Figure:
-    """A :class:`TraceFigure` as a matplotlib figure (what the PNG shows)."""
+    """A :class:`TraceFigure` as a matplotlib figure (what the PNG shows), laid out by
+    :func:`_fit`."""
+    n = len(spec.panels)
+    fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI)
     if spec.single:
-        fig, ax = new_figure(FIGURE_WIDTH, spec.height)
+        ax = fig.add_subplot()
         _draw_traces(ax, spec.panels[0].traces)
         _shade(ax, spec.shade)
-        return _finish(fig, ax, spec.title, spec.ylabel)
-    n = len(spec.panels)
-    fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI, layout="constrained")
+        title = fig.suptitle(spec.title, fontsize=10.5, va="top")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(spec.ylabel)
+        ax.grid(True, alpha=0.3)
+        _fit(fig, [ax], _legend_below(fig, outside=False), title)
+        return fig
     axes = fig.subplots(n, 1, sharex=True, sharey=spec.same_scale and n > 1,
                         squeeze=False)[:, 0]
     for k, (ax, panel) in enumerate(zip(axes, spec.panels)):
@@ -403,11 +494,12 @@ def render_figure(spec: TraceFigure) -> Figure:
             ax.text(0.005, 0.96, panel.tag, transform=ax.transAxes, fontsize=7.5,
                     va="top", ha="left", color=panel.tag_color,
                     bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
-    if spec.ylabel:
-        fig.supylabel(spec.ylabel, fontsize=9)
+    ylabel = fig.supylabel(spec.ylabel, fontsize=9) if spec.ylabel else None
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(spec.title, fontsize=10.5)
-    _legend_below(fig, skip={p.tag for p in spec.panels if p.tag is not None})
+    title = fig.suptitle(spec.title, fontsize=10.5, va="top")
+    legend = _legend_below(fig, skip={p.tag for p in spec.panels if p.tag is not None},
+                           outside=False)
+    _fit(fig, list(axes), legend, title, ylabel)
     return fig
 
 
@@ -732,16 +824,18 @@ def save_figure(fig, path: Path) -> Path:
     """Save a figure as PNG through the one writer of result files
     (:func:`cam_cosim.safe_io.atomic_writer`: a new temporary file, renamed into place).
 
-    The figure is drawn once (its constrained layout inside that draw) and its pixels
-    written as an opaque RGB PNG: the same pixels as ``savefig``, which draws twice (once
-    for the layout), in 85 % of its time and 8 % fewer bytes.
+    The figure is drawn once (a constrained layout inside that draw; a run's figures
+    are laid out before, by :func:`_fit`, with this canvas) and its pixels written as an
+    opaque RGB PNG at :data:`PNG_COMPRESS_LEVEL`: the same pixels as ``savefig``, which
+    draws twice (once for the layout) and deflates at level 6.
 
     Raises
     ------
     SimulationError
         If the file cannot be written (named).
     """
-    canvas = FigureCanvasAgg(fig)
+    # The canvas (and renderer) that laid the figure out, if any: its text metrics cached.
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     image = Image.frombuffer("RGBA", canvas.get_width_height(physical=True),
                              canvas.buffer_rgba(), "raw", "RGBA", 0, 1).convert("RGB")
@@ -750,5 +844,6 @@ def save_figure(fig, path: Path) -> Path:
                               "https://matplotlib.org/")
     dpi = fig.get_dpi()
     with atomic_writer(path, "wb") as f:
-        image.save(f, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=6)
+        image.save(f, format="png", pnginfo=info, dpi=(dpi, dpi),
+                   compress_level=PNG_COMPRESS_LEVEL)
     return Path(path)
