@@ -7,8 +7,11 @@ Usage::
 
 For each case (``scenarios/case_b.toml``, ``scenarios/case_c.toml``), ``--pairs`` interleaved
 pairs of the two commands run as subprocesses (the FMUs built beforehand, by a first run
-that is not counted); each one's CPU time is its user + system time, children included
-(``os.wait4``). Printed: the median of each, the median of the per-pair ratios
+that is not counted, which also fills a bytecode cache in the temporary folder: the
+commands run with Python's bytecode cached, as an installed package has it, even where
+``PYTHONDONTWRITEBYTECODE`` is set); each one's CPU time is its user + system time,
+children included (``os.wait4``). ``--no-plots``'s CPU beyond its simulations: less the
+variants' own times (metrics.json's ``wall_time_s``; the target: at most 1 s for Case B). Printed: the median of each, the median of the per-pair ratios
 ``with report / --no-plots`` (the target: at most 1.5 for Case B), the CPU beyond
 ``--no-plots`` and its parts (the PNGs, the page), and report.html's size and its parts
 (the PNGs, BokehJS, the plots' samples). ``--browser`` also opens each report.html in
@@ -19,6 +22,7 @@ all of its zoomable plots drawn.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import statistics
@@ -36,9 +40,23 @@ ensure_importable()
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _env(pycache: Path) -> dict:
+    """The commands' environment: Python's bytecode cached (in ``pycache``), as an
+    installed package has it, whatever ``PYTHONDONTWRITEBYTECODE`` says here (without
+    it every command compiles cam-cosim's sources again: 0.2 s of CPU each)."""
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(pycache)
+    return env
+
+
+_ENV: dict | None = None
+
+
 def _cpu(argv: list[str]) -> float:
     """User + system CPU (s) of a command and its children."""
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env=_ENV)
     _, status, usage = os.wait4(proc.pid, 0)
     err = proc.stderr.read().decode(errors="replace")
     proc.stderr.close()
@@ -52,6 +70,12 @@ def _command(case: str, out: Path, plots: bool) -> list[str]:
     return ([sys.executable, "-m", "cam_cosim.cli", "run", str(scenario),
              "--fmus", "native", "--out", str(out), "--no-progress"]
             + ([] if plots else ["--no-plots"]))
+
+
+def _simulated(out: Path) -> float:
+    """The variants' own simulation times (s, the sum of metrics.json's wall times)."""
+    doc = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    return sum(v["wall_time_s"] for v in doc["variants"].values())
 
 
 def _page_parts(page: Path) -> dict[str, float]:
@@ -100,23 +124,29 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     figures = Figures("bench_run_report")
     figures["pairs"] = args.pairs
+    global _ENV
     with tempfile.TemporaryDirectory(prefix="bench-run-report-") as tmp:
+        _ENV = _env(Path(tmp) / "pycache")
         for case in args.cases.split(","):
             key = f"case_{case}"
             _cpu(_command(case, Path(tmp) / f"{case}-warm", True))   # FMUs built, caches warm
-            full, bare, ratios = [], [], []
+            full, bare, ratios, sims = [], [], [], []
             for i in range(args.pairs):
                 f = _cpu(_command(case, Path(tmp) / f"{case}-full-{i}", True))
                 b = _cpu(_command(case, Path(tmp) / f"{case}-bare-{i}", False))
                 full.append(f)
                 bare.append(b)
                 ratios.append(f / b)
+                sims.append(_simulated(Path(tmp) / f"{case}-bare-{i}"))
             figures[f"{key}.cpu_with_report_s"] = round(statistics.median(full), 3)
             figures[f"{key}.cpu_no_plots_s"] = round(statistics.median(bare), 3)
             figures[f"{key}.ratio"] = round(statistics.median(ratios), 3)
             figures[f"{key}.ratios"] = str([round(r, 3) for r in ratios])
             figures[f"{key}.cpu_beyond_no_plots_s"] = round(
                 statistics.median(f - b for f, b in zip(full, bare)), 3)
+            figures[f"{key}.simulations_s"] = round(statistics.median(sims), 3)
+            figures[f"{key}.no_plots_beyond_simulations_s"] = round(
+                statistics.median(b - s for b, s in zip(bare, sims)), 3)
             parts = _page_parts(Path(tmp) / f"{case}-full-0" / "report.html")
             for name, value in parts.items():
                 figures[f"{key}.{name}"] = round(value, 3)
@@ -125,6 +155,9 @@ def main(argv=None) -> int:
                   f"{args.pairs} interleaved pairs): ratio {figures[f'{key}.ratio']:.2f} "
                   f"(pairs {figures[f'{key}.ratios']}), "
                   f"{figures[f'{key}.cpu_beyond_no_plots_s']:.2f} s beyond --no-plots")
+            print(f"{key}: --no-plots {figures[f'{key}.no_plots_beyond_simulations_s']:.2f} s "
+                  f"beyond its simulations' own {figures[f'{key}.simulations_s']:.2f} s "
+                  "(the sum of their wall times in metrics.json; median of the pairs)")
             print(f"{key}: report.html {parts['page_MB']:.2f} MB: PNGs {parts['png_MB']:.2f}, "
                   f"BokehJS {parts['bokehjs_MB']:.2f}, samples {parts['samples_MB']:.2f}")
             if args.browser:
@@ -138,6 +171,9 @@ def main(argv=None) -> int:
         print(f"target: Case B with report at most 1.5x --no-plots: "
               f"{'met' if figures['case_b.ratio'] <= 1.5 else 'missed'} "
               f"({figures['case_b.ratio']:.2f}x)")
+        beyond = figures["case_b.no_plots_beyond_simulations_s"]
+        print(f"target: Case B --no-plots at most 1 s beyond its simulations: "
+              f"{'met' if beyond <= 1.0 else 'missed'} ({beyond:.2f} s)")
     figures.write(args.json)
     return 0
 

@@ -264,3 +264,32 @@ def test_the_laid_out_figures_keep_every_text_inside_and_off_the_other_panels(le
         assert min(b.y0 for _, b, _ in parts) < edge, name
         assert h - max(b.y1 for _, b, _ in parts) < edge, name
         assert w - max(max(b.x1 for _, b, _ in parts), max(a.x1 for a in axes)) < edge, name
+
+
+def test_a_figure_drawn_on_a_reused_one_has_the_pixels_of_a_new_one():
+    """write_figures draws each figure on the last one of its shape (plots._blank): the
+    PNG must be the one a new figure gives, whatever was drawn there before."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from cam_cosim.output.plots import TraceFigure, figure_specs, render_figure
+
+    def pixels(fig):
+        canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) \
+            else FigureCanvasAgg(fig)
+        canvas.draw()
+        return bytes(canvas.buffer_rgba())
+
+    specs = [s for runs, labels in ((RESULTS, LABELS),
+                                    (_traces(small=(1e-3, 0.0), large=(1.0, 0.0)), None),
+                                    (_traces(a=(2e5, 0.0), b=(1e2, 3.0)), None),
+                                    (_traces(a=(1e-6, 0.0), b=(3e-6, 1e-6)), None))
+             for _, s in figure_specs(runs, METRICS, labels)
+             if isinstance(s, TraceFigure)]
+    reuse: dict = {}
+    shapes_seen = 0
+    for spec in specs + specs[::-1]:
+        before = len(reuse)
+        drawn_again = pixels(render_figure(spec, reuse))
+        shapes_seen += len(reuse) == before   # drawn on a figure drawn before
+        assert drawn_again == pixels(render_figure(spec)), spec.title
+    assert shapes_seen >= len(specs)

@@ -397,7 +397,8 @@ def _fit(fig, axes, legend, title, ylabel=None) -> None:
     locator and formatter make them once the panels have their final heights (the ticks
     depend on them), the rest as they are.
     """
-    canvas = FigureCanvasAgg(fig)
+    # A reused figure keeps its canvas and renderer (and the renderer its text metrics).
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     renderer = canvas.get_renderer()
     dpi = fig.dpi
     width, height = canvas.get_width_height()   # px
@@ -466,40 +467,86 @@ def _fit(fig, axes, legend, title, ylabel=None) -> None:
         legend.set_bbox_to_anchor((0.5, edge / height), transform=fig.transFigure)
 
 
-def render_figure(spec: TraceFigure) -> Figure:
-    """A :class:`TraceFigure` as a matplotlib figure (what the PNG shows), laid out by
-    :func:`_fit`."""
+def _shape(spec: TraceFigure) -> tuple:
+    """What a figure's axes are made of: figures of one shape can be drawn on one."""
     n = len(spec.panels)
-    fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI)
+    return (spec.single, n, spec.height, spec.same_scale and n > 1, bool(spec.ylabel))
+
+
+def _blank(fig) -> None:
+    """Empty a figure drawn before (its lines, shading, tags and legend) for the next
+    figure of its shape: its axes, their ticks and its renderer are kept, which is what
+    a new figure costs most (a tick is five artists). The axes' limits are computed again
+    from what is drawn next (:func:`_rescale`), the colour cycle starts again."""
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.patches, *ax.texts, *ax.collections]:
+            artist.remove()
+        ax.set_prop_cycle(None)
+
+
+def _rescale(axes) -> None:
+    """The data limits of reused axes from their artists alone (as a new axes has them)."""
+    for ax in axes:
+        ax.relim()
+        ax.autoscale_view()
+
+
+def render_figure(spec: TraceFigure, reuse: dict | None = None) -> Figure:
+    """A :class:`TraceFigure` as a matplotlib figure (what the PNG shows), laid out by
+    :func:`_fit`.
+
+    Parameters
+    ----------
+    spec : TraceFigure
+    reuse : dict, optional
+        Figures drawn before, by shape (filled here): a figure of a shape drawn before is
+        emptied and drawn on again (:func:`_blank`), the same pixels as a new one (tested)
+        in less CPU. The figure returned is then only valid until the next call.
+    """
+    n = len(spec.panels)
+    fig = reuse.get(_shape(spec)) if reuse is not None else None
+    if fig is not None:
+        _blank(fig)
+        axes = list(fig.axes)
+    else:
+        fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI)
+        if spec.single:
+            axes = [fig.add_subplot()]
+        else:
+            axes = list(fig.subplots(n, 1, sharex=True, sharey=spec.same_scale and n > 1,
+                                     squeeze=False)[:, 0])
+        if reuse is not None:
+            reuse[_shape(spec)] = fig
     if spec.single:
-        ax = fig.add_subplot()
+        ax = axes[0]
         _draw_traces(ax, spec.panels[0].traces)
         _shade(ax, spec.shade)
+        _rescale(axes)
         title = fig.suptitle(spec.title, fontsize=10.5, va="top")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(spec.ylabel)
         ax.grid(True, alpha=0.3)
-        _fit(fig, [ax], _legend_below(fig, outside=False), title)
+        _fit(fig, axes, _legend_below(fig, outside=False), title)
         return fig
-    axes = fig.subplots(n, 1, sharex=True, sharey=spec.same_scale and n > 1,
-                        squeeze=False)[:, 0]
     for k, (ax, panel) in enumerate(zip(axes, spec.panels)):
         _draw_traces(ax, panel.traces)
         _shade(ax, spec.shade, label=k == 0)   # said once, in the legend
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=8)
-        if panel.ylabel is not None:
-            ax.set_ylabel(panel.ylabel, fontsize=8)
+        ax.set_ylabel(panel.ylabel if panel.ylabel is not None else "", fontsize=8)
         if panel.tag is not None:
             ax.text(0.005, 0.96, panel.tag, transform=ax.transAxes, fontsize=7.5,
                     va="top", ha="left", color=panel.tag_color,
                     bbox=dict(facecolor="white", alpha=0.75, lw=0, pad=1.0))
+    _rescale(axes)
     ylabel = fig.supylabel(spec.ylabel, fontsize=9) if spec.ylabel else None
     axes[-1].set_xlabel("time (s)")
     title = fig.suptitle(spec.title, fontsize=10.5, va="top")
     legend = _legend_below(fig, skip={p.tag for p in spec.panels if p.tag is not None},
                            outside=False)
-    _fit(fig, list(axes), legend, title, ylabel)
+    _fit(fig, axes, legend, title, ylabel)
     return fig
 
 
@@ -811,8 +858,9 @@ def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
     """
     out_dir = make_folder(out_dir)
     written = []
+    reuse: dict = {}   # one figure per shape, drawn on again (render_figure)
     for name, spec in specs:
-        fig = render_figure(spec) if isinstance(spec, TraceFigure) else spec()
+        fig = render_figure(spec, reuse) if isinstance(spec, TraceFigure) else spec()
         save_figure(fig, out_dir / name)
         written.append(out_dir / name)
     with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
