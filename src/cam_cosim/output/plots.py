@@ -53,9 +53,9 @@ __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "fi
 #: twice what the report shows in one column, so that an enlarged figure stays sharp.
 FIGURE_WIDTH = 7.0
 PNG_DPI = 200
-#: zlib's level for the PNGs: 1 deflates a figure in half the CPU of matplotlib's 6 for
-#: about a quarter more bytes (docs/performance.md).
-PNG_COMPRESS_LEVEL = 1
+#: zlib's level for the PNGs: 3 deflates a run's figures in half the CPU of matplotlib's 6
+#: for about 14 % more bytes (1 and 2 take as long, for more bytes; docs/performance.md).
+PNG_COMPRESS_LEVEL = 3
 
 
 def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
