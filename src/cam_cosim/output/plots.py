@@ -439,8 +439,10 @@ def _fit(fig, axes, legend, title, ylabel=None) -> None:
     for _ in range(2):   # an offset text takes room above its panel: the heights change
         space = max(over[1:], default=0.0) + 2.4 * gap
         panels = (height - top - over[0] - bottom - (n - 1) * space) / n
-        fig.subplots_adjust(top=1 - (top + over[0]) / height, bottom=bottom / height,
-                            hspace=space / panels if n > 1 else 0.0)
+        # left and right first as a guess (the x ticks depend on the width a little):
+        # the same for a new figure as for one drawn on again.
+        fig.subplots_adjust(left=0.1, right=0.97, top=1 - (top + over[0]) / height,
+                            bottom=bottom / height, hspace=space / panels if n > 1 else 0.0)
         labels = [ticks(ax.yaxis) for ax in axes]
         over = [size(offset, prop)[1] + 3 * pt if offset else 0.0
                 for (_, offset), prop in zip(labels, yprops)]
