@@ -112,7 +112,7 @@ def write_margins(out: Path, document: dict, plots: bool = True,
         written += margin_plots(out, document)
     if page:
         written.append(write_file(out / "report.html",
-                                  margins_page(document, out, escape=report._e,
+                                  margins_page(document, out, html=report._html,
                                                embed=report._png_data)))
     return written
 

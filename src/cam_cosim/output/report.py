@@ -170,7 +170,9 @@ ul.files { columns: 18em; font-size: 0.86em; overflow-wrap: anywhere; }
 
 
 def _e(text) -> str:
-    """``text`` escaped for HTML text and for a quoted attribute (``& < > " '``)."""
+    """``text`` escaped for HTML text and for a quoted attribute (``& < > " '``): for a
+    value escaped outside the assembly of markup (the page's head, the Markdown of a
+    summary before its own few tags are put in). Markup is assembled with :func:`_html`."""
     return str(markupsafe.escape(text))
 
 
@@ -193,7 +195,7 @@ def _num(value) -> str:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        return _e(value)
+        return _html("{}", value)
     if math.isnan(x):
         return "-"
     if math.isinf(x):
@@ -212,7 +214,7 @@ def _data_value(value) -> str:
 def _href(rel: str) -> str:
     """A relative link to a file of the folder (quoted, and starting with ``./``: a file
     named ``javascript:...`` is a file, not a scheme)."""
-    return _e("./" + urllib.parse.quote(rel))
+    return _html("./{}", urllib.parse.quote(rel))
 
 
 #: What an anchor of the page's own (a constant of this module) may be.
@@ -381,12 +383,12 @@ def _header(kind: str, name: str, description: str, meta: str,
             paper: Paper | None, beside: str = "") -> list[str]:
     """What was run, when and with what; the paper (and what of it the page sets
     ``beside`` ours); the description as prose."""
-    out = [f"<p class=\"kind\">cam-cosim {_e(kind)} &middot; {_e(name)}</p>",
-           f"<h1>{_e(_title(name, description))}</h1>",
-           f"<p class=\"meta\">{meta}</p>"]
+    out = [_html("<p class=\"kind\">cam-cosim {} &middot; {}</p>", kind, name),
+           _html("<h1>{}</h1>", _title(name, description)),
+           _html("<p class=\"meta\">{}</p>", _markup(meta))]
     if paper is not None:
-        out.append(f"<p class=\"cite\">Reproduces {_e(CITATION)}"
-                   + (f": {_e(beside)}" if beside else "") + ".</p>")
+        out.append(_html("<p class=\"cite\">Reproduces {}{}.</p>", CITATION,
+                         _markup(_html(": {}", beside)) if beside else ""))
     out += _description(description)
     return out
 
@@ -397,7 +399,7 @@ def _description(text: str) -> list[str]:
     paragraphs = [" ".join(p.split()) for p in re.split(r"\n\s*\n", text) if p.strip()]
     if not paragraphs:
         return []
-    return (["<div class=\"description\">"] + [f"<p>{_e(p)}</p>" for p in paragraphs]
+    return (["<div class=\"description\">"] + [_html("<p>{}</p>", p) for p in paragraphs]
             + ["</div>"])
 
 
@@ -465,8 +467,8 @@ def _files(out_dir: Path) -> list[str]:
                 size = path.lstat().st_size   # a link: its own size, nothing of its target
             except OSError:
                 continue
-            items.append(f"<li><a href=\"{_href(rel)}\">{_e(rel)}</a> "
-                         f"<span class=\"meta\">({_size(size)})</span></li>")
+            items.append(_html("<li><a href=\"{}\">{}</a> <span class=\"meta\">({})</span>"
+                               "</li>", _markup(_href(rel)), rel, _size(size)))
             if len(items) >= _MAX_FILES:
                 items.append("<li>... (more files not listed)</li>")
                 return ["<ul class=\"files\">"] + items + ["</ul>"]
@@ -645,7 +647,8 @@ def _ratio(ratio: float, suffix: str = "") -> str:
 def _source(value: PaperValue) -> str:
     """Where the paper gives a value, and whether it is derived."""
     how = derivation_text(value)
-    return _e(value.source) + (f"<br><span class=\"meta\">{_e(how)}</span>" if how else "")
+    return _html("{}{}", value.source,
+                 _markup(_html("<br><span class=\"meta\">{}</span>", how)) if how else "")
 
 
 def _our_metric(metrics: Mapping, value: PaperValue) -> tuple[float | None, str | None]:
@@ -674,10 +677,10 @@ def _flags(entry: Mapping) -> str:
     out = ""
     what = variant_flag(entry.get("metrics") or {})
     if what is not None:
-        out += (f"<span class=\"flag\" title=\"{_e('; '.join(_cycling(entry)))}\">{what}"
-                "</span>")
+        out += _html("<span class=\"flag\" title=\"{}\">{}</span>",
+                     "; ".join(_cycling(entry)), what)
     if not entry.get("complete", True):
-        out += f"<span class=\"flag\">{_e(entry.get('status', 'failed'))}</span>"
+        out += _html("<span class=\"flag\">{}</span>", entry.get("status", "failed"))
     return out
 
 
@@ -733,9 +736,9 @@ def _role(inst) -> str:
 def _params(parameters: Mapping) -> str:
     if not parameters:
         return "<span class=\"meta\">(defaults)</span>"
-    return "<span class=\"params\">" + ", ".join(
-        f"{_e(k)} = {_e(f'{v:.6g}' if isinstance(v, float) else v)}"
-        for k, v in parameters.items()) + "</span>"
+    return _html("<span class=\"params\">{}</span>", _markup(", ".join(
+        _html("{} = {}", k, f"{v:.6g}" if isinstance(v, float) else v)
+        for k, v in parameters.items())))
 
 
 def _fmu_name(inst) -> str:
@@ -744,10 +747,10 @@ def _fmu_name(inst) -> str:
 
 def _profile(system: System) -> list[str]:
     sim = system.simulation
-    out = [f"<p>Simulated {sim.start:g} to {sim.stop:g} s, base step {sim.step:g} s, "
-           f"{_e(sim.algorithm)} master, FMU set {_e(sim.fmus)}; metrics window "
-           f"{_window(system.metrics.window)}, errors in "
-           f"{_e(system.metrics.unit_label)}.</p>"]
+    out = [_html("<p>Simulated {:g} to {:g} s, base step {:g} s, {} master, FMU set {}; "
+                 "metrics window {}, errors in {}.</p>", sim.start, sim.stop, sim.step,
+                 sim.algorithm, sim.fmus, _window(system.metrics.window),
+                 system.metrics.unit_label)]
     rows = ["<table><tr><th>role</th><th>instance</th><th>FMU</th><th>step (s)</th>"
             "<th>parameters</th></tr>"]
     order = list(_ROLES)
@@ -755,14 +758,14 @@ def _profile(system: System) -> list[str]:
                      key=lambda item: (order.index(_role(item[1]))
                                        if _role(item[1]) in order else len(order)))
     for name, inst in by_role:
-        rows.append(f"<tr><td>{_e(_role(inst))}</td><td>{_e(name)}</td>"
-                    f"<td>{_e(_fmu_name(inst))}</td><td class=\"num\">"
-                    f"{sim.step * inst.rate:g}</td><td>{_params(inst.parameters)}</td></tr>")
+        rows.append(_html("<tr><td>{}</td><td>{}</td><td>{}</td><td class=\"num\">{:g}</td>"
+                          "<td>{}</td></tr>", _role(inst), name, _fmu_name(inst),
+                          sim.step * inst.rate, _markup(_params(inst.parameters))))
     rows.append("</table>")
     out += _box(rows)
     if system.events:
         out.append("<p>Events: " + "; ".join(
-            f"t = {e.time:g} s: {_e(e.target)} = {_e(e.value)}" for e in system.events)
+            _html("t = {:g} s: {} = {}", e.time, e.target, e.value) for e in system.events)
             + "</p>")
     return out
 
@@ -774,7 +777,7 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
             if n not in slots:
                 slots.append(n)
     out = ["<table><tr><th>variant</th><th>status</th><th>wall time (s)</th>"
-           + "".join(f"<th>{_e(s)}</th>" for s in slots) + "</tr>"]
+           + "".join(_html("<th>{}</th>", s) for s in slots) + "</tr>"]
     for name, entry in summary.items():
         variant = system.variants.get(name)
         cells = []
@@ -782,18 +785,18 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
             inst = (variant.instances.get(s) if variant is not None else None) \
                 or system.instances.get(s)
             cells.append("<td>-</td>" if inst is None else
-                         f"<td><strong>{_e(_fmu_name(inst))}</strong><br>"
-                         f"{_params(inst.parameters)}</td>")
+                         _html("<td><strong>{}</strong><br>{}</td>", _fmu_name(inst),
+                               _markup(_params(inst.parameters))))
         if entry.get("complete"):
             status = "<span class=\"ok\">complete</span>"
         else:
             t = entry.get("failed_at_s")
-            status = ("<span class=\"failed\">" + _e(entry.get("status", "failed"))
-                      + (f" at t = {float(t):.6g} s" if t is not None else "") + "</span>")
-        out.append(f"<tr><td>{_e(entry.get('label', name))}{_flags(entry)}<br>"
-                   f"<span class=\"meta\">{_e(name)}</span></td><td>{status}</td>"
-                   f"<td class=\"num\">{_num(entry.get('wall_time_s'))}</td>"
-                   + "".join(cells) + "</tr>")
+            status = _html("<span class=\"failed\">{}{}</span>", entry.get("status", "failed"),
+                           f" at t = {float(t):.6g} s" if t is not None else "")
+        out.append(_html("<tr><td>{}{}<br><span class=\"meta\">{}</span></td><td>{}</td>"
+                         "<td class=\"num\">{}</td>{}</tr>", entry.get("label", name),
+                         _markup(_flags(entry)), name, _markup(status),
+                         _markup(_num(entry.get("wall_time_s"))), _markup("".join(cells))))
     out.append("</table>")
     return _box(out)
 
@@ -805,8 +808,8 @@ def _limit_cycles(summary: Mapping[str, Mapping], sections: _Sections) -> list[s
     for name, entry in summary.items():
         notes = _cycling(entry)
         if notes:
-            rows.append(f"<li><strong>{_e(entry.get('label', name))}</strong> "
-                        f"({_e(name)}): " + "; ".join(_e(n) for n in notes) + "</li>")
+            rows.append(_html("<li><strong>{}</strong> ({}): {}</li>",
+                              entry.get("label", name), name, "; ".join(notes)))
     if not rows:
         return []
     return [sections.heading("Limit cycles and saturated torques", anchor="limit-cycles"),
@@ -859,8 +862,8 @@ def _metrics_table(summary: Mapping[str, Mapping], section: str, signal: str,
             metric = f"{signal}.{key}"
             cells.append(_metric_cell(n, metric, m.get(key), paper_at.get((n, metric)),
                                       m.get("unit", unit)))
-        rows.append(f"<tr><th scope=\"row\">{_e(label.format(u=unit))}</th>"
-                    + "".join(cells) + "</tr>")
+        rows.append(_html("<tr><th scope=\"row\">{}</th>{}</tr>", label.format(u=unit),
+                          _markup("".join(cells))))
     rows.append("</table>")
     return _box(rows)
 
@@ -895,14 +898,14 @@ def _metrics_tables(summary: Mapping[str, Mapping], paper: Paper | None,
         for s in signals[section]:
             table = _metrics_table(summary, section, s, paper_at)
             if _all_zero(summary, section, s):
-                quiet += [f"<h4>{_e(s)} ({what})</h4>"] + table
+                quiet += [_html("<h4>{} ({})</h4>", s, what)] + table
                 quiet_names.append(f"{s} ({what})")
                 continue
             out.append(sections.heading(f"{s} ({what})", level=3))
             out += table
     if quiet:
-        out += [f"<details class=\"quiet\"><summary>{_e(', '.join(quiet_names))}: every metric "
-                "is 0 (or does not apply) in every variant; their tables</summary>"] \
+        out += [_html("<details class=\"quiet\"><summary>{}: every metric is 0 (or does not "
+                      "apply) in every variant; their tables</summary>", ", ".join(quiet_names))] \
             + quiet + ["</details>"]
     if not out:
         return ["<p class=\"meta\">No metrics (no variant recorded a row, or the scenario "
@@ -1016,10 +1019,10 @@ def _failed(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]:
     for n, e in failed.items():
         t = e.get("failed_at_s")
         at = f" at t = {float(t):.6g} s" if t is not None else ""
-        out.append(f"<p><strong>{_e(e.get('label', n))}</strong> ({_e(n)}): "
-                   f"<span class=\"failed\">{_e(e.get('status', 'failed'))}{at}"
-                   f"</span>; the rows recorded up to it are kept.</p>")
-        out.append(f"<div class=\"error\">{_e(e.get('error') or 'unknown error')}</div>")
+        out.append(_html("<p><strong>{}</strong> ({}): <span class=\"failed\">{}{}</span>; "
+                         "the rows recorded up to it are kept.</p>", e.get("label", n), n,
+                         e.get("status", "failed"), at))
+        out.append(_html("<div class=\"error\">{}</div>", e.get("error") or "unknown error"))
     return out
 
 
@@ -1030,17 +1033,17 @@ def _unwritten(summary: Mapping[str, Mapping], sections: _Sections) -> list[str]
         return []
     out = [sections.heading("Files not written", anchor="not-written")]
     for n, e in missing.items():
-        out.append(f"<p><strong>{_e(e.get('label', n))}</strong> ({_e(n)}): its CSV is "
-                   "absent; its metrics, computed from the run, are below.</p>")
-        out.append(f"<div class=\"error\">{_e(e['csv_error'])}</div>")
+        out.append(_html("<p><strong>{}</strong> ({}): its CSV is absent; its metrics, "
+                         "computed from the run, are below.</p>", e.get("label", n), n))
+        out.append(_html("<div class=\"error\">{}</div>", e["csv_error"]))
     return out
 
 
 def _made_with(version) -> str:
     """``cam-cosim 0.1.0`` (and this page's version when it differs)."""
-    shown = _e(version) if isinstance(version, str) and version else "an unknown version"
-    mine = "" if version == __version__ else f" (this page by cam-cosim {_e(__version__)})"
-    return f"cam-cosim {shown}{mine}"
+    shown = version if isinstance(version, str) and version else "an unknown version"
+    mine = "" if version == __version__ else _html(" (this page by cam-cosim {})", __version__)
+    return _html("cam-cosim {}{}", shown, _markup(mine))
 
 
 def _folder_figures(out_dir: Path, summary: Mapping[str, Mapping], system: System) -> list:
@@ -1106,10 +1109,10 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None,
     system, description = _system_of(out_dir, system)
     paper = system.paper if system is not None else None
     name = doc.get("scenario") or (system.name if system is not None else out_dir.name)
-    meta = (f"Run finished {_when(doc.get('finished_utc'), out_dir / 'metrics.json')} with "
-            f"{_made_with(doc.get('cam_cosim_version'))}; {len(summary)} variant(s); in "
-            f"<code>{_e(out_dir)}</code>. Reproduce with <code>cam-cosim run "
-            f"scenario.resolved.toml</code> in this folder.")
+    meta = _html("Run finished {} with {}; {} variant(s); in <code>{}</code>. Reproduce with "
+                 "<code>cam-cosim run scenario.resolved.toml</code> in this folder.",
+                 _when(doc.get("finished_utc"), out_dir / "metrics.json"),
+                 _markup(_made_with(doc.get("cam_cosim_version"))), len(summary), out_dir)
     has_paper = paper is not None and any(v.signal is not None for v in paper.values)
     sections = _Sections()
     body = (_failed(summary, sections) + _unwritten(summary, sections)
@@ -1145,7 +1148,7 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None,
     margins = _read_json(out_dir, "margins/margins.json")   # cam-cosim run --margins
     if isinstance(margins, dict):
         body += [sections.heading("Stability margins", anchor="margins"),
-                 margins_section(margins, out_dir, "margins", escape=_e, embed=_png_data)]
+                 margins_section(margins, out_dir, "margins", html=_html, embed=_png_data)]
     if system is not None:
         body.append(sections.heading("Variants", anchor="variants"))
         body += _variants_table(system, summary)
@@ -1177,8 +1180,8 @@ def _folder(out_dir: Path, settings_file: str, system: System | None):
 def _finished(out_dir: Path, doc: Mapping | None, file: str) -> str:
     """``finished 2026-12-23 14:35 UTC with cam-cosim 0.1.0`` of a sweep or tuning."""
     doc = doc or {}
-    return (f"finished {_when(doc.get('finished_utc'), out_dir / file)} with "
-            f"{_made_with(doc.get('cam_cosim_version'))}")
+    return _html("finished {} with {}", _when(doc.get("finished_utc"), out_dir / file),
+                 _markup(_made_with(doc.get("cam_cosim_version"))))
 
 
 def sweep_captions(files: Sequence[str], settings: Mapping | None = None) -> dict[str, str]:
@@ -1229,13 +1232,12 @@ def sweep_report(out_dir: str | os.PathLike, system: System | None = None) -> Pa
     settings, source, system, description, name = _folder(out_dir, "sweep.json", system)
     summary = _folder_text(out_dir, "summary.md")
     done = summary is not None
-    meta = (f"Sweep of <code>{_e(source)}</code>: {_e(settings.get('points'))} points of "
-            f"{_e(', '.join(settings.get('names') or []) or '-')} for the variants "
-            f"{_e(', '.join(settings.get('variants') or []))}, ranked by "
-            f"{_e(settings.get('rank_by'))}; "
-            + (_finished(out_dir, _read_json(out_dir, "summary.json"), "summary.md")
-               if done else "not finished")
-            + f"; in <code>{_e(out_dir)}</code>.")
+    meta = _html("Sweep of <code>{}</code>: {} points of {} for the variants {}, ranked by "
+                 "{}; {}; in <code>{}</code>.", source, settings.get("points"),
+                 ", ".join(settings.get("names") or []) or "-",
+                 ", ".join(settings.get("variants") or []), settings.get("rank_by"),
+                 _markup(_finished(out_dir, _read_json(out_dir, "summary.json"),
+                                   "summary.md")) if done else "not finished", out_dir)
     sections = _Sections()
     body: list[str] = []
     if done:
@@ -1279,8 +1281,8 @@ def _tune_paper(paper: Paper, summary: Mapping) -> list[str]:
     rows.append("</table>")
     others = sorted({v.algorithm for v in paper.values
                      if v.metric == "objective" and v.algorithm not in ran})
-    note = ([f"<p class=\"meta\">The paper also gives {_e(', '.join(others))}, not run "
-             "here.</p>"] if others else [])
+    note = ([_html("<p class=\"meta\">The paper also gives {}, not run here.</p>",
+                   ", ".join(others))] if others else [])
     return (_box(rows) if len(rows) > 2 else []) + note
 
 
@@ -1304,9 +1306,10 @@ def tune_report(out_dir: str | os.PathLike, system: System | None = None) -> Pat
         _check_document(out_dir / "summary.json", summary, _TUNE_SUMMARY_SCHEMA)
     paper = system.paper if system is not None else None
     algorithms = list((summary or {}).get("algorithms") or settings.get("algorithms") or [])
-    meta = (f"Tuning of <code>{_e(source)}</code> with {_e(', '.join(algorithms) or '-')}; "
-            + (_finished(out_dir, summary, "summary.json") if summary is not None
-               else "not finished") + f"; in <code>{_e(out_dir)}</code>.")
+    meta = _html("Tuning of <code>{}</code> with {}; {}; in <code>{}</code>.", source,
+                 ", ".join(algorithms) or "-",
+                 _markup(_finished(out_dir, summary, "summary.json")) if summary is not None
+                 else "not finished", out_dir)
     sections = _Sections()
     body: list[str] = []
     objectives = [v for v in (paper.values if paper is not None else ())
