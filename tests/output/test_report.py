@@ -433,3 +433,122 @@ def test_names_from_fmus_scenarios_metrics_json_and_csv_headers_stay_text(tmp_pa
                                            for p in f["panels"]}
         assert f"pid {_EVIL}" in labels     # the same string, back from the JSON
         assert any(torque in f["title"] for f in data["figures"])
+
+
+def _margins_document(name: str) -> dict:
+    """A margins.json of one variant, joint and point, each named ``name``-ish."""
+    point = {"gain_margin_db": 6.1, "gain_margin_hz": 3.2, "phase_margin_deg": 45.0,
+             "phase_margin_hz": 1.1, "delay_margin_s": 0.01, "ms": 1.7, "ms_hz": 2.0,
+             "linearity_max_db": 0.1, "linearity_max_deg": 1.0, "linear": False}
+    return {"scenario": f"case {name}",
+            "multisine": {"amplitude": 0.5, "f_min_hz": 0.1, "f_max_hz": 250.0,
+                          "frequencies": 200},
+            "variants": {f"v{name}": {"label": f"L{name}", f"j{name}": {f"p{name}": point}}}}
+
+
+def test_every_string_of_a_run_folder_and_its_scenario_stays_text(tmp_path):
+    """What ``report DIR`` reads from files anyone may edit -- a variant's label, status,
+    error and CSV error, the scenario's name and the version in metrics.json, a torque
+    named as an FMU variable may be, the margins' variant, joint and point, a file's name
+    -- and what the scenario gives -- an instance's parameters and FMU, an event's target
+    -- reach the page as text, in the markup, its attributes and its links."""
+    import dataclasses
+    import urllib.parse
+
+    from cam_cosim.scenario.system import Event
+
+    out, _ = _case_b_run(tmp_path)
+    doc = json.loads((out / "metrics.json").read_text())
+    for name, entry in doc["variants"].items():
+        entry["label"] = f"{name} {_EVIL}"
+        if not entry.get("complete"):
+            entry["status"] = f"failed {_EVIL}"
+            entry["error"] = f"boom {_EVIL}"
+        entry["csv_error"] = f"disk {_EVIL}"
+        entry["metrics"]["torques"] = {f"ctrl1.{_EVIL}": t
+                                       for t in entry["metrics"]["torques"].values()}
+    doc["scenario"] = f"case {_EVIL}"
+    doc["cam_cosim_version"] = f"9{_EVIL}"
+    (out / "metrics.json").write_text(json.dumps(doc))
+    (out / "margins").mkdir()
+    (out / "margins" / "margins.json").write_text(json.dumps(_margins_document(_EVIL)))
+    planted = f"file {_EVIL}.txt".replace("/", "_")
+    (out / planted).write_text("x")
+    system = parse_scenario(ROOT / "scenarios" / "case_b.toml").system
+    fmu = f"ctrl {_EVIL}.fmu".replace("/", "_")
+    instances = dict(system.instances, ctrl1=dataclasses.replace(
+        system.instances["ctrl1"], fmu=f"/x/{fmu}",
+        parameters={f"k{_EVIL}": 1.5, "mode": _EVIL}))
+    events = (*system.events, Event(1.0, f"ctrl1.{_EVIL}", 2))
+    system = dataclasses.replace(system, instances=instances, events=events)
+    page = _parse(write_report(out, system))   # ids, links, attributes, scripts: ours
+    assert "svg" not in page.tags
+    text = " ".join(page.text)
+    for shown in (f"pid {_EVIL}", f"failed {_EVIL}", f"boom {_EVIL}", f"disk {_EVIL}",
+                  f"ctrl1.{_EVIL}", f"case {_EVIL}", f"9{_EVIL}", f"L{_EVIL}", f"j{_EVIL}",
+                  f"p{_EVIL}", planted, f"k{_EVIL} = 1.5", f"mode = {_EVIL}", fmu,
+                  f"t = 1 s: ctrl1.{_EVIL} = 2"):
+        assert shown in text, shown
+    assert f"./{urllib.parse.quote(planted)}" in page.hrefs
+
+
+def test_the_margins_page_keeps_its_names_text(tmp_path):
+    """A ``cam-cosim margins`` folder's page, from a margins.json anyone may edit."""
+    from cam_cosim.margins.results import write_margins
+
+    write_margins(tmp_path, _margins_document(_EVIL), plots=False)
+    page = _parse(tmp_path / REPORT_FILE)
+    assert "svg" not in page.tags and not page.scripts
+    text = " ".join(page.text)
+    assert all(s in text for s in (f"case {_EVIL}", f"L{_EVIL}", f"j{_EVIL}", f"p{_EVIL}"))
+    assert "not linear" in text and "6.10 @ 3.2" in text
+
+
+def test_every_string_of_a_sweep_and_a_tuning_folder_stays_text(tmp_path):
+    """sweep.json's names, variants and ranking, summary.md and report.md, a figure's
+    file name (its caption, alt text and link), and a tuning's algorithms as summary.json
+    names them reach the page as text."""
+    from cam_cosim.output.plots import new_figure
+
+    sweep = tmp_path / "sweep"
+    (sweep / "plots").mkdir(parents=True)
+    (sweep / "sweep.json").write_text(json.dumps(
+        {"scenario": str(ROOT / "scenarios" / "case_b.toml"), "points": 3,
+         "names": [f"arm.{_EVIL}"], "variants": ["pid", _EVIL], "rank_by": f"r{_EVIL}"}))
+    (sweep / "summary.md").write_text(f"# Sweep\n\n## Per {_EVIL}\n\n| a {_EVIL} | b |\n"
+                                      f"|---|---|\n| **{_EVIL}** | `{_EVIL}` |\n\n"
+                                      f"p {_EVIL}\n\n#### deep {_EVIL}\n")
+    _resolved_copy(ROOT / "scenarios" / "case_b.toml", sweep)
+    fig, ax = new_figure()
+    ax.plot([0, 1], [1, 0])
+    figure = f"heatmap_{_EVIL}.png".replace("/", "_")
+    fig.savefig(sweep / "plots" / figure)
+    tune = _tune_folder(tmp_path, ["issa"])
+    summary = json.loads((tune / "summary.json").read_text())
+    summary["algorithms"][f"a{_EVIL}"] = {"best": 1.0}
+    (tune / "summary.json").write_text(json.dumps(summary))
+    (tune / "report.md").write_text(f"# T\n\n## H {_EVIL}\n\n| **x{_EVIL}** | `{_EVIL}` |\n")
+    for folder in (sweep, tune):
+        page = _parse(write_report(folder))
+        assert "svg" not in page.tags and not page.scripts
+        text = " ".join(page.text)
+        if folder == sweep:
+            assert all(s in text for s in (f"arm.{_EVIL}", f"pid, {_EVIL}", f"r{_EVIL}",
+                                           f"Per {_EVIL}", f"p {_EVIL}", f"deep {_EVIL}",
+                                           f"plots/{figure}"))
+            (img,) = page.images
+            assert img["data-file"] == f"plots/{figure}" and figure[8:-4] in img["alt"]
+        else:
+            assert f"issa, a{_EVIL}" in text and f"H {_EVIL}" in text and f"x{_EVIL}" in text
+
+
+def test_html_escapes_every_value_for_text_and_quoted_attributes_and_keeps_its_own_markup():
+    """The page's one way of putting a value into markup: a value is escaped (quotes too,
+    so a quoted attribute cannot be left), braces in a value are text, not fields; only
+    markup the report made (``_markup``) is kept as it is."""
+    from cam_cosim.output.report import _html, _markup
+
+    assert (_html("<b title=\"{}\">{}</b>", 'a" onload="x', "<i>{0}{x.__class__}</i>")
+            == "<b title=\"a&#34; onload=&#34;x\">&lt;i&gt;{0}{x.__class__}&lt;/i&gt;</b>")
+    assert _html("<p>{} {{literal}}</p>", _markup("<i>ours</i>")) == \
+        "<p><i>ours</i> {literal}</p>"
