@@ -340,8 +340,9 @@ def _page(title: str, header: Sequence[str], sections: _Sections,
         live_class = LIVE_CLASS_JS + "\n"
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-            f"<meta name=\"generator\" content=\"cam-cosim {_e(__version__)}\">\n"
-            f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+            + _html("<meta name=\"generator\" content=\"cam-cosim {}\">\n<title>{}</title>\n",
+                    __version__, title)
+            + f"<style>{_CSS}</style>\n</head>\n<body>\n"
             + live_class + "<main>\n"
             "<header>\n" + "\n".join(header) + "\n</header>\n" + sections.contents() + "\n"
             + "\n".join(body) + "\n</main>\n" + scripts + "</body>\n</html>\n")
@@ -939,7 +940,7 @@ def _omitted(plots: Path) -> list[str]:
     if not by_reason:
         return []
     return ["<p class=\"meta\">Not drawn: " + "; ".join(
-        f"{_e(', '.join(signals))}: {_e(reason)}" for reason, signals in by_reason.items())
+        _html("{}: {}", ", ".join(signals), reason) for reason, signals in by_reason.items())
         + ".</p>"]
 
 
