@@ -76,27 +76,28 @@ def _fmt(v, spec="{:.2f}"):
 
 
 def margins_table(document: dict) -> str:
-    """The terminal table: one row per variant, joint and point."""
-    head = (f"{'variant':<20} {'joint':<7} {'point':<8} {'GM dB':>7} {'@Hz':>6} "
-            f"{'PM deg':>7} {'@Hz':>6} {'DM ms':>7} {'Ms':>6} {'@Hz':>6} {'lin dB':>6} "
+    """The terminal table: one row per variant, joint and point, as wide as its names need
+    (100 columns for the shipped scenarios); ``*`` marks a loop that is not linear."""
+    entries = [(v, j, p, e) for v, joints in document["variants"].items()
+               for j, pts in joints.items() if j != "label" for p, e in pts.items()]
+    wv, wj, wp = (max([len(h)] + [len(row[k]) for row in entries])
+                  for k, h in enumerate(("variant", "joint", "point")))
+    head = (f"{'variant':<{wv}} {'joint':<{wj}} {'point':<{wp}} {'GM dB':>7} {'@Hz':>6} "
+            f"{'PM deg':>7} {'@Hz':>6} {'DM ms':>6} {'Ms':>6} {'@Hz':>6} {'lin dB':>6} "
             f"{'lin deg':>7}")
     rows = [head, "-" * len(head)]
-    for v, joints in document["variants"].items():
-        for j, pts in joints.items():
-            if j == "label":
-                continue
-            for p, e in pts.items():
-                dm = None if e["delay_margin_s"] is None else 1e3 * e["delay_margin_s"]
-                rows.append(
-                    f"{v:<20} {j:<7} {p:<8} {_fmt(e['gain_margin_db']):>7} "
-                    f"{_fmt(e['gain_margin_hz'], '{:.1f}'):>6} "
-                    f"{_fmt(e['phase_margin_deg'], '{:.1f}'):>7} "
-                    f"{_fmt(e['phase_margin_hz'], '{:.1f}'):>6} {_fmt(dm):>7} "
-                    f"{_fmt(e['ms']):>6} {_fmt(e['ms_hz'], '{:.1f}'):>6} "
-                    f"{e['linearity_max_db']:>6.3f} {e['linearity_max_deg']:>7.2f}"
-                    + ("" if e["linear"] else "  not linear"))
-    rows.append(f"(linear: at half the amplitude within {LINEAR_DB:g} dB and {LINEAR_DEG:g} "
-                f"deg at every tone; DM: delay margin)")
+    for v, j, p, e in entries:
+        dm = None if e["delay_margin_s"] is None else 1e3 * e["delay_margin_s"]
+        rows.append(
+            f"{v:<{wv}} {j:<{wj}} {p:<{wp}} {_fmt(e['gain_margin_db']):>7} "
+            f"{_fmt(e['gain_margin_hz'], '{:.1f}'):>6} "
+            f"{_fmt(e['phase_margin_deg'], '{:.1f}'):>7} "
+            f"{_fmt(e['phase_margin_hz'], '{:.1f}'):>6} {_fmt(dm):>6} "
+            f"{_fmt(e['ms']):>6} {_fmt(e['ms_hz'], '{:.1f}'):>6} "
+            f"{e['linearity_max_db']:>6.3f} {e['linearity_max_deg']:>7.2f}"
+            + ("" if e["linear"] else " *"))
+    rows.append(f"(lin: the largest change of L at half the amplitude; * not linear: beyond "
+                f"{LINEAR_DB:g} dB or {LINEAR_DEG:g} deg\n at a tone; DM: delay margin)")
     return "\n".join(rows)
 
 
