@@ -34,7 +34,7 @@ import math
 import os
 import re
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 from pydantic import (BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr,
                       ValidationError, field_validator)
@@ -423,6 +423,25 @@ def check_document(path: str | os.PathLike, doc, schema: type[BaseModel]) -> Bas
         raise StateFileError(_problems(Path(path), exc, schema)) from None
 
 
+def _csv_row(path: str | os.PathLike, line: int, row: list[str], n: int, longest: int,
+             make: Callable[[list[str]], BaseModel]) -> BaseModel:
+    """One CSV row of ``n`` columns, none longer than ``longest`` characters, through
+    ``make`` (a schema's constructor), or a :class:`StateFileError` naming the file, the
+    line and the column."""
+    where = f"line {line}"
+    if len(row) != n:
+        raise StateFileError([Problem(str(path), where,
+                                      f"expected {n} columns, found {len(row)}")])
+    if any(len(v) > longest for v in row):
+        raise StateFileError([Problem(str(path), where,
+                                      f"a value longer than {longest} characters")])
+    try:
+        return make(row)
+    except ValidationError as exc:
+        raise StateFileError([Problem(p.file, f"{where}: {p.key}", p.message)
+                              for p in _problems(Path(path), exc)]) from None
+
+
 def check_point_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> PointRow:
     """Validate one row of a sweep's ``points.csv`` of ``n`` columns.
 
@@ -431,16 +450,8 @@ def check_point_row(path: str | os.PathLike, line: int, row: list[str], n: int) 
     StateFileError
         Naming the file, the line and the column.
     """
-    where = f"line {line}"
-    if len(row) != n:
-        raise StateFileError([Problem(str(path), where,
-                                      f"expected {n} columns, found {len(row)}")])
-    try:
-        return PointRow(point=row[0], name=row[1], variant=row[2], status=row[3],
-                        numbers=row[4:])
-    except ValidationError as exc:
-        raise StateFileError([Problem(p.file, f"{where}: {p.key}", p.message)
-                              for p in _problems(Path(path), exc)]) from None
+    return _csv_row(path, line, row, n, 2000, lambda r: PointRow(
+        point=r[0], name=r[1], variant=r[2], status=r[3], numbers=r[4:]))
 
 
 def check_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> EvaluationRow:
@@ -451,17 +462,6 @@ def check_row(path: str | os.PathLike, line: int, row: list[str], n: int) -> Eva
     StateFileError
         Naming the file, the line and the column.
     """
-    where = f"line {line}"
-    if len(row) != n + 7:
-        raise StateFileError([Problem(str(path), where,
-                                      f"expected {n + 7} columns, found {len(row)}")])
-    if any(len(v) > 400 for v in row):
-        raise StateFileError([Problem(str(path), where, "a value longer than 400 characters")])
-    try:
-        return EvaluationRow(algorithm=row[0], run=row[1], iteration=row[2], x=row[3:3 + n],
-                             objective=row[3 + n], status=row[4 + n], wall_time_s=row[5 + n],
-                             simulated_s=row[6 + n])
-    except ValidationError as exc:
-        problems = _problems(Path(path), exc)
-        raise StateFileError([Problem(p.file, f"{where}: {p.key}", p.message)
-                              for p in problems]) from None
+    return _csv_row(path, line, row, n + 7, 400, lambda r: EvaluationRow(
+        algorithm=r[0], run=r[1], iteration=r[2], x=r[3:3 + n], objective=r[3 + n],
+        status=r[4 + n], wall_time_s=r[5 + n], simulated_s=r[6 + n]))
