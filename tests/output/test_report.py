@@ -552,3 +552,21 @@ def test_html_escapes_every_value_for_text_and_quoted_attributes_and_keeps_its_o
             == "<b title=\"a&#34; onload=&#34;x\">&lt;i&gt;{0}{x.__class__}&lt;/i&gt;</b>")
     assert _html("<p>{} {{literal}}</p>", _markup("<i>ours</i>")) == \
         "<p><i>ours</i> {literal}</p>"
+
+
+def test_the_variants_table_gives_each_variants_worst_sensitivity_peak_from_margins_json():
+    from cam_cosim.output.report import _worst_ms
+
+    doc = {"variants": {
+        "pid": {"label": "PID", "joint1": {"hold0": {"ms": 1.5, "linear": True},
+                                          "hold45": {"ms": 1.9, "linear": True}},
+                "joint2": {"hold0": {"ms": 1.2, "linear": True}}},
+        "fntsmc": {"joint1": {"hold0": {"ms": 4.4, "linear": False}}},
+        # what a folder's file may hold instead of numbers is left out, never shown
+        "odd": {"joint1": {"hold0": {"ms": "<b>9</b>"}, "hold45": {"ms": True},
+                           "x": {"ms": float("inf")}}, "joint2": [1, 2]},
+    }}
+    assert _worst_ms(doc, "pid") == (1.9, True)
+    assert _worst_ms(doc, "fntsmc") == (4.4, False)
+    assert _worst_ms(doc, "odd") is None
+    assert _worst_ms(doc, "absent") is None and _worst_ms([1], "pid") is None

@@ -774,13 +774,36 @@ def _profile(system: System) -> list[str]:
     return out
 
 
-def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]:
+def _worst_ms(margins, name: str) -> tuple[float, bool] | None:
+    """A variant's largest sensitivity peak over the joints and points of ``margins.json``
+    (``cam-cosim run --margins``), and whether every loop was linear; None when it was not
+    measured. The file is a folder's, read as data: whatever is not a finite number is
+    left out."""
+    entry = margins.get("variants", {}).get(name) if isinstance(margins, dict) else None
+    if not isinstance(entry, dict):
+        return None
+    found = [(m.get("ms"), m.get("linear")) for joint, points in entry.items()
+             if joint != "label" and isinstance(points, dict)
+             for m in points.values() if isinstance(m, dict)]
+    peaks = [float(ms) for ms, _ in found
+             if isinstance(ms, (int, float)) and not isinstance(ms, bool)
+             and math.isfinite(ms)]
+    if not peaks:
+        return None
+    return max(peaks), all(linear is True for _, linear in found)
+
+
+def _variants_table(system: System, summary: Mapping[str, Mapping],
+                    margins=None) -> list[str]:
+    """The variants, their status and slots; with ``margins`` (``margins.json``), each
+    one's worst Ms beside them."""
     slots: list[str] = []
     for variant in system.variants.values():
         for n in variant.instances:
             if n not in slots:
                 slots.append(n)
-    out = ["<table><tr><th>variant</th><th>status</th><th>wall time (s)</th>"
+    head = "<th>worst Ms</th>" if margins is not None else ""
+    out = ["<table><tr><th>variant</th><th>status</th><th>wall time (s)</th>" + head
            + "".join(_html("<th>{}</th>", s) for s in slots) + "</tr>"]
     for name, entry in summary.items():
         variant = system.variants.get(name)
@@ -797,6 +820,11 @@ def _variants_table(system: System, summary: Mapping[str, Mapping]) -> list[str]
             t = entry.get("failed_at_s")
             status = _html("<span class=\"failed\">{}{}</span>", entry.get("status", "failed"),
                            f" at t = {float(t):.6g} s" if t is not None else "")
+        if margins is not None:
+            worst = _worst_ms(margins, name)
+            cells.insert(0, "<td class=\"num\">-</td>" if worst is None else _html(
+                "<td class=\"num\">{}{}</td>", _markup(_num(worst[0])),
+                "" if worst[1] else " (not linear)"))
         out.append(_html("<tr><td>{}{}<br><span class=\"meta\">{}</span></td><td>{}</td>"
                          "<td class=\"num\">{}</td>{}</tr>", entry.get("label", name),
                          _markup(_flags(entry)), name, _markup(status),
@@ -1167,7 +1195,8 @@ def run_report(out_dir: str | os.PathLike, system: System | None = None,
                  margins_section(margins, out_dir, "margins", html=_html, embed=_png_data)]
     if system is not None:
         body.append(sections.heading("Variants", anchor="variants"))
-        body += _variants_table(system, summary)
+        body += _variants_table(system, summary,
+                                margins if isinstance(margins, dict) else None)
         body.append(sections.heading("Profile", anchor="profile"))
         body += _profile(system)
     body.append(sections.heading("Files", anchor="files"))
