@@ -499,3 +499,21 @@ def fmu_with_identifier(path: Path, identifier: str) -> Path:
         zf.writestr("modelDescription.xml",
                     _ONE_OUTPUT_MD.replace("IDENTIFIER", quoteattr(identifier)))
     return path
+
+
+def lane_spy(monkeypatch) -> list[bool]:
+    """Record, for each algorithm set up from now on, whether it stepped on the compiled
+    lane (:meth:`cam_cosim.engine.lane.JacobiLane.for_algorithm` gave one): the list the
+    caller reads after its runs."""
+    from cam_cosim.engine import lane
+
+    used: list[bool] = []
+    real = lane.JacobiLane.for_algorithm.__func__
+
+    def spy(cls, *args):
+        got = real(cls, *args)
+        used.append(got is not None)
+        return got
+
+    monkeypatch.setattr(lane.JacobiLane, "for_algorithm", classmethod(spy))
+    return used

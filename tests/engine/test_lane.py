@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import cam_cosim
+from cosim_testkit import lane_spy
 from cam_cosim.engine import algorithm, lane
 from cam_cosim.fmi import native_build
 
@@ -75,15 +76,7 @@ def _scenario(tmp_path, stop=0.5, interval="1e-3", grid="", event_target="b.q_re
 
 
 def _both(scenario, monkeypatch, **kwargs):
-    used = []
-    real = lane.JacobiLane.for_algorithm.__func__
-
-    def spy(cls, *args):
-        got = real(cls, *args)
-        used.append(got is not None)
-        return got
-
-    monkeypatch.setattr(lane.JacobiLane, "for_algorithm", classmethod(spy))
+    used = lane_spy(monkeypatch)
     fast = cam_cosim.run(scenario, **kwargs)
     monkeypatch.setattr(algorithm.JacobiAlgorithm, "use_lane", False)
     slow = cam_cosim.run(scenario, **kwargs)

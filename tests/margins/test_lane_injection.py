@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 import cam_cosim
-from cam_cosim.engine import algorithm, lane
+from cam_cosim.engine import algorithm
 from cam_cosim.fmi import native_build
-from cam_cosim.margins import measure
 from cam_cosim.margins.measure import LoopMeter, measure_variant
+from cosim_testkit import lane_spy
 
 pytestmark = pytest.mark.skipif(not native_build.native_available(),
                                 reason="no C compiler: no native FMUs and no lane here")
@@ -39,22 +39,9 @@ def case_b(session_cache):
     return resolved, dataclasses.replace(full, joints=full.joints[:1], settle=1.5)
 
 
-def _spy(monkeypatch):
-    used = []
-    real = lane.JacobiLane.for_algorithm.__func__
-
-    def spy(cls, *args):
-        got = real(cls, *args)
-        used.append(got is not None)
-        return got
-
-    monkeypatch.setattr(lane.JacobiLane, "for_algorithm", classmethod(spy))
-    return used
-
-
 def test_the_lane_measures_what_the_python_loop_measures_bit_for_bit(case_b, monkeypatch):
     resolved, spec = case_b
-    used = _spy(monkeypatch)
+    used = lane_spy(monkeypatch)
     with LoopMeter(resolved, spec) as meter:
         slave = meter._holder["plant"]
         kept_fast = []

@@ -144,9 +144,6 @@ def _matches(rel: str, patterns: Iterable[str]) -> bool:
                for p in patterns)
 
 
-_same = same_file
-
-
 #: A writer's temporary file (``.NAME.<12 hex digits><suffix>``, ``.NAME.tmp``).
 _TEMP = re.compile(r"\..+\.(?:[0-9a-f]{12}(?:\.[A-Za-z0-9]{1,16})?|tmp)")
 
@@ -256,7 +253,7 @@ class ResultsFolder:
         """
         path = self.path
         for item in self.inputs:
-            if _same(path, item):
+            if same_file(path, item):
                 raise UsageError.single(self.key, f"{path} is one of the command's inputs "
                                                   "(the scenario, an FMU, a parameters file)")
         if not os.path.lexists(path):
@@ -290,7 +287,7 @@ class ResultsFolder:
                and not _is_temp(e.rsplit("/", 1)[-1])}
         for item in self.inputs:
             for rel in own:
-                if _same(path / rel, item):
+                if same_file(path / rel, item):
                     raise UsageError.single(self.key, f"{path / rel} is one of the command's "
                                                       "inputs; a results folder must not hold "
                                                       "them: copy it elsewhere first")
