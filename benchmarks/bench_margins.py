@@ -10,12 +10,17 @@ Usage::
 Measured in the same run, best of ``--repeat`` (the machine is shared), CPU
 (``time.process_time``) and wall, on one candidate (the shipped gains of ``--gains``):
 
-* **margin condition, lane**: the candidate's loops measured at every ``[margins]`` point
-  and joint, one run each (no linearity check), as the tuning's margin condition does it:
-  on a held :class:`~cam_cosim.margins.measure.LoopMeter` (FMUs instantiated once per
-  worker, reset between candidates), the injection run by the compiled stepping lane;
+* **margin condition, lane**: the candidate's loops measured at every ``[margins]`` point,
+  the joints injected together (one run a point, no linearity check,
+  :meth:`~cam_cosim.margins.measure.LoopMeter.peaks_together`), as the tuning's margin
+  condition does it: on a held :class:`~cam_cosim.margins.measure.LoopMeter` (FMUs
+  instantiated once per worker, reset between candidates), the injection run by the
+  compiled stepping lane;
 * **margin condition, Python loop**: the same with the lane off
   (``JacobiAlgorithm.use_lane = False``): Python sets the injection before every step;
+* **one joint at a time, lane**: the measurement of ``cam-cosim margins`` (one run a joint
+  and point, no linearity check, the sensitivity peak only), which the condition used
+  before the joints were injected together;
 * **conditions**: the candidate on the procedure's three conditions
   (:class:`~cam_cosim.tuning.objective.TuningObjective` without a cutoff, the lane on);
 * **candidate with the margin condition**: the same objective with the condition (what a
@@ -72,10 +77,14 @@ def main(argv=None) -> int:
     x = _candidate(spec, Path(args.gains))
     params = dict(zip(spec.names, x))
     margins = resolved.system.margins
-    n = len(margins.joints) * len(margins.points)
+    n_joints = len(margins.joints)
+    n = len(margins.points)
     seconds = sum((margins.settle if s is None else s)
-                  + (margins.transient_periods + margins.periods) / margins.f_min
-                  for _name, s, _pairs in margins.points) * len(margins.joints)
+                  + (margins.transient_periods + margins.periods * n_joints) / margins.f_min
+                  for _name, s, _pairs in margins.points)
+    seconds_apart = sum((margins.settle if s is None else s)
+                        + (margins.transient_periods + margins.periods) / margins.f_min
+                        for _name, s, _pairs in margins.points) * n_joints
     best: dict[str, tuple[float, float]] = {}
     ms = {}
 
@@ -87,18 +96,22 @@ def main(argv=None) -> int:
     with_margin = TuningObjective(resolved, spec, conditions,
                                   margin=margin_condition_of(resolved, spec))
     with LoopMeter(resolved, margins) as meter:
-        meter.measure(parameters=params, linearity=False)   # FMUs loaded, lane built
+        meter.peaks_together(params)   # FMUs loaded, lane built
         plain.evaluate(x)
         with_margin.evaluate(x)
         for _ in range(args.repeat):
             for key, lane in (("margin_lane", True), ("margin_python", False)):
                 algorithm.JacobiAlgorithm.use_lane = lane
-                cost, (got, problems) = _timed(
-                    lambda: meter.measure(parameters=params, linearity=False))
+                cost, (got, problems) = _timed(lambda: meter.peaks_together(params))
                 if problems:
                     raise SystemExit(f"cannot measure: {problems[0].message}")
                 keep(key, cost)
-                ms[key] = max(m.margins.ms for pts in got.values() for m in pts.values())
+                ms[key] = max(r.ms for pts in got.values() for r in pts.values())
+            algorithm.JacobiAlgorithm.use_lane = True
+            cost, (got, problems) = _timed(lambda: meter.measure(
+                parameters=params, linearity=False, ms_only=True))
+            keep("apart_lane", cost)
+            ms["apart_lane"] = max(m.margins.ms for pts in got.values() for m in pts.values())
             algorithm.JacobiAlgorithm.use_lane = True
             cost, ev = _timed(lambda: plain.evaluate(x))
             keep("conditions", cost)
@@ -111,16 +124,20 @@ def main(argv=None) -> int:
     with_margin.close()
     assert ms["margin_lane"] == ms["margin_python"], "the lane measured another Ms"
     print(f"{args.scenario} ({args.fmus}), the candidate {args.gains}: the margin condition "
-          f"= {n} runs ({len(margins.joints)} joints x {len(margins.points)} points, "
-          f"{seconds:g} s simulated), worst Ms {ms['margin_lane']:.4g}; best of "
-          f"{args.repeat}")
+          f"= {n} runs ({n_joints} joints together at each of {len(margins.points)} points, "
+          f"{seconds:g} s simulated), worst Ms {ms['margin_lane']:.4g} (one joint at a "
+          f"time: {n * n_joints} runs, {seconds_apart:g} s, worst Ms "
+          f"{ms['apart_lane']:.4g}); best of {args.repeat}")
     for key, (wall, cpu) in best.items():
         figures[f"{key}.wall_s"] = wall
         figures[f"{key}.cpu_s"] = cpu
         print(f"  {key:22s} wall {wall:7.3f} s   CPU {cpu:7.3f} s")
     figures["candidate_ms"] = ms["margin_lane"]
+    figures["candidate_ms_apart"] = ms["apart_lane"]
     figures["margin_runs"] = n
     figures["margin_simulated_s"] = seconds
+    figures["apart_simulated_s"] = seconds_apart
+    figures["apart_over_together_cpu"] = best["apart_lane"][1] / best["margin_lane"][1]
     figures["python_over_lane_cpu"] = best["margin_python"][1] / best["margin_lane"][1]
     figures["margin_lane_over_conditions_cpu"] = (best["margin_lane"][1]
                                                   / best["conditions"][1])
@@ -129,6 +146,7 @@ def main(argv=None) -> int:
     figures["with_over_without_cpu"] = (best["candidate_with_margin"][1]
                                         / best["conditions"][1])
     print(f"  margin condition, Python loop / lane (CPU): {figures['python_over_lane_cpu']:.1f}")
+    print(f"  one joint at a time / together (CPU): {figures['apart_over_together_cpu']:.2f}")
     print(f"  margin condition / the three conditions (CPU): lane "
           f"{figures['margin_lane_over_conditions_cpu']:.2f}, Python loop "
           f"{figures['margin_python_over_conditions_cpu']:.2f}")

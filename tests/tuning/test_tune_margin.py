@@ -105,7 +105,8 @@ def test_the_objective_adds_the_measured_penalty_exactly(tmp_path, fmu_cache, ex
             assert base.status == STATUS_OK
             extra_value = margin_penalty(ms, 2.0, weight, spec.penalty)
             assert got.value == min(base.value + extra_value, spec.penalty)
-            assert (got.status == STATUS_OK) == (extra_value < spec.penalty)
+            assert (got.status == STATUS_OK) == (math.isfinite(ms) and (
+                ms <= 2.0 or not math.isinf(weight)))
             if not got.status == STATUS_OK:
                 assert got.status.startswith("margin: ")
             seen.add("inf" if not math.isfinite(ms) else ("over" if ms > 2.0 else "under"))

@@ -88,10 +88,12 @@ typedef struct {
     /* An injection on one instance (inj_unit >= 0; cam_cosim.margins.measure.InjectionSlave):
      * *inj_count is its steps so far (shared with the Python side). After its fmi2SetReal
      * at k, while j = *inj_count < inj_end, kept[j*keep_count + i] = inputs[keep_pos[i]];
-     * before its fmi2DoStep, while inj_begin <= j < inj_end, fmi2SetReal of inj_values[j]
-     * on inj_vr; after it, *inj_count = j + 1. */
+     * before its fmi2DoStep, while inj_begin <= j < inj_end, one fmi2SetReal of the inj_n
+     * values inj_values[j*inj_n .. j*inj_n + inj_n - 1] on inj_vrs; after it,
+     * *inj_count = j + 1. */
     int64_t inj_unit;
-    int64_t inj_vr;
+    int64_t inj_n;
+    const unsigned int *inj_vrs;
     const double *inj_values;
     int64_t inj_begin;
     int64_t inj_end;
@@ -182,8 +184,8 @@ static int inject(LanePlan *p, int64_t k, int64_t u) {
     int64_t j = *p->inj_count;
     if (j < p->inj_begin || j >= p->inj_end)
         return LANE_OK;
-    unsigned int vr = (unsigned int)p->inj_vr;
-    int s = ((SetReal)p->set_real[u])(p->components[u], &vr, 1, p->inj_values + j);
+    int s = ((SetReal)p->set_real[u])(p->components[u], p->inj_vrs, (size_t)p->inj_n,
+                                      p->inj_values + j * p->inj_n);
     return s > 1 ? fail(p, k, u, FN_SET_REAL, s) : LANE_OK;
 }
 

@@ -64,20 +64,22 @@ _VPP = POINTER(c_void_p)
 
 @dataclass(frozen=True)
 class LaneInjection:
-    """A known input sequence the lane sets on one instance, step by step.
+    """Known input sequences the lane sets on one instance, step by step.
 
     What a wrapping slave's ``lane_injection()`` gives the lane (the margins' injection,
     :class:`cam_cosim.margins.measure.InjectionSlave`): for the wrapped instance's ``j``-th
     step (``j = count[0]``, which the lane advances after each step), ``values[j]`` is set
-    on ``value_reference`` before the step while ``begin <= j < end``; and, after its
-    inputs are set, while ``j < end``, ``kept[j]`` gets the inputs ``watched_vrs`` just set.
+    on ``value_references`` (one ``fmi2SetReal``) before the step while ``begin <= j < end``;
+    and, after its inputs are set, while ``j < end``, ``kept[j]`` gets the inputs
+    ``watched_vrs`` just set.
 
     Attributes
     ----------
     slave : FmuSlave
         The wrapped native slave the lane calls.
-    value_reference : int
-    values : numpy.ndarray of float64, shape (end,)
+    value_references : tuple of int
+        The injected inputs (none: nothing is set).
+    values : numpy.ndarray of float64, shape (end, len(value_references))
     begin, end : int
     count : numpy.ndarray of int64, shape (1,)
         Shared with the wrapper, which the Python loop advances alike.
@@ -86,7 +88,7 @@ class LaneInjection:
     """
 
     slave: object
-    value_reference: int
+    value_references: tuple
     values: np.ndarray
     begin: int
     end: int
@@ -112,7 +114,7 @@ class _LanePlan(ctypes.Structure):
         ("sample_flags", POINTER(POINTER(ctypes.c_ubyte))), ("lazy", _I64P),
         ("stage", _F64P), ("out_col", _I64P), ("other_count", _I64P),
         ("other_offset", _I64P), ("other_col", _I64P), ("other_vrs", _U32P),
-        ("inj_unit", c_int64), ("inj_vr", c_int64), ("inj_values", _F64P),
+        ("inj_unit", c_int64), ("inj_n", c_int64), ("inj_vrs", _U32P), ("inj_values", _F64P),
         ("inj_begin", c_int64), ("inj_end", c_int64), ("inj_count", _I64P),
         ("keep_count", c_int64), ("keep_pos", _I64P), ("kept", _F64P),
         ("fail_k", c_int64), ("fail_unit", c_int64), ("fail_function", c_int64),
@@ -322,7 +324,9 @@ class JacobiLane:
                 raise ValueError("an injection's arrays must be C-contiguous and writeable")
         self._keep += [injection.values, injection.count, injection.kept]
         plan.inj_unit = i
-        plan.inj_vr = int(injection.value_reference)
+        inj_vrs = arr(injection.value_references or [0], np.uint32)
+        plan.inj_n = len(injection.value_references)
+        plan.inj_vrs = inj_vrs.ctypes.data_as(POINTER(ctypes.c_uint32))
         plan.inj_values = injection.values.ctypes.data_as(POINTER(c_double))
         plan.inj_begin = int(injection.begin)
         plan.inj_end = int(injection.end)

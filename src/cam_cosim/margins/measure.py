@@ -11,7 +11,8 @@ A measurement of one joint at one point is a run of the variant: the point's par
 applied, ``settle`` seconds to reach the point (the plant inputs must have stopped moving
 over the last quarter of a second, or the point is refused as not reached), then
 ``transient_periods`` periods of the multisine for the loop to reach its periodic steady
-state, then ``periods`` periods measured. It runs twice, at the amplitude and at half of
+state (a number: a fraction of a period is a partial period), then ``periods`` periods
+measured. It runs twice, at the amplitude and at half of
 it: the two responses' largest difference is the linearity check, per point.
 
 The injection is the master's: the plant's slave is wrapped (:class:`InjectionSlave`) so
@@ -41,11 +42,13 @@ from ..errors import Problem, SimulationError
 from ..fmi.slave import FmuSlave, RealBuffer
 from ..scenario.resolve import ResolvedSystem, check_values
 from ..scenario.system import MarginJoint, MarginsSpec
-from .response import (Margins, design_multisine, linearity_deviation,
-                       loop_margins, sensitivity_peak, two_signal_response)
+from .response import (Margins, design_multisine, interleaved_multisines,
+                       linearity_deviation, loop_margins, sensitivity_peak,
+                       two_signal_response)
 
 __all__ = ["InjectionSlave", "LoopMeasurement", "LoopMeter", "measure_variant",
-           "check_margins_spec",
+           "check_margins_spec", "transient_steps", "PeakReading", "TOGETHER_SCALES",
+           "PEAK_SCREEN",
            "SETTLED_WINDOW_S", "SETTLED_FRACTION", "LIMIT_FRACTION"]
 
 #: The plant inputs are checked for having stopped moving over this last stretch of the
@@ -55,15 +58,46 @@ SETTLED_WINDOW_S = 0.25
 SETTLED_FRACTION = 0.1
 #: An injection that drives the plant input beyond this fraction of its limit saturates.
 LIMIT_FRACTION = 0.98
+#: :meth:`LoopMeter.peaks_together` searches between the points only the minima of
+#: ``|1 + L|`` within this factor of the least at the points
+#: (:func:`~.response.sensitivity_peak`'s ``screen``).
+PEAK_SCREEN = 1.5
+#: The amplitudes (fractions of ``[margins] amplitude``) :meth:`LoopMeter.peaks_together`
+#: tries in turn at a point where the injection saturates.
+TOGETHER_SCALES = (1.0, 0.25, 0.0625)
+
+
+@dataclass(frozen=True)
+class PeakReading:
+    """One loop's sensitivity peak as :meth:`LoopMeter.peaks_together` reads it.
+
+    Attributes
+    ----------
+    ms : float
+        ``max |1 / (1 + L)|`` (:func:`~.response.sensitivity_peak`).
+    ms_hz : float
+        Its frequency (Hz).
+    scale : float
+        The fraction of ``[margins] amplitude`` it was measured at.
+    loop_at_f_max : float
+        ``|L|`` at the highest tone: at 1 or more the loop's gain crossover lies above the
+        measured band, and ``ms`` says nothing of it.
+    """
+
+    ms: float
+    ms_hz: float
+    scale: float
+    loop_at_f_max: float
 
 
 class InjectionSlave:
-    """A plant's slave with an injection added before each of its steps.
+    """A plant's slave with injections added before each of its steps.
 
     Everything but ``set_real`` and ``do_step`` goes to the wrapped slave. ``set_real``
     passes the connections' values on and keeps the plant inputs watched
-    (``watched_vrs``), one row per step; ``do_step`` sets the injection input to
-    ``d_j / sign`` for the ``j``-th step since the injection began (0 before and after).
+    (``watched_vrs``), one row per step; ``do_step`` sets each injection input ``i`` to
+    ``d_i[j] / sign_i`` for the ``j``-th step since the injection began (0 before and
+    after), all of them in one ``set_real``.
 
     Parameters
     ----------
@@ -78,37 +112,42 @@ class InjectionSlave:
         self._watched = np.asarray(watched_vrs, dtype=np.uint32)
         self._where = None
         self._count = np.zeros(1, dtype=np.int64)   # the steps so far, shared with the lane
-        self.configure(None, 0, 1.0, 0, 0)
+        self.configure((), 0, (), 0, 0)
 
     def __getattr__(self, name):
         if name.startswith("_"):
             raise AttributeError(name)   # never mistaken for a native slave by the lane
         return getattr(self._slave, name)
 
-    def configure(self, injection_vr: int | None, begin: int, sign: float,
-                  n_steps: int, signal_period: int, signal: np.ndarray | None = None) -> None:
-        """Before a run: inject ``signal`` (one period, repeated) through ``injection_vr``
+    def configure(self, injection_vrs, begin: int, signs, n_steps: int,
+                  signal_period: int, signals: np.ndarray | None = None) -> None:
+        """Before a run: inject column ``i`` of ``signals`` (one period, shape
+        ``(signal_period, len(injection_vrs))``, repeated) through ``injection_vrs[i]``
         from this slave's step number ``begin`` on; keep ``n_steps`` rows of the watched
-        inputs."""
-        self._inj = None if injection_vr is None else RealBuffer([int(injection_vr)])
+        inputs. ``injected`` is then what reaches the plant input of each injection
+        (``d``, shape ``(n_steps, len(injection_vrs))``)."""
+        vrs = tuple(int(v) for v in injection_vrs)
+        self._vrs = vrs
+        self._inj = RealBuffer(list(vrs)) if vrs else None
         self._begin = int(begin)
         self._end = int(n_steps)
         self._period = int(signal_period)
-        # What the injection input gets at each step of the run: 0, then the signal.
-        self._values = np.zeros(int(n_steps))
-        if signal is not None and n_steps > begin:
+        sign = np.asarray(signs, dtype=float).reshape(len(vrs))
+        # What the injection inputs get at each step of the run: 0, then the signals.
+        self._values = np.zeros((int(n_steps), len(vrs)))
+        if signals is not None and vrs and n_steps > begin:
+            one = np.asarray(signals, dtype=float).reshape(self._period, len(vrs))
             reps = -(-(n_steps - begin) // self._period)
-            self._values[begin:] = np.tile(signal, reps)[:n_steps - begin] / float(sign)
-        self.injected = self._values * float(sign)
+            self._values[begin:] = np.tile(one, (reps, 1))[:n_steps - begin] / sign
+        self.injected = self._values * sign
         self.kept = np.zeros((int(n_steps), len(self._watched)))
-        self._vr = -1 if injection_vr is None else int(injection_vr)
         self._count[0] = 0
 
     def lane_injection(self):
         """What the compiled lane runs in this wrapper's place (a
         :class:`~cam_cosim.engine.lane.LaneInjection`)."""
-        return LaneInjection(self._slave, self._vr, self._values,
-                             self._begin if self._vr >= 0 else self._end, self._end,
+        return LaneInjection(self._slave, self._vrs, self._values,
+                             self._begin if self._vrs else self._end, self._end,
                              self._count, tuple(int(v) for v in self._watched), self.kept)
 
     def set_real(self, buffer) -> None:
@@ -129,7 +168,7 @@ class InjectionSlave:
         j = int(self._count[0])
         inj = self._inj
         if inj is not None and self._begin <= j < self._end:
-            inj.values[0] = self._values[j]
+            inj.values[:] = self._values[j]
             self._slave.set_real(inj)
         self._slave.do_step(t, h)
         self._count[0] = j + 1
@@ -226,6 +265,13 @@ def check_margins_spec(resolved: ResolvedSystem, spec: MarginsSpec | None,
     return problems
 
 
+def transient_steps(spec: MarginsSpec, period_steps: int) -> int:
+    """The injection's steps before the measured periods: ``transient_periods`` periods,
+    rounded to whole steps (the signal is periodic, so the measured periods begin at any
+    step of it and still hold whole periods of every tone)."""
+    return int(round(spec.transient_periods * period_steps))
+
+
 def _limit_value(resolved: ResolvedSystem, name: str, overrides: Mapping[str, object]):
     if name in overrides:
         return float(overrides[name])
@@ -306,6 +352,94 @@ class LoopMeter:
                     out[joint.name][pname] = got
         return out, problems
 
+    def peaks_together(self, parameters: Mapping[str, object] | None = None
+                       ) -> tuple[dict, list[Problem]]:
+        """Every joint's sensitivity peak at every point, the joints injected together:
+        one run a point, where :meth:`measure` runs one a joint and point.
+
+        Each joint gets its own multisine, ``[margins] frequencies`` tones of the band,
+        none of them another joint's (:func:`~.response.interleaved_multisines`): around a
+        linear loop each joint's tones then carry only its own loop, ``L_i = -U_i / V_i``
+        with the other joints' loops closed, as :meth:`measure` has it (around a loop that
+        is not linear the joints' tones mix). So that each joint's tones are as dense as
+        :meth:`measure`'s, the period is ``J / f_min`` for ``J`` joints (the lowest tone
+        ``f_min / J``): a point costs ``settle + transient + periods * J / f_min``
+        seconds, where :meth:`measure` costs ``J`` times ``settle + transient + periods /
+        f_min`` (``transient`` is ``transient_periods / f_min`` in both). A point where the
+        injection saturates is measured again at the smaller amplitudes of
+        :data:`TOGETHER_SCALES`. No linearity check, and only the sensitivity peak
+        (:func:`~.response.sensitivity_peak`). What the tuning's margin condition runs
+        (:mod:`cam_cosim.tuning.margin_condition`).
+
+        Returns
+        -------
+        readings : dict
+            ``{joint name: {point name: PeakReading}}``.
+        problems : list of Problem
+            Points not reached, injections that saturate at every amplitude (such a point's
+            readings are left out).
+        """
+        spec, h = self.spec, self.h
+        slave = self._holder["plant"]
+        if not hasattr(self, "_together"):
+            parts = len(spec.joints)
+            self._together = interleaved_multisines(spec.f_min / parts, spec.f_max,
+                                                    spec.frequencies, parts, h,
+                                                    spec.amplitude)
+        signals = self._together
+        period = signals[0].period_steps
+        index = self.resolved.index
+        vrs = tuple(index.variable(j.injection).value_reference for j in spec.joints)
+        signs = tuple(j.sign for j in spec.joints)
+        out: dict = {j.name: {} for j in spec.joints}
+        problems: list[Problem] = []
+        runner = _Runner(self.execution, slave, signals[0], spec, self.resolved, index, h,
+                         "", "", None, (1.0,))
+        for pname, settle, pairs in spec.points:
+            settle = spec.settle if settle is None else settle
+            overrides = {**(parameters or {}), **dict(pairs)}
+            begin = int(round(settle / h))
+            first = begin + transient_steps(spec, period // len(spec.joints))
+            n_plant = first + spec.periods * period
+            stop = self.resolved.system.simulation.start + n_plant * h
+            measured = slice(first, n_plant)
+            limits = [None if j.limit is None else _limit_value(self.resolved, j.limit,
+                                                                overrides)
+                      for j in spec.joints]
+            for attempt, scale in enumerate(TOGETHER_SCALES):
+                slave.configure(vrs, begin, signs, n_plant, period,
+                                np.column_stack([s.period_signal(scale) for s in signals]))
+                result = self.execution.run(parameters=overrides, stop=stop)
+                if not result.complete:
+                    raise result.error if result.error is not None else SimulationError(
+                        f"the run of point {pname!r} stopped early")
+                u = slave.kept
+                if attempt == 0:
+                    problem = runner._unreached(u, begin, pname, settle)
+                    if problem is not None:
+                        problems.append(problem)
+                        break
+                peaks = np.max(np.abs(u[begin:]), axis=0)
+                hit = [ji for ji, lim in enumerate(limits)
+                       if lim is not None and peaks[ji] >= LIMIT_FRACTION * lim]
+                if not hit:
+                    for ji, joint in enumerate(spec.joints):
+                        loop = two_signal_response(u[measured, ji],
+                                                   slave.injected[measured, ji], signals[ji])
+                        peak = sensitivity_peak(signals[ji].frequencies_hz, loop,
+                                                screen=PEAK_SCREEN)
+                        out[joint.name][pname] = PeakReading(peak.ms, peak.ms_hz, scale,
+                                                             float(abs(loop[-1])))
+                    break
+                if attempt == len(TOGETHER_SCALES) - 1:
+                    j = spec.joints[hit[0]]
+                    problems.append(Problem(
+                        "", "margins.amplitude",
+                        f"{j.name} at {pname!r}: the injection drives the torque to "
+                        f"{peaks[hit[0]]:.3g}, at its limit {limits[hit[0]]:g} ({j.limit}), "
+                        f"even at {scale:g} of the amplitude"))
+        return out, problems
+
     def close(self) -> None:
         """Free the FMU instances."""
         self.execution.close()
@@ -372,15 +506,16 @@ class _Runner:
               overrides: dict) -> tuple[LoopMeasurement | None, Problem | None]:
         spec, signal, slave, h = self.spec, self.signal, self.slave, self.h
         begin = int(round(settle / h))
-        n_plant = begin + (spec.transient_periods + spec.periods) * signal.period_steps
+        first = begin + transient_steps(spec, signal.period_steps)
+        n_plant = first + spec.periods * signal.period_steps
         stop = self.resolved.system.simulation.start + n_plant * h
-        measured = slice(begin + spec.transient_periods * signal.period_steps, n_plant)
+        measured = slice(first, n_plant)
         limit = (None if joint.limit is None
                  else _limit_value(self.resolved, joint.limit, overrides))
         inj_vr = self.index.variable(joint.injection).value_reference
         responses, peak, wall, cpu = [], 0.0, 0.0, 0.0
         for scale in self.scales:
-            slave.configure(inj_vr, begin, joint.sign, n_plant, signal.period_steps,
+            slave.configure((inj_vr,), begin, (joint.sign,), n_plant, signal.period_steps,
                             signal.period_signal(scale))
             w0, c0 = time.perf_counter(), time.process_time()
             result = self.ex.run(parameters=overrides, stop=stop)
@@ -403,7 +538,7 @@ class _Runner:
                     f"variant {self.variant!r}, {joint.name} at {pname!r}: the injection "
                     f"drives a torque to {peak:.3g}, at its limit {limit:g} ({joint.limit}): "
                     f"expected an amplitude that never saturates")
-            responses.append(two_signal_response(u[measured, ji], slave.injected[measured],
+            responses.append(two_signal_response(u[measured, ji], slave.injected[measured, 0],
                                                  signal))
         full = responses[0]
         half = responses[1] if len(responses) > 1 else np.full_like(full, np.nan)

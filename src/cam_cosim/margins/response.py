@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Multisine", "design_multisine", "two_signal_response", "Margins",
-           "loop_margins", "sensitivity_peak", "linearity_deviation"]
+__all__ = ["Multisine", "design_multisine", "interleaved_multisines",
+           "two_signal_response", "Margins", "loop_margins", "sensitivity_peak",
+           "linearity_deviation"]
 
 
 @dataclass(frozen=True)
@@ -129,11 +130,54 @@ def design_multisine(f_min_hz: float, f_max_hz: float, points: int, step: float,
     harmonics = np.array(harmonics)
     if harmonics[-1] >= n // 2:
         raise ValueError(f"{points} tones from {f_min_hz:g} Hz do not fit below Nyquist")
-    i = np.arange(1, points + 1)
-    phases = -math.pi * i * (i - 1) / points   # Schroeder: a low crest factor
+    phases = _schroeder(points)
     raw = _unit_sum(harmonics, phases, n)
     return Multisine(harmonics, phases, float(step), n, float(peak),
                      float(peak) / float(np.max(np.abs(raw))), raw)
+
+
+def _schroeder(count: int) -> np.ndarray:
+    i = np.arange(1, count + 1)
+    return -math.pi * i * (i - 1) / count   # Schroeder: a low crest factor
+
+
+def interleaved_multisines(f_min_hz: float, f_max_hz: float, points: int, parts: int,
+                           step: float, peak: float) -> list[Multisine]:
+    """``parts`` multisines of one period that share no tone, ``points`` tones each.
+
+    The tones of :func:`design_multisine` with ``parts * points`` tones, dealt out in
+    turn (the first, the ``parts + 1``-th, ... to the first signal): each signal covers
+    the whole band, and injected together into a linear system each one's tones carry
+    only its own response, so one run measures ``parts`` loops at once. Each has its own
+    Schroeder phases and its own ``peak``.
+
+    Parameters
+    ----------
+    f_min_hz, f_max_hz, step, peak : float
+        As for :func:`design_multisine`.
+    points : int
+        Tones per signal, >= 2.
+    parts : int
+        Signals, >= 1 (1: :func:`design_multisine`'s own tones and phases).
+
+    Returns
+    -------
+    list of Multisine
+    """
+    if parts < 1:
+        raise ValueError(f"need at least 1 signal, got {parts}")
+    whole = design_multisine(f_min_hz, f_max_hz, points * parts, step, peak)
+    if parts == 1:
+        return [whole]
+    out = []
+    n = whole.period_steps
+    for i in range(parts):
+        harmonics = whole.harmonics[i::parts]
+        phases = _schroeder(len(harmonics))
+        raw = _unit_sum(harmonics, phases, n)
+        out.append(Multisine(harmonics, phases, whole.step, n, float(peak),
+                             float(peak) / float(np.max(np.abs(raw))), raw))
+    return out
 
 
 def two_signal_response(u: np.ndarray, d: np.ndarray, signal: Multisine) -> np.ndarray:
@@ -254,10 +298,15 @@ def loop_margins(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
                    float(delay_hz), peak, peak_hz)
 
 
-def _interpolated_stability(frd) -> tuple[np.ndarray, np.ndarray]:
+def _interpolated_stability(frd, screen: float | None = None
+                            ) -> tuple[np.ndarray, np.ndarray]:
     """``(|1 + L|, w)`` at each local minimum of ``|1 + L|`` on python-control's
     interpolation of ``frd``: the stability-margin part of :func:`control.stability_margins`
-    for frequency-response data, call for call (``returnall``'s ``SM`` and ``wstab``)."""
+    for frequency-response data, call for call (``returnall``'s ``SM`` and ``wstab``).
+
+    With ``screen``, only the local minima whose value at the points is within ``screen``
+    times the points' least are searched between the points (the others cannot hold the
+    peak unless the interpolation dips by that factor between two points)."""
     # python-control and scipy.optimize, imported here: heavy, and only margins need them
     import control
     import scipy as sp
@@ -268,14 +317,19 @@ def _interpolated_stability(frd) -> tuple[np.ndarray, np.ndarray]:
         return np.abs(frd(1j * w) + 1.)
 
     omega = frd.omega
-    widx, = np.where(np.diff(np.sign(np.diff(_dstab(omega)))) > 0)
+    on_grid = _dstab(omega)
+    widx, = np.where(np.diff(np.sign(np.diff(on_grid))) > 0)
+    if screen is not None and widx.size:
+        near = on_grid[widx + 1] <= screen * float(np.min(on_grid))
+        widx = widx[near]
     wstab = np.array([sp.optimize.minimize_scalar(
         _dstab, bracket=(omega[i], omega[i + 1])).x for i in widx])
     wstab = wstab[(wstab >= omega[0]) * (wstab <= omega[-1])]
     return np.abs(frd(1j * wstab) + 1.), wstab
 
 
-def sensitivity_peak(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
+def sensitivity_peak(frequencies_hz: np.ndarray, loop: np.ndarray,
+                     screen: float | None = None) -> Margins:
     """Only the sensitivity peak of :func:`loop_margins`, the same number at about half
     the cost (the crossovers are not searched): a :class:`Margins` whose other fields are
     NaN. What the tuning's margin condition needs.
@@ -283,14 +337,17 @@ def sensitivity_peak(frequencies_hz: np.ndarray, loop: np.ndarray) -> Margins:
     The interpolated minima of ``|1 + L|`` are found as :func:`control.stability_margins`
     finds them (:func:`_interpolated_stability` repeats its steps on the same
     :func:`control.frd` data), so ``ms`` and ``ms_hz`` equal :func:`loop_margins`'s bit
-    for bit (``tests/margins/test_response.py``).
+    for bit (``tests/margins/test_response.py``). With ``screen`` (> 1) only the minima
+    within ``screen`` times the least ``|1 + L|`` of the points are searched: the same
+    peak unless the interpolation dips by that factor between two points, at a fraction
+    of the cost on a loop with many ripples.
     """
     # python-control, imported here: it takes seconds to import and only margins need it
     import control
 
     omega = 2.0 * math.pi * np.asarray(frequencies_hz, float)
     loop = np.asarray(loop, complex)
-    sm, wms = _interpolated_stability(control.frd(loop, omega))
+    sm, wms = _interpolated_stability(control.frd(loop, omega), screen)
     peak, peak_hz = _peak(frequencies_hz, loop, sm, wms)
     nan = math.nan
     return Margins(nan, nan, nan, nan, nan, nan, peak, peak_hz)

@@ -502,9 +502,10 @@ _MARGINS = _t(
     Key("frequencies", "integer `>= 40`", "`200`",
         "tones on a log grid from `f_min` to `f_max` (harmonics of `f_min`: at the low end "
         "every harmonic)", "an integer >= 40"),
-    Key("transient_periods", "integer `>= 1`", "`1`",
-        "periods run before the measurement, for the loop to reach its periodic steady state",
-        "an integer >= 1"),
+    Key("transient_periods", "number `>= 0.1`", "`1`",
+        "periods of the injection run before the measurement, for the loop to reach its "
+        "periodic steady state (a fraction: part of a period)",
+        "a number of periods >= 0.1"),
     Key("periods", "integer `>= 1`", "`1`", "periods measured (their spectra averaged)",
         "an integer >= 1"),
     Key("variants", "array of variant names", "all", "the `[compare]` variants measured",

@@ -400,7 +400,16 @@ def margins_table(p: Problems, doc: dict, names: set[str], variant_names: Iterab
         p.add("margins.f_max", f"expected {_MARGINS_KEYS['f_max']}, got "
                                f"{spec.get('f_max', 250.0)!r} against f_min "
                                f"{spec.get('f_min', 0.5)!r}")
-    for name, least in (("frequencies", 40), ("transient_periods", 1), ("periods", 1)):
+    transient = number_of(p, tbl, "transient_periods", "margins",
+                          _MARGINS_KEYS["transient_periods"])
+    if transient is not None:
+        if transient < 0.1:
+            p.add("margins.transient_periods",
+                  f"expected {_MARGINS_KEYS['transient_periods']}, got {transient!r}")
+        else:
+            spec["transient_periods"] = (int(transient) if float(transient).is_integer()
+                                         else float(transient))
+    for name, least in (("frequencies", 40), ("periods", 1)):
         v = integer_of(p, tbl, name, "margins", _MARGINS_KEYS[name], least)
         if v is not None:
             spec[name] = v

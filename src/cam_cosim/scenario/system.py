@@ -436,7 +436,7 @@ class MarginsSpec:
     f_min: float = 0.5
     f_max: float = 250.0
     frequencies: int = 60
-    transient_periods: int = 1
+    transient_periods: float = 1
     periods: int = 1
     variants: tuple[str, ...] = ()
 

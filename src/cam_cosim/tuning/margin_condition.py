@@ -1,23 +1,31 @@
 """A margin condition for tuning: the candidate's loops measured, a penalty beyond ``Ms``.
 
-A candidate's gains are set in the runs of :func:`cam_cosim.margins.measure.measure_variant`
-at every ``[margins]`` operating point; its worst sensitivity peak over the joints and
-points, ``Ms``, is scored against ``ms_max``:
+A candidate's gains are set in the runs of
+:meth:`cam_cosim.margins.measure.LoopMeter.peaks_together` at every ``[margins]`` operating
+point (all joints injected at once, each on its own tones); its worst sensitivity peak
+over the joints and points, ``Ms``, is scored against ``ms_max``:
 
     penalty = weight * max(0, Ms - ms_max)            (a soft constraint, weight > 0)
 
-``weight = inf`` makes it a hard constraint: a candidate above ``ms_max`` gets the tuning's
-``penalty`` value. A candidate whose loops cannot be measured (a point not reached, an
-injection that saturates, a failed run) gets the penalty too. The penalty is >= 0, so added
-to a candidate's objective after its conditions it keeps their early stopping exact (a
-candidate stopped at its cutoff is not measured at all).
+``weight = inf`` makes it a hard constraint: a candidate above ``ms_max`` is scored
 
-What it costs: each joint and point one run of ``settle + (transient_periods + periods) /
-f_min`` seconds (no linearity check). On native FMUs the runs go on the compiled stepping
-lane, the injection included (:mod:`cam_cosim.engine.lane`); the FMUs are instantiated once
-per worker process (:class:`~cam_cosim.margins.measure.LoopMeter`) and reset between
-candidates. ``benchmarks/bench_margins.py`` measures the cost against the conditions'
-(docs/performance.md, "The margin condition of a tuning").
+    penalty * (INFEASIBLE + (1 - INFEASIBLE) * x / (1 + x)),   x = Ms - ms_max,
+
+in ``[INFEASIBLE * penalty, penalty)``: after every candidate that meets the constraint,
+before every one that failed, and graded, so that a swarm that has found no feasible
+candidate yet still moves towards one (a flat penalty leaves it nothing to follow). A
+candidate whose loops cannot be measured (a point not reached, an injection that
+saturates at every amplitude tried, a loop gain still >= 1 at ``f_max``, a failed run)
+gets the penalty. The penalty is >= 0, so added to a candidate's objective after its
+conditions it keeps their early stopping exact (a candidate stopped at its cutoff is not
+measured at all).
+
+What it costs: one run a point, of ``settle + (transient_periods + periods) / f_min``
+seconds (no linearity check), and the sensitivity peaks. On native FMUs the runs go on the
+compiled stepping lane, the injection included (:mod:`cam_cosim.engine.lane`); the FMUs are
+instantiated once per worker process (:class:`~cam_cosim.margins.measure.LoopMeter`) and
+reset between candidates. ``benchmarks/bench_margins.py`` measures the cost against the
+conditions' (docs/performance.md, "The margin condition of a tuning").
 
 It is applied from the scenario by ``[tune] ms_max`` (and ``margin_weight``, else a hard
 constraint): :func:`margin_condition_of`.
@@ -33,12 +41,31 @@ from ..margins.measure import LoopMeter, check_margins_spec
 from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import MarginsSpec
 
-__all__ = ["margin_penalty", "MarginCondition", "margin_condition_of"]
+__all__ = ["margin_penalty", "MarginCondition", "margin_condition_of", "INFEASIBLE",
+           "usable_below"]
+
+#: A hard constraint scores a measured candidate above ``ms_max`` from this fraction of
+#: the penalty up (module docstring).
+INFEASIBLE = 0.5
+
+
+def usable_below(spec) -> float:
+    """The value below which a tuning's best candidate is a usable result: the penalty,
+    or under a hard margin constraint (``[tune] ms_max`` without ``margin_weight``) the
+    least value of a candidate that violates it.
+
+    Parameters
+    ----------
+    spec : TuneSpec
+    """
+    hard = spec.ms_max is not None and spec.margin_weight is None
+    return spec.penalty * INFEASIBLE if hard else spec.penalty
 
 
 def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float) -> float:
     """``weight * max(0, ms - ms_max)``, at most ``penalty``; ``penalty`` for a non-finite
-    ``ms`` (not measured) and, with ``weight = inf``, for any ``ms > ms_max``.
+    ``ms`` (not measured); with ``weight = inf`` (a hard constraint), for ``ms > ms_max``,
+    ``penalty * (INFEASIBLE + (1 - INFEASIBLE) * x / (1 + x))`` with ``x = ms - ms_max``.
 
     Parameters
     ----------
@@ -56,7 +83,9 @@ def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float) -> f
     excess = ms - ms_max
     if excess <= 0.0:
         return 0.0
-    return penalty if math.isinf(weight) else min(penalty, weight * excess)
+    if math.isinf(weight):
+        return penalty * (INFEASIBLE + (1.0 - INFEASIBLE) * excess / (1.0 + excess))
+    return min(penalty, weight * excess)
 
 
 class MarginCondition:
@@ -70,13 +99,11 @@ class MarginCondition:
     ms_max, weight : float
         As for :func:`margin_penalty`.
     make_slave : callable, optional
-        Passed to :func:`~cam_cosim.margins.measure.measure_variant` (test slaves).
-    linearity : bool
-        Also measure at half the amplitude (twice the cost; the tuning does not use it).
+        Passed to :class:`~cam_cosim.margins.measure.LoopMeter` (test slaves).
     """
 
     def __init__(self, resolved: ResolvedSystem, spec: MarginsSpec, ms_max: float = 2.0,
-                 weight: float = math.inf, make_slave=None, linearity: bool = False):
+                 weight: float = math.inf, make_slave=None):
         if not ms_max > 1.0:
             raise ValueError(f"ms_max must be > 1, got {ms_max!r}")
         if not weight > 0.0:
@@ -84,7 +111,6 @@ class MarginCondition:
         self.resolved, self.spec = resolved, spec
         self.ms_max, self.weight = float(ms_max), float(weight)
         self.make_slave = make_slave
-        self.linearity = bool(linearity)
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k != "_meter"}
@@ -101,22 +127,39 @@ class MarginCondition:
             meter = self._meter = LoopMeter(self.resolved, self.spec, self.make_slave)
         return meter
 
-    def worst_ms(self, parameters: Mapping[str, object]) -> tuple[float, str]:
+    def worst_ms(self, parameters: Mapping[str, object],
+                 separately: bool = False) -> tuple[float, str]:
         """The candidate's worst ``Ms`` over the joints and points (inf when a loop cannot
-        be measured), and where it is (or why not)."""
+        be measured), and where it is (or why not).
+
+        As the tuning measures it (:meth:`LoopMeter.peaks_together`), or with
+        ``separately`` as ``cam-cosim margins`` does (one joint at a time, on every tone;
+        :meth:`LoopMeter.measure`, no linearity check): what a tuning reports of its best
+        candidates."""
         try:
-            measured, problems = self._get_meter().measure(parameters=parameters,
-                                                           linearity=self.linearity,
-                                                           ms_only=True)
+            meter = self._get_meter()
+            if separately:
+                measured, problems = meter.measure(parameters=parameters, linearity=False,
+                                                   ms_only=True)
+                readings = {j: {p: (m.margins.ms, 0.0) for p, m in pts.items()}
+                            for j, pts in measured.items()}
+            else:
+                measured, problems = meter.peaks_together(parameters)
+                readings = {j: {p: (r.ms, r.loop_at_f_max) for p, r in pts.items()}
+                            for j, pts in measured.items()}
         except CamCosimError as exc:
             return math.inf, f"not measured: {exc}"
         if problems:
             return math.inf, f"not measured: {problems[0].message}"
         worst, where = -math.inf, ""
-        for joint, points in measured.items():
-            for point, m in points.items():
-                if m.margins.ms > worst:
-                    worst, where = m.margins.ms, f"{joint} at {point}"
+        for joint, points in readings.items():
+            for point, (ms, top) in points.items():
+                if top >= 1.0:
+                    return math.inf, (f"not measured: {joint} at {point}: the loop gain is "
+                                      f"{top:.3g} at f_max {self.spec.f_max:g} Hz, its "
+                                      f"crossover above the measured band")
+                if ms > worst:
+                    worst, where = ms, f"{joint} at {point}"
         return worst, where
 
     def close(self) -> None:
@@ -125,11 +168,15 @@ class MarginCondition:
         if meter is not None:
             meter.close()
 
-    def penalty(self, parameters: Mapping[str, object], penalty: float) -> tuple[float, str]:
-        """``(margin_penalty(...), status)`` of a candidate."""
+    def penalty(self, parameters: Mapping[str, object], penalty: float
+                ) -> tuple[float, str, bool]:
+        """``(margin_penalty(...), status, met)`` of a candidate: ``met`` is False where it
+        is not measured, and under a hard constraint where its ``Ms`` is above
+        ``ms_max``."""
         ms, where = self.worst_ms(parameters)
         value = margin_penalty(ms, self.ms_max, self.weight, penalty)
-        return value, (f"Ms {ms:.3g} ({where})" if math.isfinite(ms) else where)
+        met = math.isfinite(ms) and (ms <= self.ms_max or not math.isinf(self.weight))
+        return value, (f"Ms {ms:.3g} ({where})" if math.isfinite(ms) else where), met
 
 
 def margin_condition_of(resolved: ResolvedSystem, spec) -> MarginCondition | None:

@@ -458,11 +458,10 @@ class TuningObjective:
         if self.margin is None or ev.status != STATUS_OK:
             return ev
         start = time.perf_counter()
-        extra, said = self.margin.penalty(tuned, self.spec.penalty)
+        extra, said, met = self.margin.penalty(tuned, self.spec.penalty)
         wall = ev.wall_time + time.perf_counter() - start
         return Evaluation(min(ev.value + extra, self.spec.penalty),
-                          STATUS_OK if extra < self.spec.penalty else f"margin: {said}",
-                          wall, ev.simulated)
+                          STATUS_OK if met else f"margin: {said}", wall, ev.simulated)
 
     def _conditions(self, tuned: dict, cutoff: float) -> Evaluation:
         """The candidate on its conditions (see :meth:`evaluate`)."""

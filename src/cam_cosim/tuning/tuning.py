@@ -60,7 +60,7 @@ from .objective import Condition, Evaluation, TuningObjective
 from .optimize import OptimizerError, minimize, normal_cloud
 from .statistics import compare_runs
 from .sweeps import sweep_points
-from .margin_condition import margin_condition_of
+from .margin_condition import margin_condition_of, usable_below
 from .tuning_store import (EvaluationLog, SETTINGS_FILE, check_resume_settings,
                            check_tuning_folder, claim_out_dir, fingerprint, read_settings,
                            write_settings)
@@ -312,7 +312,7 @@ def _best_margins(margin, report: TuneReport) -> dict[str, tuple[float, str]]:
     try:
         for alg in report.runs:
             values = dict(zip(report.spec.names, report.best(alg).x))
-            out[alg] = margin.worst_ms(values)
+            out[alg] = margin.worst_ms(values, separately=True)
     finally:
         margin.close()
     return out
@@ -581,7 +581,7 @@ def _write_outputs(report: TuneReport, resolved: ResolvedSystem, echo,
                    for k in ("n_evaluations", "n_penalised", "n_stopped")]
         lines.append(f"| {alg} | {best.fun:.6g} | {np.median(funs):.6g} | {funs.max():.6g} | "
                      + " | ".join(per_run) + f" | {fraction:.3f} |")
-        if not best.fun < spec.penalty:
+        if not best.fun < usable_below(spec):
             warnings.append(f"**Warning:** every {alg} candidate was penalised; "
                             f"tuned_{alg}.toml holds no usable result (see evaluations.csv).")
         tuned_instances = {n.split(".", 1)[0] for n in spec.names}
