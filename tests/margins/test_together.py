@@ -97,11 +97,11 @@ def test_the_lane_injects_both_joints_as_the_python_loop_does(session_cache, mon
     used = lane_spy(monkeypatch)
     with LoopMeter(resolved, spec) as meter:
         slave = meter._holder["plant"]
-        fast, _ = meter.peaks_together()
+        fast = meter.peaks_together()
         kept_fast, injected_fast = slave.kept.copy(), slave.injected.copy()
         assert used and all(used), "the lane was not used for the injected run"
         monkeypatch.setattr(algorithm.JacobiAlgorithm, "use_lane", False)
-        slow, _ = meter.peaks_together()
+        slow = meter.peaks_together()
         np.testing.assert_array_equal(kept_fast, slave.kept)
         np.testing.assert_array_equal(injected_fast, slave.injected)
     assert injected_fast.shape[1] == 2 and np.all(np.ptp(injected_fast, axis=0) > 0)

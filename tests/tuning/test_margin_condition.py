@@ -5,8 +5,8 @@ import math
 import pytest
 
 from cam_cosim.scenario.system import MarginJoint, MarginsSpec, TuneSpec
-from cam_cosim.tuning.margin_condition import (INFEASIBLE, MarginCondition, margin_penalty,
-                                               usable_below)
+from cam_cosim.tuning.margin_condition import (INFEASIBLE, UNMEASURED, MarginCondition,
+                                               margin_penalty, usable_below)
 from cam_cosim.tuning.objective import STATUS_OK, Evaluation, TuningObjective
 from margins_kit import pd_loop_system
 
@@ -16,7 +16,6 @@ def test_the_penalty_is_zero_below_the_limit_linear_above_and_capped():
     assert margin_penalty(2.5, 2.0, 5.0, 1e6) == pytest.approx(2.5)
     assert margin_penalty(1e9, 2.0, 5.0, 1e6) == 1e6
     assert margin_penalty(math.inf, 2.0, 5.0, 1e6) == 1e6       # not measured
-    assert margin_penalty(math.inf, 2.0, math.inf, 1e6) == 1e6
 
 
 def test_a_hard_constraint_grades_a_violation_between_the_feasible_and_the_failed():
@@ -28,6 +27,13 @@ def test_a_hard_constraint_grades_a_violation_between_the_feasible_and_the_faile
     values = [margin_penalty(ms, 2.0, math.inf, 1e6) for ms in (2.001, 2.5, 4.0, 40.0, 1e12)]
     assert values[0] > INFEASIBLE * 1e6
     assert values[0] == pytest.approx(INFEASIBLE * 1e6, rel=1e-3)
+    assert values[-1] < UNMEASURED * 1e6
+    # a loop that cannot be measured (unstable at the point, say): after every measured
+    # one, graded by its conditions' objective, before the penalty of a failure
+    unmeasured = [margin_penalty(math.inf, 2.0, math.inf, 1e6, j) for j in (0.0, 1.0, 9.0)]
+    assert margin_penalty(math.inf, 2.0, math.inf, 1e6) == 1e6     # unknown: the penalty
+    assert unmeasured[0] == UNMEASURED * 1e6
+    values += unmeasured[1:]
     assert all(a < b for a, b in zip(values, values[1:]))
     assert values[-1] < 1e6
     # the hard constraint's usable results are below its least violation
@@ -53,7 +59,7 @@ class _Margin:
     def __init__(self, value, met=True):
         self.value, self.met, self.calls = value, met, 0
 
-    def penalty(self, parameters, penalty):
+    def penalty(self, parameters, penalty, objective=math.inf):
         self.calls += 1
         return self.value, "Ms 3 (joint1 at hold0)", self.met
 
@@ -93,4 +99,7 @@ def test_the_condition_measures_the_candidate_gains():
                            f_min=1.0, f_max=100.0, frequencies=40)
     far = MarginCondition(resolved, spec_far, make_slave=make)
     assert far.worst_ms({"plant.q0": 1.0})[0] == math.inf
-    assert far.penalty({"plant.q0": 1.0}, 1e6)[:3:2] == (1e6, False)
+    # a hard constraint (the default) ranks it by its conditions' objective
+    value, said, met = far.penalty({"plant.q0": 1.0}, 1e6, 3.0)
+    assert value == 1e6 * (UNMEASURED + (1 - UNMEASURED) * 0.75)
+    assert not met and "does not reach" in said

@@ -103,7 +103,7 @@ def test_the_objective_adds_the_measured_penalty_exactly(tmp_path, fmu_cache, ex
             got = with_margin.evaluate(x)
             ms, _ = margin.worst_ms(dict(zip(spec.names, x)))
             assert base.status == STATUS_OK
-            extra_value = margin_penalty(ms, 2.0, weight, spec.penalty)
+            extra_value = margin_penalty(ms, 2.0, weight, spec.penalty, base.value)
             assert got.value == min(base.value + extra_value, spec.penalty)
             assert (got.status == STATUS_OK) == (math.isfinite(ms) and (
                 ms <= 2.0 or not math.isinf(weight)))

@@ -376,8 +376,8 @@ class LoopMeter:
         readings : dict
             ``{joint name: {point name: PeakReading}}``.
         problems : list of Problem
-            Points not reached, injections that saturate at every amplitude (such a point's
-            readings are left out).
+            Points not reached, injections that saturate at every amplitude tried (an
+            unstable loop at the point; such a point's readings are left out).
         """
         spec, h = self.spec, self.h
         slave = self._holder["plant"]
@@ -433,11 +433,15 @@ class LoopMeter:
                     break
                 if attempt == len(TOGETHER_SCALES) - 1:
                     j = spec.joints[hit[0]]
+                    # how soon the torque reaches its limit: an unstable loop, how unstable
+                    at = min(int(np.argmax(np.abs(u[begin:, ji]) >= LIMIT_FRACTION
+                                           * limits[ji])) for ji in hit)
                     problems.append(Problem(
                         "", "margins.amplitude",
                         f"{j.name} at {pname!r}: the injection drives the torque to "
                         f"{peaks[hit[0]]:.3g}, at its limit {limits[hit[0]]:g} ({j.limit}), "
-                        f"even at {scale:g} of the amplitude"))
+                        f"{at * h:.3g} s after it starts, even at {scale:g} of the "
+                        f"amplitude"))
         return out, problems
 
     def close(self) -> None:

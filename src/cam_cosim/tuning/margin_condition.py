@@ -7,16 +7,24 @@ over the joints and points, ``Ms``, is scored against ``ms_max``:
 
     penalty = weight * max(0, Ms - ms_max)            (a soft constraint, weight > 0)
 
-``weight = inf`` makes it a hard constraint: a candidate above ``ms_max`` is scored
+``weight = inf`` makes it a hard constraint, graded, so that a swarm that has found no
+feasible candidate yet still moves towards one (a flat penalty leaves it nothing to
+follow). A candidate above ``ms_max`` is scored
 
-    penalty * (INFEASIBLE + (1 - INFEASIBLE) * x / (1 + x)),   x = Ms - ms_max,
+    penalty * (INFEASIBLE + (UNMEASURED - INFEASIBLE) * x / (1 + x)),   x = Ms - ms_max,
 
-in ``[INFEASIBLE * penalty, penalty)``: after every candidate that meets the constraint,
-before every one that failed, and graded, so that a swarm that has found no feasible
-candidate yet still moves towards one (a flat penalty leaves it nothing to follow). A
-candidate whose loops cannot be measured (a point not reached, an injection that
-saturates at every amplitude tried, a loop gain still >= 1 at ``f_max``, a failed run)
-gets the penalty. The penalty is >= 0, so added to a candidate's objective after its
+in ``[INFEASIBLE, UNMEASURED) * penalty``, after every candidate that meets the constraint;
+one whose loops cannot be measured (a point not reached; an injection that drives the
+torque to its limit at every amplitude tried: an unstable loop at the point, often one
+that chatters at the limit; a loop gain still >= 1 at ``f_max``) is scored
+
+    penalty * (UNMEASURED + (1 - UNMEASURED) * J / (1 + J)),   J its conditions' objective,
+
+in ``[UNMEASURED, 1) * penalty``, before every candidate that failed its conditions (the
+penalty). (Its objective is what tells such candidates apart: under the shipped
+objective, whose time-at-limit term grows with the chatter. How long the torque takes to
+reach its limit does not: on PID's random candidates it is about 1 ms for every one.) In a
+soft constraint a candidate that cannot be measured gets the penalty. The penalty is >= 0, so added to a candidate's objective after its
 conditions it keeps their early stopping exact (a candidate stopped at its cutoff is not
 measured at all).
 
@@ -42,11 +50,13 @@ from ..scenario.resolve import ResolvedSystem
 from ..scenario.system import MarginsSpec
 
 __all__ = ["margin_penalty", "MarginCondition", "margin_condition_of", "INFEASIBLE",
-           "usable_below"]
+           "UNMEASURED", "usable_below"]
 
 #: A hard constraint scores a measured candidate above ``ms_max`` from this fraction of
-#: the penalty up (module docstring).
+#: the penalty up (module docstring) ...
 INFEASIBLE = 0.5
+#: ... and one it cannot measure from this fraction up.
+UNMEASURED = 0.75
 
 
 def usable_below(spec) -> float:
@@ -62,10 +72,13 @@ def usable_below(spec) -> float:
     return spec.penalty * INFEASIBLE if hard else spec.penalty
 
 
-def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float) -> float:
+def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float,
+                   objective: float = math.inf) -> float:
     """``weight * max(0, ms - ms_max)``, at most ``penalty``; ``penalty`` for a non-finite
-    ``ms`` (not measured); with ``weight = inf`` (a hard constraint), for ``ms > ms_max``,
-    ``penalty * (INFEASIBLE + (1 - INFEASIBLE) * x / (1 + x))`` with ``x = ms - ms_max``.
+    ``ms`` (not measured). With ``weight = inf`` (a hard constraint), graded as the module
+    docstring says: ``penalty * (INFEASIBLE + (UNMEASURED - INFEASIBLE) * x / (1 + x))``
+    with ``x = ms - ms_max`` above ``ms_max``, ``penalty * (UNMEASURED + (1 - UNMEASURED)
+    * J / (1 + J))`` with ``J = objective`` where ``ms`` is not finite.
 
     Parameters
     ----------
@@ -77,14 +90,21 @@ def margin_penalty(ms: float, ms_max: float, weight: float, penalty: float) -> f
         Objective units per unit of ``Ms`` above ``ms_max``, > 0 (``inf``: a constraint).
     penalty : float
         The tuning's penalty value (``[tune] penalty``).
+    objective : float
+        The candidate's objective on its conditions (>= 0; inf: unknown).
     """
+    hard = math.isinf(weight)
     if not math.isfinite(ms):
-        return penalty
+        if not hard:
+            return penalty
+        j = max(0.0, float(objective)) if math.isfinite(objective) else math.inf
+        grade = 1.0 if math.isinf(j) else j / (1.0 + j)
+        return penalty * (UNMEASURED + (1.0 - UNMEASURED) * grade)
     excess = ms - ms_max
     if excess <= 0.0:
         return 0.0
-    if math.isinf(weight):
-        return penalty * (INFEASIBLE + (1.0 - INFEASIBLE) * excess / (1.0 + excess))
+    if hard:
+        return penalty * (INFEASIBLE + (UNMEASURED - INFEASIBLE) * excess / (1.0 + excess))
     return min(penalty, weight * excess)
 
 
@@ -168,13 +188,13 @@ class MarginCondition:
         if meter is not None:
             meter.close()
 
-    def penalty(self, parameters: Mapping[str, object], penalty: float
-                ) -> tuple[float, str, bool]:
-        """``(margin_penalty(...), status, met)`` of a candidate: ``met`` is False where it
-        is not measured, and under a hard constraint where its ``Ms`` is above
-        ``ms_max``."""
+    def penalty(self, parameters: Mapping[str, object], penalty: float,
+                objective: float = math.inf) -> tuple[float, str, bool]:
+        """``(margin_penalty(...), status, met)`` of a candidate whose conditions gave
+        ``objective``: ``met`` is False where it is not measured, and under a hard
+        constraint where its ``Ms`` is above ``ms_max``."""
         ms, where = self.worst_ms(parameters)
-        value = margin_penalty(ms, self.ms_max, self.weight, penalty)
+        value = margin_penalty(ms, self.ms_max, self.weight, penalty, objective)
         met = math.isfinite(ms) and (ms <= self.ms_max or not math.isinf(self.weight))
         return value, (f"Ms {ms:.3g} ({where})" if math.isfinite(ms) else where), met
 

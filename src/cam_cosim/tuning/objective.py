@@ -458,7 +458,7 @@ class TuningObjective:
         if self.margin is None or ev.status != STATUS_OK:
             return ev
         start = time.perf_counter()
-        extra, said, met = self.margin.penalty(tuned, self.spec.penalty)
+        extra, said, met = self.margin.penalty(tuned, self.spec.penalty, ev.value)
         wall = ev.wall_time + time.perf_counter() - start
         return Evaluation(min(ev.value + extra, self.spec.penalty),
                           STATUS_OK if met else f"margin: {said}", wall, ev.simulated)
