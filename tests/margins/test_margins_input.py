@@ -45,6 +45,21 @@ def test_bad_keys_are_all_reported(tmp_path):
     assert {"margins.frequencies", "margins.amplitude", "margins.joints[0].sign"} <= keys
 
 
+@pytest.mark.parametrize("value, accepted", [("0.5", 0.5), ("2", 2), ("0.05", None),
+                                             ('"1"', None)])
+def test_the_transient_is_a_number_of_periods_down_to_a_tenth(tmp_path, value, accepted):
+    path = _copy(tmp_path, lambda t: t.replace("frequencies = 200",
+                                               f"frequencies = 200\ntransient_periods = {value}"))
+    parsed = parse_scenario(path)
+    keys = {p.key for p in parsed.problems}
+    if accepted is None:
+        assert keys == {"margins.transient_periods"}, parsed.problems
+        assert "a number of periods >= 0.1" in parsed.problems[0].message
+    else:
+        assert not parsed.problems
+        assert parsed.system.margins.transient_periods == accepted
+
+
 def _refused(tmp_path, capsys, path, command="margins", *extra) -> str:
     """Run the command on ``path``: exit 2, nothing written; its error output."""
     out = tmp_path / "out"
