@@ -272,6 +272,15 @@ def transient_steps(spec: MarginsSpec, period_steps: int) -> int:
     return int(round(spec.transient_periods * period_steps))
 
 
+def _run_point(execution: Execution, overrides: Mapping[str, object], stop: float,
+               pname: str) -> None:
+    """One injected run of a point; a run that stops early raises its error."""
+    result = execution.run(parameters=overrides, stop=stop)
+    if not result.complete:
+        raise result.error if result.error is not None else SimulationError(
+            f"the run of point {pname!r} stopped early")
+
+
 def _limit_value(resolved: ResolvedSystem, name: str, overrides: Mapping[str, object]):
     if name in overrides:
         return float(overrides[name])
@@ -409,10 +418,7 @@ class LoopMeter:
             for attempt, scale in enumerate(TOGETHER_SCALES):
                 slave.configure(vrs, begin, signs, n_plant, period,
                                 np.column_stack([s.period_signal(scale) for s in signals]))
-                result = self.execution.run(parameters=overrides, stop=stop)
-                if not result.complete:
-                    raise result.error if result.error is not None else SimulationError(
-                        f"the run of point {pname!r} stopped early")
+                _run_point(self.execution, overrides, stop, pname)
                 u = slave.kept
                 if attempt == 0:
                     problem = runner._unreached(u, begin, pname, settle)
@@ -522,14 +528,11 @@ class _Runner:
             slave.configure((inj_vr,), begin, (joint.sign,), n_plant, signal.period_steps,
                             signal.period_signal(scale))
             w0, c0 = time.perf_counter(), time.process_time()
-            result = self.ex.run(parameters=overrides, stop=stop)
+            _run_point(self.ex, overrides, stop, pname)
             wall += time.perf_counter() - w0
             cpu += time.process_time() - c0
             if self.tick is not None:
                 self.tick(f"{self.variant} {joint.name} {pname}")
-            if not result.complete:
-                raise result.error if result.error is not None else SimulationError(
-                    f"the run of point {pname!r} stopped early")
             u = slave.kept
             if scale == 1.0:
                 problem = self._unreached(u, begin, pname, settle)
