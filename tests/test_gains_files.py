@@ -63,6 +63,12 @@ def _uses():
     return out
 
 
+def _tuning_scenario(prov: dict) -> Path | None:
+    """The shipped scenario a provenance names (its file, anywhere under scenarios/)."""
+    found = sorted(SCENARIOS.rglob(f"{prov['scenario']}.toml"))
+    return found[0] if len(found) == 1 else None
+
+
 @pytest.mark.parametrize("path", GAINS, ids=[str(p.relative_to(SCENARIOS)) for p in GAINS])
 def test_every_gains_file_says_what_made_it(path):
     prov = _provenance(path)
@@ -74,8 +80,8 @@ def test_every_gains_file_says_what_made_it(path):
         return
     assert TUNED_KEYS <= set(prov), sorted(TUNED_KEYS - set(prov))
     # the scenario that tuned it is shipped, tunes exactly these values at this step
-    source = SCENARIOS / f"{prov['scenario']}.toml"
-    assert source.is_file(), f"{path}: tuned by {prov['scenario']}, which is not shipped"
+    source = _tuning_scenario(prov)
+    assert source is not None, f"{path}: tuned by {prov['scenario']}, which is not shipped"
     system = read_scenario(source)   # as the parser reads it: what it extends merged in
     tuned = list(system.tune.names)
     values = tomllib.loads(path.read_text())
@@ -145,7 +151,7 @@ def test_no_tuned_gain_sits_on_a_bound_of_its_search_without_a_reason(path):
     prov = _provenance(path)
     if prov.get("method") != "tuned":
         return
-    tune = read_scenario(SCENARIOS / f"{prov['scenario']}.toml").tune
+    tune = read_scenario(_tuning_scenario(prov)).tune
     values = tomllib.loads(path.read_text())
     on = gains_on_bounds(values, tune.names, tune.bounds)
     assert not on, "\n".join(f"{path.name}: {n} = {v:g} on the bound {b:g} of "

@@ -79,7 +79,13 @@ def _margins(variant: str, gains: dict, tmp: Path) -> dict:
             "phase_margin_deg": least("phase_margin_deg"), "points": len(points)}
 
 
+#: Case A names FNTSMC-LESO's variant after its tuner.
+CASE_A_NAMES = {"fntsmc_leso": "issa"}
+
+
 def _case(case: str, variant: str, gains: dict) -> dict:
+    if case == "case_a":
+        variant = CASE_A_NAMES.get(variant, variant)
     scenario = cam_cosim.load_scenario(SCENARIOS / f"{case}.toml", gains, fmus="native",
                                        variants=[variant])
     out = cam_cosim.run(scenario, variant)
