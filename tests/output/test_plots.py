@@ -293,3 +293,78 @@ def test_a_figure_drawn_on_a_reused_one_has_the_pixels_of_a_new_one():
         shapes_seen += len(reuse) == before   # drawn on a figure drawn before
         assert drawn_again == pixels(render_figure(spec)), spec.title
     assert shapes_seen >= len(specs)
+
+
+def _drawn(fig) -> bytes:
+    """A figure's pixels as matplotlib draws it, whole."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    return bytes(canvas.buffer_rgba())
+
+
+def test_a_legend_drawn_before_is_not_drawn_again_and_the_figure_has_the_same_pixels():
+    """write_figures keeps the pixels of each legend it draws (plots.figure_image): a
+    figure whose legend has the same texts and handles in the same place gets them, and
+    its pixels are those of the figure drawn whole; a legend differing in one handle's
+    width, one label, or over pixels that are not the background is drawn."""
+    from matplotlib.lines import Line2D
+
+    from cam_cosim.output.plots import TraceFigure, figure_image, figure_specs, render_figure
+
+    specs = [s for runs, labels in ((RESULTS, LABELS),
+                                    (_traces(a=(1.0, 0.0), b=(1.2, 0.0)), None),
+                                    (_traces(a=(1.0, 0.0), b=(1.2, 0.0)), {"a": "A"}))
+             for _, s in figure_specs(runs, METRICS, labels) if isinstance(s, TraceFigure)]
+    legends: dict = {}
+    reuse: dict = {}
+    with_legend = 0
+    for spec in specs + specs:   # every legend drawn before, the second time
+        fig = render_figure(spec, reuse)
+        with_legend += bool(fig.legends)
+        assert bytes(figure_image(fig, legends)) == _drawn(render_figure(spec)), spec.title
+    assert 2 <= len(legends) <= with_legend // 2   # kept, and used for the second time
+    # a handle drawn differently: a legend of its own
+    spec = specs[0]
+    fig = render_figure(spec, reuse)
+    fig.axes[0].get_lines()[0].set_linewidth(3.0)
+    from cam_cosim.output.plots import _legend_below
+    fig.legends[0].remove()
+    _legend_below(fig, outside=False).set_bbox_to_anchor(
+        (0.5, 0.06 * fig.dpi / fig.bbox.height), transform=fig.transFigure)
+    n = len(legends)
+    assert bytes(figure_image(fig, legends)) == _drawn(fig)
+    assert len(legends) == n + 1
+    assert isinstance(fig.legends[0].legend_handles[0], Line2D)
+    # something under the legend: the legend is drawn over it, nothing kept
+    fig = render_figure(spec, reuse)
+    box = fig.legends[0].get_window_extent(fig.canvas.get_renderer())
+    fig.text((box.x0 + 2) / fig.bbox.width, (box.y0 + 2) / fig.bbox.height, "under")
+    n = len(legends)
+    assert bytes(figure_image(fig, legends)) == _drawn(fig)
+    assert len(legends) == n
+
+
+def test_the_run_s_figures_are_palette_pngs_that_look_like_the_figure(tmp_path):
+    """A run's PNGs are written in a palette of PNG_COLORS (half the CPU, 40 % of the
+    bytes): every pixel near the figure's own, the lines' antialiased edges moving most."""
+    from PIL import Image
+
+    from cam_cosim.output.plots import (PNG_COLORS, TraceFigure, figure_specs, render_figure,
+                                        write_figures)
+
+    runs = _traces(a=(1.0, 0.3), b=(1.2, 0.0), c=(0.8, 0.0))
+    specs = figure_specs(runs, METRICS)
+    written = write_figures(specs, tmp_path, [])
+    for (name, spec), path in zip(specs, written):
+        assert isinstance(spec, TraceFigure) and path.name == name
+        with Image.open(path) as image:
+            assert image.mode == "P" and len(image.getcolors(PNG_COLORS)) <= PNG_COLORS
+            got = np.asarray(image.convert("RGB"), dtype=int)
+        fig = render_figure(spec)
+        exact = np.frombuffer(_drawn(fig), dtype=np.uint8).reshape(got.shape[0], got.shape[1],
+                                                                    4)[..., :3].astype(int)
+        diff = np.abs(got - exact).max(axis=2)
+        assert diff.mean() < 3.0, name                  # levels of 255
+        assert np.mean(diff > 24) < 1e-3, name          # a few edge pixels at most

@@ -47,6 +47,7 @@ __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "fi
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "PNG_COMPRESS_LEVEL",
+           "PNG_COLORS", "figure_image",
            "OMITTED_FILE"]
 
 #: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
@@ -56,6 +57,11 @@ PNG_DPI = 200
 #: zlib's level for the PNGs: 3 deflates a run's figures in half the CPU of matplotlib's 6
 #: for about 14 % more bytes (1 and 2 take as long, for more bytes; docs/performance.md).
 PNG_COMPRESS_LEVEL = 3
+#: The colours of a run's PNGs (:func:`write_figures`): a palette of 256, written in
+#: half the CPU of RGB at 40 % of its bytes; its pixels within a few levels of RGB's
+#: on average (their antialiased edges move most), the figures alike by eye
+#: (docs/performance.md).
+PNG_COLORS = 256
 
 
 def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
@@ -398,7 +404,7 @@ def _fit(fig, axes, legend, title, ylabel=None) -> None:
     depend on them), the rest as they are.
     """
     # A reused figure keeps its canvas and renderer (and the renderer its text metrics).
-    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas = _canvas(fig)
     renderer = canvas.get_renderer()
     dpi = fig.dpi
     width, height = canvas.get_width_height()   # px
@@ -472,7 +478,8 @@ def _fit(fig, axes, legend, title, ylabel=None) -> None:
 def _shape(spec: TraceFigure) -> tuple:
     """What a figure's axes are made of: figures of one shape can be drawn on one."""
     n = len(spec.panels)
-    return (spec.single, n, spec.height, spec.same_scale and n > 1, bool(spec.ylabel))
+    return (spec.single, n, spec.height, spec.same_scale and n > 1, bool(spec.ylabel),
+            tuple(p.ylabel is None for p in spec.panels))
 
 
 def _blank(fig) -> None:
@@ -519,6 +526,13 @@ def render_figure(spec: TraceFigure, reuse: dict | None = None) -> Figure:
         else:
             axes = list(fig.subplots(n, 1, sharex=True, sharey=spec.same_scale and n > 1,
                                      squeeze=False)[:, 0])
+            # An axis label that is never written is not placed: matplotlib places one
+            # at each draw from its ticks' extents (measured again for that).
+            for k, (ax, panel) in enumerate(zip(axes, spec.panels)):
+                if k < n - 1:
+                    ax.xaxis.set_label_coords(0.5, 0.0)
+                if panel.ylabel is None:
+                    ax.yaxis.set_label_coords(0.0, 0.5)
         if reuse is not None:
             reuse[_shape(spec)] = fig
     if spec.single:
@@ -850,8 +864,10 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
 
 def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
     """Write figures of :func:`figure_specs` as PNG files into ``out_dir``, at
-    :data:`PNG_DPI` (sharp at twice the width the report shows them), and
-    :data:`OMITTED_FILE`, what was left out and why (``omitted``).
+    :data:`PNG_DPI` (sharp at twice the width the report shows them), in a palette of
+    :data:`PNG_COLORS`, and :data:`OMITTED_FILE`, what was left out and why
+    (``omitted``). A legend drawn before, in the same place, is not drawn again
+    (:func:`figure_image`).
 
     Returns
     -------
@@ -860,35 +876,138 @@ def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
     """
     out_dir = make_folder(out_dir)
     written = []
-    reuse: dict = {}   # one figure per shape, drawn on again (render_figure)
+    reuse: dict = {}     # one figure per shape, drawn on again (render_figure)
+    legends: dict = {}   # the pixels of each legend drawn (figure_image)
     for name, spec in specs:
         fig = render_figure(spec, reuse) if isinstance(spec, TraceFigure) else spec()
-        save_figure(fig, out_dir / name)
+        save_figure(fig, out_dir / name, colors=PNG_COLORS, legends=legends)
         written.append(out_dir / name)
     with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
         json.dump({"omitted": omitted}, f, indent=1)
     return written
 
 
-def save_figure(fig, path: Path) -> Path:
+def _canvas(fig) -> FigureCanvasAgg:
+    """The figure's Agg canvas: the one that laid it out (:func:`_fit`), its renderer's
+    text metrics cached, or a new one."""
+    return fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+
+
+#: Pixels (px) around a legend's extent that are its own when its pixels are kept for
+#: figures drawn after (:func:`figure_image`): antialiased glyphs reach past the extent.
+_LEGEND_PAD = 4
+
+
+def _legend_key(legend, box) -> tuple:
+    """What a legend's pixels depend on: its place (px, from the figure's bottom left;
+    an integer shift moves every pixel whole), its texts and their fonts, what its
+    handles draw, and the figure's resolution."""
+    def style(artist) -> tuple:
+        return (type(artist).__name__,) + tuple(
+            repr(getattr(artist, f"get_{p}")()) for p in
+            ("color", "facecolor", "edgecolor", "linestyle", "linewidth", "alpha",
+             "marker", "hatch", "antialiased")
+            if hasattr(artist, f"get_{p}"))
+    return (tuple(box.bounds), legend.figure.dpi,
+            tuple((t.get_text(), hash(t.get_fontproperties()), repr(t.get_color()))
+                  for t in legend.texts),
+            tuple(style(h) for h in legend.legend_handles))
+
+
+def figure_image(fig, legends: dict | None = None) -> np.ndarray:
+    """The figure drawn (Agg, the canvas that laid it out), as an RGBA array (rows top
+    to bottom): the same pixels as ``savefig`` gives, drawn once.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    legends : dict, optional
+        The pixels of legends drawn before, by :func:`_legend_key` (filled here). A
+        figure whose one legend was drawn before with the same texts and handles at the
+        same place (the run's figures put it at their bottom edge, centred) gets those
+        pixels instead of drawing it: its texts are the most costly part of a figure
+        (FreeType draws each glyph). The legend is drawn last, as matplotlib draws it
+        (its z-order is above the axes' and the titles'), and only over pixels that are
+        the figure's background; else it is drawn. The same pixels either way (tested).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(height, width, 4)`` uint8, the canvas's own buffer (valid until it is drawn
+        again).
+    """
+    canvas = _canvas(fig)
+    legend = fig.legends[0] if legends is not None and len(fig.legends) == 1 else None
+    if legend is None or not legend.get_visible() or any(
+            a.get_zorder() > legend.get_zorder() for a in fig.get_children()
+            if a is not legend and a.get_visible()):
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())
+    renderer = canvas.get_renderer()
+    box = legend.get_window_extent(renderer)
+    legend.set_visible(False)
+    try:
+        canvas.draw()
+    finally:
+        legend.set_visible(True)
+    image = np.asarray(canvas.buffer_rgba())
+    height, width = image.shape[:2]
+    x0, x1 = int(np.floor(box.x0)) - _LEGEND_PAD, int(np.ceil(box.x1)) + _LEGEND_PAD
+    top = height - int(np.ceil(box.y1)) - _LEGEND_PAD
+    bottom = height - int(np.floor(box.y0)) + _LEGEND_PAD
+    if x0 < 0 or top < 0 or x1 > width or bottom > height:
+        legend.draw(renderer)
+        return image
+    region = image[top:bottom, x0:x1]
+    background = np.array(matplotlib.colors.to_rgba_array(fig.get_facecolor()) * 255,
+                          dtype=np.uint8).reshape(4)
+    if not np.all(region == background):   # something else is under it: drawn
+        legend.draw(renderer)
+        return image
+    key = _legend_key(legend, box)
+    kept = legends.get(key)
+    if kept is not None:
+        region[...] = kept
+    else:
+        legend.draw(renderer)
+        legends[key] = region.copy()
+    return image
+
+
+def save_figure(fig, path: Path, colors: int | None = None,
+                legends: dict | None = None) -> Path:
     """Save a figure as PNG through the one writer of result files
     (:func:`cam_cosim.safe_io.atomic_writer`: a new temporary file, renamed into place).
 
-    The figure is drawn once (a constrained layout inside that draw; a run's figures
-    are laid out before, by :func:`_fit`, with this canvas) and its pixels written as an
-    opaque RGB PNG at :data:`PNG_COMPRESS_LEVEL`: the same pixels as ``savefig``, which
-    draws twice (once for the layout) and deflates at level 6.
+    The figure is drawn once (:func:`figure_image`; a constrained layout inside that
+    draw; a run's figures are laid out before, by :func:`_fit`, with this canvas) and its
+    pixels written as an opaque PNG at :data:`PNG_COMPRESS_LEVEL`: the same pixels as
+    ``savefig``, which draws twice (once for the layout) and deflates at level 6; or,
+    with ``colors``, in a palette of that many colours.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : Path
+    colors : int, optional
+        Write the pixels in a palette of at most this many colours (the nearest of
+        PIL's fast octree, undithered): a figure of lines on white, with a few
+        thousand colours (their antialiased edges), looks the same, and its PNG is
+        deflated in half the CPU, at 40 % of the bytes (:data:`PNG_COLORS`). None: RGB,
+        exact.
+    legends : dict, optional
+        Legends' pixels drawn before (:func:`figure_image`).
 
     Raises
     ------
     SimulationError
         If the file cannot be written (named).
     """
-    # The canvas (and renderer) that laid the figure out, if any: its text metrics cached.
-    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
-    canvas.draw()
-    image = Image.frombuffer("RGBA", canvas.get_width_height(physical=True),
-                             canvas.buffer_rgba(), "raw", "RGBA", 0, 1).convert("RGB")
+    pixels = figure_image(fig, legends)
+    image = Image.fromarray(pixels, "RGBA").convert("RGB")
+    if colors is not None:
+        image = image.quantize(colors, method=Image.Quantize.FASTOCTREE,
+                               dither=Image.Dither.NONE)
     info = PngInfo()
     info.add_text("Software", f"matplotlib version{matplotlib.__version__}, "
                               "https://matplotlib.org/")
