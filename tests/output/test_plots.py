@@ -368,3 +368,25 @@ def test_the_run_s_figures_are_palette_pngs_that_look_like_the_figure(tmp_path):
         diff = np.abs(got - exact).max(axis=2)
         assert diff.mean() < 3.0, name                  # levels of 255
         assert np.mean(diff > 24) < 1e-3, name          # a few edge pixels at most
+
+
+def test_traces_without_a_colour_take_the_cycle_from_its_start_on_a_reused_figure():
+    """A trace without a colour of its own takes the axes' colour cycle: on a figure
+    drawn before (whose traces took colours of the cycle too, or had their own), it
+    starts again from the first colour, as on a new figure."""
+    from cam_cosim.output.plots import Panel, Trace, TraceFigure, render_figure
+
+    t = np.linspace(0.0, 1.0, 50)
+
+    def spec(colors):
+        return TraceFigure("t", "y", (Panel(tuple(Trace(f"v{k}", t, np.sin(t + k), c)
+                                                  for k, c in enumerate(colors))),))
+
+    reuse: dict = {}
+    for colors in ((None, None, None), ("k", "r"), (None, None), ("k", None)):
+        fig = render_figure(spec(colors), reuse)
+        drawn = [line.get_color() for line in fig.axes[0].get_lines()]
+        assert drawn == [line.get_color()
+                         for line in render_figure(spec(colors)).axes[0].get_lines()]
+        assert _drawn(fig) == _drawn(render_figure(spec(colors)))
+    assert len(reuse) == 1

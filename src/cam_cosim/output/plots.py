@@ -486,13 +486,13 @@ def _blank(fig) -> None:
     """Empty a figure drawn before (its lines, shading, tags and legend) for the next
     figure of its shape: its axes, their ticks and its renderer are kept, which is what
     a new figure costs most (a tick is five artists). The axes' limits are computed again
-    from what is drawn next (:func:`_rescale`), the colour cycle starts again."""
+    from what is drawn next (:func:`_rescale`); the colour cycle starts again where the
+    next figure draws a trace without a colour of its own (:func:`render_figure`)."""
     for legend in list(fig.legends):
         legend.remove()
     for ax in fig.axes:
         for artist in [*ax.lines, *ax.patches, *ax.texts, *ax.collections]:
             artist.remove()
-        ax.set_prop_cycle(None)
 
 
 def _rescale(axes) -> None:
@@ -519,6 +519,11 @@ def render_figure(spec: TraceFigure, reuse: dict | None = None) -> Figure:
     if fig is not None:
         _blank(fig)
         axes = list(fig.axes)
+        for ax, panel in zip(axes, spec.panels):
+            # Only a trace without a colour takes the next of the cycle (a millisecond
+            # to start again: matplotlib splits the cycle by property each time).
+            if any(tr.color is None for tr in panel.traces):
+                ax.set_prop_cycle(None)
     else:
         fig = Figure(figsize=(FIGURE_WIDTH, spec.height), dpi=PNG_DPI)
         if spec.single:
