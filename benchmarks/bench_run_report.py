@@ -16,7 +16,13 @@ variants' own times (metrics.json's ``wall_time_s``; the target: at most 1 s for
 ``--no-plots`` and its parts (the PNGs, the page), and report.html's size and its parts
 (the PNGs, BokehJS, the plots' samples). ``--browser`` also opens each report.html in
 headless Chromium (tests/browser_kit.py) three times: the time to its load event, and to
-all of its zoomable plots drawn.
+all of its zoomable plots drawn. ``--parts`` also times, ``--pairs`` times, each part of
+what the report adds, each time in a fresh process on a folder the run wrote (medians,
+CPU): matplotlib's import, the figures described, drawn (laid out, then rasterised) and
+written as PNGs, the page; then the same figures drawn again on the figures kept (as
+the run draws a shape's second figure) with and without their texts, and matplotlib's
+import with ``Artist.set``'s generated docstrings left out (a measurement of where the
+floor is: cam-cosim never does this).
 """
 
 from __future__ import annotations
@@ -114,14 +120,109 @@ def _open_times(page: Path, repeat: int = 3) -> tuple[list[float], list[float]]:
     return loads, drawn
 
 
+def _parts_child(folder: Path, leave_docstrings: bool) -> None:
+    """In a fresh process: print the CPU (s) of each part of the report of ``folder``
+    (what ``run`` adds once its results are written), as JSON."""
+    clock = time.process_time
+    from cam_cosim.output import report
+    from cam_cosim.output import results  # noqa: F401  (what run --no-plots has loaded)
+    from cam_cosim.output.csv_files import read_csv
+
+    doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+    system, _ = report._system_of(folder, None)
+    data = {n: read_csv(folder / e["csv"])[0] for n, e in doc["variants"].items()}
+    labels = {n: e["label"] for n, e in doc["variants"].items()}
+    parts = {}
+    start = clock()
+    if leave_docstrings:   # measured only: what matplotlib's import costs without them
+        import matplotlib.artist
+        matplotlib.artist.Artist._update_set_signature_and_docstring = classmethod(
+            lambda cls: None)
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    from cam_cosim.output import plots
+    parts["import_s"] = clock() - start
+    if leave_docstrings:
+        print(json.dumps(parts))
+        return
+    start = clock()
+    specs = plots.figure_specs(data, system.metrics, labels, system.plots,
+                               system.paper.captions() if system.paper else None)
+    parts["specs_s"] = clock() - start
+    reuse: dict = {}
+    legends: dict = {}
+    for what in ("render_s", "draw_s", "png_s"):
+        parts[what] = 0.0
+    with tempfile.TemporaryDirectory(prefix="bench-parts-") as tmp:
+        for name, spec in specs:
+            start = clock()
+            fig = plots.render_figure(spec, reuse) if isinstance(spec, plots.TraceFigure) \
+                else spec()
+            parts["render_s"] += clock() - start
+            start = clock()
+            pixels = plots.figure_image(fig, legends)
+            parts["draw_s"] += clock() - start
+            start = clock()
+            plots.write_png(pixels, Path(tmp) / name, fig.get_dpi(), plots.PNG_COLORS)
+            parts["png_s"] += clock() - start
+    start = clock()
+    report.write_report(folder, system, figures=specs)
+    parts["page_s"] = clock() - start
+    for texts, key in ((True, "again_draw_s"), (False, "again_draw_without_texts_s")):
+        parts[key] = 0.0
+        for name, spec in specs:
+            if not isinstance(spec, plots.TraceFigure):
+                continue
+            fig = plots.render_figure(spec, reuse)
+            if not texts:
+                for artist in [*fig.texts, *fig.legends,
+                               *(t for ax in fig.axes for t in ax.texts)]:
+                    artist.set_visible(False)
+                for ax in fig.axes:
+                    ax.tick_params(labelleft=False, labelbottom=False)
+                    ax.xaxis.label.set_visible(False)
+                    ax.yaxis.label.set_visible(False)
+                    ax.yaxis.offsetText.set_visible(False)
+            start = clock()
+            plots.figure_image(fig, {})
+            parts[key] += clock() - start
+    parts["figures"] = len(specs)
+    print(json.dumps(parts))
+
+
+def _parts(folder: Path, repeat: int) -> dict[str, float]:
+    """The medians of :func:`_parts_child`, each run in a fresh process."""
+    runs = []
+    for leave in (False, True):
+        for _ in range(repeat):
+            argv = [sys.executable, __file__, "--parts-of", str(folder)] \
+                + (["--leave-docstrings"] if leave else [])
+            got = subprocess.run(argv, capture_output=True, text=True, env=_ENV)
+            if got.returncode != 0:
+                raise SystemExit(f"{' '.join(argv)} failed:\n{got.stderr[-2000:]}")
+            doc = json.loads(got.stdout.strip().splitlines()[-1])
+            runs.append({("import_without_docstrings_s" if leave and k == "import_s" else k): v
+                         for k, v in doc.items()})
+    keys = dict.fromkeys(k for r in runs for k in r)
+    return {k: statistics.median(r[k] for r in runs if k in r) for k in keys}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=int, default=3)
     parser.add_argument("--cases", default="b,c")
     parser.add_argument("--browser", action="store_true",
                         help="also time report.html opening in headless Chromium")
+    parser.add_argument("--parts", action="store_true",
+                        help="also time each part of the report, in fresh processes")
+    parser.add_argument("--parts-of", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--leave-docstrings", action="store_true", help=argparse.SUPPRESS)
     add_json_argument(parser)
     args = parser.parse_args(argv)
+    if args.parts_of is not None:
+        _parts_child(args.parts_of, args.leave_docstrings)
+        return 0
     figures = Figures("bench_run_report")
     figures["pairs"] = args.pairs
     global _ENV
@@ -160,6 +261,21 @@ def main(argv=None) -> int:
                   "(the sum of their wall times in metrics.json; median of the pairs)")
             print(f"{key}: report.html {parts['page_MB']:.2f} MB: PNGs {parts['png_MB']:.2f}, "
                   f"BokehJS {parts['bokehjs_MB']:.2f}, samples {parts['samples_MB']:.2f}")
+            if args.parts:
+                got = _parts(Path(tmp) / f"{case}-full-0", args.pairs)
+                for name, value in got.items():
+                    figures[f"{key}.parts.{name}"] = round(value, 3)
+                added = sum(got[k] for k in ("import_s", "specs_s", "render_s", "draw_s",
+                                             "png_s", "page_s"))
+                figures[f"{key}.parts.sum_s"] = round(added, 3)
+                print(f"{key}: the report's parts (CPU, medians of {args.pairs} fresh "
+                      f"processes): import of matplotlib {got['import_s']:.2f} s (without "
+                      f"Artist.set's docstrings {got['import_without_docstrings_s']:.2f}), "
+                      f"figures described {got['specs_s']:.2f}, laid out {got['render_s']:.2f}"
+                      f", drawn {got['draw_s']:.2f}, PNGs {got['png_s']:.2f}, page "
+                      f"{got['page_s']:.2f}: {added:.2f} s for {int(got['figures'])} figures;"
+                      f" drawn again {got['again_draw_s']:.2f} s, without their texts "
+                      f"{got['again_draw_without_texts_s']:.2f} s")
             if args.browser:
                 loads, drawn = _open_times(Path(tmp) / f"{case}-full-0" / "report.html")
                 figures[f"{key}.browser_load_s"] = round(statistics.median(loads), 3)

@@ -47,7 +47,7 @@ __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "fi
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "PNG_COMPRESS_LEVEL",
-           "PNG_COLORS", "figure_image",
+           "PNG_COLORS", "figure_image", "write_png",
            "OMITTED_FILE"]
 
 #: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
@@ -1008,7 +1008,13 @@ def save_figure(fig, path: Path, colors: int | None = None,
     SimulationError
         If the file cannot be written (named).
     """
-    pixels = figure_image(fig, legends)
+    return write_png(figure_image(fig, legends), path, fig.get_dpi(), colors)
+
+
+def write_png(pixels: np.ndarray, path: Path, dpi: float, colors: int | None = None) -> Path:
+    """Write a figure's pixels (:func:`figure_image`) as an opaque PNG at
+    :data:`PNG_COMPRESS_LEVEL`, through :func:`cam_cosim.safe_io.atomic_writer`; in a
+    palette of at most ``colors`` colours if given (:func:`save_figure`)."""
     image = Image.fromarray(pixels, "RGBA").convert("RGB")
     if colors is not None:
         image = image.quantize(colors, method=Image.Quantize.FASTOCTREE,
@@ -1016,7 +1022,6 @@ def save_figure(fig, path: Path, colors: int | None = None,
     info = PngInfo()
     info.add_text("Software", f"matplotlib version{matplotlib.__version__}, "
                               "https://matplotlib.org/")
-    dpi = fig.get_dpi()
     with atomic_writer(path, "wb") as f:
         image.save(f, format="png", pnginfo=info, dpi=(dpi, dpi),
                    compress_level=PNG_COMPRESS_LEVEL)
