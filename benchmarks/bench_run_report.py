@@ -138,6 +138,7 @@ def _parts_child(folder: Path, leave_docstrings: bool) -> None:
         import matplotlib.artist
         matplotlib.artist.Artist._update_set_signature_and_docstring = classmethod(
             lambda cls: None)
+    import matplotlib
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
 
@@ -150,11 +151,14 @@ def _parts_child(folder: Path, leave_docstrings: bool) -> None:
     specs = plots.figure_specs(data, system.metrics, labels, system.plots,
                                system.paper.captions() if system.paper else None)
     parts["specs_s"] = clock() - start
+    # As plots.write_figures draws them (its hinting, its figures and legends kept).
+    hinting = {"text.hinting": plots.PNG_TEXT_HINTING}
     reuse: dict = {}
     legends: dict = {}
     for what in ("render_s", "draw_s", "png_s"):
         parts[what] = 0.0
-    with tempfile.TemporaryDirectory(prefix="bench-parts-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bench-parts-") as tmp, \
+            matplotlib.rc_context(hinting):
         for name, spec in specs:
             start = clock()
             fig = plots.render_figure(spec, reuse) if isinstance(spec, plots.TraceFigure) \
@@ -171,22 +175,23 @@ def _parts_child(folder: Path, leave_docstrings: bool) -> None:
     parts["page_s"] = clock() - start
     for texts, key in ((True, "again_draw_s"), (False, "again_draw_without_texts_s")):
         parts[key] = 0.0
-        for name, spec in specs:
-            if not isinstance(spec, plots.TraceFigure):
-                continue
-            fig = plots.render_figure(spec, reuse)
-            if not texts:
-                for artist in [*fig.texts, *fig.legends,
-                               *(t for ax in fig.axes for t in ax.texts)]:
-                    artist.set_visible(False)
-                for ax in fig.axes:
-                    ax.tick_params(labelleft=False, labelbottom=False)
-                    ax.xaxis.label.set_visible(False)
-                    ax.yaxis.label.set_visible(False)
-                    ax.yaxis.offsetText.set_visible(False)
-            start = clock()
-            plots.figure_image(fig, {})
-            parts[key] += clock() - start
+        with matplotlib.rc_context(hinting):
+            for name, spec in specs:
+                if not isinstance(spec, plots.TraceFigure):
+                    continue
+                fig = plots.render_figure(spec, reuse)
+                if not texts:
+                    for artist in [*fig.texts, *fig.legends,
+                                   *(t for ax in fig.axes for t in ax.texts)]:
+                        artist.set_visible(False)
+                    for ax in fig.axes:
+                        ax.tick_params(labelleft=False, labelbottom=False)
+                        ax.xaxis.label.set_visible(False)
+                        ax.yaxis.label.set_visible(False)
+                        ax.yaxis.offsetText.set_visible(False)
+                start = clock()
+                plots.figure_image(fig, {})
+                parts[key] += clock() - start
     parts["figures"] = len(specs)
     print(json.dumps(parts))
 

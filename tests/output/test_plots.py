@@ -348,11 +348,13 @@ def test_a_legend_drawn_before_is_not_drawn_again_and_the_figure_has_the_same_pi
 
 def test_the_run_s_figures_are_palette_pngs_that_look_like_the_figure(tmp_path):
     """A run's PNGs are written in a palette of PNG_COLORS (half the CPU, 40 % of the
-    bytes): every pixel near the figure's own, the lines' antialiased edges moving most."""
+    bytes), their glyphs drawn as PNG_TEXT_HINTING says: every pixel near the figure's
+    own drawn so, the lines' antialiased edges moving most."""
+    import matplotlib
     from PIL import Image
 
-    from cam_cosim.output.plots import (PNG_COLORS, TraceFigure, figure_specs, render_figure,
-                                        write_figures)
+    from cam_cosim.output.plots import (PNG_COLORS, PNG_TEXT_HINTING, TraceFigure,
+                                        figure_specs, render_figure, write_figures)
 
     runs = _traces(a=(1.0, 0.3), b=(1.2, 0.0), c=(0.8, 0.0))
     specs = figure_specs(runs, METRICS)
@@ -362,9 +364,10 @@ def test_the_run_s_figures_are_palette_pngs_that_look_like_the_figure(tmp_path):
         with Image.open(path) as image:
             assert image.mode == "P" and len(image.getcolors(PNG_COLORS)) <= PNG_COLORS
             got = np.asarray(image.convert("RGB"), dtype=int)
-        fig = render_figure(spec)
-        exact = np.frombuffer(_drawn(fig), dtype=np.uint8).reshape(got.shape[0], got.shape[1],
-                                                                    4)[..., :3].astype(int)
+        with matplotlib.rc_context({"text.hinting": PNG_TEXT_HINTING}):
+            drawn = _drawn(render_figure(spec))
+        exact = np.frombuffer(drawn, dtype=np.uint8).reshape(got.shape[0], got.shape[1],
+                                                             4)[..., :3].astype(int)
         diff = np.abs(got - exact).max(axis=2)
         assert diff.mean() < 3.0, name                  # levels of 255
         assert np.mean(diff > 24) < 1e-3, name          # a few edge pixels at most

@@ -47,7 +47,7 @@ __all__ = ["plot_results", "write_figures", "save_figure", "result_figures", "fi
            "variant_colors", "run_figure_names",
            "panel_layout", "SPREAD_FOR_PANELS", "CHATTER_FRACTION", "RIPPLE_RATIO_FOR_PANELS",
            "WINDOW_ZOOM_FRACTION", "FIGURE_WIDTH", "PNG_DPI", "PNG_COMPRESS_LEVEL",
-           "PNG_COLORS", "figure_image", "write_png",
+           "PNG_COLORS", "PNG_TEXT_HINTING", "figure_image", "write_png",
            "OMITTED_FILE"]
 
 #: Width (in) of a result figure, and the pixel density its PNG is written at: 1400 px,
@@ -62,6 +62,11 @@ PNG_COMPRESS_LEVEL = 3
 #: on average (their antialiased edges move most), the figures alike by eye
 #: (docs/performance.md).
 PNG_COLORS = 256
+#: How FreeType draws the run's PNGs' glyphs (matplotlib's ``text.hinting``): unhinted,
+#: their outlines as the font draws them (as in a PDF), a third less CPU per glyph than
+#: matplotlib's default (the font's hinting), which at 200 dpi changes nothing a reader
+#: sees; texts are most of a figure's CPU (docs/performance.md).
+PNG_TEXT_HINTING = "no_hinting"
 
 
 def new_figure(width: float = FIGURE_WIDTH, height: float = 3.6):
@@ -870,9 +875,9 @@ def plot_results(results: Mapping[str, np.ndarray], metrics: Metrics, out_dir: P
 def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
     """Write figures of :func:`figure_specs` as PNG files into ``out_dir``, at
     :data:`PNG_DPI` (sharp at twice the width the report shows them), in a palette of
-    :data:`PNG_COLORS`, and :data:`OMITTED_FILE`, what was left out and why
-    (``omitted``). A legend drawn before, in the same place, is not drawn again
-    (:func:`figure_image`).
+    :data:`PNG_COLORS`, their texts drawn as :data:`PNG_TEXT_HINTING` says, and
+    :data:`OMITTED_FILE`, what was left out and why (``omitted``). A legend drawn
+    before, in the same place, is not drawn again (:func:`figure_image`).
 
     Returns
     -------
@@ -883,10 +888,12 @@ def write_figures(specs, out_dir: Path, omitted: list) -> list[Path]:
     written = []
     reuse: dict = {}     # one figure per shape, drawn on again (render_figure)
     legends: dict = {}   # the pixels of each legend drawn (figure_image)
-    for name, spec in specs:
-        fig = render_figure(spec, reuse) if isinstance(spec, TraceFigure) else spec()
-        save_figure(fig, out_dir / name, colors=PNG_COLORS, legends=legends)
-        written.append(out_dir / name)
+    # Laid out and drawn with the same glyphs (the hinting is read at each measure).
+    with matplotlib.rc_context({"text.hinting": PNG_TEXT_HINTING}):
+        for name, spec in specs:
+            fig = render_figure(spec, reuse) if isinstance(spec, TraceFigure) else spec()
+            save_figure(fig, out_dir / name, colors=PNG_COLORS, legends=legends)
+            written.append(out_dir / name)
     with atomic_writer(out_dir / OMITTED_FILE, "w", encoding="utf-8") as f:
         json.dump({"omitted": omitted}, f, indent=1)
     return written
