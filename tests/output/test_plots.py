@@ -393,3 +393,18 @@ def test_traces_without_a_colour_take_the_cycle_from_its_start_on_a_reused_figur
                          for line in render_figure(spec(colors)).axes[0].get_lines()]
         assert _drawn(fig) == _drawn(render_figure(spec(colors)))
     assert len(reuse) == 1
+
+
+def test_a_legend_kept_is_the_same_pixels_in_figures_of_other_heights():
+    """A legend at the bottom edge is the same pixels whatever the figure's height (the
+    rows move by whole pixels): kept once, pasted into the others, each figure as drawn
+    whole."""
+    from cam_cosim.output.plots import Panel, Trace, TraceFigure, figure_image, render_figure
+
+    t = np.linspace(0.0, 1.0, 200)
+    traces = (Trace("v0", t, np.sin(3 * t), "C0"), Trace("v1", t, np.cos(3 * t), "C1"))
+    legends: dict = {}
+    for height in (3.3, 4.1, 5.37, 2.9):
+        spec = TraceFigure("t", "y", (Panel(traces),), height=height)
+        assert bytes(figure_image(render_figure(spec), legends)) == _drawn(render_figure(spec))
+    assert len(legends) == 1
