@@ -65,10 +65,21 @@ def test_readme_lists_every_module_once():
     assert sorted(listed) == sorted(modules), (set(listed) ^ set(modules))
 
 
+def _expanded(name: str) -> set[str]:
+    """A name with ``{a,b}`` alternatives (a family of files in one row) as its names."""
+    match = re.search(r"\{([^{}]*)\}", name)
+    if match is None:
+        return {name}
+    return set().union(*(_expanded(name[:match.start()] + alt + name[match.end():])
+                         for alt in match.group(1).split(",")))
+
+
 def test_readme_lists_every_shipped_scenario():
     """README's scenario table names every scenario of scenarios/ (gains/ aside)."""
     table = _section(_readme(), "Shipped scenarios")
-    listed = set(re.findall(r"`((?:rigid/)?[a-z0-9_]+\.toml)`", table))
+    listed = set()
+    for name in re.findall(r"`((?:[a-z]+/)?[a-z0-9_{},]+\.toml)`", table):
+        listed |= _expanded(name)
     root = Path(__file__).resolve().parents[1] / "scenarios"
     shipped = {p.relative_to(root).as_posix() for p in root.rglob("*.toml")
                if "gains" not in p.parts}
