@@ -644,3 +644,16 @@ def test_a_monte_carlo_arm_that_rings_down_is_decaying_not_a_cycle(montecarlo_ar
     for torque in out.metrics["torques"].values():
         rate = torque["oscillation_rate_per_s"]
         assert -0.4 < rate < -0.14, rate
+
+
+@pytest.mark.parametrize("amplitude", [1e152, 1e300, 1e305, 4e307])
+def test_the_dominant_oscillation_of_a_diverged_error_is_read_not_raised(amplitude):
+    """A Monte Carlo arm whose loop diverges leaves errors of 1e300 and more: the FFT and
+    the peak's interpolation overflowed there (math range error, the whole sweep lost).
+    Scaled by a power of two, it reads the same frequency and the amplitude scaled."""
+    t = np.linspace(0.0, 5.0, 50_001)
+    shape = np.sin(2 * np.pi * 22.3 * t) * np.exp(-(t - 2.5) ** 2)
+    f1, a1 = mt.dominant_oscillation(t, shape)
+    f, a = mt.dominant_oscillation(t, amplitude * shape)
+    assert f == pytest.approx(f1, rel=1e-12) and f == pytest.approx(22.3, rel=1e-4)
+    assert math.isfinite(a) and a == pytest.approx(amplitude * a1, rel=1e-9)

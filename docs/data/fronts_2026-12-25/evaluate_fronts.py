@@ -165,19 +165,31 @@ def figure(results: dict, path: Path) -> None:
             if entry["kind"] != "front" or entry["controller"] != controller:
                 continue
             for r in entry["runs"]:
-                if r["case_c_rmse_sum"] is None:
+                if r["case_c_rmse_sum"] is None or r["margins"]["ms"] is None:
                     continue
                 marker = "o" if r["smooth"] else "x"
                 ax.plot(r["margins"]["ms"], r["case_c_rmse_sum"], marker, color=color,
                         alpha=0.45, ms=6)
             best = [r for r in entry["runs"] if r["run"] == entry["best_run"]]
-            if best and best[0]["case_c_rmse_sum"] is not None:
+            if (best and best[0]["case_c_rmse_sum"] is not None
+                    and best[0]["margins"]["ms"] is not None):
                 front.append((best[0]["margins"]["ms"], best[0]["case_c_rmse_sum"]))
         front.sort()
         if front:
             ax.plot(*zip(*front), "-", color=color, lw=2, label=f"{labels[controller]}: "
                     "best run of each level")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
     ax.set_xscale("log")
+    ax.set_yscale("log")
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    for axis, ticks in ((ax.xaxis, [1.3, 1.6, 2, 3, 5, 10, 20, 50, 100]),
+                        (ax.yaxis, [1, 2, 3, 5, 10, 20, 50, 100])):
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(NullFormatter())
+        axis.set_ticks(ticks)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_xlabel("worst sensitivity peak Ms over Case B's holds and both joints "
                   "(measured through the FMUs)")
     ax.set_ylabel("Case C RMSE, joint 1 + joint 2 (deg)")
@@ -203,13 +215,37 @@ def _finite(value):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("campaign", type=Path)
+    parser.add_argument("campaign", type=Path, nargs="?")
+    parser.add_argument("--merge", type=Path, nargs="+", metavar="JSON",
+                        help="instead of evaluating, merge these results files (one per "
+                             "folder, written by earlier calls) into --out and draw them")
+    parser.add_argument("--add-monte-carlo", action="store_true",
+                        help="with --merge: count the Monte Carlo cycles of every run that "
+                             "has no count yet")
     parser.add_argument("--monte-carlo", choices=("best", "all", "none"), default="best")
     here = Path(__file__).resolve().parent
     parser.add_argument("--out", type=Path, default=here / "results.json")
     parser.add_argument("--figure", type=Path, default=here / "fronts.png")
     args = parser.parse_args(argv)
-    results = evaluate(args.campaign, args.monte_carlo)
+    if args.merge:
+        results = {}
+        for path in args.merge:
+            results.update(json.loads(path.read_text()))
+        if args.add_monte_carlo:
+            for name, entry in results.items():
+                for r in entry["runs"]:
+                    if r.get("monte_carlo_cycling") is None:
+                        with tempfile.TemporaryDirectory() as tmp:
+                            r["monte_carlo_cycling"] = _monte_carlo(
+                                entry["controller"], r["gains"], Path(tmp))
+                        print(f"{name} run {r['run']}: Monte Carlo "
+                              f"{r['monte_carlo_cycling']}", flush=True)
+                        # progress kept: an interrupted merge loses no count
+                        args.out.write_text(json.dumps(_finite(results), indent=1) + "\n")
+    elif args.campaign is not None:
+        results = evaluate(args.campaign, args.monte_carlo)
+    else:
+        parser.error("give CAMPAIGN_DIR or --merge")
     args.out.write_text(json.dumps(_finite(results), indent=1) + "\n")
     figure(results, args.figure)
     print(f"wrote {args.out} and {args.figure}")

@@ -28,6 +28,7 @@ Conventions
 from __future__ import annotations
 
 import math
+import sys
 import textwrap
 from typing import Mapping, NamedTuple, Sequence
 
@@ -348,6 +349,11 @@ def settling_time(t, y, target: float, initial: float = 0.0, band: float = 0.02,
     return entry - float(t[0])
 
 
+#: Beyond this |error| (2^500, about 3e150) :func:`dominant_oscillation` scales the error
+#: down before its FFT, which would overflow on a diverged run's 1e300.
+_FFT_SAFE = 2.0 ** 500
+
+
 def dominant_oscillation(t, e, window: tuple[float, float] | None = None
                          ) -> tuple[float, float]:
     """Frequency (Hz) and amplitude of the largest sinusoid in ``e`` over the window.
@@ -384,6 +390,12 @@ def dominant_oscillation(t, e, window: tuple[float, float] | None = None
     x = e - (a * (t - t[0]) + b)
     if not np.any(np.abs(x) > 1e-14 * max(1.0, float(np.max(np.abs(e))))):
         return math.nan, 0.0
+    # A diverging run's error can reach 1e300 and more, where the FFT overflows: such an
+    # error is scaled down by a power of two (exact), and its amplitude scaled back.
+    top = float(np.max(np.abs(x)))
+    scale = 2.0 ** (math.frexp(top)[1] - 1) if top > _FFT_SAFE else 1.0
+    if scale != 1.0:
+        x = x / scale
     w = np.hanning(n)
     spectrum = np.abs(np.fft.rfft(x * w))
     k = 2 + int(np.argmax(spectrum[2:])) if len(spectrum) > 3 else 1
@@ -394,7 +406,10 @@ def dominant_oscillation(t, e, window: tuple[float, float] | None = None
         if denom < 0:
             shift = 0.5 * (la - lc) / denom
             peak = math.exp(lb - 0.25 * (la - lc) * shift)
-    return float((k + shift) / (n * dt)), float(2.0 * peak / w.sum())
+    amplitude = 2.0 * peak / w.sum()
+    if scale != 1.0:
+        amplitude = min(amplitude * scale, sys.float_info.max)
+    return float((k + shift) / (n * dt)), float(amplitude)
 
 
 def peak_abs(u) -> float:
