@@ -387,3 +387,27 @@ def test_a_run_that_is_not_smooth_ranks_after_the_smooth_ones_and_is_marked():
     text, _ = sw.summarize(header, rows, ["failed", "cycling"], {}, ["arm.Kd1"], metrics,
                            "rmse", "test")
     assert "Most common ranking (best first): cycling, failed, at 1 of 1" in text
+
+
+@pytest.mark.integration
+def test_a_point_whose_metrics_overflow_fails_alone(tmp_path, cli_cache, monkeypatch):
+    """A diverged run's numbers can overflow a metric's arithmetic: that point is recorded
+    as failed with the reason, the others are measured (it once lost the whole sweep)."""
+    text = '[sweep]\npoints = [{ name = "diverged" }, { name = "good" }]\n' \
+           'variants = ["pid_hand"]\n'
+    scenario = cam_cosim.load_scenario(_scenario(tmp_path, text, stop=0.1))
+    real, calls = sw.compute_metrics, []
+
+    def overflowing(data, spec):
+        calls.append(1)
+        if len(calls) == 1:
+            raise OverflowError("math range error")
+        return real(data, spec)
+
+    monkeypatch.setattr(sw, "compute_metrics", overflowing)
+    report = cam_cosim.sweep(scenario, tmp_path / "out", workers=1, progress=False,
+                             echo=lambda s: None)
+    header, rows = _rows(tmp_path / "out")
+    status = header.index("status")
+    assert rows[0][status] == "failed: its metrics: OverflowError: math range error"
+    assert rows[1][status] == "ok" and report.failed == 1

@@ -209,7 +209,11 @@ class SweepTask:
         wall = time.perf_counter() - start
         if not result.complete:
             return PointResult(f"failed: {_one_line(result.error)}", wall, nan)
-        m = compute_metrics(result.data, resolved.system.metrics)
+        try:
+            m = compute_metrics(result.data, resolved.system.metrics)
+        except ArithmeticError as exc:   # a diverged run's numbers: the point's fault
+            return PointResult(f"failed: its metrics: {type(exc).__name__}: {exc}", wall,
+                               nan)
         values = []
         for column in self.columns:
             signal, _, key = column.rpartition(".")
