@@ -657,3 +657,19 @@ def test_the_dominant_oscillation_of_a_diverged_error_is_read_not_raised(amplitu
     f, a = mt.dominant_oscillation(t, amplitude * shape)
     assert f == pytest.approx(f1, rel=1e-12) and f == pytest.approx(22.3, rel=1e-4)
     assert math.isfinite(a) and a == pytest.approx(amplitude * a1, rel=1e-9)
+
+
+def test_the_peak_is_interpolated_only_where_its_bin_is_a_peak(monkeypatch):
+    """The dominant bin is searched from bin 2 on; where bin 1 is far higher (a drift the
+    detrend left), the parabola through bins 1-3 has its vertex far off and its value
+    overflowed (math range error: a Monte Carlo sweep lost). The bin's own value is read."""
+    n = 4096
+    t = np.arange(n) * 1e-3
+    e = np.sin(2 * np.pi * 3.0 * t)
+    spectrum = np.full(n // 2 + 1, 1e-310)
+    spectrum[1:4] = (math.exp(700.0), 1.0, math.exp(-700.1))   # bin 1 >> bin 2 > bin 3
+    monkeypatch.setattr(mt.np.fft, "rfft", lambda x: spectrum.astype(complex))
+    hz, amplitude = mt.dominant_oscillation(t, e)
+    window = np.hanning(n).sum()
+    assert hz == pytest.approx(2.0 / ((t[-1] - t[0]) / (n - 1) * n), rel=1e-12)   # bin 2
+    assert amplitude == pytest.approx(2.0 / window, rel=1e-12)

@@ -403,7 +403,9 @@ def dominant_oscillation(t, e, window: tuple[float, float] | None = None
     if 1 <= k < len(spectrum) - 1 and min(spectrum[k - 1:k + 2]) > 0:
         la, lb, lc = np.log(spectrum[k - 1:k + 2])
         denom = la - 2 * lb + lc
-        if denom < 0:
+        # the parabola's vertex, where bin k is a peak of its neighbours (at k = 2 bin 1,
+        # left out of the search, can be higher: a vertex far off, an exp that overflows)
+        if denom < 0 and la <= lb and lc <= lb:
             shift = 0.5 * (la - lc) / denom
             peak = math.exp(lb - 0.25 * (la - lc) * shift)
     amplitude = 2.0 * peak / w.sum()
