@@ -18,7 +18,7 @@ best candidate), on the native FMUs, with the run's gains set on the controller'
   the limit-cycle flag, and whether the run is smooth by ``tests/test_smooth_gains.py``'s
   contract;
 * with ``--monte-carlo``, the number of the 200 arms of ``case_b_montecarlo.toml`` that
-  cycle (``best``: the best run of each folder only).
+  cycle or whose run fails (diverges) (``best``: the best run of each folder only).
 
 Writes ``results.json`` (every figure) and, with matplotlib, ``fronts.png``: Case C's
 summed RMSE against the worst Ms, each controller's runs and its front (the best run at
@@ -34,6 +34,8 @@ import re
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 import cam_cosim
 from cam_cosim.output.metrics import limit_cycle_note
@@ -111,8 +113,10 @@ def _monte_carlo(variant: str, gains: dict, tmp: Path) -> int:
                              variants=[variant], echo=lambda s: None)
     header, rows = sweeps.read_points(tmp / "mc" / sweeps.POINTS_FILE)
     smooth = sweeps._smooth(rows, header, scenario.system.metrics)
+    status = header.index("status")
+    failed = np.array([row[status] != "ok" for row in rows])   # diverged arms count too
     assert report.jobs == len(rows)
-    return int((~smooth).sum())
+    return int((~smooth | failed).sum())
 
 
 def evaluate(campaign: Path, monte_carlo: str) -> dict:
@@ -170,6 +174,9 @@ def figure(results: dict, path: Path) -> None:
                 marker = "o" if r["smooth"] else "x"
                 ax.plot(r["margins"]["ms"], r["case_c_rmse_sum"], marker, color=color,
                         alpha=0.45, ms=6)
+                if (r.get("monte_carlo_cycling") or 0) > 4:   # more than 2 % of 200
+                    ax.plot(r["margins"]["ms"], r["case_c_rmse_sum"], "o", ms=11,
+                            mfc="none", mec="black", lw=0.8)
             best = [r for r in entry["runs"] if r["run"] == entry["best_run"]]
             if (best and best[0]["case_c_rmse_sum"] is not None
                     and best[0]["margins"]["ms"] is not None):
@@ -194,8 +201,8 @@ def figure(results: dict, path: Path) -> None:
                   "(measured through the FMUs)")
     ax.set_ylabel("Case C RMSE, joint 1 + joint 2 (deg)")
     ax.set_title("Tracking against margin: ISSA at Ms <= 1.3, 1.6, 2, 3 and unconstrained, "
-                 "3 seeds each\n(o smooth in Cases A-C, x not: a limit cycle, ripple or "
-                 "time at the limit)", fontsize=9)
+                 "3 seeds each\n(o smooth in Cases A-C, x not; ringed: cycles on more than "
+                 "2 % of the 200 Monte Carlo arms)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
