@@ -330,6 +330,7 @@ class LoopMeter:
         self.h = sim.step * rate
         self.signal = design_multisine(spec.f_min, spec.f_max, spec.frequencies, self.h,
                                        spec.amplitude)
+        self._together = None   # peaks_together's multisines, made at its first call
         self._holder: dict = {}
         self.execution = Execution(resolved, slave_factory=_factory(
             resolved, self.plant, watched, self._holder, make_slave))
@@ -390,7 +391,7 @@ class LoopMeter:
         """
         spec, h = self.spec, self.h
         slave = self._holder["plant"]
-        if not hasattr(self, "_together"):
+        if self._together is None:
             parts = len(spec.joints)
             self._together = interleaved_multisines(spec.f_min / parts, spec.f_max,
                                                     spec.frequencies, parts, h,
@@ -402,8 +403,6 @@ class LoopMeter:
         signs = tuple(j.sign for j in spec.joints)
         out: dict = {j.name: {} for j in spec.joints}
         problems: list[Problem] = []
-        runner = _Runner(self.execution, slave, signals[0], spec, self.resolved, index, h,
-                         "", "", None, (1.0,))
         for pname, settle, pairs in spec.points:
             settle = spec.settle if settle is None else settle
             overrides = {**(parameters or {}), **dict(pairs)}
@@ -421,7 +420,7 @@ class LoopMeter:
                 _run_point(self.execution, overrides, stop, pname)
                 u = slave.kept
                 if attempt == 0:
-                    problem = runner._unreached(u, begin, pname, settle)
+                    problem = _unreached(u, begin, h, spec.amplitude, pname, settle)
                     if problem is not None:
                         problems.append(problem)
                         break
@@ -535,7 +534,8 @@ class _Runner:
                 self.tick(f"{self.variant} {joint.name} {pname}")
             u = slave.kept
             if scale == 1.0:
-                problem = self._unreached(u, begin, pname, settle)
+                problem = _unreached(u, begin, h, spec.amplitude, pname, settle,
+                                     self.variant, self.source)
                 if problem is not None:
                     return None, problem
             peak = max(peak, float(np.max(np.abs(u[begin:]))))
@@ -554,16 +554,19 @@ class _Runner:
                                self.arithmetic(signal.frequencies_hz, full), dev_db, dev_deg,
                                peak, wall, cpu), None
 
-    def _unreached(self, u, begin: int, pname: str, settle: float) -> Problem | None:
-        """A problem when the plant inputs still move at the end of the settling time."""
-        w = int(round(SETTLED_WINDOW_S / self.h))
-        lo = max(0, begin - w)
-        moving = float(np.max(np.ptp(u[lo:begin], axis=0))) if begin > lo else math.inf
-        tol = SETTLED_FRACTION * self.spec.amplitude
-        if moving <= tol:
-            return None
-        return Problem(self.source, f"margins.points[{pname}]",
-                       f"variant {self.variant!r}: the loop does not reach point {pname!r} "
-                       f"in {settle:g} s: the plant inputs still move by {moving:.3g} (peak "
-                       f"to peak over the last {SETTLED_WINDOW_S:g} s) against {tol:.3g} "
-                       f"allowed; give it a longer settle, or a point the loop holds")
+
+def _unreached(u, begin: int, h: float, amplitude: float, pname: str, settle: float,
+               variant: str = "", source: str = "") -> Problem | None:
+    """A problem when the plant inputs ``u`` (one row a step of ``h`` s) still move at the
+    end of the settling time (step ``begin``), against the injection's ``amplitude``."""
+    w = int(round(SETTLED_WINDOW_S / h))
+    lo = max(0, begin - w)
+    moving = float(np.max(np.ptp(u[lo:begin], axis=0))) if begin > lo else math.inf
+    tol = SETTLED_FRACTION * amplitude
+    if moving <= tol:
+        return None
+    return Problem(source, f"margins.points[{pname}]",
+                   f"variant {variant!r}: the loop does not reach point {pname!r} "
+                   f"in {settle:g} s: the plant inputs still move by {moving:.3g} (peak "
+                   f"to peak over the last {SETTLED_WINDOW_S:g} s) against {tol:.3g} "
+                   f"allowed; give it a longer settle, or a point the loop holds")
